@@ -1,0 +1,5 @@
+"""`gfopt` commands for the simulate area (registered on the shared app)."""
+
+from __future__ import annotations
+
+from gfopt.cli._app import app  # noqa: F401
