@@ -1,0 +1,330 @@
+"""Estimators: from accelerometer readings to angular acceleration, angular rate and p.
+
+With ``S = (J^T J)^-1 J^T`` and ``C = S K`` (see :mod:`gfopt.geometry`), least
+squares gives ``[wdot; p] = S a - C q(w)`` (eq 22).  ``S_w, C_w`` are rows
+0-2 (angular), ``S_p, C_p`` rows 3-5 (linear).
+
+``linear``
+    The paper's non-recursive estimator: ``wdot = S_w a``, ``p = S_p a`` and
+    ``w`` by the trapezoidal rule from ``w0``.  Exact only where the layout is
+    decoupled (``C = 0`` in the rows used), so it refuses a coupled layout
+    unless asked to ignore the coupling.
+
+``recursive`` (:func:`recursive_rk4`; the definition the firmware shares)
+    ``w_0 = w0``.  When sample ``k >= 1`` arrives, ``w_{k-1} -> w_k`` is ONE
+    classical RK4 step of ``dw/dt = S_w a(t) - C_w q(w)`` over ``h = 1/rate``
+    with ``a(t)`` linear between ``a_{k-1}`` and ``a_k`` (both midpoint stages
+    use ``(a_{k-1} + a_k)/2``).  Then ``wdot_k = S_w a_k - C_w q(w_k)`` and
+    ``p_k = S_p a_k - C_p q(w_k)``.  Sample 0 outputs ``w_0`` and ``wdot_0``,
+    ``p_0`` from ``a_0``.  For ``C_w = 0`` this is the trapezoidal rule.
+
+``augmented`` (:func:`augmented_filter`)
+    Uses the centripetal terms to observe ``w`` itself, in the spirit of
+    Skog, Nilsson, Handel & Nehorai (IEEE TSP 2016): the readings' component
+    outside the range of ``J``, ``z = U^T a`` (``U``: orthonormal basis of
+    the left null space of ``J``), depends on ``w`` alone,
+    ``z = U^T K q(w) + noise``.  Each step predicts ``w`` by the RK4 step
+    above, with variance grown by the noise of ``S_w a``, then runs
+    Gauss-Newton on ``|z - U^T K q(w)|^2_{R^-1} + |w - w_pred|^2_{P^-1}``
+    (an iterated extended Kalman update).  ``q(w) = q(-w)``, so the
+    measurement alone fixes ``w`` only up to sign, and it carries no
+    information at ``w = 0``; the prediction supplies both.  The layout must
+    have ``N >= 9`` elements and ``U^T K dq/dw`` of rank 3 at a generic ``w``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from gfopt.errors import GfoptError
+from gfopt.geometry import (
+    analyse,
+    centripetal_matrix,
+    estimator_matrix,
+    omega_products,
+    regression_matrix,
+)
+from gfopt.layout import Layout
+
+__all__ = [
+    "ESTIMATORS",
+    "Estimate",
+    "estimate",
+    "recursive_rk4",
+    "trapezoid_rate",
+    "augmented_filter",
+    "augmented_observability",
+    "estimator_matrices",
+]
+
+#: Estimator names accepted by :func:`estimate` (``auto`` picks one).
+ESTIMATORS = ("auto", "linear", "recursive", "augmented")
+
+
+@dataclasses.dataclass(frozen=True)
+class Estimate:
+    """Estimated motion at each sample (NumPy float64, SI units).
+
+    Attributes:
+        t: ``(T,)`` s.  wdot: ``(T, 3)`` rad/s^2.  w: ``(T, 3)`` rad/s.
+        p: ``(T, 3)`` m/s^2, specific force at the body origin, body frame.
+        estimator: the estimator that produced it (``auto`` resolved).
+    """
+
+    t: np.ndarray
+    wdot: np.ndarray
+    w: np.ndarray
+    p: np.ndarray
+    estimator: str
+
+
+def estimator_matrices(layout: Layout) -> tuple[np.ndarray, np.ndarray]:
+    """(S, C) of `layout` as float64 NumPy arrays ``(6, N)`` and ``(6, 6)``."""
+    J = regression_matrix(layout.positions, layout.directions)
+    S = estimator_matrix(J)
+    K = centripetal_matrix(layout.positions, layout.directions)
+    return np.asarray(S), np.asarray(S @ K)
+
+
+def _rk4_step(Sw_a0, Sw_am, Sw_a1, Cw, w, h):
+    f = lambda u, w: u - Cw @ omega_products(w)  # noqa: E731
+    k1 = f(Sw_a0, w)
+    k2 = f(Sw_am, w + 0.5 * h * k1)
+    k3 = f(Sw_am, w + 0.5 * h * k2)
+    k4 = f(Sw_a1, w + h * k3)
+    return w + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+@jax.jit
+def recursive_rk4(S, C, a, h, w0):
+    """The shared recursive estimator (module docstring, ``recursive``).
+
+    Args:
+        S: ``(6, N)`` estimator matrix.  C: ``(6, 6)`` coupling matrix.
+        a: ``(T, N)`` readings (m/s^2).  h: sampling period (s).
+        w0: ``(3,)`` angular rate at sample 0.
+
+    Returns:
+        ``(wdot, w, p)``, each ``(T, 3)``.
+    """
+    a = jnp.asarray(a)
+    u = a @ S.T  # (T, 6): S a at each sample
+    uw = u[:, :3]
+    Cw = C[:3]
+
+    def step(w, k):
+        w = _rk4_step(uw[k - 1], 0.5 * (uw[k - 1] + uw[k]), uw[k], Cw, w, h)
+        return w, w
+
+    w0 = jnp.asarray(w0, dtype=u.dtype)
+    _, ws = jax.lax.scan(step, w0, jnp.arange(1, a.shape[0]))
+    w = jnp.concatenate([w0[None], ws], axis=0)
+    x = u - omega_products(w) @ C.T
+    return x[:, :3], w, x[:, 3:]
+
+
+@jax.jit
+def trapezoid_rate(wdot, h, w0):
+    """``w_k = w0 + h * sum_j (wdot_{j-1} + wdot_j) / 2`` (cumulative trapezoidal rule)."""
+    inc = 0.5 * h * (wdot[1:] + wdot[:-1])
+    return jnp.concatenate([w0[None], w0 + jnp.cumsum(inc, axis=0)], axis=0)
+
+
+def _dq_dw(w):
+    x, y, z = w[0], w[1], w[2]
+    zero = jnp.zeros_like(x)
+    return jnp.stack(
+        [
+            jnp.stack([2 * x, zero, zero]),
+            jnp.stack([zero, 2 * y, zero]),
+            jnp.stack([zero, zero, 2 * z]),
+            jnp.stack([y, x, zero]),
+            jnp.stack([z, zero, x]),
+            jnp.stack([zero, z, y]),
+        ]
+    )
+
+
+@partial(jax.jit, static_argnames=("iterations",))
+def augmented_filter(S, C, UK, U, R_inv, Q, a, h, w0, P0, iterations=3):
+    """The augmented estimator (module docstring, ``augmented``).
+
+    Args:
+        S, C: estimator and coupling matrices.  UK: ``U^T K`` ``(N-6, 6)``.
+        U: ``(N, N-6)`` orthonormal basis of the left null space of J.
+        R_inv: ``(N-6, N-6)`` inverse noise covariance of ``U^T a``.
+        Q: ``(3, 3)`` variance added to ``w`` per step by the noise of ``S_w a``.
+        a: ``(T, N)`` readings.  h: period.  w0, P0: initial rate and its variance.
+
+    Returns:
+        ``(wdot, w, p)``, each ``(T, 3)``.
+    """
+    a = jnp.asarray(a)
+    u = a @ S.T
+    uw = u[:, :3]
+    z = a @ U
+    Cw = C[:3]
+    eye = jnp.eye(3)
+
+    def step(carry, k):
+        w, P = carry
+        w_pred = _rk4_step(uw[k - 1], 0.5 * (uw[k - 1] + uw[k]), uw[k], Cw, w, h)
+        P_inv = jnp.linalg.inv(P + Q)
+
+        def gauss_newton(_, wi):
+            H = UK @ _dq_dw(wi)
+            r = z[k] - UK @ omega_products(wi)
+            A = H.T @ R_inv @ H + P_inv
+            g = H.T @ R_inv @ r - P_inv @ (wi - w_pred)
+            return wi + jnp.linalg.solve(A, g)
+
+        w_new = jax.lax.fori_loop(0, iterations, gauss_newton, w_pred)
+        H = UK @ _dq_dw(w_new)
+        P_new = jnp.linalg.inv(H.T @ R_inv @ H + P_inv)
+        P_new = 0.5 * (P_new + P_new.T) + 0.0 * eye
+        return (w_new, P_new), w_new
+
+    w0 = jnp.asarray(w0, dtype=u.dtype)
+    _, ws = jax.lax.scan(step, (w0, jnp.asarray(P0)), jnp.arange(1, a.shape[0]))
+    w = jnp.concatenate([w0[None], ws], axis=0)
+    x = u - omega_products(w) @ C.T
+    return x[:, :3], w, x[:, 3:]
+
+
+def augmented_observability(layout: Layout, seed: int = 0) -> tuple[bool, str]:
+    """Whether the augmented estimator applies to `layout`, and why (or why not).
+
+    It needs ``N >= 9`` (the readings outside the range of J, ``N - 6`` of
+    them, must fix the three components of ``w``) and ``U^T K dq/dw`` of full
+    column rank 3 at a generic ``w``.  ``rank [J K] = 12`` (N >= 12) means
+    moreover that all six products q(w) are observed linearly.
+    """
+    J = np.asarray(regression_matrix(layout.positions, layout.directions))
+    K = np.asarray(centripetal_matrix(layout.positions, layout.directions))
+    n = layout.n_sensors
+    rank_jk = int(np.linalg.matrix_rank(np.hstack([J, K]), tol=1e-9 * np.abs(J).max()))
+    if n < 9:
+        return False, (
+            f"{n} elements leave {n - 6} readings outside the range of J; "
+            f"3 are needed to observe w (rank [J K] = {rank_jk})"
+        )
+    U = _left_null(J)
+    w = np.random.default_rng(seed).normal(size=3)
+    H = U.T @ K @ np.asarray(_dq_dw(jnp.asarray(w)))
+    s = np.linalg.svd(H, compute_uv=False)
+    if s[-1] <= 1e-9 * max(s[0], 1e-300):
+        return False, f"U^T K dq/dw has rank {int(np.sum(s > 1e-9 * s[0]))} < 3 at a generic w"
+    extra = "all of q(w) linearly" if rank_jk == 12 else f"{rank_jk - 6} combinations of q(w)"
+    return True, f"rank [J K] = {rank_jk}: the centripetal terms observe {extra}"
+
+
+def _left_null(J: np.ndarray) -> np.ndarray:
+    u, _, _ = np.linalg.svd(J, full_matrices=True)
+    return u[:, J.shape[1]:]
+
+
+def _default_noise_std(layout: Layout, rate_hz: float) -> np.ndarray:
+    from gfopt.simulate._sensor import SensorModel
+
+    return SensorModel.adxl345(odr_hz=rate_hz).noise_std(layout, rate_hz)
+
+
+def _check_layout_in_metres(layout: Layout) -> None:
+    if layout.length_unit != "m":
+        raise GfoptError(
+            f"layout is in {layout.length_unit!r} units; simulate in metres "
+            "(layout.scaled_to(edge_m, 'm'))",
+            where=f"layout {layout.name}",
+        )
+
+
+def estimate(
+    layout: Layout,
+    readings,
+    rate_hz: float,
+    *,
+    estimator: str = "auto",
+    w0=(0.0, 0.0, 0.0),
+    noise_std=None,
+    ignore_coupling: bool = False,
+    iterations: int = 3,
+) -> Estimate:
+    """Estimate ``wdot``, ``w`` and ``p`` from readings ``(T, N)`` in m/s^2.
+
+    Args:
+        layout: the nominal layout, in metres.
+        readings: ``(T, N)`` accelerometer outputs in m/s^2, columns in
+            layout order.
+        rate_hz: sampling rate.
+        estimator: one of :data:`ESTIMATORS`; ``auto`` is ``linear`` for a
+            fully decoupled layout and ``recursive`` otherwise.
+        w0: angular rate at the first sample (the paper starts at rest).
+        noise_std: per-element noise std the augmented estimator weights by
+            (default: ADXL345 datasheet noise at bandwidth ``rate_hz/2``).
+        ignore_coupling: let ``linear`` run on a coupled layout (it then
+            drops ``C q(w)``; used to show what that costs).
+        iterations: Gauss-Newton iterations per sample (augmented).
+
+    Raises:
+        GfoptError: unknown estimator, bad rate or readings, a coupled layout
+            for ``linear``, or a layout that cannot observe ``w`` for
+            ``augmented``.
+    """
+    _check_layout_in_metres(layout)
+    if estimator not in ESTIMATORS:
+        raise GfoptError(
+            f"unknown estimator {estimator!r} (known: {', '.join(ESTIMATORS)})", where="estimator"
+        )
+    if not (np.isfinite(rate_hz) and rate_hz > 0):
+        raise GfoptError(f"must be positive, got {rate_hz}", where="rate")
+    a = np.asarray(readings, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != layout.n_sensors or a.shape[0] < 1:
+        raise GfoptError(
+            f"readings have shape {a.shape}, expected (T, {layout.n_sensors})", where="readings"
+        )
+    if not np.all(np.isfinite(a)):
+        raise GfoptError("readings contain non-finite values", where="readings")
+    h = 1.0 / rate_hz
+    w0 = jnp.asarray(np.broadcast_to(np.asarray(w0, dtype=np.float64), (3,)))
+    metrics = analyse(layout)
+    if estimator == "auto":
+        estimator = "linear" if not any(not v for v in metrics.decoupled.values()) else "recursive"
+    S, C = estimator_matrices(layout)
+    t = np.arange(a.shape[0]) * h
+    if estimator == "linear":
+        if metrics.coupling_label != "none" and not ignore_coupling:
+            raise GfoptError(
+                f"layout {layout.name} is coupled ({metrics.coupling_label} part holds w terms); "
+                "the non-recursive estimator S a does not apply: use recursive",
+                where="estimator linear",
+            )
+        x = jnp.asarray(a) @ jnp.asarray(S).T
+        wdot, p = x[:, :3], x[:, 3:]
+        w = trapezoid_rate(wdot, h, w0)
+    elif estimator == "recursive":
+        wdot, w, p = recursive_rk4(jnp.asarray(S), jnp.asarray(C), a, h, w0)
+    else:
+        ok, why = augmented_observability(layout)
+        if not ok:
+            raise GfoptError(f"cannot observe w from the centripetal terms: {why}",
+                             where=f"estimator augmented, layout {layout.name}")
+        J = np.asarray(regression_matrix(layout.positions, layout.directions))
+        K = np.asarray(centripetal_matrix(layout.positions, layout.directions))
+        U = _left_null(J)
+        sigma = _default_noise_std(layout, rate_hz) if noise_std is None else np.broadcast_to(
+            np.asarray(noise_std, dtype=np.float64), (layout.n_sensors,))
+        sigma = np.maximum(sigma, 1e-6)
+        Sigma = np.diag(sigma**2)
+        R_inv = np.linalg.inv(U.T @ Sigma @ U)
+        Q = h * h * (S[:3] @ Sigma @ S[:3].T)
+        P0 = Q.copy()
+        wdot, w, p = augmented_filter(
+            jnp.asarray(S), jnp.asarray(C), jnp.asarray(U.T @ K), jnp.asarray(U),
+            jnp.asarray(R_inv), jnp.asarray(Q), a, h, w0, jnp.asarray(P0), iterations=iterations,
+        )
+    return Estimate(t=t, wdot=np.asarray(wdot), w=np.asarray(w), p=np.asarray(p), estimator=estimator)

@@ -1,0 +1,170 @@
+"""``simulate``: truth, then the sensor model, for a layout and a scenario."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from gfopt.errors import GfoptError
+from gfopt.geometry import specific_force
+from gfopt.layout import Layout
+from gfopt.simulate._estimate import Estimate, _check_layout_in_metres
+from gfopt.simulate._sensor import SensorModel
+from gfopt.simulate._truth import SCENARIOS, Trajectory, make_trajectory
+
+__all__ = ["Run", "simulate", "sample_times", "error_summary", "DEFAULT_EDGE_M"]
+
+#: Physical cube edge (m) used when a normalised catalogue layout is simulated
+#: and no edge is given: 5 cm, the size of a small machined block.
+DEFAULT_EDGE_M = 0.05
+
+
+@dataclasses.dataclass(frozen=True)
+class Run:
+    """One simulated run (NumPy float64 arrays unless noted, SI units).
+
+    Attributes:
+        t: ``(T,)`` sample times, ``k / rate_hz``.
+        w_true, wdot_true: ``(T, 3)`` body rate and angular acceleration.
+        p_true: ``(T, 3)`` specific force at the body origin, body frame, gravity included.
+        attitude_true: ``(T, 3, 3)`` body-to-navigation rotations.
+        position_true, velocity_true: ``(T, 3)`` navigation frame (z up).
+        exact: ``(T, N)`` exact specific force along each element as built.
+        readings: ``(T, N)`` sensor outputs after the model (m/s^2).
+        counts: ``(T, N)`` int32 LSB counts (``readings = counts * lsb``), or
+            ``None`` when the model does not quantise.
+        reference: scenario reference signals (``tachometer``, ``command``).
+        true_positions, true_directions: the geometry as built (mounting errors).
+        bias, scale_factor: ``(N,)`` the constant errors drawn for this run.
+        noise_std: ``(N,)`` white-noise std of each element (m/s^2).
+    """
+
+    layout: Layout
+    scenario: str
+    seed: int
+    rate_hz: float
+    sensor_model: SensorModel
+    t: np.ndarray
+    w_true: np.ndarray
+    wdot_true: np.ndarray
+    p_true: np.ndarray
+    attitude_true: np.ndarray
+    position_true: np.ndarray
+    velocity_true: np.ndarray
+    exact: np.ndarray
+    readings: np.ndarray
+    counts: np.ndarray | None
+    reference: dict[str, np.ndarray]
+    true_positions: np.ndarray
+    true_directions: np.ndarray
+    bias: np.ndarray
+    scale_factor: np.ndarray
+    noise_std: np.ndarray
+
+
+def sample_times(duration: float, rate_hz: float) -> np.ndarray:
+    """``k / rate_hz`` for ``k = 0 .. floor(duration * rate_hz)`` (both ends included)."""
+    if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
+        raise GfoptError(f"must be positive, got {duration}", where="duration")
+    if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
+        raise GfoptError(f"must be positive, got {rate_hz}", where="rate")
+    n = int(math.floor(duration * rate_hz + 1e-9)) + 1
+    if n < 2:
+        raise GfoptError(f"{duration} s at {rate_hz} Hz gives fewer than 2 samples", where="duration")
+    return np.arange(n) / rate_hz
+
+
+def simulate(
+    layout: Layout,
+    scenario: str = "rotating-table",
+    duration: float = 30.0,
+    rate_hz: float = 100.0,
+    seed: int = 0,
+    sensor_model: SensorModel | None = None,
+    **scenario_options,
+) -> Run:
+    """Simulate `layout` (in metres) through `scenario` with `sensor_model`.
+
+    Args:
+        layout: the nominal layout, ``length_unit == "m"``
+            (``layout.scaled_to(edge_m, "m")`` for a catalogue entry).
+        scenario: one of ``static``, ``rotating-table``, ``tumble``, ``csv``.
+        duration: seconds (> 0).  rate_hz: host sampling rate (> 0).
+        seed: seeds every random term (same seed, same run).
+        sensor_model: :class:`SensorModel`; default ``SensorModel.adxl345()``.
+        scenario_options: passed to the scenario (e.g. ``tilt_deg``, ``path``).
+
+    Raises:
+        GfoptError: unknown scenario or option, non-positive duration or rate,
+            a normalised layout, a malformed trajectory file.
+    """
+    _check_layout_in_metres(layout)
+    if scenario not in SCENARIOS:
+        raise GfoptError(
+            f"unknown scenario {scenario!r} (known: {', '.join(SCENARIOS)})", where="scenario"
+        )
+    model = SensorModel.adxl345() if sensor_model is None else sensor_model
+    t = sample_times(duration, rate_hz)
+    if scenario == "rotating-table":
+        scenario_options.setdefault("seed", seed)
+    truth = make_trajectory(scenario, t, **scenario_options)
+    rng = np.random.default_rng(seed)
+    positions, directions = model.true_geometry(layout, rng)
+    bias, scale = model.errors(layout, rng)
+    hold, tick = model.hold_times(t)
+    sampled: Trajectory = truth
+    if not np.array_equal(hold, t):
+        ticks, first = np.unique(tick, return_index=True)
+        held = make_trajectory(scenario, hold[first], **scenario_options)
+        index = np.searchsorted(ticks, tick)
+        sampled = dataclasses.replace(
+            truth, w=held.w[index], wdot=held.wdot[index], p=held.p[index]
+        )
+    exact = np.asarray(specific_force(positions, directions, sampled.w, sampled.wdot, sampled.p))
+    noise_std = model.noise_std(layout, rate_hz)
+    readings, counts = model.finish(exact, bias, scale, noise_std, tick, rng)
+    return Run(
+        layout=layout,
+        scenario=scenario,
+        seed=seed,
+        rate_hz=float(rate_hz),
+        sensor_model=model,
+        t=t,
+        w_true=truth.w,
+        wdot_true=truth.wdot,
+        p_true=truth.p,
+        attitude_true=truth.attitude,
+        position_true=truth.position,
+        velocity_true=truth.velocity,
+        exact=exact,
+        readings=readings,
+        counts=counts,
+        reference=truth.reference,
+        true_positions=positions,
+        true_directions=directions,
+        bias=bias,
+        scale_factor=scale,
+        noise_std=noise_std,
+    )
+
+
+def error_summary(run: Run, est: Estimate) -> dict[str, dict[str, float]]:
+    """RMS and maximum absolute error of each estimated component.
+
+    Keys ``wdot_x`` .. ``p_z``; values ``{"rms": ..., "max": ...}``.
+    """
+    out: dict[str, dict[str, float]] = {}
+    for name, truth, value in (
+        ("wdot", run.wdot_true, est.wdot),
+        ("w", run.w_true, est.w),
+        ("p", run.p_true, est.p),
+    ):
+        err = np.asarray(value) - np.asarray(truth)
+        for j, axis in enumerate("xyz"):
+            out[f"{name}_{axis}"] = {
+                "rms": float(np.sqrt(np.mean(err[:, j] ** 2))),
+                "max": float(np.max(np.abs(err[:, j]))),
+            }
+    return out
