@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import sys
 
-import click
+import typer
 
 from gfopt.cli._app import app
 from gfopt.cli import core as _core  # noqa: F401  (registers commands)
@@ -28,14 +28,18 @@ def main(argv: list[str] | None = None) -> None:
     except GfoptError as exc:
         print(f"gfopt: error: {exc}", file=sys.stderr)
         sys.exit(2)
-    except click.exceptions.Abort:
+    except typer.Abort:
         print("gfopt: aborted", file=sys.stderr)
         sys.exit(130)
-    except click.exceptions.ClickException as exc:
-        # Usage errors (unknown option, bad value): click's own one-line message.
-        exc.show()
-        sys.exit(2)
-    except click.exceptions.Exit as exc:
+    except typer.Exit as exc:
         sys.exit(exc.exit_code)
+    except typer.TyperException as exc:
+        # Usage errors (unknown option, bad value): the parser's own message.
+        fmt = getattr(exc, "format_message", None)
+        message = fmt() if fmt is not None else str(exc)
+        ctx = getattr(exc, "ctx", None)
+        hint = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
+        print(f"gfopt: error: {' '.join(message.split())}{hint}", file=sys.stderr)
+        sys.exit(2)
     except (BrokenPipeError, KeyboardInterrupt):
         sys.exit(130)

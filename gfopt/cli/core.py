@@ -1,0 +1,195 @@
+"""Core commands: ``catalogue``, ``show``, ``equations``, ``export``, ``plot``.
+
+Each command resolves LAYOUT (a catalogue name or a .json/.csv file) with
+:func:`gfopt.catalogue.resolve`, calls the library and prints.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from enum import Enum
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from gfopt.cli._app import app
+from gfopt.errors import GfoptError
+
+LayoutArg = Annotated[
+    str, typer.Argument(metavar="LAYOUT", help="A catalogue name or a .json/.csv layout file.")
+]
+
+
+class TableFormat(str, Enum):
+    table = "table"
+    csv = "csv"
+    markdown = "markdown"
+    latex = "latex"
+    json = "json"
+
+
+class EquationFormat(str, Enum):
+    text = "text"
+    latex = "latex"
+    json = "json"
+
+
+class ExportFormat(str, Enum):
+    json = "json"
+    csv = "csv"
+    c = "c"
+
+
+def _positive(value: float | None, option: str) -> None:
+    if value is not None and not value > 0:
+        raise GfoptError(f"must be a positive number, got {value}", where=option)
+
+
+@app.command()
+def catalogue(
+    fmt: Annotated[
+        TableFormat, typer.Option("--format", "-f", help="Output format.")
+    ] = TableFormat.table,
+) -> None:
+    """List every published layout with N, kappa, GDOP, bound gap and coupling."""
+    from gfopt import catalogue as cat
+    from gfopt.export.tables import format_records, layout_record
+
+    records = [layout_record(layout) for layout in cat.load_all()]
+    sys.stdout.write(format_records(records, fmt.value))
+
+
+def _show_text(record: dict, equations: str) -> str:
+    bound = record["gdop_bound"]
+    lines = [
+        f"layout      {record['name']}  ({record['n_sensors']} elements, "
+        f"{record['n_chips']} chips, unit {record['length_unit']}"
+        + (f", cube edge {record['cube_edge']:g})" if record["cube_edge"] else ")"),
+        f"kappa       {record['kappa']:.6f}",
+        f"GDOP        {record['gdop']:.6f}  (angular {record['gdop_angular']:.6f}, "
+        f"linear {record['gdop_linear']:.6f})",
+    ]
+    if bound is not None:
+        lines.append(f"bound       {bound:.6f}  (gap {record['gdop_gap']:.6f})")
+    dec = record["decoupled"]
+    lines.append(
+        f"coupling    {record['coupling']} (angular part "
+        f"{'free of' if dec['angular'] else 'has'} w terms, linear part "
+        f"{'free of' if dec['linear'] else 'has'} w terms"
+        + ("" if record["exact_values"] else "; decided on the exact values of the floats")
+        + ")"
+    )
+    if record["reported"]:
+        rep = ", ".join(f"{k} {v}" for k, v in record["reported"].items() if k != "decoupled")
+        lines.append(f"reported    {rep}")
+    if record["source"].get("figure"):
+        lines.append(f"source      {record['source'].get('figure')}, eqs {record['source'].get('equations', '')}")
+    lines += ["", "equations", *("  " + e for e in equations.splitlines())]
+    return "\n".join(lines) + "\n"
+
+
+@app.command()
+def show(
+    layout: LayoutArg,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of text.")] = False,
+) -> None:
+    """Metrics, bound, coupling and equations of one layout."""
+    from gfopt import symbolic
+    from gfopt.catalogue import resolve
+    from gfopt.export.tables import layout_record
+
+    lay = resolve(layout)
+    record = layout_record(lay, equations=True)
+    if as_json:
+        sys.stdout.write(json.dumps(record, indent=2) + "\n")
+        return
+    sys.stdout.write(_show_text(record, symbolic.equations_text(symbolic.analyse(lay))))
+
+
+@app.command()
+def equations(
+    layout: LayoutArg,
+    fmt: Annotated[
+        EquationFormat, typer.Option("--format", "-f", help="Output format.")
+    ] = EquationFormat.text,
+) -> None:
+    """Closed-form equations of angular acceleration and linear specific force."""
+    from gfopt import symbolic
+    from gfopt.catalogue import resolve
+
+    analysis = symbolic.analyse(resolve(layout))
+    if fmt is EquationFormat.text:
+        sys.stdout.write(symbolic.equations_text(analysis) + "\n")
+    elif fmt is EquationFormat.latex:
+        sys.stdout.write(symbolic.equations_latex(analysis) + "\n")
+    else:
+        sys.stdout.write(symbolic.to_json_text(analysis))
+
+
+@app.command()
+def export(
+    layout: LayoutArg,
+    output: Annotated[Path, typer.Option("--output", "-o", help="File to write.")],
+    fmt: Annotated[
+        Optional[ExportFormat],
+        typer.Option("--format", "-f", help="json, csv or c (default: from the file suffix)."),
+    ] = None,
+    edge: Annotated[
+        Optional[float],
+        typer.Option("--edge", help="Cube edge in metres: rescale a normalised layout to SI."),
+    ] = None,
+    rate: Annotated[
+        float, typer.Option("--rate", help="Sample rate in Hz written into a C header.")
+    ] = 100.0,
+    fixed_point: Annotated[
+        bool, typer.Option("--fixed-point", help="Add a Q-format int32 variant to a C header.")
+    ] = False,
+) -> None:
+    """Write a layout as a JSON or CSV layout file, or as a C coefficient header."""
+    from gfopt.catalogue import resolve
+    from gfopt.interchange import write_layout
+
+    _positive(edge, "--edge")
+    _positive(rate, "--rate")
+    kind = fmt.value if fmt else {".json": "json", ".csv": "csv", ".h": "c"}.get(
+        output.suffix.lower()
+    )
+    if kind is None:
+        raise GfoptError("cannot tell the format from the suffix; give --format", where=str(output))
+    lay = resolve(layout)
+    if kind == "c":
+        from gfopt.export.c_header import write_c_header
+
+        write_c_header(lay, output, edge_m=edge, sample_rate_hz=rate, fixed_point=fixed_point)
+    else:
+        if edge is not None:
+            lay = lay.scaled_to(edge, "m")
+        write_layout(lay, output, fmt=kind)
+    typer.echo(f"wrote {output}", err=True)
+
+
+@app.command()
+def plot(
+    layout: LayoutArg,
+    output: Annotated[Path, typer.Option("--output", "-o", help="Figure file (.png, .pdf, .svg).")],
+) -> None:
+    """Draw the cube with each sensor's position and direction arrow, labelled with its id."""
+    from gfopt.catalogue import resolve
+    from gfopt.export.plot import plot_layout
+
+    plot_layout(resolve(layout), output)
+    typer.echo(f"wrote {output}", err=True)
+
+
+@app.callback(invoke_without_command=True)
+def _root(
+    version: Annotated[bool, typer.Option("--version", help="Print the version and exit.")] = False,
+) -> None:
+    """Design, analyse and export gyro-free IMU layouts built from MEMS accelerometers."""
+    if version:
+        from gfopt import __version__
+
+        typer.echo(f"gfopt {__version__}")
+        raise typer.Exit(0)
