@@ -24,7 +24,14 @@ from gfopt.simulate._estimate import (
     trapezoid_rate,
 )
 from gfopt.simulate._navigation import Navigation, predict_position_error, rotation_angle, strapdown
-from gfopt.simulate._run import DEFAULT_EDGE_M, Run, error_summary, sample_times, simulate
+from gfopt.simulate._run import (
+    DEFAULT_EDGE_M,
+    Run,
+    error_summary,
+    layout_in_metres,
+    sample_times,
+    simulate,
+)
 from gfopt.simulate._sensor import ADXL345_LSB, SensorModel, chip_axis_index
 from gfopt.simulate._truth import (
     GRAVITY,
@@ -53,6 +60,7 @@ __all__ = [
     "error_summary",
     "estimate",
     "estimator_matrices",
+    "layout_in_metres",
     "make_trajectory",
     "predict_position_error",
     "read_trajectory_csv",

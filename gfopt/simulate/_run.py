@@ -14,11 +14,36 @@ from gfopt.simulate._estimate import Estimate, _check_layout_in_metres
 from gfopt.simulate._sensor import SensorModel
 from gfopt.simulate._truth import SCENARIOS, Trajectory, make_trajectory
 
-__all__ = ["Run", "simulate", "sample_times", "error_summary", "DEFAULT_EDGE_M"]
+__all__ = ["Run", "simulate", "sample_times", "error_summary", "layout_in_metres", "DEFAULT_EDGE_M"]
 
 #: Physical cube edge (m) used when a normalised catalogue layout is simulated
 #: and no edge is given: 5 cm, the size of a small machined block.
 DEFAULT_EDGE_M = 0.05
+
+
+def layout_in_metres(layout: Layout, edge_m: float | None = None) -> Layout:
+    """`layout` in metres, ready to simulate.
+
+    A normalised layout is put on a cube of edge `edge_m` (default
+    :data:`DEFAULT_EDGE_M`); a layout in physical units is converted to metres,
+    and rescaled to `edge_m` when that is given.
+    """
+    from gfopt.layout import LENGTH_UNITS
+
+    if edge_m is not None and not (math.isfinite(edge_m) and edge_m > 0):
+        raise GfoptError(f"must be positive, got {edge_m}", where="edge")
+    if layout.length_unit == "normalised":
+        return layout.scaled_to(DEFAULT_EDGE_M if edge_m is None else edge_m, "m")
+    factor = LENGTH_UNITS[layout.length_unit]
+    if layout.cube_edge is not None:
+        edge = layout.cube_edge * factor if edge_m is None else edge_m
+        return layout.replace(
+            positions=layout.positions * (edge / layout.cube_edge), cube_edge=edge, length_unit="m"
+        )
+    if edge_m is not None:
+        raise GfoptError("layout does not live on a cube; --edge cannot rescale it",
+                         where=f"layout {layout.name}")
+    return layout.replace(positions=layout.in_metres(), length_unit="m")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,0 +1,110 @@
+"""Writing a run: the CSV table, the summary text and a figure."""
+
+from __future__ import annotations
+
+import io
+import math
+from pathlib import Path
+
+import numpy as np
+
+from gfopt._atomic import write_bytes_atomic, write_text_atomic
+from gfopt.errors import GfoptError
+from gfopt.simulate._estimate import Estimate
+from gfopt.simulate._run import Run
+
+__all__ = ["run_columns", "write_run_csv", "format_summary", "plot_run"]
+
+
+def run_columns(run: Run, est: Estimate) -> dict[str, np.ndarray]:
+    """The run as named columns, one row per sample.
+
+    ``t``; ``{w,wdot,p}_{x,y,z}_{true,est}``; the scenario's reference signals
+    (``tachometer``, ``command``); each element's reading ``a_<id>`` (m/s^2)
+    and, when quantised, its count ``n_<id>``.
+    """
+    cols: dict[str, np.ndarray] = {"t": run.t}
+    for name, truth, value in (
+        ("w", run.w_true, est.w),
+        ("wdot", run.wdot_true, est.wdot),
+        ("p", run.p_true, est.p),
+    ):
+        for kind, arr in (("true", truth), ("est", value)):
+            for j, axis in enumerate("xyz"):
+                cols[f"{name}_{axis}_{kind}"] = np.asarray(arr)[:, j]
+    for key, value in run.reference.items():
+        cols[key] = value
+    for i, sensor in enumerate(run.layout.ids):
+        cols[f"a_{sensor}"] = run.readings[:, i]
+    if run.counts is not None:
+        for i, sensor in enumerate(run.layout.ids):
+            cols[f"n_{sensor}"] = run.counts[:, i]
+    return cols
+
+
+def write_run_csv(run: Run, est: Estimate, path: str | Path) -> None:
+    """Write :func:`run_columns` to `path` as CSV (atomically)."""
+    cols = run_columns(run, est)
+    names = list(cols)
+    table = np.column_stack([np.asarray(cols[n], dtype=np.float64) for n in names])
+    buf = io.StringIO()
+    buf.write(",".join(names) + "\n")
+    integer = [n.startswith("n_") for n in names]
+    fmt = ["%d" if i else "%.10g" for i in integer]
+    np.savetxt(buf, table, fmt=fmt, delimiter=",")
+    try:
+        write_text_atomic(path, buf.getvalue())
+    except OSError as exc:
+        raise GfoptError(f"cannot write ({exc.strerror})", where=str(path)) from None
+
+
+def format_summary(run: Run, est: Estimate, summary: dict[str, dict[str, float]]) -> str:
+    """A plain-text table of RMS and maximum error per component."""
+    units = {"wdot": "rad/s^2", "w": "rad/s", "p": "m/s^2"}
+    lines = [
+        f"{run.layout.name}: {run.scenario}, {run.t[-1]:g} s at {run.rate_hz:g} Hz, "
+        f"{run.layout.n_sensors} signals, seed {run.seed}, "
+        f"{'ideal sensors' if run.sensor_model.is_ideal else 'ADXL345 model'}, "
+        f"estimator {est.estimator}",
+        f"{'quantity':<10}{'unit':<10}{'rms error':>14}{'max error':>14}",
+    ]
+    for key, v in summary.items():
+        unit = units[key.rsplit("_", 1)[0]]
+        lines.append(f"{key:<10}{unit:<10}{v['rms']:>14.4e}{v['max']:>14.4e}")
+    return "\n".join(lines)
+
+
+def plot_run(run: Run, est: Estimate, path: str | Path) -> None:
+    """A 3 x 3 figure: w, wdot and p (rows) per axis (columns), truth and estimate."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    fmt = path.suffix.lower().lstrip(".")
+    if fmt not in ("png", "pdf", "svg"):
+        raise GfoptError("plot file must end in .png, .pdf or .svg", where=str(path))
+    fig, axes = plt.subplots(3, 3, figsize=(11, 7), sharex=True)
+    rows = (
+        ("w", "rad/s", run.w_true, est.w),
+        ("wdot", "rad/s$^2$", run.wdot_true, est.wdot),
+        ("p", "m/s$^2$", run.p_true, est.p),
+    )
+    for r, (name, unit, truth, value) in enumerate(rows):
+        for j, axis in enumerate("xyz"):
+            ax = axes[r, j]
+            ax.plot(run.t, value[:, j], lw=0.8, label="estimate")
+            ax.plot(run.t, truth[:, j], lw=1.0, ls="--", color="k", label="truth")
+            ax.set_title(f"{name}_{axis} ({unit})", fontsize=9)
+            if r == 2:
+                ax.set_xlabel("t (s)")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(f"{run.layout.name}: {run.scenario}, estimator {est.estimator}", fontsize=10)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format=fmt, dpi=110)
+    plt.close(fig)
+    write_bytes_atomic(path, buf.getvalue())
+
+
