@@ -1,0 +1,96 @@
+"""Firmware: the portable C estimator and protocol, board layers, and their build.
+
+The C sources ship as package data beside this module (``src/`` portable core,
+protocol and main loop; ``boards/`` host, QEMU mps2-an385 and LPC1768 layers;
+``fuzz/`` and ``bench/``).  :func:`build_firmware` renders a layout's
+coefficient header and compiles one target; see ``docs/firmware.md``.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from gfopt._atomic import write_bytes_atomic
+from gfopt.errors import GfoptError
+from gfopt.export.c_header import render_c_header
+from gfopt.firmware._build import TARGETS, Build, build, cache_root, require_tool, source_root
+from gfopt.firmware.checksum import patch_bin, patch_elf, verify_bin, verify_elf
+
+__all__ = [
+    "TARGETS",
+    "Build",
+    "build",
+    "build_firmware",
+    "cache_root",
+    "patch_bin",
+    "patch_elf",
+    "require_tool",
+    "source_root",
+    "verify_bin",
+    "verify_elf",
+]
+
+#: Four ADXL345 chips: two I2C buses with two addresses each.
+MAX_CHIPS_LPC1768 = 4
+
+
+def build_firmware(
+    layout,
+    target: str = "lpc1768",
+    *,
+    edge_m: float | None,
+    sample_rate_hz: float = 100.0,
+    baud: int = 115200,
+    out_dir: str | os.PathLike[str] | None = None,
+    chip_map=None,
+) -> Build:
+    """Build the firmware for `layout` on a cube of edge `edge_m` metres.
+
+    Args:
+        layout: the layout (normalised layouts need `edge_m`).
+        target: one of :data:`TARGETS` (``lpc1768``, ``qemu``, ``host``, ...).
+        edge_m: cube edge in metres, or None for a layout in physical units.
+        sample_rate_hz: sample timer rate (Hz).
+        baud: UART baud rate (8N1).
+        out_dir: when given, the image files (``.elf``, ``.bin``, ``.map``,
+            size report, header) are copied there, each atomically.
+        chip_map: optional wiring, see :func:`gfopt.export.c_header.chip_channels`.
+
+    Returns:
+        The :class:`Build` (paths inside `out_dir` when it is given).
+    """
+    if not isinstance(baud, int) or not 1200 <= baud <= 4_000_000:
+        raise GfoptError(f"baud rate must be an integer from 1200 to 4000000, got {baud}",
+                         where="--baud")
+    header = render_c_header(layout, edge_m=edge_m, sample_rate_hz=sample_rate_hz,
+                             fixed_point=True, chip_map=chip_map)
+    if target == "lpc1768":
+        from gfopt.export.c_header import chip_channels
+
+        n_chips = max(ch.chip for ch in chip_channels(layout, chip_map)) + 1
+        if n_chips > MAX_CHIPS_LPC1768:
+            raise GfoptError(
+                f"layout needs {n_chips} ADXL345 chips; the board wires at most "
+                f"{MAX_CHIPS_LPC1768} (two I2C buses x addresses 0x53, 0x1D)", where=layout.name)
+    result = build(target, header, defines={"GFOPT_UART_BAUD": f"{baud}u"})
+    if out_dir is None:
+        return result
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise GfoptError("exists and is not a directory", where=str(out))
+    copies = {}
+    for src in (result.program, result.binary, result.map_file, result.size_report,
+                result.directory / "gfopt_layout.h"):
+        if src is not None:
+            write_bytes_atomic(out / src.name, src.read_bytes())
+            copies[src] = out / src.name
+    if result.program.suffix == "" :
+        os.chmod(out / result.program.name, 0o755)
+
+    def moved(p: Path | None) -> Path | None:
+        return None if p is None else copies[p]
+
+    return Build(result.target, out, moved(result.program), moved(result.binary),
+                 moved(result.map_file), moved(result.size_report), result.flash_bytes,
+                 result.ram_bytes)

@@ -1,0 +1,108 @@
+/* Host board: the firmware as a POSIX process serving a pseudo-terminal.
+ *
+ * It opens a pty pair, prints "char device redirected to /dev/pts/N" (the
+ * line QEMU prints, so the harness treats both boards alike) and then serves
+ * the master side. It exits when its parent dies.
+ */
+#define _XOPEN_SOURCE 700
+#define _DEFAULT_SOURCE
+#include <errno.h>
+#include <fcntl.h>
+#include <poll.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <termios.h>
+#include <unistd.h>
+#ifdef __linux__
+#include <signal.h>
+#include <sys/prctl.h>
+#endif
+
+#include "gfopt_board.h"
+#include "gfopt_protocol.h"
+
+static int master_fd = -1;
+static uint8_t rx_buf[4096];
+static ssize_t rx_len = 0, rx_pos = 0;
+
+void board_init(void)
+{
+    struct termios tio;
+    int slave_fd;
+    const char *name;
+#ifdef __linux__
+    prctl(PR_SET_PDEATHSIG, SIGTERM);
+#endif
+    master_fd = posix_openpt(O_RDWR | O_NOCTTY);
+    if (master_fd < 0 || grantpt(master_fd) != 0 || unlockpt(master_fd) != 0) {
+        perror("gfopt host board: pty");
+        exit(2);
+    }
+    name = ptsname(master_fd);
+    /* Keep one slave descriptor open in raw mode so that nothing the host
+     * writes before it opens the port is echoed or line-edited, and so that
+     * reads never see a hang-up between the host's open and close. */
+    slave_fd = open(name, O_RDWR | O_NOCTTY);
+    if (slave_fd < 0 || tcgetattr(slave_fd, &tio) != 0) {
+        perror("gfopt host board: slave");
+        exit(2);
+    }
+    cfmakeraw(&tio);
+    tcsetattr(slave_fd, TCSANOW, &tio);
+    printf("char device redirected to %s (label serial0)\n", name);
+    fflush(stdout);
+}
+
+int board_read_byte(void)
+{
+    if (rx_pos >= rx_len) {
+        struct pollfd p;
+        p.fd = master_fd;
+        p.events = POLLIN;
+        p.revents = 0;
+        if (poll(&p, 1, 0) <= 0 || !(p.revents & POLLIN)) {
+            return -1;
+        }
+        rx_len = read(master_fd, rx_buf, sizeof rx_buf);
+        rx_pos = 0;
+        if (rx_len <= 0) {
+            rx_len = 0;
+            return -1;
+        }
+    }
+    return rx_buf[rx_pos++];
+}
+
+void board_write(const uint8_t *data, size_t len)
+{
+    while (len > 0) {
+        ssize_t n = write(master_fd, data, len);
+        if (n < 0) {
+            if (errno == EINTR || errno == EAGAIN) {
+                continue;
+            }
+            perror("gfopt host board: write");
+            exit(2);
+        }
+        data += n;
+        len -= (size_t)n;
+    }
+}
+
+void board_idle(void)
+{
+    struct pollfd p;
+    p.fd = master_fd;
+    p.events = POLLIN;
+    p.revents = 0;
+    (void)poll(&p, 1, 100);
+}
+
+uint8_t board_id(void) { return GFOPT_BOARD_HOST; }
+int board_has_sensors(void) { return 0; }
+int board_sample_due(void) { return 0; }
+int board_read_sensors(int16_t *counts)
+{
+    (void)counts;
+    return -1;
+}

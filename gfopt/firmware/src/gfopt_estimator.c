@@ -1,0 +1,172 @@
+/* Portable gyro-free IMU estimator (see gfopt_estimator.h for the definition). */
+#include "gfopt_estimator.h"
+
+#include <stddef.h>
+
+static void omega_products(const float w[3], float q[6])
+{
+    q[0] = w[0] * w[0];
+    q[1] = w[1] * w[1];
+    q[2] = w[2] * w[2];
+    q[3] = w[0] * w[1];
+    q[4] = w[0] * w[2];
+    q[5] = w[1] * w[2];
+}
+
+/* out[r] = u[r] - sum_c C[r][c] q(w)_c for rows first..first+2. */
+static void coupled_rows(const float *centripetal, int first, const float u[6], const float w[3],
+                         float out[3])
+{
+    float q[6];
+    int r, c;
+    omega_products(w, q);
+    for (r = 0; r < 3; ++r) {
+        const float *row = centripetal + 6 * (first + r);
+        float acc = u[first + r];
+        for (c = 0; c < 6; ++c) {
+            acc -= row[c] * q[c];
+        }
+        out[r] = acc;
+    }
+}
+
+static uint8_t rows_nonzero(const float *centripetal, int first)
+{
+    int i;
+    for (i = 6 * first; i < 6 * (first + 3); ++i) {
+        if (centripetal[i] != 0.0f) {
+            return 1u;
+        }
+    }
+    return 0u;
+}
+
+int gfopt_estimator_init(gfopt_estimator_t *est, const gfopt_config_t *config, const float w0[3])
+{
+    uint8_t bit;
+    if (est == NULL || config == NULL || config->estimator == NULL ||
+        config->centripetal == NULL || config->n_sensors < 6 ||
+        config->n_sensors > GFOPT_MAX_SENSORS || !(config->sample_rate_hz > 0.0f) ||
+        config->counts_frac_bits > 62) {
+        return -1;
+    }
+    est->config = config;
+    est->h = 1.0f / config->sample_rate_hz;
+    est->counts_scale = 1.0f;
+    for (bit = 0; bit < config->counts_frac_bits; ++bit) {
+        est->counts_scale *= 0.5f;
+    }
+    est->angular_coupled = rows_nonzero(config->centripetal, 0);
+    est->linear_coupled = rows_nonzero(config->centripetal, 3);
+    gfopt_estimator_reset(est, w0);
+    return 0;
+}
+
+void gfopt_estimator_reset(gfopt_estimator_t *est, const float w0[3])
+{
+    int i;
+    for (i = 0; i < 3; ++i) {
+        est->w[i] = (w0 == NULL) ? 0.0f : w0[i];
+    }
+    for (i = 0; i < 6; ++i) {
+        est->u_prev[i] = 0.0f;
+    }
+    est->samples = 0;
+}
+
+/* The common step once u = S a of the new sample is known. */
+static void advance(gfopt_estimator_t *est, const float u[6], gfopt_output_t *out)
+{
+    const float *C = est->config->centripetal;
+    const float h = est->h;
+    int i;
+    if (est->samples > 0) {
+        float um[6];
+        for (i = 0; i < 6; ++i) {
+            um[i] = 0.5f * (est->u_prev[i] + u[i]);
+        }
+        if (est->angular_coupled) {
+            float k1[3], k2[3], k3[3], k4[3], y[3];
+            coupled_rows(C, 0, est->u_prev, est->w, k1);
+            for (i = 0; i < 3; ++i) y[i] = est->w[i] + 0.5f * h * k1[i];
+            coupled_rows(C, 0, um, y, k2);
+            for (i = 0; i < 3; ++i) y[i] = est->w[i] + 0.5f * h * k2[i];
+            coupled_rows(C, 0, um, y, k3);
+            for (i = 0; i < 3; ++i) y[i] = est->w[i] + h * k3[i];
+            coupled_rows(C, 0, u, y, k4);
+            for (i = 0; i < 3; ++i) {
+                est->w[i] += (h / 6.0f) * (k1[i] + 2.0f * (k2[i] + k3[i]) + k4[i]);
+            }
+        } else {
+            /* RK4 of a right side linear in t is Simpson's rule, which here is
+             * the trapezoid: h/6 (u0 + 4 um + u1) = h/2 (u0 + u1). */
+            for (i = 0; i < 3; ++i) {
+                est->w[i] += h * um[i];
+            }
+        }
+    }
+    for (i = 0; i < 6; ++i) {
+        est->u_prev[i] = u[i];
+    }
+    est->samples++;
+    if (est->angular_coupled) {
+        coupled_rows(C, 0, u, est->w, out->wdot);
+    } else {
+        for (i = 0; i < 3; ++i) out->wdot[i] = u[i];
+    }
+    if (est->linear_coupled) {
+        coupled_rows(C, 3, u, est->w, out->p);
+    } else {
+        for (i = 0; i < 3; ++i) out->p[i] = u[3 + i];
+    }
+    for (i = 0; i < 3; ++i) {
+        out->w[i] = est->w[i];
+    }
+}
+
+void gfopt_estimator_update(gfopt_estimator_t *est, const float *readings, gfopt_output_t *out)
+{
+    const uint16_t n = est->config->n_sensors;
+    const float *S = est->config->estimator;
+    float u[6];
+    int r;
+    uint16_t i;
+    for (r = 0; r < 6; ++r) {
+        const float *row = S + (size_t)r * n;
+        float acc = 0.0f;
+        for (i = 0; i < n; ++i) {
+            acc += row[i] * readings[i];
+        }
+        u[r] = acc;
+    }
+    advance(est, u, out);
+}
+
+void gfopt_estimator_update_counts(gfopt_estimator_t *est, const int16_t *counts,
+                                   gfopt_output_t *out)
+{
+    const gfopt_config_t *cfg = est->config;
+    const uint16_t n = cfg->n_sensors;
+    float u[6];
+    int r;
+    uint16_t i;
+    if (cfg->estimator_counts_q != NULL) {
+        /* Exact integer dot products (|coef| < 2^31, |count| < 2^15, N <= 64
+         * fit in 64 bits), one rounding per row when converting to float. */
+        for (r = 0; r < 6; ++r) {
+            const int32_t *row = cfg->estimator_counts_q + (size_t)r * n;
+            int64_t acc = 0;
+            for (i = 0; i < n; ++i) {
+                acc += (int64_t)row[i] * counts[i];
+            }
+            u[r] = (float)acc * est->counts_scale;
+        }
+        advance(est, u, out);
+    } else {
+        float readings[GFOPT_MAX_SENSORS];
+        for (i = 0; i < n; ++i) {
+            readings[i] = (float)counts[i] * cfg->count_to_mps2;
+        }
+        gfopt_estimator_update(est, readings, out);
+    }
+}

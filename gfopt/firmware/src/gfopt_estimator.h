@@ -1,0 +1,63 @@
+/* Portable gyro-free IMU estimator: C99, no dynamic memory, no OS.
+ *
+ * For readings a (m/s^2, one per signal) the least-squares estimate is
+ *   [wdot; p] = S a - C q(w),   q(w) = (wx^2, wy^2, wz^2, wx*wy, wx*wz, wy*wz),
+ * with S (6 x N) and C (6 x 6) from the generated coefficient header. The
+ * angular rate w is integrated sample by sample, exactly as gfopt's Python
+ * reference estimator (gfopt.simulate.estimate) does:
+ *   sample 0:  w_0 = w0 (the initial rate, usually zero);
+ *   sample k:  one classical RK4 step of dw/dt = S_w a(t) - C_w q(w) over
+ *              h = 1 / rate, with a(t) linear between a_{k-1} and a_k (the
+ *              midpoint stages use (a_{k-1} + a_k) / 2);
+ *   outputs:   wdot_k = S_w a_k - C_w q(w_k),  p_k = S_p a_k - C_p q(w_k).
+ * Rows of C that are exactly zero (a non-recursive part) are skipped.
+ */
+#ifndef GFOPT_ESTIMATOR_H
+#define GFOPT_ESTIMATOR_H
+
+#include <stdint.h>
+
+/* Upper bound on signals per layout (sizes of the fixed buffers only). */
+#define GFOPT_MAX_SENSORS 64
+
+typedef struct {
+    uint16_t n_sensors;            /* N, 6..GFOPT_MAX_SENSORS */
+    float sample_rate_hz;          /* Hz, > 0 */
+    const float *estimator;        /* S, row-major [6][N]; rows wdot_x,y,z (1/m), a_x,y,z (1) */
+    const float *centripetal;      /* C, row-major [6][6]; columns q(w); rows as S */
+    const int32_t *estimator_counts_q; /* S * count_to_mps2 in Q(counts_frac_bits), [6][N]; or NULL */
+    uint8_t counts_frac_bits;      /* fractional bits of estimator_counts_q */
+    float count_to_mps2;           /* m/s^2 per raw count (used when estimator_counts_q is NULL) */
+} gfopt_config_t;
+
+typedef struct {
+    float wdot[3]; /* angular acceleration, rad/s^2 */
+    float w[3];    /* angular rate, rad/s */
+    float p[3];    /* specific force at the block origin, m/s^2 */
+} gfopt_output_t;
+
+typedef struct {
+    const gfopt_config_t *config;
+    float w[3];          /* current angular rate, rad/s */
+    float u_prev[6];     /* S a of the previous sample */
+    float h;             /* sample period, s */
+    float counts_scale;  /* 2^-counts_frac_bits */
+    uint32_t samples;    /* samples processed since init */
+    uint8_t angular_coupled; /* rows 0-2 of C not all zero */
+    uint8_t linear_coupled;  /* rows 3-5 of C not all zero */
+} gfopt_estimator_t;
+
+/* Returns 0, or -1 for a bad configuration (N out of range, rate <= 0, NULL S or C). */
+int gfopt_estimator_init(gfopt_estimator_t *est, const gfopt_config_t *config, const float w0[3]);
+
+/* Reset to sample 0 with initial rate w0 (NULL: zero). */
+void gfopt_estimator_reset(gfopt_estimator_t *est, const float w0[3]);
+
+/* One sample of N readings in m/s^2. */
+void gfopt_estimator_update(gfopt_estimator_t *est, const float *readings, gfopt_output_t *out);
+
+/* One sample of N raw ADXL345 counts (already mapped to layout order and sign). */
+void gfopt_estimator_update_counts(gfopt_estimator_t *est, const int16_t *counts,
+                                   gfopt_output_t *out);
+
+#endif /* GFOPT_ESTIMATOR_H */
