@@ -43,9 +43,8 @@ import numpy as np
 
 from gfopt.errors import GfoptError
 from gfopt.geometry import (
-    analyse,
+    COUPLING_TOL,
     centripetal_matrix,
-    estimator_matrix,
     omega_products,
     regression_matrix,
 )
@@ -60,6 +59,8 @@ __all__ = [
     "augmented_filter",
     "augmented_observability",
     "estimator_matrices",
+    "layout_matrices",
+    "coupled_parts",
 ]
 
 #: Estimator names accepted by :func:`estimate` (``auto`` picks one).
@@ -83,12 +84,38 @@ class Estimate:
     estimator: str
 
 
+@jax.jit
+def _jk(positions, directions):
+    return regression_matrix(positions, directions), centripetal_matrix(positions, directions)
+
+
+def layout_matrices(layout: Layout) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(J, K, S, C) of `layout` as float64 NumPy arrays.
+
+    J and K come from :mod:`gfopt.geometry` (one compiled call); S and C are
+    the same formulas as :func:`gfopt.estimator_matrix` and
+    :func:`gfopt.coupling_matrix`, in NumPy, which spares a command-line run
+    the compilation of a linear solve.
+    """
+    J, K = (np.asarray(m) for m in _jk(layout.positions, layout.directions))
+    S = np.linalg.solve(J.T @ J, J.T)
+    return J, K, S, S @ K
+
+
 def estimator_matrices(layout: Layout) -> tuple[np.ndarray, np.ndarray]:
     """(S, C) of `layout` as float64 NumPy arrays ``(6, N)`` and ``(6, 6)``."""
-    J = regression_matrix(layout.positions, layout.directions)
-    S = estimator_matrix(J)
-    K = centripetal_matrix(layout.positions, layout.directions)
-    return np.asarray(S), np.asarray(S @ K)
+    _, _, S, C = layout_matrices(layout)
+    return S, C
+
+
+def coupled_parts(layout: Layout) -> tuple[bool, bool]:
+    """(angular coupled, linear coupled): whether rows 0-2 / 3-5 of C hold w terms.
+
+    Uses the tolerance of :func:`gfopt.analyse`.
+    """
+    _, _, _, C = layout_matrices(layout)
+    tol = COUPLING_TOL * max(1.0, float(np.max(np.abs(layout.positions))))
+    return bool(np.any(np.abs(C[:3]) > tol)), bool(np.any(np.abs(C[3:]) > tol))
 
 
 def _rk4_step(Sw_a0, Sw_am, Sw_a1, Cw, w, h):
@@ -128,11 +155,12 @@ def recursive_rk4(S, C, a, h, w0):
     return x[:, :3], w, x[:, 3:]
 
 
-@jax.jit
 def trapezoid_rate(wdot, h, w0):
-    """``w_k = w0 + h * sum_j (wdot_{j-1} + wdot_j) / 2`` (cumulative trapezoidal rule)."""
+    """``w_k = w0 + h * sum_j (wdot_{j-1} + wdot_j) / 2`` (cumulative trapezoidal rule, NumPy)."""
+    wdot = np.asarray(wdot)
+    w0 = np.asarray(w0, dtype=np.float64)
     inc = 0.5 * h * (wdot[1:] + wdot[:-1])
-    return jnp.concatenate([w0[None], w0 + jnp.cumsum(inc, axis=0)], axis=0)
+    return np.concatenate([w0[None], w0 + np.cumsum(inc, axis=0)], axis=0)
 
 
 def _dq_dw(w):
@@ -204,8 +232,7 @@ def augmented_observability(layout: Layout, seed: int = 0) -> tuple[bool, str]:
     column rank 3 at a generic ``w``.  ``rank [J K] = 12`` (N >= 12) means
     moreover that all six products q(w) are observed linearly.
     """
-    J = np.asarray(regression_matrix(layout.positions, layout.directions))
-    K = np.asarray(centripetal_matrix(layout.positions, layout.directions))
+    J, K, _, _ = layout_matrices(layout)
     n = layout.n_sensors
     rank_jk = int(np.linalg.matrix_rank(np.hstack([J, K]), tol=1e-9 * np.abs(J).max()))
     if n < 9:
@@ -291,21 +318,23 @@ def estimate(
         raise GfoptError("readings contain non-finite values", where="readings")
     h = 1.0 / rate_hz
     w0 = jnp.asarray(np.broadcast_to(np.asarray(w0, dtype=np.float64), (3,)))
-    metrics = analyse(layout)
+    coupled = coupled_parts(layout)
+    label = {(False, False): "none", (True, False): "angular", (False, True): "linear"}.get(
+        coupled, "both")
     if estimator == "auto":
-        estimator = "linear" if not any(not v for v in metrics.decoupled.values()) else "recursive"
-    S, C = estimator_matrices(layout)
+        estimator = "linear" if label == "none" else "recursive"
+    J, K, S, C = layout_matrices(layout)
     t = np.arange(a.shape[0]) * h
     if estimator == "linear":
-        if metrics.coupling_label != "none" and not ignore_coupling:
+        if label != "none" and not ignore_coupling:
             raise GfoptError(
-                f"layout {layout.name} is coupled ({metrics.coupling_label} part holds w terms); "
+                f"layout {layout.name} is coupled ({label} part holds w terms); "
                 "the non-recursive estimator S a does not apply: use recursive",
                 where="estimator linear",
             )
-        x = jnp.asarray(a) @ jnp.asarray(S).T
+        x = a @ S.T
         wdot, p = x[:, :3], x[:, 3:]
-        w = trapezoid_rate(wdot, h, w0)
+        w = trapezoid_rate(wdot, h, np.asarray(w0))
     elif estimator == "recursive":
         wdot, w, p = recursive_rk4(jnp.asarray(S), jnp.asarray(C), a, h, w0)
     else:
@@ -313,8 +342,6 @@ def estimate(
         if not ok:
             raise GfoptError(f"cannot observe w from the centripetal terms: {why}",
                              where=f"estimator augmented, layout {layout.name}")
-        J = np.asarray(regression_matrix(layout.positions, layout.directions))
-        K = np.asarray(centripetal_matrix(layout.positions, layout.directions))
         U = _left_null(J)
         sigma = _default_noise_std(layout, rate_hz) if noise_std is None else np.broadcast_to(
             np.asarray(noise_std, dtype=np.float64), (layout.n_sensors,))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import jax
 import numpy as np
 
 from gfopt.errors import GfoptError
@@ -19,6 +20,10 @@ __all__ = ["Run", "simulate", "sample_times", "error_summary", "layout_in_metres
 #: Physical cube edge (m) used when a normalised catalogue layout is simulated
 #: and no edge is given: 5 cm, the size of a small machined block.
 DEFAULT_EDGE_M = 0.05
+
+
+#: The paper's eq (20) for every element and sample, compiled once.
+_exact_readings = jax.jit(specific_force)
 
 
 def layout_in_metres(layout: Layout, edge_m: float | None = None) -> Layout:
@@ -147,7 +152,7 @@ def simulate(
         sampled = dataclasses.replace(
             truth, w=held.w[index], wdot=held.wdot[index], p=held.p[index]
         )
-    exact = np.asarray(specific_force(positions, directions, sampled.w, sampled.wdot, sampled.p))
+    exact = np.asarray(_exact_readings(positions, directions, sampled.w, sampled.wdot, sampled.p))
     noise_std = model.noise_std(layout, rate_hz)
     readings, counts = model.finish(exact, bias, scale, noise_std, tick, rng)
     return Run(
