@@ -73,17 +73,26 @@ RANK_TOL = 1e-9
 COUPLING_TOL = 1e-9
 
 
-def _cross_rows(a: Float[Array, "n 3"], b: Float[Array, "n 3"]) -> Float[Array, "n 3"]:
-    return jnp.cross(a, b)
+def _namespace(*arrays):
+    """NumPy for NumPy inputs (no compilation), jax.numpy for anything else.
+
+    The geometry functions are written once against the array API that both
+    share, so that they are differentiable and jittable when given JAX arrays
+    or tracers, and cheap when given plain arrays (reports, the CLI).
+    """
+    if all(isinstance(a, (np.ndarray, np.generic, float, int, list, tuple)) for a in arrays):
+        return np
+    return jnp
 
 
 def regression_matrix(
     positions: Float[Array, "n 3"], directions: Float[Array, "n 3"]
 ) -> Float[Array, "n 6"]:
     """J (N x 6): row i is ``[(r_i x theta_i)^T, theta_i^T]`` (eq 21)."""
-    positions = jnp.asarray(positions)
-    directions = jnp.asarray(directions)
-    return jnp.concatenate([_cross_rows(positions, directions), directions], axis=-1)
+    xp = _namespace(positions, directions)
+    positions = xp.asarray(positions, dtype=xp.float64)
+    directions = xp.asarray(directions, dtype=xp.float64)
+    return xp.concatenate([xp.cross(positions, directions), directions], axis=-1)
 
 
 def centripetal_matrix(
@@ -97,11 +106,12 @@ def centripetal_matrix(
     ``theta_k r_k - theta . r`` for the squares and ``theta_j r_k + theta_k r_j``
     for the products.
     """
-    r = jnp.asarray(positions)
-    th = jnp.asarray(directions)
-    dot = jnp.sum(r * th, axis=-1)
+    xp = _namespace(positions, directions)
+    r = xp.asarray(positions, dtype=xp.float64)
+    th = xp.asarray(directions, dtype=xp.float64)
+    dot = xp.sum(r * th, axis=-1)
     squares = th * r - dot[..., None]
-    products = jnp.stack(
+    products = xp.stack(
         [
             th[..., 0] * r[..., 1] + th[..., 1] * r[..., 0],
             th[..., 0] * r[..., 2] + th[..., 2] * r[..., 0],
@@ -109,14 +119,15 @@ def centripetal_matrix(
         ],
         axis=-1,
     )
-    return jnp.concatenate([squares, products], axis=-1)
+    return xp.concatenate([squares, products], axis=-1)
 
 
 def omega_products(w: Float[Array, "... 3"]) -> Float[Array, "... 6"]:
     """q(w) = (wx^2, wy^2, wz^2, wx wy, wx wz, wy wz)."""
-    w = jnp.asarray(w)
+    xp = _namespace(w)
+    w = xp.asarray(w, dtype=xp.float64)
     x, y, z = w[..., 0], w[..., 1], w[..., 2]
-    return jnp.stack([x * x, y * y, z * z, x * y, x * z, y * z], axis=-1)
+    return xp.stack([x * x, y * y, z * z, x * y, x * z, y * z], axis=-1)
 
 
 def specific_force(
@@ -127,9 +138,10 @@ def specific_force(
     p: Float[Array, "... 3"],
 ) -> Float[Array, "... n"]:
     """Exact readings ``a = J [w_dot; p] + K q(w)`` (eq 21) for batches of states."""
+    xp = _namespace(positions, directions, w, w_dot, p)
     J = regression_matrix(positions, directions)
     K = centripetal_matrix(positions, directions)
-    x = jnp.concatenate([jnp.asarray(w_dot), jnp.asarray(p)], axis=-1)
+    x = xp.concatenate([xp.asarray(w_dot, dtype=xp.float64), xp.asarray(p, dtype=xp.float64)], axis=-1)
     return x @ J.T + omega_products(w) @ K.T
 
 
@@ -237,7 +249,7 @@ def analyse(layout: Layout) -> LayoutMetrics:
     """
     positions = np.asarray(layout.positions)
     directions = np.asarray(layout.directions)
-    J = np.asarray(regression_matrix(positions, directions))
+    J = regression_matrix(positions, directions)  # NumPy in, NumPy out: no compilation
     _, s, vt = np.linalg.svd(J)
     if s[-1] <= RANK_TOL * s[0]:
         rank = int(np.sum(s > RANK_TOL * s[0]))
@@ -252,8 +264,9 @@ def analyse(layout: Layout) -> LayoutMetrics:
             where=f"layout {layout.name}",
         )
     kappa = float(s[0] / s[-1])
-    total, ang, lin = (float(v) for v in gdop_parts(jnp.asarray(J)))
-    C = np.asarray(coupling_matrix(positions, directions))
+    diag = np.diag(np.linalg.inv(J.T @ J))
+    C = np.linalg.solve(J.T @ J, J.T) @ centripetal_matrix(positions, directions)
+    total, ang, lin = (float(np.sqrt(v)) for v in (diag.sum(), diag[:3].sum(), diag[3:].sum()))
     size = max(1.0, float(np.max(np.abs(positions))))
     tol = COUPLING_TOL * size
     bound = gap = None

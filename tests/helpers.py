@@ -1,0 +1,58 @@
+"""Test helpers: the CLI through a subprocess, random layouts, strategies."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+from hypothesis import strategies as st
+
+from gfopt import Layout
+
+GFOPT = [sys.executable, "-m", "gfopt"]
+
+
+def run_cli(*args: str, cwd: str | os.PathLike[str] | None = None, timeout: float = 120):
+    """Run ``gfopt ARGS`` in a fresh process; return the CompletedProcess."""
+    return subprocess.run(
+        [*GFOPT, *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=timeout
+    )
+
+
+def random_layout(rng: np.random.Generator, n: int = 12, *, name: str = "random") -> Layout:
+    """N single-axis elements at random points of the cube of half-edge 1."""
+    positions = rng.uniform(-1, 1, size=(n, 3))
+    directions = rng.normal(size=(n, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    return Layout(
+        ids=tuple(f"a{i + 1}" for i in range(n)),
+        positions=positions,
+        directions=directions,
+        name=name,
+        cube_edge=2.0,
+    )
+
+
+@st.composite
+def layouts(draw, min_n: int = 6, max_n: int = 12) -> Layout:
+    """Hypothesis strategy: random full-rank single-axis layouts in the cube."""
+    seed = draw(st.integers(min_value=0, max_value=2**32 - 1))
+    n = draw(st.integers(min_value=min_n, max_value=max_n))
+    rng = np.random.default_rng(seed)
+    while True:
+        layout = random_layout(rng, n)
+        s = np.linalg.svd(
+            np.hstack([np.cross(layout.positions, layout.directions), layout.directions]),
+            compute_uv=False,
+        )
+        if s[-1] > 1e-3 * s[0]:
+            return layout
+
+
+def write(tmp_path: Path, name: str, text: str) -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
