@@ -1,0 +1,35 @@
+"""The README's numbers and commands are the code's."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from gfopt.catalogue import load_all
+from gfopt.export.tables import format_records, layout_record
+
+ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text()
+
+
+def _block(marker: str) -> str:
+    match = re.search(rf"<!-- {marker} -->\n(.*?)<!-- /{marker} -->", README, re.S)
+    assert match, marker
+    return match.group(1)
+
+
+def test_catalogue_table_is_current():
+    expected = format_records([layout_record(lay) for lay in load_all()], "markdown")
+    assert _block("catalogue-table") == expected, "run: gfopt catalogue --format markdown"
+
+
+def test_ci_runs_the_readme_test_command():
+    command = _block("test-command").strip().strip("`").replace("sh\n", "", 1).strip()
+    assert "pytest" in command and ".ci/install-firmware-deps.sh" in command
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert "test-command" in ci  # .ci/run extracts and runs exactly this block
+
+
+def test_main_command_names_a_real_command():
+    command = _block("main-command")
+    assert re.search(r"\.venv/bin/gfopt (search|catalogue)", command)
