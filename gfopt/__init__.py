@@ -20,7 +20,19 @@ from gfopt.geometry import (
     specific_force,
 )
 
+from gfopt import catalogue, interchange
+from gfopt.interchange import read_layout, write_layout
+
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str):
+    # The exact layer imports sympy; load it on first use.
+    if name == "symbolic":
+        import importlib
+
+        return importlib.import_module("gfopt.symbolic")
+    raise AttributeError(f"module 'gfopt' has no attribute {name!r}")
 
 __all__ = [
     "FormatError",
@@ -30,6 +42,10 @@ __all__ = [
     "LayoutMetrics",
     "RankDeficientError",
     "analyse",
+    "catalogue",
+    "interchange",
+    "read_layout",
+    "write_layout",
     "centripetal_matrix",
     "condition_number",
     "coupling_matrix",

@@ -205,8 +205,15 @@ class Layout:
         if not np.isfinite(cube_edge) or cube_edge <= 0:
             raise LayoutError(f"cube edge must be positive, got {cube_edge}", where=self.name)
         factor = cube_edge / self.cube_edge
+        # What a source reports is about the layout at its own scale (the paper's
+        # kappa and GDOP are at L/2 = 1), so it does not travel to the new size.
+        note = f"rescaled from cube edge {self.cube_edge:g} {self.length_unit} to {cube_edge:g} {length_unit}"
         return self.replace(
-            positions=self.positions * factor, cube_edge=cube_edge, length_unit=length_unit
+            positions=self.positions * factor,
+            cube_edge=cube_edge,
+            length_unit=length_unit,
+            reported={},
+            notes=f"{self.notes}\n{note}".strip(),
         )
 
     def in_metres(self) -> np.ndarray:
