@@ -43,8 +43,10 @@ class Board:
     """An open serial link to a board, plus the process behind it (if any)."""
 
     def __init__(self, name: str, port: serial.Serial, device: str,
-                 process: subprocess.Popen | None = None, cleanup=None) -> None:
+                 process: subprocess.Popen | None = None, cleanup=None,
+                 reader: "_OutputReader | None" = None) -> None:
         self.name = name
+        self.reader = reader
         self.port = port
         self.device = device
         self.process = process
@@ -75,13 +77,18 @@ class Board:
         if self._cleanup is not None:
             with contextlib.suppress(Exception):
                 self._cleanup()
-        if self.process is not None and self.process.poll() is None:
-            self.process.terminate()
-            try:
-                self.process.wait(timeout=3)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
+        if self.process is not None:
+            if self.process.poll() is None:
+                self.process.terminate()
+                try:
+                    self.process.wait(timeout=3)
+                except subprocess.TimeoutExpired:
+                    self.process.kill()
+                    self.process.wait()
+            if self.reader is not None:
+                self.reader.join()
+            if self.process.stdout is not None:
+                self.process.stdout.close()
 
     def __enter__(self) -> "Board":
         return self
@@ -114,6 +121,9 @@ class _OutputReader:
             with self._lock:
                 self.data += chunk
 
+    def join(self) -> None:
+        self._thread.join(timeout=5)
+
     def wait_for(self, pattern: re.Pattern, process: subprocess.Popen, what: str) -> re.Match:
         deadline = time.monotonic() + _START_TIMEOUT_S
         while time.monotonic() < deadline:
@@ -139,6 +149,8 @@ def _start(cmd: list[str], what: str) -> tuple[subprocess.Popen, str, _OutputRea
     except BaseException:
         process.kill()
         process.wait()
+        reader.join()
+        process.stdout.close()
         raise
     return process, device, reader
 
@@ -173,7 +185,7 @@ def _open_qemu(elf: Path, baud: int) -> Board:
     qmp_path = os.path.join(tmp, "qmp.sock")
     cmd = [qemu, "-M", "mps2-an385", "-display", "none", "-monitor", "none", "-serial", "pty",
            "-S", "-qmp", f"unix:{qmp_path},server=on,wait=off", "-kernel", str(elf)]
-    process, device, _reader = _start(cmd, "qemu")
+    process, device, reader = _start(cmd, "qemu")
     sock = None
     try:
         port = _open_serial(device, baud)
@@ -187,6 +199,8 @@ def _open_qemu(elf: Path, baud: int) -> Board:
     except BaseException:
         process.kill()
         process.wait()
+        reader.join()
+        process.stdout.close()
         if sock is not None:
             sock.close()
         shutil.rmtree(tmp, ignore_errors=True)
@@ -200,7 +214,7 @@ def _open_qemu(elf: Path, baud: int) -> Board:
             process.wait(timeout=2)
         shutil.rmtree(tmp, ignore_errors=True)
 
-    return Board("qemu", port, device, process, cleanup)
+    return Board("qemu", port, device, process, cleanup, reader)
 
 
 def open_board(kind: str | None, layout, *, edge_m: float | None, sample_rate_hz: float,
@@ -227,11 +241,13 @@ def open_board(kind: str | None, layout, *, edge_m: float | None, sample_rate_hz
     built = build_firmware(layout, kind, edge_m=edge_m, sample_rate_hz=sample_rate_hz, baud=baud)
     if kind == "qemu":
         return _open_qemu(built.program, baud)
-    process, device, _reader = _start([str(built.program)], "host board")
+    process, device, reader = _start([str(built.program)], "host board")
     try:
         link = _open_serial(device, baud)
     except BaseException:
         process.kill()
         process.wait()
+        reader.join()
+        process.stdout.close()
         raise
-    return Board("host", link, device, process)
+    return Board("host", link, device, process, reader=reader)

@@ -1,9 +1,11 @@
 """The gfopt serial protocol, version 1, in Python (the firmware's is gfopt_protocol.c).
 
-A frame on the wire is ``COBS(body + crc) + b"\\x00"`` where ``body = type (u8)
-| seq (u16 LE) | payload`` and ``crc`` is CRC-16/CCITT-FALSE (poly 0x1021,
-init 0xFFFF) of ``body``, big-endian.  Payload fields are little-endian;
-floats are IEEE-754 binary32.  docs/firmware.md is the specification.
+A frame on the wire is ``b"\\x00" + COBS(body + crc) + b"\\x00"``, where
+``body = type (u8) | seq (u16 LE) | payload`` and ``crc`` is CRC-16/CCITT-FALSE
+(poly 0x1021, init 0xFFFF) of ``body``, big-endian.  The leading delimiter
+ends any garbage before the frame, so that a good frame is not lost to it.
+Payload fields are little-endian; floats are IEEE-754 binary32.
+docs/firmware.md is the specification.
 """
 
 from __future__ import annotations
@@ -100,9 +102,9 @@ def cobs_decode(data: bytes) -> bytes | None:
 
 
 def encode_frame(msg_type: int, seq: int, payload: bytes = b"") -> bytes:
-    """A whole wire frame, delimiter included."""
+    """A whole wire frame, both delimiters included."""
     body = struct.pack("<BH", msg_type, seq & 0xFFFF) + payload
-    return cobs_encode(body + crc16(body).to_bytes(2, "big")) + b"\x00"
+    return b"\x00" + cobs_encode(body + crc16(body).to_bytes(2, "big")) + b"\x00"
 
 
 @dataclasses.dataclass(frozen=True)

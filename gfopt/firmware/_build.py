@@ -10,6 +10,8 @@ Targets:
   vector checksum (entry 7) patched;
 * ``host-vectors``: a host program that runs the estimator over a file of
   readings (the unit test of the C core against the Python reference);
+* ``host-lib``: the portable core and protocol as a shared library (tests
+  call the C frame codec through ctypes);
 * ``qemu-bench``: the instruction-count benchmark image;
 * ``fuzz``: the libFuzzer target for the frame decoder (``clang``).
 
@@ -34,10 +36,10 @@ from gfopt.firmware import checksum
 
 __all__ = ["TARGETS", "Build", "build", "source_root", "cache_root", "require_tool"]
 
-TARGETS = ("host", "qemu", "lpc1768", "host-vectors", "qemu-bench", "fuzz")
+TARGETS = ("host", "qemu", "lpc1768", "host-vectors", "host-lib", "qemu-bench", "fuzz")
 
 _PORTABLE = ["src/gfopt_estimator.c", "src/gfopt_protocol.c"]
-_FIRMWARE = _PORTABLE + ["src/gfopt_app.c", "src/gfopt_main.c"]
+_FIRMWARE = _PORTABLE + ["src/gfopt_layout_config.c", "src/gfopt_app.c", "src/gfopt_main.c"]
 _CORTEX_M = ["src/cortexm_startup.c"]
 _QEMU = ["boards/qemu/startup_mps2_an385.c"]
 _SOURCES = {
@@ -47,10 +49,14 @@ _SOURCES = {
         "boards/lpc1768/startup_lpc1768.c",
         "boards/lpc1768/board_lpc1768.c",
         "boards/lpc1768/lpc1768_i2c.c",
+        "boards/lpc1768/lpc1768_baud.c",
         "boards/lpc1768/adxl345.c",
     ],
-    "host-vectors": ["src/gfopt_estimator.c", "boards/host/vector_runner.c"],
-    "qemu-bench": ["src/gfopt_estimator.c"] + _CORTEX_M + _QEMU + ["bench/bench_update.c"],
+    "host-vectors": ["src/gfopt_estimator.c", "src/gfopt_layout_config.c",
+                     "boards/host/vector_runner.c"],
+    "host-lib": _PORTABLE + ["boards/lpc1768/lpc1768_baud.c"],
+    "qemu-bench": ["src/gfopt_estimator.c", "src/gfopt_layout_config.c"] + _CORTEX_M + _QEMU
+    + ["bench/bench_update.c"],
     "fuzz": ["src/gfopt_protocol.c", "fuzz/fuzz_decoder.c"],
 }
 _LINKER = {"qemu": "boards/qemu", "qemu-bench": "boards/qemu", "lpc1768": "boards/lpc1768"}
@@ -134,6 +140,11 @@ def _compile(target: str, work: Path, defines: dict[str, str]) -> Build:
         _run([require_tool("gcc"), *_WARN, "-O2", *incs, *dflags, *srcs, "-o", str(out), "-lm"],
              work)
         return Build(target, work, out)
+    if target == "host-lib":
+        out = work / f"lib{name}.so"
+        _run([require_tool("gcc"), *_WARN, "-O2", "-shared", "-fPIC", *incs, *dflags, *srcs,
+              "-o", str(out)], work)
+        return Build(target, work, out)
     if target == "fuzz":
         out = work / name
         _run([require_tool("clang"), *_WARN, "-g", "-O1",
@@ -212,6 +223,8 @@ def _load(target: str, directory: Path) -> Build:
     name = f"gfopt-{target}"
     if target in ("host", "host-vectors", "fuzz"):
         return Build(target, directory, directory / name)
+    if target == "host-lib":
+        return Build(target, directory, directory / f"lib{name}.so")
     elf = directory / f"{name}.elf"
     map_file = directory / f"{name}.map"
     if target != "lpc1768":

@@ -52,6 +52,7 @@ int gfopt_estimator_init(gfopt_estimator_t *est, const gfopt_config_t *config, c
     }
     est->config = config;
     est->h = 1.0f / config->sample_rate_hz;
+    est->half_h = 0.5f * est->h;
     est->counts_scale = 1.0f;
     for (bit = 0; bit < config->counts_frac_bits; ++bit) {
         est->counts_scale *= 0.5f;
@@ -81,12 +82,12 @@ static void advance(gfopt_estimator_t *est, const float u[6], gfopt_output_t *ou
     const float h = est->h;
     int i;
     if (est->samples > 0) {
-        float um[6];
-        for (i = 0; i < 6; ++i) {
-            um[i] = 0.5f * (est->u_prev[i] + u[i]);
-        }
         if (est->angular_coupled) {
-            float k1[3], k2[3], k3[3], k4[3], y[3];
+            /* Only the angular rows of u drive dw/dt. */
+            float um[6], k1[3], k2[3], k3[3], k4[3], y[3];
+            for (i = 0; i < 3; ++i) {
+                um[i] = 0.5f * (est->u_prev[i] + u[i]);
+            }
             coupled_rows(C, 0, est->u_prev, est->w, k1);
             for (i = 0; i < 3; ++i) y[i] = est->w[i] + 0.5f * h * k1[i];
             coupled_rows(C, 0, um, y, k2);
@@ -101,7 +102,7 @@ static void advance(gfopt_estimator_t *est, const float u[6], gfopt_output_t *ou
             /* RK4 of a right side linear in t is Simpson's rule, which here is
              * the trapezoid: h/6 (u0 + 4 um + u1) = h/2 (u0 + u1). */
             for (i = 0; i < 3; ++i) {
-                est->w[i] += h * um[i];
+                est->w[i] += est->half_h * (est->u_prev[i] + u[i]);
             }
         }
     }

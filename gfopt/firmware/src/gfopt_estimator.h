@@ -41,6 +41,7 @@ typedef struct {
     float w[3];          /* current angular rate, rad/s */
     float u_prev[6];     /* S a of the previous sample */
     float h;             /* sample period, s */
+    float half_h;        /* h / 2, s */
     float counts_scale;  /* 2^-counts_frac_bits */
     uint32_t samples;    /* samples processed since init */
     uint8_t angular_coupled; /* rows 0-2 of C not all zero */

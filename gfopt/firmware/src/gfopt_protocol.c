@@ -81,7 +81,8 @@ size_t gfopt_frame_build(uint8_t type, uint16_t seq, const uint8_t *payload, siz
     crc = gfopt_crc16(body, n);
     body[n] = (uint8_t)(crc >> 8);
     body[n + 1] = (uint8_t)(crc & 0xFFu);
-    len = gfopt_cobs_encode(body, n + 2u, wire);
+    wire[0] = 0;
+    len = 1u + gfopt_cobs_encode(body, n + 2u, wire + 1);
     wire[len++] = 0;
     return len;
 }

@@ -1,6 +1,7 @@
 /* gfopt serial protocol, version 1 (docs/firmware.md is the specification).
  *
- * A frame on the wire is COBS(body | crc16) followed by one 0x00 delimiter:
+ * A frame on the wire is 0x00, COBS(body | crc16), 0x00: the leading delimiter
+ * ends whatever garbage came before, so a good frame is never lost to it:
  *   body  = type (u8) | seq (u16, little-endian) | payload
  *   crc16 = CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF) over body, big-endian.
  * Multi-byte payload fields are little-endian; floats are IEEE-754 binary32.
@@ -40,8 +41,8 @@
 
 /* Largest body: type + seq + 64 x int16. */
 #define GFOPT_MAX_BODY 160u
-/* Largest encoded frame: COBS adds one byte per 254, plus the CRC and delimiter. */
-#define GFOPT_MAX_WIRE (GFOPT_MAX_BODY + 2u + 2u + 1u)
+/* Largest encoded frame: CRC, one COBS byte per 254 (one here), two delimiters. */
+#define GFOPT_MAX_WIRE (GFOPT_MAX_BODY + 2u + 2u + 2u)
 
 uint16_t gfopt_crc16(const uint8_t *data, size_t len);
 
@@ -51,7 +52,7 @@ size_t gfopt_cobs_encode(const uint8_t *in, size_t len, uint8_t *out);
  * returns the decoded length or -1 for a malformed block. */
 int gfopt_cobs_decode(const uint8_t *in, size_t len, uint8_t *out);
 
-/* Build a whole wire frame (COBS + CRC + delimiter) into wire (GFOPT_MAX_WIRE bytes).
+/* Build a whole wire frame (delimiters, COBS, CRC) into wire (GFOPT_MAX_WIRE bytes).
  * Returns its length, or 0 when payload_len is too long. */
 size_t gfopt_frame_build(uint8_t type, uint16_t seq, const uint8_t *payload, size_t payload_len,
                          uint8_t *wire);

@@ -6,6 +6,7 @@
 #include "gfopt_protocol.h"
 
 #include "adxl345.h"
+#include "lpc1768_baud.h"
 #include "lpc1768_i2c.h"
 
 #ifndef GFOPT_UART_BAUD
@@ -66,32 +67,14 @@ void TIMER0_IRQHandler(void)
     sample_due = 1u;
 }
 
-/* Divisor and fractional divider closest to the baud rate (UM10360 14.4.12). */
 static void uart_set_baud(uint32_t baud)
 {
-    uint32_t best_dl = 1, best_div = 0, best_mul = 1, best_err = 0xFFFFFFFFu;
-    uint32_t mul, div;
-    for (mul = 1; mul <= 15u; ++mul) {
-        for (div = 0; div < mul; ++div) {
-            uint64_t denom = 16ull * baud * (mul + div);
-            uint32_t dl = (uint32_t)(((uint64_t)PCLK_HZ * mul + denom / 2u) / denom);
-            uint64_t actual;
-            uint32_t err;
-            if (dl < (div ? 3u : 1u) || dl > 0xFFFFu) continue;
-            actual = ((uint64_t)PCLK_HZ * mul) / (16ull * dl * (mul + div));
-            err = (uint32_t)(actual > baud ? actual - baud : baud - actual);
-            if (err < best_err) {
-                best_err = err;
-                best_dl = dl;
-                best_div = div;
-                best_mul = mul;
-            }
-        }
-    }
+    uint32_t dl, div_add, mul;
+    (void)lpc_uart_divisors(PCLK_HZ, baud, &dl, &div_add, &mul);
     U0LCR = 0x83u; /* DLAB, 8 data bits, no parity, 1 stop bit */
-    U0DLL = best_dl & 0xFFu;
-    U0DLM = best_dl >> 8;
-    U0FDR = (best_mul << 4) | best_div;
+    U0DLL = dl & 0xFFu;
+    U0DLM = dl >> 8;
+    U0FDR = (mul << 4) | div_add;
     U0LCR = 0x03u;
 }
 
