@@ -177,11 +177,27 @@ def test_linear_refuses_a_coupled_layout_unless_told():
 
 
 def test_augmented_observability_by_layout():
-    ok = {n: augmented_observability(metres(n))[0] for n in ("hm2017-proposed", "hm2017-a1", "hm2017-a2")}
-    assert ok == {"hm2017-proposed": True, "hm2017-a1": False, "hm2017-a2": True}
+    ok = {n: augmented_observability(metres(n))[0] for n in LAYOUTS}
+    assert ok == {"hm2017-proposed": True, "hm2017-a1": False, "hm2017-a2": False, "hm2017-a3": True}
     assert "rank [J K] = 12" in augmented_observability(metres("hm2017-proposed"))[1]
     with pytest.raises(GfoptError, match="cannot observe"):
         estimate(metres("hm2017-a1"), np.zeros((5, 6)), 100.0, estimator="augmented")
+
+
+def test_a2_recursion_is_unstable_and_the_others_are_not():
+    """Linearised error dynamics e' = -C_w dq/dw e: a2 grows at |w|-ish rates, decoupled ones not."""
+    from gfopt.simulate import recursion_growth_rate
+
+    w = np.random.default_rng(0).normal(size=(50, 3))
+    assert np.all(recursion_growth_rate(metres("hm2017-a2"), w) > 0)
+    assert np.allclose(recursion_growth_rate(metres("hm2017-proposed"), w), 0, atol=1e-12)
+    assert np.allclose(recursion_growth_rate(metres("hm2017-a1"), w), 0, atol=1e-12)
+    # and the simulation agrees: with noise, the a2 recursion leaves the truth on a tumble
+    layout = metres("hm2017-a2")
+    run = simulate(layout, "tumble", duration=10.0, seed=0)
+    est = estimate(layout, run.readings, 100.0)
+    err = np.linalg.norm(est.w - run.w_true, axis=1)
+    assert not np.all(np.isfinite(err)) or err[-1] > 10.0
 
 
 def test_augmented_bounds_the_rate_error_while_turning():

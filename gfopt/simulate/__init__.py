@@ -22,6 +22,7 @@ from gfopt.simulate._estimate import (
     estimate,
     estimator_matrices,
     layout_matrices,
+    recursion_growth_rate,
     recursive_rk4,
     trapezoid_rate,
 )
@@ -68,6 +69,7 @@ __all__ = [
     "make_trajectory",
     "predict_position_error",
     "read_trajectory_csv",
+    "recursion_growth_rate",
     "recursive_rk4",
     "rotation_angle",
     "sample_times",

@@ -61,6 +61,7 @@ __all__ = [
     "estimator_matrices",
     "layout_matrices",
     "coupled_parts",
+    "recursion_growth_rate",
 ]
 
 #: Estimator names accepted by :func:`estimate` (``auto`` picks one).
@@ -244,10 +245,33 @@ def augmented_observability(layout: Layout, seed: int = 0) -> tuple[bool, str]:
     w = np.random.default_rng(seed).normal(size=3)
     H = U.T @ K @ np.asarray(_dq_dw(jnp.asarray(w)))
     s = np.linalg.svd(H, compute_uv=False)
-    if s[-1] <= 1e-9 * max(s[0], 1e-300):
-        return False, f"U^T K dq/dw has rank {int(np.sum(s > 1e-9 * s[0]))} < 3 at a generic w"
+    # Relative to the size of the centripetal terms themselves, not to H: a
+    # layout whose centripetal terms all lie in the range of J has H = rounding noise.
+    tol = 1e-9 * np.linalg.norm(K @ np.asarray(_dq_dw(jnp.asarray(w))), 2)
+    if s[-1] <= tol:
+        return False, (
+            f"the centripetal terms outside the range of J (U^T K dq/dw) have rank "
+            f"{int(np.sum(s > tol))} < 3: w enters the readings only through C q(w)"
+        )
     extra = "all of q(w) linearly" if rank_jk == 12 else f"{rank_jk - 6} combinations of q(w)"
     return True, f"rank [J K] = {rank_jk}: the centripetal terms observe {extra}"
+
+
+def recursion_growth_rate(layout: Layout, w) -> np.ndarray:
+    """Largest real part of the eigenvalues of ``A(w) = -C_w dq/dw`` at each rate ``(T, 3)``.
+
+    A rate error ``e`` of the recursive estimator obeys ``e' = A(w) e`` to
+    first order, so a positive value means errors grow (about ``exp(rate t)``)
+    while the body turns at ``w``.  A decoupled angular part has ``A = 0``.
+    For ``C_w q = (w_y w_z, w_x w_z, w_x w_y)`` (hm2017-a2), ``A`` is
+    symmetric with zero trace, so it has a positive eigenvalue at every
+    ``w != 0``: that recursion is unstable by structure.
+    """
+    _, _, _, C = layout_matrices(layout)
+    w = np.atleast_2d(np.asarray(w, dtype=np.float64))
+    dq = np.asarray(jax.vmap(_dq_dw)(jnp.asarray(w)))  # (T, 6, 3)
+    A = -np.einsum("ij,tjk->tik", C[:3], dq)
+    return np.max(np.linalg.eigvals(A).real, axis=1)
 
 
 def _left_null(J: np.ndarray) -> np.ndarray:

@@ -71,6 +71,12 @@ def format_summary(run: Run, est: Estimate, summary: dict[str, dict[str, float]]
     for key, v in summary.items():
         unit = units[key.rsplit("_", 1)[0]]
         lines.append(f"{key:<10}{unit:<10}{v['rms']:>14.4e}{v['max']:>14.4e}")
+    bad = ~np.all(np.isfinite(est.w), axis=1) | (np.max(np.abs(est.w), axis=1) > 1e6)
+    if bad.any():
+        lines.append(
+            f"warning: the rate estimate diverged at t = {run.t[np.argmax(bad)]:g} s "
+            "(the recursion's error dynamics are unstable for this layout and motion)"
+        )
     return "\n".join(lines)
 
 
