@@ -64,6 +64,9 @@ __all__ = [
     "recursion_growth_rate",
 ]
 
+#: Samples per iteration of the compiled sequential loops (loop overhead, not maths).
+UNROLL = 8
+
 #: Estimator names accepted by :func:`estimate` (``auto`` picks one).
 ESTIMATORS = ("auto", "linear", "recursive", "augmented")
 
@@ -120,7 +123,8 @@ def coupled_parts(layout: Layout) -> tuple[bool, bool]:
 
 
 def _rk4_step(Sw_a0, Sw_am, Sw_a1, Cw, w, h):
-    f = lambda u, w: u - Cw @ omega_products(w)  # noqa: E731
+    # C_w q(w) as a fused multiply-add: no BLAS call per step inside the scan.
+    f = lambda u, w: u - jnp.sum(Cw * omega_products(w)[None, :], axis=1)  # noqa: E731
     k1 = f(Sw_a0, w)
     k2 = f(Sw_am, w + 0.5 * h * k1)
     k3 = f(Sw_am, w + 0.5 * h * k2)
@@ -150,7 +154,7 @@ def recursive_rk4(S, C, a, h, w0):
         return w, w
 
     w0 = jnp.asarray(w0, dtype=u.dtype)
-    _, ws = jax.lax.scan(step, w0, jnp.arange(1, a.shape[0]))
+    _, ws = jax.lax.scan(step, w0, jnp.arange(1, a.shape[0]), unroll=UNROLL)
     w = jnp.concatenate([w0[None], ws], axis=0)
     x = u - omega_products(w) @ C.T
     return x[:, :3], w, x[:, 3:]
@@ -179,6 +183,22 @@ def _dq_dw(w):
     )
 
 
+def _inv3(A):
+    """Inverse of a 3 x 3 matrix by cofactors (no LAPACK call inside the scan)."""
+    c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
+    c01 = A[1, 2] * A[2, 0] - A[1, 0] * A[2, 2]
+    c02 = A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]
+    c10 = A[0, 2] * A[2, 1] - A[0, 1] * A[2, 2]
+    c11 = A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]
+    c12 = A[0, 1] * A[2, 0] - A[0, 0] * A[2, 1]
+    c20 = A[0, 1] * A[1, 2] - A[0, 2] * A[1, 1]
+    c21 = A[0, 2] * A[1, 0] - A[0, 0] * A[1, 2]
+    c22 = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+    det = A[0, 0] * c00 + A[0, 1] * c01 + A[0, 2] * c02
+    adj = jnp.stack([jnp.stack([c00, c10, c20]), jnp.stack([c01, c11, c21]), jnp.stack([c02, c12, c22])])
+    return adj / det
+
+
 @partial(jax.jit, static_argnames=("iterations",))
 def augmented_filter(S, C, UK, U, R_inv, Q, a, h, w0, P0, iterations=3):
     """The augmented estimator (module docstring, ``augmented``).
@@ -196,30 +216,36 @@ def augmented_filter(S, C, UK, U, R_inv, Q, a, h, w0, P0, iterations=3):
     a = jnp.asarray(a)
     u = a @ S.T
     uw = u[:, :3]
-    z = a @ U
+    # Whiten once: R^-1 = W^T W, so the measurement is W z = W U^T K q(w) + unit noise.
+    W = jnp.linalg.cholesky(R_inv).T
+    UKw = W @ UK
+    zw = (a @ U) @ W.T
     Cw = C[:3]
-    eye = jnp.eye(3)
+
+    def mm(A, B):  # small matrix products as fused multiply-adds (no BLAS call per step)
+        return jnp.sum(A[:, :, None] * B[None, :, :], axis=1)
+
+    def mv(A, x):
+        return jnp.sum(A * x[None, :], axis=1)
 
     def step(carry, k):
         w, P = carry
         w_pred = _rk4_step(uw[k - 1], 0.5 * (uw[k - 1] + uw[k]), uw[k], Cw, w, h)
-        P_inv = jnp.linalg.inv(P + Q)
-
-        def gauss_newton(_, wi):
-            H = UK @ _dq_dw(wi)
-            r = z[k] - UK @ omega_products(wi)
-            A = H.T @ R_inv @ H + P_inv
-            g = H.T @ R_inv @ r - P_inv @ (wi - w_pred)
-            return wi + jnp.linalg.solve(A, g)
-
-        w_new = jax.lax.fori_loop(0, iterations, gauss_newton, w_pred)
-        H = UK @ _dq_dw(w_new)
-        P_new = jnp.linalg.inv(H.T @ R_inv @ H + P_inv)
-        P_new = 0.5 * (P_new + P_new.T) + 0.0 * eye
-        return (w_new, P_new), w_new
+        P_inv = _inv3(P + Q)
+        wi = w_pred
+        for _ in range(iterations):  # Gauss-Newton on the MAP cost
+            H = mm(UKw, _dq_dw(wi))
+            r = zw[k] - mv(UKw, omega_products(wi))
+            A = mm(H.T, H) + P_inv
+            g = mv(H.T, r) - mv(P_inv, wi - w_pred)
+            wi = wi + mv(_inv3(A), g)
+        H = mm(UKw, _dq_dw(wi))
+        P_new = _inv3(mm(H.T, H) + P_inv)
+        P_new = 0.5 * (P_new + P_new.T)
+        return (wi, P_new), wi
 
     w0 = jnp.asarray(w0, dtype=u.dtype)
-    _, ws = jax.lax.scan(step, (w0, jnp.asarray(P0)), jnp.arange(1, a.shape[0]))
+    _, ws = jax.lax.scan(step, (w0, jnp.asarray(P0)), jnp.arange(1, a.shape[0]), unroll=UNROLL)
     w = jnp.concatenate([w0[None], ws], axis=0)
     x = u - omega_products(w) @ C.T
     return x[:, :3], w, x[:, 3:]
