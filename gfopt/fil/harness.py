@@ -12,8 +12,9 @@ processes samples strictly in sequence order and answers each with an
 estimate of the same sequence number; a sample is sent again when the board
 NAKs it (it expected that one), when a later estimate arrives first (this one
 was processed but its estimate was lost), or when nothing has arrived for a
-retry timeout.  A board that stays silent for `dead_timeout` seconds is an
-error, not a hang.
+retry timeout (then only the oldest missing sample is sent, as a probe, with
+exponential back-off, so a stalled link is never flooded).  A board that stays
+silent for `dead_timeout` seconds is an error, not a hang.
 """
 
 from __future__ import annotations
@@ -217,8 +218,12 @@ def stream(link: _Link, counts: np.ndarray, *, window: int, retry_s: float, nak_
     sends = np.zeros(total, dtype=np.int64)
     latencies: list[float] = []
     base = nxt = 0
-    resent = timeouts = naks = 0
+    resent = timeouts = naks = backoff = 0
+    # Retransmission timeout from the measured sample->estimate times
+    # (Jacobson/Karels, as TCP): queueing in a full window must not look like loss.
+    srtt, rttvar, rto = None, 0.0, retry_s
     t_start = last_progress = time.monotonic()
+    last_probe = -math.inf
 
     def send(k: int) -> None:
         nonlocal resent
@@ -246,8 +251,16 @@ def stream(link: _Link, counts: np.ndarray, *, window: int, retry_s: float, nak_
                     continue
                 est[k], got[k] = values, True
                 if sends[k] == 1:
-                    latencies.append(time.monotonic() - first_sent[k])
+                    sample = time.monotonic() - first_sent[k]
+                    latencies.append(sample)
+                    if srtt is None:
+                        srtt, rttvar = sample, sample / 2
+                    else:
+                        rttvar = 0.75 * rttvar + 0.25 * abs(srtt - sample)
+                        srtt = 0.875 * srtt + 0.125 * sample
+                    rto = max(retry_s, srtt + 4 * rttvar)
                 last_progress = time.monotonic()
+                backoff = 0
                 # Everything before k was processed too: its estimate was lost.
                 for j in range(base, k):
                     if not got[j] and time.monotonic() - last_sent[j] > nak_guard_s:
@@ -262,12 +275,15 @@ def stream(link: _Link, counts: np.ndarray, *, window: int, retry_s: float, nak_
                         if not got[j] and time.monotonic() - last_sent[j] > nak_guard_s:
                             send(j)
         now = time.monotonic()
-        if base < total and now - last_progress > retry_s:
-            stale = [j for j in range(base, nxt) if not got[j] and now - last_sent[j] > retry_s]
-            if stale:
-                timeouts += 1
-                for j in stale:
-                    send(j)
+        # Nothing for a while: probe with the oldest missing sample only (its
+        # estimate, or a NAK naming what the board expects, restarts the
+        # flow), backing off so that a stalled link is not flooded.
+        wait = min(rto * 2.0 ** min(backoff, 8), max(rto, 1.0))
+        if base < total and now - max(last_progress, last_probe) > wait:
+            timeouts += 1
+            backoff += 1
+            last_probe = now
+            send(base)
         if now - max(last_progress, link.last_rx) > dead_timeout_s:
             raise GfoptError(f"board stopped answering after {int(got.sum())} of {total} frames "
                              f"({dead_timeout_s:g} s without a frame)", where=link.board.device)
