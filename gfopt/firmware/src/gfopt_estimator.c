@@ -3,42 +3,54 @@
 
 #include <stddef.h>
 
-static void omega_products(const float w[3], float q[6])
+/* The products q(w) = (wx^2, wy^2, wz^2, wx wy, wx wz, wy wz) that `used` names. */
+static void omega_products(const float w[3], unsigned used, float q[6])
 {
-    q[0] = w[0] * w[0];
-    q[1] = w[1] * w[1];
-    q[2] = w[2] * w[2];
-    q[3] = w[0] * w[1];
-    q[4] = w[0] * w[2];
-    q[5] = w[1] * w[2];
+    if (used & 0x01u) q[0] = w[0] * w[0];
+    if (used & 0x02u) q[1] = w[1] * w[1];
+    if (used & 0x04u) q[2] = w[2] * w[2];
+    if (used & 0x08u) q[3] = w[0] * w[1];
+    if (used & 0x10u) q[4] = w[0] * w[2];
+    if (used & 0x20u) q[5] = w[1] * w[2];
 }
 
-/* out[r] = u[r] - sum_c C[r][c] q(w)_c for rows first..first+2. */
-static void coupled_rows(const float *centripetal, int first, const float u[6], const float w[3],
-                         float out[3])
+/* out[r] = u[first + r] - sum_c C[first + r][c] q(w)_c for r = 0..2, over the
+ * nonzero entries of C only. */
+static void coupled_rows(const gfopt_estimator_t *est, int first, const float u[6],
+                         const float w[3], float out[3])
 {
     float q[6];
-    int r, c;
-    omega_products(w, q);
+    int r;
+    uint8_t j;
+    omega_products(w, first == 0 ? (est->q_used & 0xFFu) : (unsigned)(est->q_used >> 8), q);
     for (r = 0; r < 3; ++r) {
-        const float *row = centripetal + 6 * (first + r);
-        float acc = u[first + r];
-        for (c = 0; c < 6; ++c) {
-            acc -= row[c] * q[c];
+        const int row = first + r;
+        float acc = u[row];
+        for (j = 0; j < est->nz_count[row]; ++j) {
+            acc -= est->nz_coef[row][j] * q[est->nz_col[row][j]];
         }
         out[r] = acc;
     }
 }
 
-static uint8_t rows_nonzero(const float *centripetal, int first)
+static void index_coupling(gfopt_estimator_t *est, const float *centripetal)
 {
-    int i;
-    for (i = 6 * first; i < 6 * (first + 3); ++i) {
-        if (centripetal[i] != 0.0f) {
-            return 1u;
+    int r, c;
+    est->q_used = 0;
+    for (r = 0; r < 6; ++r) {
+        est->nz_count[r] = 0;
+        for (c = 0; c < 6; ++c) {
+            const float v = centripetal[6 * r + c];
+            if (v != 0.0f) {
+                est->nz_col[r][est->nz_count[r]] = (uint8_t)c;
+                est->nz_coef[r][est->nz_count[r]] = v;
+                est->nz_count[r]++;
+                est->q_used |= (uint16_t)(1u << (c + (r < 3 ? 0 : 8)));
+            }
         }
     }
-    return 0u;
+    est->angular_coupled = (est->q_used & 0xFFu) != 0;
+    est->linear_coupled = (est->q_used >> 8) != 0;
 }
 
 int gfopt_estimator_init(gfopt_estimator_t *est, const gfopt_config_t *config, const float w0[3])
@@ -53,12 +65,12 @@ int gfopt_estimator_init(gfopt_estimator_t *est, const gfopt_config_t *config, c
     est->config = config;
     est->h = 1.0f / config->sample_rate_hz;
     est->half_h = 0.5f * est->h;
+    est->sixth_h = est->h / 6.0f;
     est->counts_scale = 1.0f;
     for (bit = 0; bit < config->counts_frac_bits; ++bit) {
         est->counts_scale *= 0.5f;
     }
-    est->angular_coupled = rows_nonzero(config->centripetal, 0);
-    est->linear_coupled = rows_nonzero(config->centripetal, 3);
+    index_coupling(est, config->centripetal);
     gfopt_estimator_reset(est, w0);
     return 0;
 }
@@ -78,7 +90,6 @@ void gfopt_estimator_reset(gfopt_estimator_t *est, const float w0[3])
 /* The common step once u = S a of the new sample is known. */
 static void advance(gfopt_estimator_t *est, const float u[6], gfopt_output_t *out)
 {
-    const float *C = est->config->centripetal;
     const float h = est->h;
     int i;
     if (est->samples > 0) {
@@ -88,15 +99,15 @@ static void advance(gfopt_estimator_t *est, const float u[6], gfopt_output_t *ou
             for (i = 0; i < 3; ++i) {
                 um[i] = 0.5f * (est->u_prev[i] + u[i]);
             }
-            coupled_rows(C, 0, est->u_prev, est->w, k1);
-            for (i = 0; i < 3; ++i) y[i] = est->w[i] + 0.5f * h * k1[i];
-            coupled_rows(C, 0, um, y, k2);
-            for (i = 0; i < 3; ++i) y[i] = est->w[i] + 0.5f * h * k2[i];
-            coupled_rows(C, 0, um, y, k3);
+            coupled_rows(est, 0, est->u_prev, est->w, k1);
+            for (i = 0; i < 3; ++i) y[i] = est->w[i] + est->half_h * k1[i];
+            coupled_rows(est, 0, um, y, k2);
+            for (i = 0; i < 3; ++i) y[i] = est->w[i] + est->half_h * k2[i];
+            coupled_rows(est, 0, um, y, k3);
             for (i = 0; i < 3; ++i) y[i] = est->w[i] + h * k3[i];
-            coupled_rows(C, 0, u, y, k4);
+            coupled_rows(est, 0, u, y, k4);
             for (i = 0; i < 3; ++i) {
-                est->w[i] += (h / 6.0f) * (k1[i] + 2.0f * (k2[i] + k3[i]) + k4[i]);
+                est->w[i] += est->sixth_h * (k1[i] + 2.0f * (k2[i] + k3[i]) + k4[i]);
             }
         } else {
             /* RK4 of a right side linear in t is Simpson's rule, which here is
@@ -111,12 +122,12 @@ static void advance(gfopt_estimator_t *est, const float u[6], gfopt_output_t *ou
     }
     est->samples++;
     if (est->angular_coupled) {
-        coupled_rows(C, 0, u, est->w, out->wdot);
+        coupled_rows(est, 0, u, est->w, out->wdot);
     } else {
         for (i = 0; i < 3; ++i) out->wdot[i] = u[i];
     }
     if (est->linear_coupled) {
-        coupled_rows(C, 3, u, est->w, out->p);
+        coupled_rows(est, 3, u, est->w, out->p);
     } else {
         for (i = 0; i < 3; ++i) out->p[i] = u[3 + i];
     }

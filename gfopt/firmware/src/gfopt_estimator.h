@@ -42,10 +42,17 @@ typedef struct {
     float u_prev[6];     /* S a of the previous sample */
     float h;             /* sample period, s */
     float half_h;        /* h / 2, s */
+    float sixth_h;       /* h / 6, s */
     float counts_scale;  /* 2^-counts_frac_bits */
     uint32_t samples;    /* samples processed since init */
     uint8_t angular_coupled; /* rows 0-2 of C not all zero */
     uint8_t linear_coupled;  /* rows 3-5 of C not all zero */
+    /* C is sparse for symmetric layouts: its nonzero entries, row by row, and
+     * which products q(w)_c the angular (bit c) and linear (bit 8 + c) rows use. */
+    uint8_t nz_count[6];
+    uint8_t nz_col[6][6];
+    float nz_coef[6][6];
+    uint16_t q_used;
 } gfopt_estimator_t;
 
 /* Returns 0, or -1 for a bad configuration (N out of range, rate <= 0, NULL S or C). */
