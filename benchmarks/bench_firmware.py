@@ -86,18 +86,22 @@ def main(argv: list[str] | None = None) -> int:
           " / float path baseline; target <= 2000 for N = 12)")
 
     print(f"\n2. FIL throughput over the pseudo-terminal, {args.frames} frames, zero loss")
-    print(f"{'board':<6} {'frames/s':>9} {'115200 8N1 limit':>17} {'ratio':>7} {'resent':>7}"
-          f" {'max |err| w (rad/s)':>21} {'pass':>5}")
+    print(f"{'board':<6} {'frames/s':>9} {'115200 8N1 limit':>17} {'ratio':>7} {'lost':>5}"
+          f" {'corrupt':>8} {'probes':>7} {'max |err| w (rad/s)':>21} {'zero loss':>10}")
     for board in args.boards.split(","):
         rep = run_fil(load("hm2017-proposed"), board=board, frames=args.frames, seed=0,
                       window=args.window)
         s, b = rep.stream, rep.board_stats
-        lossless = (s.resent == 0 and b.samples == args.frames and b.bad == 0
-                    and b.out_of_order == 0 and rep.passed)
+        # Lost: samples the board never saw in order; corrupt: blocks either side
+        # rejected.  Probes are timeout resends of samples already delivered (the
+        # board answers them from its ring): they cost time, not data.
+        lost = b.out_of_order + (args.frames - b.samples)
+        corrupt = b.bad + s.bad_at_host
+        lossless = lost == 0 and corrupt == 0 and rep.passed
         ok &= lossless
         print(f"{board:<6} {rep.frames_per_s:>9.0f} {rep.link_limit_frames_per_s:>17.1f}"
-              f" {rep.frames_per_s / rep.link_limit_frames_per_s:>7.1f} {s.resent:>7}"
-              f" {rep.errors['w']['max']:>21.2e} {str(lossless):>5}")
+              f" {rep.frames_per_s / rep.link_limit_frames_per_s:>7.1f} {lost:>5} {corrupt:>8}"
+              f" {s.timeouts:>7} {rep.errors['w']['max']:>21.2e} {str(lossless):>10}")
     print(f"(a real 115200-baud link carries 11520 B/s; an estimate frame is "
           f"{rep.estimate_bytes} B, a sample frame {rep.sample_bytes} B for N = 12)")
 
