@@ -5,7 +5,8 @@ Run:  .venv/bin/python benchmarks/bench_simulate.py [--repeats 5] [--cli-runs 5]
 Prints two tables (medians over repeats, after one warm-up call that compiles):
 1. simulate + estimate throughput in sensor-samples/s (samples x elements / wall
    time) for each scenario and estimator, against a baseline measured in the same
-   run: the recursive estimator written as a plain per-sample NumPy loop.
+   run: the recursive estimator alone written as a plain per-sample NumPy loop (on
+   30 s of data), next to the compiled recursive estimator alone.
 2. `gfopt simulate hm2017-proposed --duration 30 --rate 100 -o RUN.csv` wall time
    with process start, against `gfopt --help` (interpreter + imports only).
 Targets: >= 1e6 sensor-samples/s; the 30-s, 100-Hz, 12-signal command < 5 s.
@@ -77,6 +78,10 @@ def main(argv=None) -> None:
     base_t = median_time(lambda: numpy_loop_rk4(S, C, run.readings, 1 / rate), max(1, args.repeats // 2))
     base_rate = run.readings.size / base_t
     print(f"{'baseline: NumPy loop, recursive':<34}{base_t:>10.4f}{base_rate:>20.3e}{1.0:>14.1f}")
+    big = simulate(layout, "rotating-table", args.duration, rate, 1, model).readings
+    t_est = median_time(lambda: estimate(layout, big, rate, estimator="recursive"), args.repeats)
+    print(f"{'estimate only: recursive (JAX)':<34}{t_est:>10.4f}{big.size / t_est:>20.3e}"
+          f"{big.size / t_est / base_rate:>14.1f}")
     results = {}
     for scenario in ("rotating-table", "tumble"):
         for est_name in ("linear", "recursive", "augmented"):

@@ -64,8 +64,8 @@ __all__ = [
     "recursion_growth_rate",
 ]
 
-#: Samples per iteration of the compiled sequential loops (loop overhead, not maths).
-UNROLL = 8
+#: Samples per iteration of the compiled sequential loops (measured: unrolling slows them down).
+UNROLL = 1
 
 #: Estimator names accepted by :func:`estimate` (``auto`` picks one).
 ESTIMATORS = ("auto", "linear", "recursive", "augmented")

@@ -19,6 +19,7 @@ import csv
 import dataclasses
 import math
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 import jax
@@ -140,26 +141,34 @@ def _quat_rate(q, w):
 
 
 def integrate_attitude(
-    w_fn: Callable[[jnp.ndarray], jnp.ndarray], t: np.ndarray, R0: np.ndarray, substeps: int = 8
+    w_fn: Callable, t: np.ndarray, R0: np.ndarray, params=(), substeps: int = 8
 ) -> np.ndarray:
-    """Attitude at the times `t` from an analytic body rate ``w_fn(t) -> (3,)``.
+    """Attitude at the times `t` from an analytic body rate ``w_fn(t, params) -> (3,)``.
 
     Classical RK4 on the unit quaternion with `substeps` steps per interval,
-    renormalised each interval.
+    renormalised each interval.  `w_fn` should be a module-level function
+    (it is a static argument of the compiled loop, so the loop compiles once
+    per function, not once per call).
     """
-    t = jnp.asarray(t, dtype=jnp.float64)
-    q0 = jnp.asarray(_matrix_to_quat(R0))
+    qs = _integrate_quaternion(
+        w_fn, jnp.asarray(t, dtype=jnp.float64), jnp.asarray(_matrix_to_quat(R0)),
+        jax.tree_util.tree_map(jnp.asarray, params), substeps,
+    )
+    return np.asarray(_quat_to_matrix(qs))
 
+
+@partial(jax.jit, static_argnums=(0, 4))
+def _integrate_quaternion(w_fn, t, q0, params, substeps):
     def interval(q, bounds):
         t0, t1 = bounds
         h = (t1 - t0) / substeps
 
         def sub(i, q):
             s = t0 + i * h
-            k1 = _quat_rate(q, w_fn(s))
-            k2 = _quat_rate(q + 0.5 * h * k1, w_fn(s + 0.5 * h))
-            k3 = _quat_rate(q + 0.5 * h * k2, w_fn(s + 0.5 * h))
-            k4 = _quat_rate(q + h * k3, w_fn(s + h))
+            k1 = _quat_rate(q, w_fn(s, params))
+            k2 = _quat_rate(q + 0.5 * h * k1, w_fn(s + 0.5 * h, params))
+            k3 = _quat_rate(q + 0.5 * h * k2, w_fn(s + 0.5 * h, params))
+            k4 = _quat_rate(q + h * k3, w_fn(s + h, params))
             return q + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
 
         q = jax.lax.fori_loop(0, substeps, sub, q)
@@ -167,8 +176,19 @@ def integrate_attitude(
         return q, q
 
     _, qs = jax.lax.scan(interval, q0, (t[:-1], t[1:]))
-    qs = jnp.concatenate([q0[None], qs], axis=0)
-    return np.asarray(_quat_to_matrix(qs))
+    return jnp.concatenate([q0[None], qs], axis=0)
+
+
+def _sine_rate(s, params):
+    amplitude, omega, t0 = params
+    return amplitude * jnp.sin(omega * (s - t0))
+
+
+def _spline_rate(s, params):
+    c, x = params
+    i = jnp.clip(jnp.searchsorted(x, s, side="right") - 1, 0, x.shape[0] - 2)
+    d = s - x[i]
+    return ((c[0, i] * d + c[1, i]) * d + c[2, i]) * d + c[3, i]
 
 
 def _finish(t, w, wdot, R, pos, vel, acc, reference=None) -> Trajectory:
@@ -292,11 +312,10 @@ def tumble(
     f = 2 * np.pi * np.asarray(frequency_hz, dtype=np.float64)
     B = np.asarray(translation_m, dtype=np.float64)
     ft = 2 * np.pi * translation_hz
-    Aj, fj = jnp.asarray(A), jnp.asarray(f)
     tt = t[:, None] - t[0]
     w = A * np.sin(f * tt)
     wdot = A * f * np.cos(f * tt)
-    R = integrate_attitude(lambda s: Aj * jnp.sin(fj * (s - t[0])), t, np.eye(3))
+    R = integrate_attitude(_sine_rate, t, np.eye(3), (A, f, np.float64(t[0])))
     pos = B * (1 - np.cos(ft * tt))
     vel = B * ft * np.sin(ft * tt)
     acc = B * ft * ft * np.cos(ft * tt)
@@ -397,15 +416,7 @@ def from_csv(t: np.ndarray, *, path: str | Path) -> Trajectory:
     else:
         wdot_s = w_s.derivative()
     fine = np.linspace(t[0], t[-1], 8 * (len(t) - 1) + 1)
-    coeffs = [jnp.asarray(c) for c in (w_s.c, w_s.x)]
-
-    def w_fn(s):
-        c, x = coeffs
-        i = jnp.clip(jnp.searchsorted(x, s, side="right") - 1, 0, x.shape[0] - 2)
-        d = s - x[i]
-        return ((c[0, i] * d + c[1, i]) * d + c[2, i]) * d + c[3, i]
-
-    R_fine = integrate_attitude(w_fn, fine, np.eye(3), substeps=2)
+    R_fine = integrate_attitude(_spline_rate, fine, np.eye(3), (w_s.c, w_s.x), substeps=2)
     g_n = np.array([0.0, 0.0, -GRAVITY])
     acc_fine = np.einsum("tij,tj->ti", R_fine, p_s(fine)) + g_n
     dt = np.diff(fine)[:, None]

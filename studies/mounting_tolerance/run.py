@@ -12,7 +12,8 @@ geometry the study computes kappa and GDOP (normalised, L/2 = 1), the coupling
 the as-built layout itself has (max |C_w|, max |C_p|), and what the *nominal*
 estimator S suffers: the angular acceleration that gravity leaks into it at
 rest, ``S_w J_true [0; g_body]``, and the rate error this integrates to in
-30 s.  A static simulation for a few draws checks the leak against the
+30 s; and, turning at 1 rad/s about z, the centripetal terms it no longer
+cancels, ``|S_w K_true q(w)|``.  A static simulation for a few draws checks the leak against the
 simulator.  Writes ``table.md``, ``table.csv``, ``summary.json``,
 ``mounting_tolerance.png`` (atomically).
 """
@@ -57,6 +58,10 @@ def metrics(layout, positions, directions, S_nom) -> dict[str, float]:
     # Nominal estimator on as-built readings at rest, level: a = J_true [0; (0, 0, g)].
     J_m = np.asarray(regression_matrix(positions, directions))
     leak = S_nom[:3] @ (J_m[:, 3:] @ np.array([0.0, 0.0, GRAVITY]))
+    # ... and turning at 1 rad/s about z: the centripetal terms the nominal (decoupled)
+    # estimator assumes cancel, S_w K_true q(w), no longer do.
+    K_m = np.asarray(centripetal_matrix(positions, directions))
+    turning = S_nom[:3] @ (K_m @ np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0]))
     return {
         "kappa": float(s[0] / s[-1]),
         "gdop": float(math.sqrt(np.trace(info_inv))),
@@ -64,6 +69,7 @@ def metrics(layout, positions, directions, S_nom) -> dict[str, float]:
         "coupling_p": float(np.abs(C[3:]).max()),
         "leak": float(np.linalg.norm(leak)),
         "rate_error_30s_dps": float(math.degrees(np.linalg.norm(leak) * HORIZON_S)),
+        "turning": float(np.linalg.norm(turning)),
     }
 
 
@@ -111,7 +117,7 @@ def main(argv=None) -> None:
     summary = {"layout": layout.name, "edge_m": args.edge, "draws": args.draws,
                "horizon_s": HORIZON_S, "rows": rows, "simulation_check": checks}
     write_text_atomic(args.out / "summary.json", json.dumps(summary, indent=2) + "\n")
-    keys = ["kappa", "gdop", "coupling_w", "coupling_p", "leak", "rate_error_30s_dps"]
+    keys = ["kappa", "gdop", "coupling_w", "coupling_p", "leak", "rate_error_30s_dps", "turning"]
     csv = ["kind,level,unit," + ",".join(k + s for k in keys for s in ("", "_p90"))]
     csv += [f"{r['kind']},{r['level']},{r['unit']}," + ",".join(str(r[k + s]) for k in keys for s in ("", "_p90"))
             for r in rows]
@@ -120,17 +126,19 @@ def main(argv=None) -> None:
         f"{layout.name} on a {args.edge * 1000:g} mm cube, {args.draws} seeded draws per level; "
         "median (90th percentile). κ, GDOP and coupling are for the as-built geometry, normalised "
         "(L/2 = 1); the leak is the angular acceleration the nominal estimator reads at rest, level, "
-        f"and the rate error is that leak integrated for {HORIZON_S:g} s.",
+        f"and the rate error is that leak integrated for {HORIZON_S:g} s; the last column is the "
+        "angular-acceleration error of the nominal estimator while turning at 1 rad/s about z.",
         "",
-        "| perturbation | κ | GDOP | max abs C_w | max abs C_p | gravity leak (rad/s²) | rate error at 30 s (deg/s) |",
-        "|---|---|---|---|---|---|---|",
+        "| perturbation | κ | GDOP | max abs C_w | max abs C_p | gravity leak (rad/s²) | rate error at 30 s (deg/s) | ω̇ error turning at 1 rad/s (rad/s²) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         md.append(
             f"| {r['kind']} {r['level']:g} {r['unit']} | {r['kappa']:.4f} ({r['kappa_p90']:.4f}) | "
             f"{r['gdop']:.4f} ({r['gdop_p90']:.4f}) | {r['coupling_w']:.2e} ({r['coupling_w_p90']:.2e}) | "
             f"{r['coupling_p']:.2e} ({r['coupling_p_p90']:.2e}) | {r['leak']:.2e} ({r['leak_p90']:.2e}) | "
-            f"{r['rate_error_30s_dps']:.3g} ({r['rate_error_30s_dps_p90']:.3g}) |"
+            f"{r['rate_error_30s_dps']:.3g} ({r['rate_error_30s_dps_p90']:.3g}) | "
+            f"{r['turning']:.2e} ({r['turning_p90']:.2e}) |"
         )
     md += ["", "Simulation check (static, 0.2 mm and 2 mrad mounting std, ideal sensors otherwise):", "",
            "| seed | simulated rate error at 30 s (deg/s) | predicted (deg/s) |", "|---|---|---|"]
