@@ -53,6 +53,10 @@ def test_adxl345_run_has_counts_and_tachometer(tmp_path):
         (["--rate", "-5"], "rate: must be positive"),
         (["--scenario", "csv", "--trajectory", "bad.csv"], "bad.csv:3: column w_z: 'x' is not a number"),
         (["--estimator", "augmented", "--scenario", "static"], None),
+        (["--seed", "-3"], "seed: must be a non-negative integer"),
+        (["--plot", "fig.jpg"], "fig.jpg: plot file must end in .png, .pdf or .svg"),
+        (["--edge", "0"], "--edge: must be positive"),
+        (["--scenario", "tumble", "--tilt-deg", "2"], "--tilt-deg: applies to --scenario rotating-table only"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(tmp_path, args, message):

@@ -48,8 +48,10 @@ def simulate(
     from gfopt.errors import GfoptError
     from gfopt.simulate import SensorModel, error_summary, estimate, layout_in_metres
     from gfopt.simulate import simulate as run_simulation
-    from gfopt.simulate._output import format_summary, plot_run, write_run_csv
+    from gfopt.simulate._output import check_plot_path, format_summary, plot_run, write_run_csv
 
+    if plot is not None:
+        check_plot_path(plot)  # before any work, so a bad name leaves no output behind
     if edge is not None and not edge > 0:
         raise GfoptError(f"must be positive, got {edge}", where="--edge")
     for name, value in (("--bias-mg", bias_mg), ("--scale-ppm", scale_ppm),
@@ -82,8 +84,8 @@ def simulate(
     run = run_simulation(nominal, scenario=scenario, duration=duration, rate_hz=rate, seed=seed,
                          sensor_model=model, **options)
     est = estimate(nominal, run.readings, rate, estimator=estimator)
-    if output is not None:
-        write_run_csv(run, est, output)
     if plot is not None:
         plot_run(run, est, plot)
+    if output is not None:
+        write_run_csv(run, est, output)
     print(format_summary(run, est, error_summary(run, est)))

@@ -13,7 +13,17 @@ from gfopt.errors import GfoptError
 from gfopt.simulate._estimate import Estimate
 from gfopt.simulate._run import Run
 
-__all__ = ["run_columns", "write_run_csv", "format_summary", "plot_run"]
+__all__ = ["run_columns", "write_run_csv", "format_summary", "plot_run", "check_plot_path"]
+
+PLOT_FORMATS = ("png", "pdf", "svg")
+
+
+def check_plot_path(path: str | Path) -> str:
+    """The figure format of `path` (its suffix); raises GfoptError for any other suffix."""
+    fmt = Path(path).suffix.lower().lstrip(".")
+    if fmt not in PLOT_FORMATS:
+        raise GfoptError("plot file must end in .png, .pdf or .svg", where=str(path))
+    return fmt
 
 
 def run_columns(run: Run, est: Estimate) -> dict[str, np.ndarray]:
@@ -88,9 +98,7 @@ def plot_run(run: Run, est: Estimate, path: str | Path) -> None:
     import matplotlib.pyplot as plt
 
     path = Path(path)
-    fmt = path.suffix.lower().lstrip(".")
-    if fmt not in ("png", "pdf", "svg"):
-        raise GfoptError("plot file must end in .png, .pdf or .svg", where=str(path))
+    fmt = check_plot_path(path)
     fig, axes = plt.subplots(3, 3, figsize=(11, 7), sharex=True)
     rows = (
         ("w", "rad/s", run.w_true, est.w),
@@ -111,6 +119,9 @@ def plot_run(run: Run, est: Estimate, path: str | Path) -> None:
     buf = io.BytesIO()
     fig.savefig(buf, format=fmt, dpi=110)
     plt.close(fig)
-    write_bytes_atomic(path, buf.getvalue())
+    try:
+        write_bytes_atomic(path, buf.getvalue())
+    except OSError as exc:
+        raise GfoptError(f"cannot write ({exc.strerror})", where=str(path)) from None
 
 

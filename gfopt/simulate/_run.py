@@ -135,6 +135,8 @@ def simulate(
         raise GfoptError(
             f"unknown scenario {scenario!r} (known: {', '.join(SCENARIOS)})", where="scenario"
         )
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise GfoptError(f"must be a non-negative integer, got {seed!r}", where="seed")
     model = SensorModel.adxl345() if sensor_model is None else sensor_model
     t = sample_times(duration, rate_hz)
     if scenario == "rotating-table":
