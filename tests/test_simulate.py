@@ -372,3 +372,15 @@ def test_trajectory_shorter_than_run(tmp_path):
     _write_tumble_csv(path, duration=1.0)
     with pytest.raises(GfoptError, match="shorter"):
         simulate(metres("hm2017-proposed"), "csv", duration=2.0, path=path)
+
+
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), amplitude=st.floats(10.0, 5000.0))
+def test_quantisation_error_is_half_an_lsb_below_full_scale(seed, amplitude):
+    layout = metres("hm2017-proposed")
+    model = SensorModel(noise=False)
+    run = simulate(layout, "tumble", duration=0.5, seed=seed, sensor_model=model,
+                   amplitude_dps=(amplitude, amplitude / 2, amplitude / 3))
+    inside = np.abs(run.exact) < 16 * GRAVITY - ADXL345_LSB
+    assert np.all(np.abs(run.readings - run.exact)[inside] <= ADXL345_LSB / 2 + 1e-12)
+    assert np.all(np.abs(run.readings) <= 4096 * ADXL345_LSB)
