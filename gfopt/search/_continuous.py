@@ -1,0 +1,100 @@
+"""Batched multistart local search: augmented Lagrangian around optimistix BFGS.
+
+For one design ``(x, slots, axes)`` the decoupling rows ``c(x)`` of the
+coupling matrix must vanish.  The augmented Lagrangian
+
+    L(x; lam, mu) = f(x) + lam . c(x) + (mu / 2) |c(x)|^2 + gauge(x)
+
+is minimised by BFGS (:func:`optimistix.minimise`) for a fixed number of
+outer rounds, with the first-order multiplier update ``lam += mu c`` and
+``mu`` grown geometrically (capped).  One compiled function solves a whole
+batch of starts (``jax.vmap``); it is built once per problem shape, settings
+and batch size and cached.  There are no host callbacks inside, so the same
+code runs on an accelerator.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import jax
+import jax.numpy as jnp
+import optimistix as optx
+
+from gfopt.search._model import DesignSpace
+from gfopt.search._problem import SearchProblem
+
+__all__ = ["batch_solver", "random_starts", "EXPLORE", "POLISH", "MU0"]
+
+#: Solver settings: (augmented-Lagrangian rounds, BFGS steps per round,
+#: initial mu, growth of mu per round, BFGS tolerance).  Exploration is
+#: cheap and rough; the polish, run on a few designs, is long and tight and
+#: leaves the KKT Newton steps (:mod:`gfopt.search._polish`) little to do.
+EXPLORE = (6, 120, 10.0, 8.0, 1e-9)
+POLISH = (10, 400, 10.0, 6.0, 1e-13)
+MU0 = 10.0
+MU_MAX = 1e9
+
+
+def batch_solver(problem: SearchProblem, settings=EXPLORE):
+    """A jitted batched solver.
+
+    ``(x (B,P), slots (B,n), axes (B,n), weight (B,), lam (B,m), mu (B,))
+    -> (x, lam, mu, f, |c|, gdop, kappa)``.  ``|c|`` is the largest
+    absolute entry of the coupling rows that must vanish (0 without
+    decoupling); a start that breaks down scores ``inf``.
+    """
+    return _batch_solver(dataclasses.replace(problem, weight=0.0), tuple(settings))
+
+
+@functools.lru_cache(maxsize=None)
+def _batch_solver(problem: SearchProblem, settings):
+    space = DesignSpace(problem)
+    constrained = problem.coupling_rows[1] > problem.coupling_rows[0]
+    outer, inner, _, growth, tol = settings
+    solver = optx.BFGS(rtol=tol, atol=tol)
+    n_rounds = outer if constrained else 2
+
+    def merit(x, args):
+        slots, axes, weight, lam, mu = args
+        f, c = space.objective(x, slots, axes, weight)
+        return f + jnp.dot(lam, c) + 0.5 * mu * jnp.dot(c, c) + space.gauge(x)
+
+    def finish(x, slots, axes, weight, lam, mu):
+        f, c = space.objective(x, slots, axes, weight)
+        g, k = space.figures(x, slots, axes)
+        viol = jnp.max(jnp.abs(c)) if constrained else jnp.zeros((), x.dtype)
+        bad = ~(jnp.isfinite(f) & jnp.isfinite(viol) & jnp.isfinite(g))
+        inf = jnp.asarray(jnp.inf, x.dtype)
+        return x, lam, mu, jnp.where(bad, inf, f), jnp.where(bad, inf, viol), g, k
+
+    def solve_one(x0, slots, axes, weight, lam0, mu0):
+        def round_(carry, _):
+            x, lam, mu = carry
+            args = (slots, axes, weight, lam, mu)
+            sol = optx.minimise(merit, solver, x, args, max_steps=inner, throw=False)
+            x = jnp.where(jnp.all(jnp.isfinite(sol.value)), sol.value, x)
+            if constrained:
+                _, c = space.objective(x, slots, axes, weight)
+                lam = lam + mu * c
+                mu = jnp.minimum(mu * growth, MU_MAX)
+            return (x, lam, mu), None
+
+        (x, lam, mu), _ = jax.lax.scan(round_, (x0, lam0, mu0), None, length=n_rounds)
+        return finish(x, slots, axes, weight, lam, mu)
+
+    if space.n_params == 0:
+        return jax.jit(jax.vmap(finish))
+    return jax.jit(jax.vmap(solve_one))
+
+
+@functools.lru_cache(maxsize=None)
+def _starts_fn(problem: SearchProblem, count: int):
+    space = DesignSpace(problem)
+    return jax.jit(lambda key: space.random_starts(key, count))
+
+
+def random_starts(problem: SearchProblem, key, count: int):
+    """``count`` random designs (jitted once per problem shape and count)."""
+    return _starts_fn(dataclasses.replace(problem, weight=0.0), count)(key)
