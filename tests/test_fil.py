@@ -80,20 +80,33 @@ def test_boards_give_identical_estimates_and_tolerance_can_fail():
     assert not c.passed and "FAIL" in c.lines()[-1]
 
 
-def test_fil_cli_and_errors(tmp_path):
+def test_fil_cli(tmp_path):
     proc = run_cli("fil", "--layout", "hm2017-proposed", "--board", "host", "--frames", "100",
                    "--inject", "flip=0.005", "--seed", "3")
     assert proc.returncode == 0, proc.stderr
     assert "result: PASS" in proc.stdout and "injected:" in proc.stdout
-    # A port that does not exist: one line, exit 2.
+    # A port that does not exist: one line, exit 2, no traceback.
     dead = run_cli("fil", "--layout", "hm2017-proposed", "--port", str(tmp_path / "ttyNONE"),
                    "--frames", "10")
     assert dead.returncode == 2 and dead.stderr.count("\n") == 1
     assert "cannot open serial port" in dead.stderr and "Traceback" not in dead.stderr
-    bad = run_cli("fil", "--layout", "hm2017-proposed", "--inject", "drop=2", "--frames", "10")
-    assert bad.returncode == 2 and "--inject drop" in bad.stderr
-    bad = run_cli("fil", "--layout", "hm2017-proposed", "--board", "host", "--port", "/dev/null")
-    assert bad.returncode == 2 and "either --board or --port" in bad.stderr
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--inject", "drop=2"], "--inject drop"),
+    (["--board", "host", "--port", "/dev/null"], "either --board or --port"),
+    (["--frames", "1"], "--frames"),
+    (["--window", "100"], "--window"),
+    (["--timeout", "0"], "--timeout"),
+    (["--scenario", "nowhere"], "unknown scenario"),
+])
+def test_fil_cli_bad_options(capsys, args, message):
+    from gfopt.cli import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["fil", "--layout", "hm2017-proposed", *args])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and message in err and err.count("\n") == 1
 
 
 def test_silent_board_is_an_error_not_a_hang():
