@@ -1,0 +1,243 @@
+"""Tests of the layout search: bounds, exact search, continuous search, determinism."""
+
+from __future__ import annotations
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import gfopt
+from gfopt import catalogue
+from gfopt.errors import GfoptError
+from gfopt.search import (
+    SearchProblem,
+    candidate_set,
+    certified_bound,
+    exact_search,
+    proper_axis_rotations,
+    relax,
+    search,
+)
+from gfopt.search._model import DesignSpace, quaternion_to_rotation
+
+SQRT_9_8 = math.sqrt(9 / 8)
+
+
+def _gdop(positions, directions) -> float:
+    J = np.asarray(gfopt.regression_matrix(positions, directions))
+    return float(np.sqrt(np.trace(np.linalg.inv(J.T @ J))))
+
+
+# -- the design space -------------------------------------------------------------
+def test_rotations_are_the_24_proper_axis_rotations():
+    rots = proper_axis_rotations()
+    assert rots.shape == (24, 3, 3)
+    assert np.allclose(rots[0], np.eye(3))
+    for R in rots:
+        assert np.allclose(R @ R.T, np.eye(3)) and np.isclose(np.linalg.det(R), 1.0)
+    assert len({tuple(R.ravel()) for R in rots}) == 24
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    centre=st.lists(st.floats(-1, 1), min_size=3, max_size=3),
+    q=st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(lambda v: np.linalg.norm(v) > 0.1),
+)
+def test_chip_rotation_changes_neither_information_nor_coupling(centre, q):
+    """J -> blockdiag(R) J for a chip: J^T J and C = S K are unchanged (docs/search.md)."""
+    others = np.array([[1.0, 1, 1], [-1, -1, 1], [1, -1, -1]])
+    centres = np.vstack([others, centre])
+    base = np.broadcast_to(np.eye(3), (4, 3, 3))
+    R = np.asarray(quaternion_to_rotation(jnp.asarray(q)))
+    rotated = base.copy()
+    rotated[3] = R @ base[3]
+
+    def mats(triads):
+        pos = np.repeat(centres, 3, axis=0)
+        dirs = np.asarray(triads).reshape(-1, 3)
+        J = np.asarray(gfopt.regression_matrix(pos, dirs))
+        return J.T @ J, np.asarray(gfopt.coupling_matrix(pos, dirs))
+
+    (M0, C0), (M1, C1) = mats(base), mats(rotated)
+    assert np.allclose(M0, M1, atol=1e-12)
+    assert np.allclose(C0, C1, atol=1e-9)
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_parameterisation_stays_on_the_mount_set(seed):
+    import jax
+
+    for mount in ("surface", "edges", "interior"):
+        p = SearchProblem(6, mount=mount, decouple="none")
+        space = DesignSpace(p)
+        x, s, a = space.random_starts(jax.random.PRNGKey(seed), 1)
+        x = x[0] * 7.3  # anywhere in parameter space
+        pos, dirs = (np.asarray(v) for v in space.geometry(x, s[0], a[0]))
+        assert np.all(np.abs(pos) <= 1 + 1e-12)
+        assert np.allclose(np.linalg.norm(dirs, axis=1), 1.0)
+        on_boundary = np.isclose(np.max(np.abs(pos), axis=1), 1.0)
+        if mount == "surface":
+            assert on_boundary.all()
+        if mount == "edges":
+            assert (np.sum(np.isclose(np.abs(pos), 1.0), axis=1) >= 2).all()
+
+
+# -- bounds -----------------------------------------------------------------------
+def test_relaxation_bounds_every_selection_from_its_candidates():
+    """The A-optimal relaxation value is <= GDOP of random N-subsets of its candidates."""
+    p = SearchProblem(8, decouple="none")
+    cands = candidate_set(p, per_edge=3)
+    rel = relax(p, candidates=cands, decoupled=False)
+    rng = np.random.default_rng(1)
+    j = np.concatenate([np.cross(cands.points[cands.point_of], cands.directions), cands.directions], 1)
+    checked = 0
+    for _ in range(400):
+        idx = rng.choice(len(j), 8, replace=False)
+        M = j[idx].T @ j[idx]
+        if np.linalg.eigvalsh(M)[0] < 1e-9:
+            continue
+        checked += 1
+        assert rel.value <= math.sqrt(np.trace(np.linalg.inv(M))) + 1e-12
+    assert checked > 50
+    # The rounded design comes from the candidates and is no better than the bound.
+    picked = rel.rounded(8)
+    assert len(set(picked.tolist())) == 8
+    assert rel.value >= gfopt.gdop_lower_bound(8) - 1e-6
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_certified_bound_holds_for_random_surface_layouts(seed):
+    p = SearchProblem(12, decouple="none")
+    rel = _surface_relaxation()
+    Minv = np.linalg.inv(rel.information)
+    bound = _certificate(p, Minv @ Minv)
+    rng = np.random.default_rng(seed)
+    pos = rng.uniform(-1, 1, (12, 3))
+    face = rng.integers(0, 3, 12)
+    pos[np.arange(12), face] = rng.choice([-1.0, 1.0], 12)
+    dirs = rng.normal(size=(12, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    assert bound <= _gdop(pos, dirs)
+
+
+_CACHE: dict = {}
+
+
+def _surface_relaxation():
+    if "rel" not in _CACHE:
+        _CACHE["rel"] = relax(SearchProblem(12, decouple="none"), decoupled=False)
+    return _CACHE["rel"]
+
+
+def _certificate(p, Y):
+    if "cert" not in _CACHE:
+        _CACHE["cert"] = certified_bound(p, Y, per_edge=101)
+    return _CACHE["cert"]
+
+
+def test_certified_bound_is_close_to_the_analytic_bound_on_the_surface():
+    rel = _surface_relaxation()
+    assert abs(rel.value - 1.0) < 1e-5  # the analytic bound is attained by weighted designs
+    Minv = np.linalg.inv(rel.information)
+    cert = _certificate(SearchProblem(12, decouple="none"), Minv @ Minv)
+    assert 0.99 < cert <= 1.0
+
+
+def test_aligned_relaxation_shows_axis_directions_cannot_beat_the_paper():
+    """With axis directions and 12 elements the relaxation gives sqrt(9/8), the paper's value."""
+    p = SearchProblem(12, aligned=True, decouple="none")
+    rel = relax(p, decoupled=False)
+    assert rel.value == pytest.approx(SQRT_9_8, rel=1e-6)
+    paper = gfopt.analyse(catalogue.load("hm2017-proposed"))
+    assert rel.value <= paper.gdop + 1e-9
+
+
+# -- exact (finite) search ----------------------------------------------------------
+def test_exact_search_four_chips_at_corners_is_the_tetrahedron():
+    res = exact_search(SearchProblem(4, triaxial=True, mount="corners"))
+    assert res.feasible and res.designs == math.comb(8, 4)
+    assert math.sqrt(res.objective) == pytest.approx(SQRT_9_8, abs=1e-12)
+    c = res.positions
+    # alternate corners: the product of coordinates has one sign
+    assert len({float(np.prod(v)) for v in c}) == 1
+
+
+def test_exact_search_reports_infeasible_decoupling():
+    res = exact_search(SearchProblem(6, mount="faces", aligned=True))
+    assert not res.feasible and res.feasible_designs == 0
+    # the returned layout is the best coupled one
+    assert res.objective == pytest.approx(3.0)
+
+
+def test_search_marks_recursive_layout_when_nothing_decouples(tmp_path):
+    r = search(SearchProblem(6, mount="faces", aligned=True), seed=0)
+    assert not r.feasible
+    assert r.layout.source.get("recursive") is True
+    assert "recursive" in r.layout.notes
+    assert r.metrics.coupling_label != "none"
+
+
+# -- continuous search ----------------------------------------------------------
+@pytest.fixture(scope="module")
+def chips4():
+    return search(SearchProblem(4, triaxial=True), starts=32, seed=3, batch_size=32)
+
+
+def test_four_triaxial_chips_reach_the_optimum_decoupled(chips4):
+    assert chips4.feasible
+    assert abs(chips4.gdop - SQRT_9_8) < 1e-6
+    assert chips4.metrics.coupling_label == "none"
+    assert chips4.gdop >= chips4.bounds.best - 1e-9
+    assert chips4.bounds.analytic == pytest.approx(SQRT_9_8)
+    # the exact layer proves the decoupling of the output
+    assert chips4.symbolic is not None and chips4.symbolic["snapped"]
+    assert chips4.symbolic["decoupled_angular"] and chips4.symbolic["decoupled_linear"]
+    from gfopt import symbolic
+
+    exact = symbolic.analyse(chips4.layout, snap=True)
+    assert exact.decoupled_angular and exact.decoupled_linear
+
+
+def test_search_is_deterministic_under_a_seed(chips4):
+    again = search(SearchProblem(4, triaxial=True), starts=32, seed=3, batch_size=32)
+    assert again.layout.geometry_equal(chips4.layout)
+    assert again.layout.content_hash() == chips4.layout.content_hash()
+
+
+def test_six_elements_small_budget_respects_bounds():
+    r = search(SearchProblem(6), starts=16, seed=1, batch_size=16)
+    assert r.layout.n_sensors == 6
+    assert r.bounds.relaxation is not None
+    # bound <= found, and the found value is what the numeric layer says
+    assert r.bounds.best <= r.gdop + 1e-9
+    assert r.bounds.relaxation_uncoupled <= r.gdop + 1e-9
+    assert r.gdop == pytest.approx(_gdop(r.layout.positions, r.layout.directions), rel=1e-12)
+    if r.feasible:
+        assert r.metrics.coupling_label == "none"
+        assert np.max(np.abs(r.metrics.coupling)) < 1e-9
+    assert np.all(np.isclose(np.max(np.abs(r.layout.positions), axis=1), 1.0))
+
+
+# -- problem validation -----------------------------------------------------------
+@pytest.mark.parametrize(
+    "kwargs, where",
+    [
+        (dict(n_units=5), "--sensors"),
+        (dict(n_units=2, triaxial=True), "--chips"),
+        (dict(n_units=9, triaxial=True, mount="corners"), "--mount"),
+        (dict(n_units=19, mount="faces"), "--mount"),
+        (dict(n_units=12, mount="sphere"), "--mount"),
+        (dict(n_units=12, weight=-1.0), "--weight"),
+    ],
+)
+def test_bad_problems_are_one_line_errors(kwargs, where):
+    with pytest.raises(GfoptError) as info:
+        SearchProblem(**kwargs)
+    assert info.value.where == where
+    assert "\n" not in str(info.value)
