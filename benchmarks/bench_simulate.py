@@ -41,6 +41,7 @@ def median_time(fn, repeats: int) -> float:
 
 def numpy_loop_rk4(S, C, a, h):
     """Baseline: the recursive estimator as a per-sample Python loop."""
+
     def q(w):
         return np.array([w[0] ** 2, w[1] ** 2, w[2] ** 2, w[0] * w[1], w[0] * w[2], w[1] * w[2]])
 
@@ -70,22 +71,29 @@ def main(argv=None) -> None:
     rate = 100.0
     model = SensorModel.adxl345()
 
-    print(f"1. simulate + estimate, hm2017-proposed ({n} signals), {args.duration:g} s at {rate:g} Hz, "
-          f"median of {args.repeats}")
+    print(
+        f"1. simulate + estimate, hm2017-proposed ({n} signals), {args.duration:g} s at {rate:g} Hz, "
+        f"median of {args.repeats}"
+    )
     print(f"{'case':<34}{'seconds':>10}{'sensor-samples/s':>20}{'vs baseline':>14}")
     run = simulate(layout, "rotating-table", 30.0, rate, 0, model)
     S, C = estimator_matrices(layout)
-    base_t = median_time(lambda: numpy_loop_rk4(S, C, run.readings, 1 / rate), max(1, args.repeats // 2))
+    base_t = median_time(
+        lambda: numpy_loop_rk4(S, C, run.readings, 1 / rate), max(1, args.repeats // 2)
+    )
     base_rate = run.readings.size / base_t
     print(f"{'baseline: NumPy loop, recursive':<34}{base_t:>10.4f}{base_rate:>20.3e}{1.0:>14.1f}")
     big = simulate(layout, "rotating-table", args.duration, rate, 1, model).readings
     t_est = median_time(lambda: estimate(layout, big, rate, estimator="recursive"), args.repeats)
-    print(f"{'estimate only: recursive (JAX)':<34}{t_est:>10.4f}{big.size / t_est:>20.3e}"
-          f"{big.size / t_est / base_rate:>14.1f}")
+    print(
+        f"{'estimate only: recursive (JAX)':<34}{t_est:>10.4f}{big.size / t_est:>20.3e}"
+        f"{big.size / t_est / base_rate:>14.1f}"
+    )
     results = {}
     for scenario in ("rotating-table", "tumble"):
         for est_name in ("linear", "recursive", "augmented"):
-            def case():
+
+            def case(scenario=scenario, est_name=est_name):
                 r = simulate(layout, scenario, args.duration, rate, 1, model)
                 estimate(layout, r.readings, rate, estimator=est_name)
                 return r
@@ -93,12 +101,17 @@ def main(argv=None) -> None:
             samples = simulate(layout, scenario, args.duration, rate, 1, model).readings.size
             t = median_time(case, args.repeats)
             results[(scenario, est_name)] = samples / t
-            print(f"{scenario + ' + ' + est_name:<34}{t:>10.4f}{samples / t:>20.3e}{samples / t / base_rate:>14.1f}")
+            print(
+                f"{scenario + ' + ' + est_name:<34}{t:>10.4f}{samples / t:>20.3e}{samples / t / base_rate:>14.1f}"
+            )
     worst = min(results.values())
-    print(f"slowest case: {worst:.3e} sensor-samples/s (target 1e6: {'met' if worst >= 1e6 else 'NOT met'})")
+    print(
+        f"slowest case: {worst:.3e} sensor-samples/s (target 1e6: {'met' if worst >= 1e6 else 'NOT met'})"
+    )
 
     gfopt = shutil.which("gfopt") or str(Path(sys.executable).with_name("gfopt"))
     with tempfile.TemporaryDirectory() as tmp:
+
         def wall(cmd):
             times = []
             for _ in range(args.cli_runs):
@@ -108,13 +121,30 @@ def main(argv=None) -> None:
             return statistics.median(times)
 
         t_help = wall([gfopt, "--help"])
-        t_sim = wall([gfopt, "simulate", "hm2017-proposed", "--scenario", "rotating-table",
-                      "--duration", "30", "--rate", "100", "--seed", "0", "-o", "run.csv"])
+        t_sim = wall(
+            [
+                gfopt,
+                "simulate",
+                "hm2017-proposed",
+                "--scenario",
+                "rotating-table",
+                "--duration",
+                "30",
+                "--rate",
+                "100",
+                "--seed",
+                "0",
+                "-o",
+                "run.csv",
+            ]
+        )
     print()
     print(f"2. command end to end, process start included, median of {args.cli_runs}")
     print(f"{'command':<60}{'seconds':>10}{'ratio':>8}")
     print(f"{'gfopt --help (baseline)':<60}{t_help:>10.3f}{1.0:>8.2f}")
-    print(f"{'gfopt simulate hm2017-proposed --duration 30 --rate 100 -o':<60}{t_sim:>10.3f}{t_sim / t_help:>8.2f}")
+    print(
+        f"{'gfopt simulate hm2017-proposed --duration 30 --rate 100 -o':<60}{t_sim:>10.3f}{t_sim / t_help:>8.2f}"
+    )
     print(f"target < 5 s: {'met' if t_sim < 5 else 'NOT met'}")
 
 

@@ -59,6 +59,7 @@ def rigid_body_readings(positions, directions, w, wdot, p):
 
 def rk4_loop(S, C, a, h, w0):
     """The shared recursive estimator written out as a plain loop."""
+
     def q(w):
         return np.array([w[0] ** 2, w[1] ** 2, w[2] ** 2, w[0] * w[1], w[0] * w[2], w[1] * w[2]])
 
@@ -81,7 +82,9 @@ def rk4_loop(S, C, a, h, w0):
 
 
 # -- truth ------------------------------------------------------------------------
-@pytest.mark.parametrize("make", [static, rotating_table, tumble], ids=["static", "table", "tumble"])
+@pytest.mark.parametrize(
+    "make", [static, rotating_table, tumble], ids=["static", "table", "tumble"]
+)
 def test_truth_is_a_consistent_rigid_body_motion(make):
     t = np.arange(0, 12.0, 1e-3)
     tr = make(t)
@@ -109,7 +112,9 @@ def test_rotating_table_profile_and_tachometer():
     assert np.allclose(tr.reference["tachometer"], tr.w[:, 2])
     # spin-up, hold, reverse, stop
     assert set(np.round(np.degrees(tr.reference["command"]), 6)) == {0.0, 60.0, -60.0}
-    assert np.isclose(np.degrees(tr.w[1000, 2]), 60.0) and np.isclose(np.degrees(tr.w[2000, 2]), -60.0)
+    assert np.isclose(np.degrees(tr.w[1000, 2]), 60.0) and np.isclose(
+        np.degrees(tr.w[2000, 2]), -60.0
+    )
     assert abs(tr.w[0, 2]) == 0 and abs(tr.w[-1, 2]) < 1e-12
     # The tilt leaks gravity into x and y: |p_xy| = g sin(tilt).
     assert np.allclose(np.hypot(tr.p[:, 0], tr.p[:, 1]), GRAVITY * np.sin(np.radians(2.0)))
@@ -119,7 +124,9 @@ def test_rotating_table_profile_and_tachometer():
 def test_exact_readings_match_rigid_body_kinematics():
     layout = metres("hm2017-proposed")
     run = simulate(layout, "tumble", duration=2.0, rate_hz=50.0, sensor_model=SensorModel.ideal())
-    ref = rigid_body_readings(layout.positions, layout.directions, run.w_true, run.wdot_true, run.p_true)
+    ref = rigid_body_readings(
+        layout.positions, layout.directions, run.w_true, run.wdot_true, run.p_true
+    )
     assert np.max(np.abs(run.readings - ref)) < 1e-12
     assert run.counts is None
 
@@ -134,7 +141,9 @@ def test_ideal_sensors_give_truth_to_integration_error(name, scenario, estimator
     layout = metres(name)
     errors = []
     for rate in (100.0, 200.0):
-        run = simulate(layout, scenario, duration=10.0, rate_hz=rate, sensor_model=SensorModel.ideal())
+        run = simulate(
+            layout, scenario, duration=10.0, rate_hz=rate, sensor_model=SensorModel.ideal()
+        )
         est = estimate(layout, run.readings, rate, estimator=estimator)
         summary = error_summary(run, est)
         errors.append(max(summary[f"w_{a}"]["max"] for a in "xyz"))
@@ -178,7 +187,12 @@ def test_linear_refuses_a_coupled_layout_unless_told():
 
 def test_augmented_observability_by_layout():
     ok = {n: augmented_observability(metres(n))[0] for n in LAYOUTS}
-    assert ok == {"hm2017-proposed": True, "hm2017-a1": False, "hm2017-a2": False, "hm2017-a3": True}
+    assert ok == {
+        "hm2017-proposed": True,
+        "hm2017-a1": False,
+        "hm2017-a2": False,
+        "hm2017-a3": True,
+    }
     assert "rank [J K] = 12" in augmented_observability(metres("hm2017-proposed"))[1]
     with pytest.raises(GfoptError, match="cannot observe"):
         estimate(metres("hm2017-a1"), np.zeros((5, 6)), 100.0, estimator="augmented")
@@ -239,14 +253,20 @@ def test_noise_density_and_bias():
 
 def test_output_data_rate_holds_samples():
     layout = metres("hm2017-proposed")
-    run = simulate(layout, "tumble", duration=1.0, rate_hz=200.0, sensor_model=SensorModel(odr_hz=100.0))
+    run = simulate(
+        layout, "tumble", duration=1.0, rate_hz=200.0, sensor_model=SensorModel(odr_hz=100.0)
+    )
     assert np.array_equal(run.readings[0::2][:100], run.readings[1::2][:100])
 
 
 def test_mounting_and_misalignment_change_the_true_geometry():
     layout = metres("hm2017-proposed")
-    model = SensorModel.ideal().replace(mount_position_std_m=1e-3, mount_angle_std_rad=1e-2,
-                                        misalignment_std_rad=1e-2, scale_factor_std=1e-2)
+    model = SensorModel.ideal().replace(
+        mount_position_std_m=1e-3,
+        mount_angle_std_rad=1e-2,
+        misalignment_std_rad=1e-2,
+        scale_factor_std=1e-2,
+    )
     run = simulate(layout, "static", duration=1.0, seed=4, sensor_model=model)
     shift = run.true_positions - layout.positions
     for chip in layout.chip_ids:  # a chip moves as one piece
@@ -298,12 +318,23 @@ def test_eq27_matches_strapdown_of_biased_static_unit():
 def test_one_sample_least_squares_inverts_the_model(state, name):
     """[wdot; p] = S a - C q(w) holds exactly for any state (eq 22)."""
     layout = metres(name)
-    w, wdot, p = (np.array(state[i:i + 3])[None] for i in (0, 3, 6))
+    w, wdot, p = (np.array(state[i : i + 3])[None] for i in (0, 3, 6))
     a = rigid_body_readings(layout.positions, layout.directions, w, wdot, p)
     S, C = estimator_matrices(layout)
-    q = np.array([w[0, 0] ** 2, w[0, 1] ** 2, w[0, 2] ** 2, w[0, 0] * w[0, 1], w[0, 0] * w[0, 2], w[0, 1] * w[0, 2]])
+    q = np.array(
+        [
+            w[0, 0] ** 2,
+            w[0, 1] ** 2,
+            w[0, 2] ** 2,
+            w[0, 0] * w[0, 1],
+            w[0, 0] * w[0, 2],
+            w[0, 1] * w[0, 2],
+        ]
+    )
     x = S @ a[0] - C @ q
-    assert np.allclose(x, np.concatenate([wdot[0], p[0]]), atol=1e-9 * (1 + np.abs(state).max() ** 2))
+    assert np.allclose(
+        x, np.concatenate([wdot[0], p[0]]), atol=1e-9 * (1 + np.abs(state).max() ** 2)
+    )
 
 
 # -- bad input ----------------------------------------------------------------------
@@ -338,7 +369,9 @@ def test_csv_trajectory_reproduces_the_file(tmp_path):
     path = tmp_path / "traj.csv"
     _write_tumble_csv(path)
     layout = metres("hm2017-proposed")
-    run = simulate(layout, "csv", duration=4.0, rate_hz=100.0, path=path, sensor_model=SensorModel.ideal())
+    run = simulate(
+        layout, "csv", duration=4.0, rate_hz=100.0, path=path, sensor_model=SensorModel.ideal()
+    )
     ref = tumble(run.t)
     assert np.abs(run.w_true - ref.w).max() < 1e-5
     assert np.abs(run.wdot_true - ref.wdot).max() < 1e-3
@@ -351,10 +384,14 @@ def test_csv_trajectory_reproduces_the_file(tmp_path):
     "content,match",
     [
         ("t,w_x,w_y,w_z,p_x,p_y\n0,0,0,0,0,0\n", r"traj\.csv:1: missing column 'p_z'"),
-        ("t,w_x,w_y,w_z,p_x,p_y,p_z\n0,0,0,0,0,0,9.8\n0.1,0,zero,0,0,0,9.8\n",
-         r"traj\.csv:3: column w_y: 'zero' is not a number"),
-        ("t,w_x,w_y,w_z,p_x,p_y,p_z\n0,0,0,0,0,0,9.8\n0,0,0,0,0,0,9.8\n",
-         r"traj\.csv:3: column t: times must increase"),
+        (
+            "t,w_x,w_y,w_z,p_x,p_y,p_z\n0,0,0,0,0,0,9.8\n0.1,0,zero,0,0,0,9.8\n",
+            r"traj\.csv:3: column w_y: 'zero' is not a number",
+        ),
+        (
+            "t,w_x,w_y,w_z,p_x,p_y,p_z\n0,0,0,0,0,0,9.8\n0,0,0,0,0,0,9.8\n",
+            r"traj\.csv:3: column t: times must increase",
+        ),
         ("t,w_x,w_y,w_z,p_x,p_y,p_z\n0,0,0,0,0,0\n", r"traj\.csv:2: has 6 fields"),
         ("t,w_x,w_y,w_z,p_x,p_y,p_z\n0,0,0,0,0,0,9.8\n", r"needs at least 4 samples"),
         ("t,w_x,w_y,w_z,p_x,p_y,p_z,speed\n", r"unknown column 'speed'"),
@@ -379,8 +416,14 @@ def test_trajectory_shorter_than_run(tmp_path):
 def test_quantisation_error_is_half_an_lsb_below_full_scale(seed, amplitude):
     layout = metres("hm2017-proposed")
     model = SensorModel(noise=False)
-    run = simulate(layout, "tumble", duration=0.5, seed=seed, sensor_model=model,
-                   amplitude_dps=(amplitude, amplitude / 2, amplitude / 3))
+    run = simulate(
+        layout,
+        "tumble",
+        duration=0.5,
+        seed=seed,
+        sensor_model=model,
+        amplitude_dps=(amplitude, amplitude / 2, amplitude / 3),
+    )
     inside = np.abs(run.exact) < 16 * GRAVITY - ADXL345_LSB
     assert np.all(np.abs(run.readings - run.exact)[inside] <= ADXL345_LSB / 2 + 1e-12)
     assert np.all(np.abs(run.readings) <= 4096 * ADXL345_LSB)

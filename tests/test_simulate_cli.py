@@ -14,20 +14,38 @@ GFOPT = str(Path(sys.executable).with_name("gfopt"))
 
 
 def gfopt(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([GFOPT, *args], cwd=cwd, capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [GFOPT, *args], cwd=cwd, capture_output=True, text=True, timeout=120, check=False
+    )
 
 
 def test_ideal_run_writes_csv_and_plot_and_summary(tmp_path):
-    res = gfopt("simulate", "hm2017-a1", "--scenario", "tumble", "--duration", "5", "--seed", "3",
-                "--ideal", "-o", "run.csv", "--plot", "run.png", cwd=tmp_path)
+    res = gfopt(
+        "simulate",
+        "hm2017-a1",
+        "--scenario",
+        "tumble",
+        "--duration",
+        "5",
+        "--seed",
+        "3",
+        "--ideal",
+        "-o",
+        "run.csv",
+        "--plot",
+        "run.png",
+        cwd=tmp_path,
+    )
     assert res.returncode == 0, res.stderr
     df = pd.read_csv(tmp_path / "run.csv")
     for q in ("w", "wdot", "p"):
         for a in "xyz":
             assert {f"{q}_{a}_true", f"{q}_{a}_est"} <= set(df.columns)
     assert len(df) == 501 and df["t"].iloc[-1] == pytest.approx(5.0)
-    err = np.abs(df[["w_x_est", "w_y_est", "w_z_est"]].to_numpy()
-                 - df[["w_x_true", "w_y_true", "w_z_true"]].to_numpy())
+    err = np.abs(
+        df[["w_x_est", "w_y_est", "w_z_est"]].to_numpy()
+        - df[["w_x_true", "w_y_true", "w_z_true"]].to_numpy()
+    )
     assert err.max() < 1e-3
     assert (tmp_path / "run.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "estimator recursive" in res.stdout and "rms error" in res.stdout
@@ -36,8 +54,21 @@ def test_ideal_run_writes_csv_and_plot_and_summary(tmp_path):
 
 
 def test_adxl345_run_has_counts_and_tachometer(tmp_path):
-    res = gfopt("simulate", "hm2017-proposed", "--duration", "3", "--seed", "1",
-                "--estimator", "augmented", "--edge", "0.1", "-o", "run.csv", cwd=tmp_path)
+    res = gfopt(
+        "simulate",
+        "hm2017-proposed",
+        "--duration",
+        "3",
+        "--seed",
+        "1",
+        "--estimator",
+        "augmented",
+        "--edge",
+        "0.1",
+        "-o",
+        "run.csv",
+        cwd=tmp_path,
+    )
     assert res.returncode == 0, res.stderr
     df = pd.read_csv(tmp_path / "run.csv")
     assert "tachometer" in df and "n_a11" in df and "a_a43" in df
@@ -51,16 +82,24 @@ def test_adxl345_run_has_counts_and_tachometer(tmp_path):
         (["--scenario", "spin"], "scenario: unknown scenario 'spin'"),
         (["--duration", "0"], "duration: must be positive"),
         (["--rate", "-5"], "rate: must be positive"),
-        (["--scenario", "csv", "--trajectory", "bad.csv"], "bad.csv:3: column w_z: 'x' is not a number"),
+        (
+            ["--scenario", "csv", "--trajectory", "bad.csv"],
+            "bad.csv:3: column w_z: 'x' is not a number",
+        ),
         (["--estimator", "augmented", "--scenario", "static"], None),
         (["--seed", "-3"], "seed: must be a non-negative integer"),
         (["--plot", "fig.jpg"], "fig.jpg: plot file must end in .png, .pdf or .svg"),
         (["--edge", "0"], "--edge: must be positive"),
-        (["--scenario", "tumble", "--tilt-deg", "2"], "--tilt-deg: applies to --scenario rotating-table only"),
+        (
+            ["--scenario", "tumble", "--tilt-deg", "2"],
+            "--tilt-deg: applies to --scenario rotating-table only",
+        ),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(tmp_path, args, message):
-    (tmp_path / "bad.csv").write_text("t,w_x,w_y,w_z,p_x,p_y,p_z\n0,0,0,0,0,0,9.8\n1,0,0,x,0,0,9.8\n")
+    (tmp_path / "bad.csv").write_text(
+        "t,w_x,w_y,w_z,p_x,p_y,p_z\n0,0,0,0,0,0,9.8\n1,0,0,x,0,0,9.8\n"
+    )
     layout = "hm2017-a1" if message is None else "hm2017-proposed"
     res = gfopt("simulate", layout, *args, "-o", "out.csv", cwd=tmp_path)
     assert res.returncode == 2

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Annotated
 
 import typer
 
@@ -11,34 +12,53 @@ from gfopt.cli._app import app
 
 @app.command()
 def simulate(
-    layout: str = typer.Argument(..., help="Catalogue name or layout file (.json/.csv)."),
-    scenario: str = typer.Option(
-        "rotating-table", "--scenario", help="static, rotating-table, tumble or csv."
-    ),
-    duration: float = typer.Option(30.0, "--duration", help="Seconds (> 0)."),
-    seed: int = typer.Option(0, "--seed", help="Seed of every random term."),
-    ideal: bool = typer.Option(False, "--ideal", help="Switch every sensor error off."),
-    estimator: str = typer.Option(
-        "auto", "--estimator", help="auto, linear, recursive or augmented."
-    ),
-    rate: float = typer.Option(100.0, "--rate", help="Sampling rate, Hz (the paper: 100)."),
-    edge: float = typer.Option(
-        None, "--edge", help="Cube edge in metres (default 0.05 for normalised layouts)."
-    ),
-    output: Path = typer.Option(None, "-o", "--output", help="Write the run here (CSV)."),
-    plot: Path = typer.Option(None, "--plot", help="Write a figure of the run (.png/.pdf/.svg)."),
-    trajectory: Path = typer.Option(
-        None, "--trajectory", help="Trajectory CSV for --scenario csv (see docs/simulate.md)."
-    ),
-    tilt_deg: float = typer.Option(None, "--tilt-deg", help="rotating-table: axis tilt, degrees."),
-    table_rate_dps: float = typer.Option(
-        None, "--table-rate-dps", help="rotating-table: commanded rate, deg/s."
-    ),
-    bias_mg: float = typer.Option(0.0, "--bias-mg", help="Random constant bias std, mg."),
-    scale_ppm: float = typer.Option(0.0, "--scale-ppm", help="Random scale-factor std, ppm."),
-    misalign_mrad: float = typer.Option(0.0, "--misalign-mrad", help="Axis misalignment std, mrad."),
-    mount_mm: float = typer.Option(0.0, "--mount-mm", help="Chip position error std, mm."),
-    mount_mrad: float = typer.Option(0.0, "--mount-mrad", help="Chip orientation error std, mrad."),
+    layout: Annotated[str, typer.Argument(help="Catalogue name or layout file (.json/.csv).")],
+    scenario: Annotated[
+        str, typer.Option("--scenario", help="static, rotating-table, tumble or csv.")
+    ] = "rotating-table",
+    duration: Annotated[float, typer.Option("--duration", help="Seconds (> 0).")] = 30.0,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of every random term.")] = 0,
+    ideal: Annotated[bool, typer.Option("--ideal", help="Switch every sensor error off.")] = False,
+    estimator: Annotated[
+        str, typer.Option("--estimator", help="auto, linear, recursive or augmented.")
+    ] = "auto",
+    rate: Annotated[
+        float, typer.Option("--rate", help="Sampling rate, Hz (the paper: 100).")
+    ] = 100.0,
+    edge: Annotated[
+        float | None,
+        typer.Option("--edge", help="Cube edge in metres (default 0.05 for normalised layouts)."),
+    ] = None,
+    output: Annotated[
+        Path | None, typer.Option("-o", "--output", help="Write the run here (CSV).")
+    ] = None,
+    plot: Annotated[
+        Path | None, typer.Option("--plot", help="Write a figure of the run (.png/.pdf/.svg).")
+    ] = None,
+    trajectory: Annotated[
+        Path | None,
+        typer.Option("--trajectory", help="Trajectory CSV for --scenario csv (docs/simulate.md)."),
+    ] = None,
+    tilt_deg: Annotated[
+        float | None, typer.Option("--tilt-deg", help="rotating-table: axis tilt, degrees.")
+    ] = None,
+    table_rate_dps: Annotated[
+        float | None,
+        typer.Option("--table-rate-dps", help="rotating-table: commanded rate, deg/s."),
+    ] = None,
+    bias_mg: Annotated[float, typer.Option("--bias-mg", help="Random bias std, mg.")] = 0.0,
+    scale_ppm: Annotated[
+        float, typer.Option("--scale-ppm", help="Random scale-factor std, ppm.")
+    ] = 0.0,
+    misalign_mrad: Annotated[
+        float, typer.Option("--misalign-mrad", help="Axis misalignment std, mrad.")
+    ] = 0.0,
+    mount_mm: Annotated[
+        float, typer.Option("--mount-mm", help="Chip position error std, mm.")
+    ] = 0.0,
+    mount_mrad: Annotated[
+        float, typer.Option("--mount-mrad", help="Chip orientation error std, mrad.")
+    ] = 0.0,
 ) -> None:
     """Simulate LAYOUT through a scenario with the ADXL345 model and estimate its motion.
 
@@ -54,17 +74,23 @@ def simulate(
         check_plot_path(plot)  # before any work, so a bad name leaves no output behind
     if edge is not None and not edge > 0:
         raise GfoptError(f"must be positive, got {edge}", where="--edge")
-    for name, value in (("--bias-mg", bias_mg), ("--scale-ppm", scale_ppm),
-                        ("--misalign-mrad", misalign_mrad), ("--mount-mm", mount_mm),
-                        ("--mount-mrad", mount_mrad)):
+    for name, value in (
+        ("--bias-mg", bias_mg),
+        ("--scale-ppm", scale_ppm),
+        ("--misalign-mrad", misalign_mrad),
+        ("--mount-mm", mount_mm),
+        ("--mount-mrad", mount_mrad),
+    ):
         if not value >= 0:
             raise GfoptError(f"must be zero or positive, got {value}", where=name)
     if ideal:
         model = SensorModel.ideal()
     else:
         model = SensorModel.adxl345(
-            bias_std=bias_mg * 1e-3 * 9.80665, scale_factor_std=scale_ppm * 1e-6,
-            misalignment_std_rad=misalign_mrad * 1e-3, mount_position_std_m=mount_mm * 1e-3,
+            bias_std=bias_mg * 1e-3 * 9.80665,
+            scale_factor_std=scale_ppm * 1e-6,
+            misalignment_std_rad=misalign_mrad * 1e-3,
+            mount_position_std_m=mount_mm * 1e-3,
             mount_angle_std_rad=mount_mrad * 1e-3,
         )
     options: dict = {}
@@ -74,15 +100,24 @@ def simulate(
         options["path"] = trajectory
     elif trajectory is not None:
         raise GfoptError("only --scenario csv reads a trajectory file", where="--trajectory")
-    for flag, key, value in (("--tilt-deg", "tilt_deg", tilt_deg),
-                             ("--table-rate-dps", "rate_dps", table_rate_dps)):
+    for flag, key, value in (
+        ("--tilt-deg", "tilt_deg", tilt_deg),
+        ("--table-rate-dps", "rate_dps", table_rate_dps),
+    ):
         if value is not None:
             if scenario != "rotating-table":
                 raise GfoptError("applies to --scenario rotating-table only", where=flag)
             options[key] = value
     nominal = layout_in_metres(resolve(layout), edge)
-    run = run_simulation(nominal, scenario=scenario, duration=duration, rate_hz=rate, seed=seed,
-                         sensor_model=model, **options)
+    run = run_simulation(
+        nominal,
+        scenario=scenario,
+        duration=duration,
+        rate_hz=rate,
+        seed=seed,
+        sensor_model=model,
+        **options,
+    )
     est = estimate(nominal, run.readings, rate, estimator=estimator)
     if plot is not None:
         plot_run(run, est, plot)

@@ -53,15 +53,15 @@ from gfopt.layout import Layout
 __all__ = [
     "ESTIMATORS",
     "Estimate",
-    "estimate",
-    "recursive_rk4",
-    "trapezoid_rate",
     "augmented_filter",
     "augmented_observability",
+    "coupled_parts",
+    "estimate",
     "estimator_matrices",
     "layout_matrices",
-    "coupled_parts",
     "recursion_growth_rate",
+    "recursive_rk4",
+    "trapezoid_rate",
 ]
 
 #: Samples per iteration of the compiled sequential loops (measured: unrolling slows them down).
@@ -124,7 +124,7 @@ def coupled_parts(layout: Layout) -> tuple[bool, bool]:
 
 def _rk4_step(Sw_a0, Sw_am, Sw_a1, Cw, w, h):
     # C_w q(w) as a fused multiply-add: no BLAS call per step inside the scan.
-    f = lambda u, w: u - jnp.sum(Cw * omega_products(w)[None, :], axis=1)  # noqa: E731
+    f = lambda u, w: u - jnp.sum(Cw * omega_products(w)[None, :], axis=1)
     k1 = f(Sw_a0, w)
     k2 = f(Sw_am, w + 0.5 * h * k1)
     k3 = f(Sw_am, w + 0.5 * h * k2)
@@ -195,7 +195,9 @@ def _inv3(A):
     c21 = A[0, 2] * A[1, 0] - A[0, 0] * A[1, 2]
     c22 = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
     det = A[0, 0] * c00 + A[0, 1] * c01 + A[0, 2] * c02
-    adj = jnp.stack([jnp.stack([c00, c10, c20]), jnp.stack([c01, c11, c21]), jnp.stack([c02, c12, c22])])
+    adj = jnp.stack(
+        [jnp.stack([c00, c10, c20]), jnp.stack([c01, c11, c21]), jnp.stack([c02, c12, c22])]
+    )
     return adj / det
 
 
@@ -302,7 +304,7 @@ def recursion_growth_rate(layout: Layout, w) -> np.ndarray:
 
 def _left_null(J: np.ndarray) -> np.ndarray:
     u, _, _ = np.linalg.svd(J, full_matrices=True)
-    return u[:, J.shape[1]:]
+    return u[:, J.shape[1] :]
 
 
 def _default_noise_std(layout: Layout, rate_hz: float) -> np.ndarray:
@@ -370,7 +372,8 @@ def estimate(
     w0 = jnp.asarray(np.broadcast_to(np.asarray(w0, dtype=np.float64), (3,)))
     coupled = coupled_parts(layout)
     label = {(False, False): "none", (True, False): "angular", (False, True): "linear"}.get(
-        coupled, "both")
+        coupled, "both"
+    )
     if estimator == "auto":
         estimator = "linear" if label == "none" else "recursive"
     J, K, S, C = layout_matrices(layout)
@@ -390,18 +393,34 @@ def estimate(
     else:
         ok, why = augmented_observability(layout)
         if not ok:
-            raise GfoptError(f"cannot observe w from the centripetal terms: {why}",
-                             where=f"estimator augmented, layout {layout.name}")
+            raise GfoptError(
+                f"cannot observe w from the centripetal terms: {why}",
+                where=f"estimator augmented, layout {layout.name}",
+            )
         U = _left_null(J)
-        sigma = _default_noise_std(layout, rate_hz) if noise_std is None else np.broadcast_to(
-            np.asarray(noise_std, dtype=np.float64), (layout.n_sensors,))
+        sigma = (
+            _default_noise_std(layout, rate_hz)
+            if noise_std is None
+            else np.broadcast_to(np.asarray(noise_std, dtype=np.float64), (layout.n_sensors,))
+        )
         sigma = np.maximum(sigma, 1e-6)
         Sigma = np.diag(sigma**2)
         R_inv = np.linalg.inv(U.T @ Sigma @ U)
         Q = h * h * (S[:3] @ Sigma @ S[:3].T)
         P0 = Q.copy()
         wdot, w, p = augmented_filter(
-            jnp.asarray(S), jnp.asarray(C), jnp.asarray(U.T @ K), jnp.asarray(U),
-            jnp.asarray(R_inv), jnp.asarray(Q), a, h, w0, jnp.asarray(P0), iterations=iterations,
+            jnp.asarray(S),
+            jnp.asarray(C),
+            jnp.asarray(U.T @ K),
+            jnp.asarray(U),
+            jnp.asarray(R_inv),
+            jnp.asarray(Q),
+            a,
+            h,
+            w0,
+            jnp.asarray(P0),
+            iterations=iterations,
         )
-    return Estimate(t=t, wdot=np.asarray(wdot), w=np.asarray(w), p=np.asarray(p), estimator=estimator)
+    return Estimate(
+        t=t, wdot=np.asarray(wdot), w=np.asarray(w), p=np.asarray(p), estimator=estimator
+    )

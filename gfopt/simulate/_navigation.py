@@ -16,7 +16,7 @@ import numpy as np
 
 from gfopt.simulate._truth import GRAVITY
 
-__all__ = ["Navigation", "strapdown", "predict_position_error", "rotation_angle"]
+__all__ = ["Navigation", "predict_position_error", "rotation_angle", "strapdown"]
 
 
 @dataclasses.dataclass(frozen=True)

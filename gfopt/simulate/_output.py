@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import io
-import math
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +12,7 @@ from gfopt.errors import GfoptError
 from gfopt.simulate._estimate import Estimate
 from gfopt.simulate._run import Run
 
-__all__ = ["run_columns", "write_run_csv", "format_summary", "plot_run", "check_plot_path"]
+__all__ = ["check_plot_path", "format_summary", "plot_run", "run_columns", "write_run_csv"]
 
 PLOT_FORMATS = ("png", "pdf", "svg")
 
@@ -72,10 +71,12 @@ def format_summary(run: Run, est: Estimate, summary: dict[str, dict[str, float]]
     """A plain-text table of RMS and maximum error per component."""
     units = {"wdot": "rad/s^2", "w": "rad/s", "p": "m/s^2"}
     lines = [
-        f"{run.layout.name}: {run.scenario}, {run.t[-1]:g} s at {run.rate_hz:g} Hz, "
-        f"{run.layout.n_sensors} signals, seed {run.seed}, "
-        f"{'ideal sensors' if run.sensor_model.is_ideal else 'ADXL345 model'}, "
-        f"estimator {est.estimator}",
+        (
+            f"{run.layout.name}: {run.scenario}, {run.t[-1]:g} s at {run.rate_hz:g} Hz, "
+            f"{run.layout.n_sensors} signals, seed {run.seed}, "
+            f"{'ideal sensors' if run.sensor_model.is_ideal else 'ADXL345 model'}, "
+            f"estimator {est.estimator}"
+        ),
         f"{'quantity':<10}{'unit':<10}{'rms error':>14}{'max error':>14}",
     ]
     for key, v in summary.items():
@@ -123,5 +124,3 @@ def plot_run(run: Run, est: Estimate, path: str | Path) -> None:
         write_bytes_atomic(path, buf.getvalue())
     except OSError as exc:
         raise GfoptError(f"cannot write ({exc.strerror})", where=str(path)) from None
-
-

@@ -15,7 +15,7 @@ from gfopt.simulate._estimate import Estimate, _check_layout_in_metres
 from gfopt.simulate._sensor import SensorModel
 from gfopt.simulate._truth import SCENARIOS, Trajectory, make_trajectory
 
-__all__ = ["Run", "simulate", "sample_times", "error_summary", "layout_in_metres", "DEFAULT_EDGE_M"]
+__all__ = ["DEFAULT_EDGE_M", "Run", "error_summary", "layout_in_metres", "sample_times", "simulate"]
 
 #: Physical cube edge (m) used when a normalised catalogue layout is simulated
 #: and no edge is given: 5 cm, the size of a small machined block.
@@ -46,8 +46,10 @@ def layout_in_metres(layout: Layout, edge_m: float | None = None) -> Layout:
             positions=layout.positions * (edge / layout.cube_edge), cube_edge=edge, length_unit="m"
         )
     if edge_m is not None:
-        raise GfoptError("layout does not live on a cube; --edge cannot rescale it",
-                         where=f"layout {layout.name}")
+        raise GfoptError(
+            "layout does not live on a cube; --edge cannot rescale it",
+            where=f"layout {layout.name}",
+        )
     return layout.replace(positions=layout.in_metres(), length_unit="m")
 
 
@@ -100,9 +102,11 @@ def sample_times(duration: float, rate_hz: float) -> np.ndarray:
         raise GfoptError(f"must be positive, got {duration}", where="duration")
     if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
         raise GfoptError(f"must be positive, got {rate_hz}", where="rate")
-    n = int(math.floor(duration * rate_hz + 1e-9)) + 1
+    n = math.floor(duration * rate_hz + 1e-9) + 1
     if n < 2:
-        raise GfoptError(f"{duration} s at {rate_hz} Hz gives fewer than 2 samples", where="duration")
+        raise GfoptError(
+            f"{duration} s at {rate_hz} Hz gives fewer than 2 samples", where="duration"
+        )
     return np.arange(n) / rate_hz
 
 

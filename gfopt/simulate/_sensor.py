@@ -33,7 +33,7 @@ import numpy as np
 from gfopt.layout import Layout
 from gfopt.simulate._truth import GRAVITY
 
-__all__ = ["SensorModel", "ADXL345_LSB", "chip_axis_index"]
+__all__ = ["ADXL345_LSB", "SensorModel", "chip_axis_index"]
 
 #: ADXL345 full-resolution scale: 3.9 mg per LSB, in m/s^2.
 ADXL345_LSB = 3.9e-3 * GRAVITY
@@ -102,7 +102,7 @@ class SensorModel:
     mount_angle_std_rad: float = 0.0
 
     @classmethod
-    def adxl345(cls, **changes) -> "SensorModel":
+    def adxl345(cls, **changes) -> SensorModel:
         """The ADXL345 at full resolution, +/-16 g, 100 Hz, datasheet noise.
 
         Bias, scale factor, misalignment and mounting errors are zero unless
@@ -111,7 +111,7 @@ class SensorModel:
         return cls(**changes)
 
     @classmethod
-    def ideal(cls) -> "SensorModel":
+    def ideal(cls) -> SensorModel:
         """No error of any kind: the readings are the exact specific force."""
         return cls(quantise=False, saturate=False, noise=False, odr_hz=None)
 
@@ -120,7 +120,7 @@ class SensorModel:
         """True when the model changes nothing."""
         return self == SensorModel.ideal()
 
-    def replace(self, **changes) -> "SensorModel":
+    def replace(self, **changes) -> SensorModel:
         """A copy with some fields changed."""
         return dataclasses.replace(self, **changes)
 
@@ -133,7 +133,9 @@ class SensorModel:
         return density * math.sqrt(odr / 2.0)
 
     # -- the true geometry ------------------------------------------------------
-    def true_geometry(self, layout: Layout, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    def true_geometry(
+        self, layout: Layout, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Positions and directions of the elements as built (mounting and misalignment)."""
         positions = np.array(layout.positions, dtype=np.float64)
         directions = np.array(layout.directions, dtype=np.float64)
@@ -173,7 +175,9 @@ class SensorModel:
         tick = np.floor((t - t[0]) * self.odr_hz + 1e-9).astype(np.int64)
         return t[0] + tick / self.odr_hz, tick
 
-    def finish(self, exact: np.ndarray, bias, scale, noise_std, tick, rng) -> tuple[np.ndarray, np.ndarray | None]:
+    def finish(
+        self, exact: np.ndarray, bias, scale, noise_std, tick, rng
+    ) -> tuple[np.ndarray, np.ndarray | None]:
         """Scale, bias, noise, saturation and quantisation of exact readings ``(T, N)``."""
         a = exact * (1.0 + scale) + bias
         if self.noise:

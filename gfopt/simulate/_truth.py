@@ -30,15 +30,15 @@ from gfopt.errors import FormatError, GfoptError
 
 __all__ = [
     "GRAVITY",
-    "Trajectory",
     "SCENARIOS",
-    "make_trajectory",
-    "static",
-    "rotating_table",
-    "tumble",
-    "from_csv",
-    "read_trajectory_csv",
     "TRAJECTORY_COLUMNS",
+    "Trajectory",
+    "from_csv",
+    "make_trajectory",
+    "read_trajectory_csv",
+    "rotating_table",
+    "static",
+    "tumble",
 ]
 
 #: Standard gravity (m/s^2); also the ADXL345's "g".
@@ -151,8 +151,11 @@ def integrate_attitude(
     per function, not once per call).
     """
     qs = _integrate_quaternion(
-        w_fn, jnp.asarray(t, dtype=jnp.float64), jnp.asarray(_matrix_to_quat(R0)),
-        jax.tree_util.tree_map(jnp.asarray, params), substeps,
+        w_fn,
+        jnp.asarray(t, dtype=jnp.float64),
+        jnp.asarray(_matrix_to_quat(R0)),
+        jax.tree_util.tree_map(jnp.asarray, params),
+        substeps,
     )
     return np.asarray(_quat_to_matrix(qs))
 
@@ -222,7 +225,9 @@ def _smooth_step(t, t0, ramp):
     h = 0.5 * (1 - np.cos(np.pi * s))
     dh = np.where((t > t0) & (t < t0 + ramp), 0.5 * np.pi / ramp * np.sin(np.pi * s), 0.0)
     tau = np.clip(t - t0, 0.0, ramp)
-    integral = 0.5 * (tau - ramp / np.pi * np.sin(np.pi * tau / ramp)) + np.maximum(t - t0 - ramp, 0.0)
+    integral = 0.5 * (tau - ramp / np.pi * np.sin(np.pi * tau / ramp)) + np.maximum(
+        t - t0 - ramp, 0.0
+    )
     return h, dh, integral
 
 
@@ -364,7 +369,9 @@ def read_trajectory_csv(path: str | Path) -> dict[str, np.ndarray]:
         raise FormatError("duplicate column name", where=f"{where}:{header_line}")
     partial = [c for c in _OPTIONAL_COLUMNS if c in names]
     if partial and len(partial) != 3:
-        raise FormatError("give all of wdot_x, wdot_y, wdot_z or none", where=f"{where}:{header_line}")
+        raise FormatError(
+            "give all of wdot_x, wdot_y, wdot_z or none", where=f"{where}:{header_line}"
+        )
     rows = []
     for n, line in lines[1:]:
         cells = next(csv.reader([line]))
@@ -420,8 +427,12 @@ def from_csv(t: np.ndarray, *, path: str | Path) -> Trajectory:
     g_n = np.array([0.0, 0.0, -GRAVITY])
     acc_fine = np.einsum("tij,tj->ti", R_fine, p_s(fine)) + g_n
     dt = np.diff(fine)[:, None]
-    vel_fine = np.concatenate([np.zeros((1, 3)), np.cumsum(0.5 * dt * (acc_fine[1:] + acc_fine[:-1]), 0)])
-    pos_fine = np.concatenate([np.zeros((1, 3)), np.cumsum(0.5 * dt * (vel_fine[1:] + vel_fine[:-1]), 0)])
+    vel_fine = np.concatenate(
+        [np.zeros((1, 3)), np.cumsum(0.5 * dt * (acc_fine[1:] + acc_fine[:-1]), 0)]
+    )
+    pos_fine = np.concatenate(
+        [np.zeros((1, 3)), np.cumsum(0.5 * dt * (vel_fine[1:] + vel_fine[:-1]), 0)]
+    )
     R = R_fine[::8]
     acc = acc_fine[::8]
     traj = _finish(t - tf[0], w_s(t), wdot_s(t), R, pos_fine[::8], vel_fine[::8], acc)
@@ -445,7 +456,9 @@ def make_trajectory(scenario: str, t: np.ndarray, **options) -> Trajectory:
             f"unknown scenario {scenario!r} (known: {', '.join(SCENARIOS)})", where="scenario"
         )
     if scenario == "csv" and "path" not in options:
-        raise GfoptError("the csv scenario needs a trajectory file (path=...)", where="scenario csv")
+        raise GfoptError(
+            "the csv scenario needs a trajectory file (path=...)", where="scenario csv"
+        )
     try:
         return SCENARIOS[scenario](t, **options)
     except TypeError as exc:

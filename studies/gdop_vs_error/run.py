@@ -24,14 +24,14 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from gfopt import analyse, catalogue  # noqa: E402
-from gfopt._atomic import write_bytes_atomic, write_text_atomic  # noqa: E402
-from gfopt.errors import GfoptError  # noqa: E402
-from gfopt.interchange import read_layout  # noqa: E402
-from gfopt.simulate import (  # noqa: E402
+from gfopt import analyse, catalogue
+from gfopt._atomic import write_bytes_atomic, write_text_atomic
+from gfopt.errors import GfoptError
+from gfopt.interchange import read_layout
+from gfopt.simulate import (
     SensorModel,
     estimate,
     layout_in_metres,
@@ -95,26 +95,31 @@ def main(argv=None) -> None:
                 if not np.all(np.isfinite(est.w)) or np.abs(est.w - run.w_true).max() > DIVERGED:
                     diverged += 1
                     continue
-                for key, truth, value in (("wdot", run.wdot_true, est.wdot), ("w", run.w_true, est.w),
-                                          ("p", run.p_true, est.p)):
+                for key, truth, value in (
+                    ("wdot", run.wdot_true, est.wdot),
+                    ("w", run.w_true, est.w),
+                    ("p", run.p_true, est.p),
+                ):
                     errs[key].append(np.mean(np.sum((value - truth) ** 2, axis=1)))
         rms = {k: math.sqrt(np.mean(v)) if v else float("nan") for k, v in errs.items()}
-        rows.append({
-            "layout": label,
-            "n": layout.n_sensors,
-            "kappa": metrics.kappa,
-            "gdop": metrics.gdop,
-            "gdop_angular": metrics.gdop_angular,
-            "gdop_linear": metrics.gdop_linear,
-            "coupling": metrics.coupling_label,
-            "growth_median": float(np.median(growth)),
-            "diverged": diverged,
-            "rms_wdot": rms["wdot"],
-            "pred_wdot": pred_wdot,
-            "rms_w": rms["w"],
-            "rms_p": rms["p"],
-            "pred_p": pred_p,
-        })
+        rows.append(
+            {
+                "layout": label,
+                "n": layout.n_sensors,
+                "kappa": metrics.kappa,
+                "gdop": metrics.gdop,
+                "gdop_angular": metrics.gdop_angular,
+                "gdop_linear": metrics.gdop_linear,
+                "coupling": metrics.coupling_label,
+                "growth_median": float(np.median(growth)),
+                "diverged": diverged,
+                "rms_wdot": rms["wdot"],
+                "pred_wdot": pred_wdot,
+                "rms_w": rms["w"],
+                "rms_p": rms["p"],
+                "pred_p": pred_p,
+            }
+        )
         print(rows[-1])
     if not rows:
         raise SystemExit("no layouts")
@@ -131,19 +136,42 @@ def main(argv=None) -> None:
             "ratio_to_part_min_max": [float((y / ref)[ok].min()), float((y / ref)[ok].max())],
             "layouts": int(ok.sum()),
         }
-    summary = {"edge_m": args.edge, "duration_s": args.duration, "seeds": args.seeds,
-               "scenario": "tumble", "estimator": "recursive", "rows": rows, "stats": stats}
+    summary = {
+        "edge_m": args.edge,
+        "duration_s": args.duration,
+        "seeds": args.seeds,
+        "scenario": "tumble",
+        "estimator": "recursive",
+        "rows": rows,
+        "stats": stats,
+    }
     write_text_atomic(args.out / "summary.json", json.dumps(summary, indent=2) + "\n")
-    head = ["layout", "n", "kappa", "gdop", "gdop_angular", "gdop_linear", "coupling",
-            "growth_median", "diverged", "rms_wdot", "pred_wdot", "rms_w", "rms_p", "pred_p"]
+    head = [
+        "layout",
+        "n",
+        "kappa",
+        "gdop",
+        "gdop_angular",
+        "gdop_linear",
+        "coupling",
+        "growth_median",
+        "diverged",
+        "rms_wdot",
+        "pred_wdot",
+        "rms_w",
+        "rms_p",
+        "pred_p",
+    ]
     csv = [",".join(head)] + [",".join(str(r[h]) for h in head) for r in rows]
     write_text_atomic(args.out / "table.csv", "\n".join(csv) + "\n")
     md = [
-        f"Tumble, {args.duration:g} s at {RATE:g} Hz, edge {args.edge} m, ADXL345 noise and "
-        f"quantisation, {args.seeds} seeds, recursive estimator. Errors are RMS of the vector "
-        "norm over the run, over the seeds that did not diverge (rate error > "
-        f"{DIVERGED:g} rad/s); growth is the median over the run of the largest real "
-        "eigenvalue of the recursion's error dynamics; GDOP is for the normalised cube (L/2 = 1).",
+        (
+            f"Tumble, {args.duration:g} s at {RATE:g} Hz, edge {args.edge} m, ADXL345 noise and "
+            f"quantisation, {args.seeds} seeds, recursive estimator. Errors are RMS of the vector "
+            "norm over the run, over the seeds that did not diverge (rate error > "
+            f"{DIVERGED:g} rad/s); growth is the median over the run of the largest real "
+            "eigenvalue of the recursion's error dynamics; GDOP is for the normalised cube (L/2 = 1)."
+        ),
         "",
         "| layout | N | κ | GDOP | GDOP ang | GDOP lin | coupled | growth (1/s) | diverged | ω̇ rms (rad/s²) | ω̇ pred | ω rms (rad/s) | p rms (m/s²) | p pred |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
@@ -155,20 +183,29 @@ def main(argv=None) -> None:
             f"{r['diverged']}/{args.seeds} | {r['rms_wdot']:.3f} | {r['pred_wdot']:.3f} | "
             f"{r['rms_w']:.3f} | {r['rms_p']:.4f} | {r['pred_p']:.4f} |"
         )
-    md += ["", "| error | Spearman ρ vs GDOP | Spearman ρ vs its part | error / part (min, max) | layouts |",
-           "|---|---|---|---|---|"]
+    md += [
+        "",
+        "| error | Spearman ρ vs GDOP | Spearman ρ vs its part | error / part (min, max) | layouts |",
+        "|---|---|---|---|---|",
+    ]
     for key, part in (("rms_wdot", "angular"), ("rms_w", "angular"), ("rms_p", "linear")):
         s = stats[key]
-        md.append(f"| {key} | {s['spearman_vs_gdop']:.2f} | {s['spearman_vs_part']:.2f} ({part}) | "
-                  f"{s['ratio_to_part_min_max'][0]:.3f}, {s['ratio_to_part_min_max'][1]:.3f} | {s['layouts']} |")
+        md.append(
+            f"| {key} | {s['spearman_vs_gdop']:.2f} | {s['spearman_vs_part']:.2f} ({part}) | "
+            f"{s['ratio_to_part_min_max'][0]:.3f}, {s['ratio_to_part_min_max'][1]:.3f} | {s['layouts']} |"
+        )
     write_text_atomic(args.out / "table.md", "\n".join(md) + "\n")
     print("\n".join(md))
 
     fig, axes = plt.subplots(2, 3, figsize=(12, 6.5))
-    for col, (key, unit) in enumerate((("rms_wdot", "rad/s$^2$"), ("rms_w", "rad/s"), ("rms_p", "m/s$^2$"))):
+    for col, (key, unit) in enumerate(
+        (("rms_wdot", "rad/s$^2$"), ("rms_w", "rad/s"), ("rms_p", "m/s$^2$"))
+    ):
         y = np.array([r[key] for r in rows])
         part = gl if key == "rms_p" else ga
-        for row, (x, name) in enumerate(((g, "GDOP"), (part, "GDOP " + ("linear" if key == "rms_p" else "angular")))):
+        for row, (x, name) in enumerate(
+            ((g, "GDOP"), (part, "GDOP " + ("linear" if key == "rms_p" else "angular")))
+        ):
             ax = axes[row, col]
             ax.scatter(x, y)
             for r, xi, yi in zip(rows, x, y):

@@ -29,12 +29,12 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from gfopt import catalogue, centripetal_matrix, regression_matrix  # noqa: E402
-from gfopt._atomic import write_bytes_atomic, write_text_atomic  # noqa: E402
-from gfopt.simulate import (  # noqa: E402
+from gfopt import catalogue, centripetal_matrix, regression_matrix
+from gfopt._atomic import write_bytes_atomic, write_text_atomic
+from gfopt.simulate import (
     GRAVITY,
     SensorModel,
     estimate,
@@ -95,8 +95,7 @@ def main(argv=None) -> None:
             for seed in range(args.draws):
                 pos, dirs = model.true_geometry(layout, np.random.default_rng(seed))
                 draws.append(metrics(layout, pos, dirs, S_nom))
-            row = {"kind": kind, "level": level,
-                   "unit": "mm" if kind == "position" else "mrad"}
+            row = {"kind": kind, "level": level, "unit": "mm" if kind == "position" else "mrad"}
             for key in draws[0]:
                 values = np.array([d[key] for d in draws])
                 row[key] = float(np.median(values))
@@ -112,22 +111,38 @@ def main(argv=None) -> None:
         est = estimate(layout, run.readings, 100.0)
         pos, dirs = model.true_geometry(layout, np.random.default_rng(seed))
         pred = metrics(layout, pos, dirs, S_nom)["rate_error_30s_dps"]
-        checks.append({"seed": seed, "simulated_dps": float(math.degrees(np.linalg.norm(est.w[-1]))),
-                       "predicted_dps": pred})
-    summary = {"layout": layout.name, "edge_m": args.edge, "draws": args.draws,
-               "horizon_s": HORIZON_S, "rows": rows, "simulation_check": checks}
+        checks.append(
+            {
+                "seed": seed,
+                "simulated_dps": float(math.degrees(np.linalg.norm(est.w[-1]))),
+                "predicted_dps": pred,
+            }
+        )
+    summary = {
+        "layout": layout.name,
+        "edge_m": args.edge,
+        "draws": args.draws,
+        "horizon_s": HORIZON_S,
+        "rows": rows,
+        "simulation_check": checks,
+    }
     write_text_atomic(args.out / "summary.json", json.dumps(summary, indent=2) + "\n")
     keys = ["kappa", "gdop", "coupling_w", "coupling_p", "leak", "rate_error_30s_dps", "turning"]
     csv = ["kind,level,unit," + ",".join(k + s for k in keys for s in ("", "_p90"))]
-    csv += [f"{r['kind']},{r['level']},{r['unit']}," + ",".join(str(r[k + s]) for k in keys for s in ("", "_p90"))
-            for r in rows]
+    csv += [
+        f"{r['kind']},{r['level']},{r['unit']},"
+        + ",".join(str(r[k + s]) for k in keys for s in ("", "_p90"))
+        for r in rows
+    ]
     write_text_atomic(args.out / "table.csv", "\n".join(csv) + "\n")
     md = [
-        f"{layout.name} on a {args.edge * 1000:g} mm cube, {args.draws} seeded draws per level; "
-        "median (90th percentile). κ, GDOP and coupling are for the as-built geometry, normalised "
-        "(L/2 = 1); the leak is the angular acceleration the nominal estimator reads at rest, level, "
-        f"and the rate error is that leak integrated for {HORIZON_S:g} s; the last column is the "
-        "angular-acceleration error of the nominal estimator while turning at 1 rad/s about z.",
+        (
+            f"{layout.name} on a {args.edge * 1000:g} mm cube, {args.draws} seeded draws per level; "
+            "median (90th percentile). κ, GDOP and coupling are for the as-built geometry, normalised "
+            "(L/2 = 1); the leak is the angular acceleration the nominal estimator reads at rest, level, "
+            f"and the rate error is that leak integrated for {HORIZON_S:g} s; the last column is the "
+            "angular-acceleration error of the nominal estimator while turning at 1 rad/s about z."
+        ),
         "",
         "| perturbation | κ | GDOP | max abs C_w | max abs C_p | gravity leak (rad/s²) | rate error at 30 s (deg/s) | ω̇ error turning at 1 rad/s (rad/s²) |",
         "|---|---|---|---|---|---|---|---|",
@@ -140,8 +155,13 @@ def main(argv=None) -> None:
             f"{r['rate_error_30s_dps']:.3g} ({r['rate_error_30s_dps_p90']:.3g}) | "
             f"{r['turning']:.2e} ({r['turning_p90']:.2e}) |"
         )
-    md += ["", "Simulation check (static, 0.2 mm and 2 mrad mounting std, ideal sensors otherwise):", "",
-           "| seed | simulated rate error at 30 s (deg/s) | predicted (deg/s) |", "|---|---|---|"]
+    md += [
+        "",
+        "Simulation check (static, 0.2 mm and 2 mrad mounting std, ideal sensors otherwise):",
+        "",
+        "| seed | simulated rate error at 30 s (deg/s) | predicted (deg/s) |",
+        "|---|---|---|",
+    ]
     md += [f"| {c['seed']} | {c['simulated_dps']:.4f} | {c['predicted_dps']:.4f} |" for c in checks]
     write_text_atomic(args.out / "table.md", "\n".join(md) + "\n")
     print("\n".join(md))
@@ -150,19 +170,30 @@ def main(argv=None) -> None:
     for row_i, kind in enumerate(("position", "angle", "axis")):
         sel = [r for r in rows if r["kind"] == kind]
         x = np.array([r["level"] for r in sel])
-        for col, (key, label) in enumerate((("kappa", "κ"), ("gdop", "GDOP"),
-                                            ("coupling_w", "max |C_w|"),
-                                            ("rate_error_30s_dps", "rate error at 30 s (deg/s)"))):
+        for col, (key, label) in enumerate(
+            (
+                ("kappa", "κ"),
+                ("gdop", "GDOP"),
+                ("coupling_w", "max |C_w|"),
+                ("rate_error_30s_dps", "rate error at 30 s (deg/s)"),
+            )
+        ):
             ax = axes[row_i, col]
             ax.plot(x, [r[key] for r in sel], "o-", label="median")
             ax.plot(x, [r[key + "_p90"] for r in sel], "s--", label="90th percentile")
-            ax.set_xlabel({"position": "chip position", "angle": "chip rotation",
-                           "axis": "single-axis tilt"}[kind] + f" std ({sel[0]['unit']})")
+            ax.set_xlabel(
+                {"position": "chip position", "angle": "chip rotation", "axis": "single-axis tilt"}[
+                    kind
+                ]
+                + f" std ({sel[0]['unit']})"
+            )
             ax.set_ylabel(label)
             if key in ("coupling_w", "rate_error_30s_dps"):
                 ax.set_yscale("symlog", linthresh=1e-6 if key == "coupling_w" else 1e-3)
             ax.legend(fontsize=7)
-    fig.suptitle(f"{layout.name}: degradation with chip mounting errors ({args.edge * 1000:g} mm cube)")
+    fig.suptitle(
+        f"{layout.name}: degradation with chip mounting errors ({args.edge * 1000:g} mm cube)"
+    )
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=120)

@@ -18,12 +18,12 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from gfopt import catalogue  # noqa: E402
-from gfopt._atomic import write_bytes_atomic, write_text_atomic  # noqa: E402
-from gfopt.simulate import (  # noqa: E402
+from gfopt import catalogue
+from gfopt._atomic import write_bytes_atomic, write_text_atomic
+from gfopt.simulate import (
     GRAVITY,
     SensorModel,
     estimate,
@@ -39,7 +39,7 @@ from gfopt.simulate import (  # noqa: E402
 TABLE1_MG = np.array([4.2, 2.5, 5.4])
 DEG_H = 180 / math.pi * 3600  # rad/s -> deg/h
 DURATION, RATE = 30.0, 100.0
-TABLE = dict(rate_dps=60.0, tilt_deg=1.0, ramp_s=1.0)
+TABLE = {"rate_dps": 60.0, "tilt_deg": 1.0, "ramp_s": 1.0}
 
 
 def save(fig, path: Path) -> None:
@@ -62,7 +62,11 @@ def table1_bias_per_element(layout) -> np.ndarray:
 
 
 def one_run(layout, seed: int, bias: np.ndarray, estimator: str = "linear", noise: bool = True):
-    model = SensorModel.adxl345(bias=tuple(bias)) if noise else SensorModel.ideal().replace(bias=tuple(bias))
+    model = (
+        SensorModel.adxl345(bias=tuple(bias))
+        if noise
+        else SensorModel.ideal().replace(bias=tuple(bias))
+    )
     run = simulate(layout, "rotating-table", DURATION, RATE, seed, model, **TABLE)
     est = estimate(layout, run.readings, RATE, estimator=estimator)
     nav = strapdown(est.w, est.p, RATE, attitude0=run.attitude_true[0])
@@ -81,7 +85,10 @@ def errors_at_end(run, est, nav) -> dict[str, float]:
         "angle_error_z": float(angle_est[-1] - angle_ref[-1]),
         "attitude_error": float(rotation_angle(nav.attitude[-1:], run.attitude_true[-1:])[0]),
         "position_error_norm": float(np.linalg.norm(nav.position[-1] - run.position_true[-1])),
-        **{f"position_error_{a}": float(nav.position[-1, j] - run.position_true[-1, j]) for j, a in enumerate("xyz")},
+        **{
+            f"position_error_{a}": float(nav.position[-1, j] - run.position_true[-1, j])
+            for j, a in enumerate("xyz")
+        },
     }
 
 
@@ -164,7 +171,7 @@ def main(argv=None) -> None:
 
     # Fig 10: angle.
     h = 1 / RATE
-    integ = lambda x: np.concatenate([[0.0], np.cumsum(0.5 * h * (x[1:] + x[:-1]))])  # noqa: E731
+    integ = lambda x: np.concatenate([[0.0], np.cumsum(0.5 * h * (x[1:] + x[:-1]))])
     fig, ax = plt.subplots(figsize=(8, 3.5))
     ax.plot(t, np.degrees(integ(est.w[:, 2])), lw=0.9, label="GF-IMU")
     ax.plot(t, np.degrees(integ(run.reference["tachometer"])), "k--", lw=0.9, label="tachometer")
@@ -179,8 +186,17 @@ def main(argv=None) -> None:
     pred = predict_position_error(t, accel_bias=TABLE1_MG * 1e-3 * GRAVITY)
     fig, ax = plt.subplots(figsize=(8, 3.8))
     for j, a in enumerate("xyz"):
-        line, = ax.plot(t, nav.position[:, j] - run.position_true[:, j], lw=1.0, label=f"{a}: simulation")
-        ax.plot(t, pred[:, j], ls=":", color=line.get_color(), lw=1.0, label=f"{a}: eq 27, b only, static")
+        (line,) = ax.plot(
+            t, nav.position[:, j] - run.position_true[:, j], lw=1.0, label=f"{a}: simulation"
+        )
+        ax.plot(
+            t,
+            pred[:, j],
+            ls=":",
+            color=line.get_color(),
+            lw=1.0,
+            label=f"{a}: eq 27, b only, static",
+        )
     ax.set_xlabel("t (s)")
     ax.set_ylabel("m")
     ax.set_yscale("symlog", linthresh=1.0)
@@ -192,15 +208,21 @@ def main(argv=None) -> None:
     # -- causes, one at a time ------------------------------------------------------------
     _, est_b, nav_b = one_run(layout, 0, bias, noise=False)
     bias_only = errors_at_end(run, est_b, nav_b)
-    J, _, _, _ = layout_matrices(layout)
+    _J, _, _, _ = layout_matrices(layout)
     # Independent element biases with the same equivalent linear bias (rms): what a
     # differential part of the same size does to the angular rate.
-    sigma_b = float(np.sqrt(np.mean((TABLE1_MG * 1e-3 * GRAVITY) ** 2)) / np.sqrt(np.mean(np.sum(S[3:] ** 2, 1))))
+    sigma_b = float(
+        np.sqrt(np.mean((TABLE1_MG * 1e-3 * GRAVITY) ** 2))
+        / np.sqrt(np.mean(np.sum(S[3:] ** 2, 1)))
+    )
     beta_sd = sigma_b * np.sqrt(np.sum(S[:3] ** 2, 1))  # rad/s^2 per axis
 
     # -- Monte Carlo over seeds (noise + quantisation + Table 1 bias) ------------------------
     ends = [errors_at_end(*one_run(layout, s, bias)) for s in range(args.seeds)]
-    ends_aug = [errors_at_end(*one_run(layout, s, bias, estimator="augmented")) for s in range(min(args.seeds, 30))]
+    ends_aug = [
+        errors_at_end(*one_run(layout, s, bias, estimator="augmented"))
+        for s in range(min(args.seeds, 30))
+    ]
     rate_end = np.array([e["rate_error_z"] for e in ends])
     angle_end = np.array([e["angle_error_z"] for e in ends])
     pos_end = np.array([e["position_error_norm"] for e in ends])
@@ -237,7 +259,9 @@ def main(argv=None) -> None:
         "rate_error_sd_at_30s_deg_h_pred": float(sd_rate_pred[2] * DEG_H),
         "angle_error_sd_at_30s_deg_mc": float(np.degrees(angle_end.std())),
         "angle_error_sd_at_30s_deg_pred": float(np.degrees(sd_angle_pred[2])),
-        "mean_drift_angle_over_T_deg_h": float(np.degrees(np.abs(angle_end)).mean() / DURATION * 3600),
+        "mean_drift_angle_over_T_deg_h": float(
+            np.degrees(np.abs(angle_end)).mean() / DURATION * 3600
+        ),
         "differential_bias_sd_m_s2": sigma_b,
         "wdot_bias_sd_rad_s2": beta_sd.tolist(),
         "rate_error_after_30s_from_differential_bias_deg_h": (beta_sd * DURATION * DEG_H).tolist(),
@@ -261,8 +285,9 @@ def main(argv=None) -> None:
             "rate_error_z_rms_deg_s": float(np.degrees(np.sqrt(np.mean(rate_end**2)))),
             "angle_error_z_rms_deg": float(np.degrees(np.sqrt(np.mean(angle_end**2)))),
             "position_error_median_m": float(np.median(pos_end)),
-            "augmented_rate_error_z_rms_deg_s": float(np.degrees(np.sqrt(np.mean(
-                np.array([e["rate_error_z"] for e in ends_aug]) ** 2)))),
+            "augmented_rate_error_z_rms_deg_s": float(
+                np.degrees(np.sqrt(np.mean(np.array([e["rate_error_z"] for e in ends_aug]) ** 2)))
+            ),
             "augmented_seeds": len(ends_aug),
         },
         "claim_30_deg_h": claim,
@@ -274,42 +299,70 @@ def main(argv=None) -> None:
         "",
         "| quantity at 30 s | seed 0, eq 26 + RK4 | seed 0, augmented | Monte Carlo rms (eq 26) |",
         "|---|---|---|---|",
-        f"| rate error about z (deg/s) | {math.degrees(main_err['rate_error_z']):.3f} | "
-        f"{math.degrees(aug_err['rate_error_z']):.3f} | {mc['rate_error_z_rms_deg_s']:.3f} |",
-        f"| angle error about z (deg) | {math.degrees(main_err['angle_error_z']):.2f} | "
-        f"{math.degrees(aug_err['angle_error_z']):.2f} | {mc['angle_error_z_rms_deg']:.2f} |",
-        f"| attitude error (deg) | {math.degrees(main_err['attitude_error']):.2f} | "
-        f"{math.degrees(aug_err['attitude_error']):.2f} | |",
-        f"| position error (m) | {main_err['position_error_norm']:.1f} | "
-        f"{aug_err['position_error_norm']:.1f} | median {mc['position_error_median_m']:.1f} |",
-        f"| augmented, rate error about z (deg/s) | | | {mc['augmented_rate_error_z_rms_deg_s']:.3f} "
-        f"({mc['augmented_seeds']} seeds) |",
+        (
+            f"| rate error about z (deg/s) | {math.degrees(main_err['rate_error_z']):.3f} | "
+            f"{math.degrees(aug_err['rate_error_z']):.3f} | {mc['rate_error_z_rms_deg_s']:.3f} |"
+        ),
+        (
+            f"| angle error about z (deg) | {math.degrees(main_err['angle_error_z']):.2f} | "
+            f"{math.degrees(aug_err['angle_error_z']):.2f} | {mc['angle_error_z_rms_deg']:.2f} |"
+        ),
+        (
+            f"| attitude error (deg) | {math.degrees(main_err['attitude_error']):.2f} | "
+            f"{math.degrees(aug_err['attitude_error']):.2f} | |"
+        ),
+        (
+            f"| position error (m) | {main_err['position_error_norm']:.1f} | "
+            f"{aug_err['position_error_norm']:.1f} | median {mc['position_error_median_m']:.1f} |"
+        ),
+        (
+            f"| augmented, rate error about z (deg/s) | | | {mc['augmented_rate_error_z_rms_deg_s']:.3f} "
+            f"({mc['augmented_seeds']} seeds) |"
+        ),
         "",
-        f"Table 1 (mg): {', '.join(f'{v:g}' for v in TABLE1_MG)}; recovered from the rest intervals "
-        f"as the paper does: {', '.join(f'{v:.2f}' for v in recovered)}.",
-        f"Eq (27), bias only, static unit, 30 s: {', '.join(f'{v:.1f}' for v in pred[-1])} m "
-        f"(simulation on the table: {', '.join(format(main_err['position_error_' + a], '.1f') for a in 'xyz')} m).",
-        f"Table 1 bias alone (no noise) on the table: position error "
-        f"{', '.join(format(bias_only['position_error_' + a], '.1f') for a in 'xyz')} m, "
-        f"rate error {math.degrees(bias_only['rate_error_norm']):.1e} deg/s.",
+        (
+            f"Table 1 (mg): {', '.join(f'{v:g}' for v in TABLE1_MG)}; recovered from the rest intervals "
+            f"as the paper does: {', '.join(f'{v:.2f}' for v in recovered)}."
+        ),
+        (
+            f"Eq (27), bias only, static unit, 30 s: {', '.join(f'{v:.1f}' for v in pred[-1])} m "
+            f"(simulation on the table: {', '.join(format(main_err['position_error_' + a], '.1f') for a in 'xyz')} m)."
+        ),
+        (
+            f"Table 1 bias alone (no noise) on the table: position error "
+            f"{', '.join(format(bias_only['position_error_' + a], '.1f') for a in 'xyz')} m, "
+            f"rate error {math.degrees(bias_only['rate_error_norm']):.1e} deg/s."
+        ),
         "",
         "## The 30 deg/h claim",
-        f"- Angular acceleration from Table 1's bias: |S_w b| = {np.max(np.abs(S[:3] @ bias)):.1e} rad/s^2; "
-        f"rate error after 30 s with that bias alone: {claim['rate_error_from_table1_bias_alone_deg_h']:.2e} deg/h.",
-        f"- Rate error from noise and quantisation at 30 s, sd: {claim['rate_error_sd_at_30s_deg_h_mc']:.0f} deg/h "
-        f"(Monte Carlo), {claim['rate_error_sd_at_30s_deg_h_pred']:.0f} deg/h (predicted from S).",
-        f"- Angle error at 30 s, sd: {claim['angle_error_sd_at_30s_deg_mc']:.1f} deg (MC), "
-        f"{claim['angle_error_sd_at_30s_deg_pred']:.1f} deg (predicted); "
-        f"mean |angle|/T = {claim['mean_drift_angle_over_T_deg_h']:.0f} deg/h.",
-        f"- d = b/(g T), T = 30 s: {claim['d_equal_tilt_b_over_gT_deg_h'][0]:.1f} (x), "
-        f"{claim['d_equal_tilt_b_over_gT_deg_h'][1]:.1f} (y) deg/h; "
-        f"equal eq-27 terms, d = 3b/(g T): {claim['d_equal_eq27_terms_3b_over_gT_deg_h'][0]:.1f}, "
-        f"{claim['d_equal_eq27_terms_3b_over_gT_deg_h'][1]:.1f} deg/h.",
-        f"- Independent element biases of the same size ({sigma_b * 1e3 / GRAVITY:.1f} mg sd): "
-        f"angular-acceleration bias sd {beta_sd[2]:.3f} rad/s^2, rate error after 30 s "
-        f"{claim['rate_error_after_30s_from_differential_bias_deg_h'][2]:.2e} deg/h.",
-        f"- Cube edge at which the noise alone gives 30 deg/h sd after 30 s: "
-        f"{claim['edge_for_30_deg_h_noise_sd_at_30s_m']:.0f} m.",
+        (
+            f"- Angular acceleration from Table 1's bias: |S_w b| = {np.max(np.abs(S[:3] @ bias)):.1e} rad/s^2; "
+            f"rate error after 30 s with that bias alone: {claim['rate_error_from_table1_bias_alone_deg_h']:.2e} deg/h."
+        ),
+        (
+            f"- Rate error from noise and quantisation at 30 s, sd: {claim['rate_error_sd_at_30s_deg_h_mc']:.0f} deg/h "
+            f"(Monte Carlo), {claim['rate_error_sd_at_30s_deg_h_pred']:.0f} deg/h (predicted from S)."
+        ),
+        (
+            f"- Angle error at 30 s, sd: {claim['angle_error_sd_at_30s_deg_mc']:.1f} deg (MC), "
+            f"{claim['angle_error_sd_at_30s_deg_pred']:.1f} deg (predicted); "
+            f"mean |angle|/T = {claim['mean_drift_angle_over_T_deg_h']:.0f} deg/h."
+        ),
+        (
+            f"- d = b/(g T), T = 30 s: {claim['d_equal_tilt_b_over_gT_deg_h'][0]:.1f} (x), "
+            f"{claim['d_equal_tilt_b_over_gT_deg_h'][1]:.1f} (y) deg/h; "
+            f"equal eq-27 terms, d = 3b/(g T): {claim['d_equal_eq27_terms_3b_over_gT_deg_h'][0]:.1f}, "
+            f"{claim['d_equal_eq27_terms_3b_over_gT_deg_h'][1]:.1f} deg/h."
+        ),
+        (
+            f"- Independent element biases of the same size ({sigma_b * 1e3 / GRAVITY:.1f} mg sd): "
+            f"angular-acceleration bias sd {beta_sd[2]:.3f} rad/s^2, rate error after 30 s "
+            f"{claim['rate_error_after_30s_from_differential_bias_deg_h'][2]:.2e} deg/h."
+        ),
+        (
+            f"- Cube edge at which the noise alone gives 30 deg/h sd after 30 s: "
+            f"{claim['edge_for_30_deg_h_noise_sd_at_30s_m']:.0f} m."
+        ),
         "",
     ]
     write_text_atomic(out / "summary.md", "\n".join(lines))
