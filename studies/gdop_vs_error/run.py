@@ -33,6 +33,7 @@ from gfopt.errors import GfoptError
 from gfopt.interchange import read_layout
 from gfopt.simulate import (
     SensorModel,
+    augmented_observability,
     estimate,
     layout_in_metres,
     layout_matrices,
@@ -83,7 +84,8 @@ def main(argv=None) -> None:
         var = model.noise_std(m, RATE) ** 2 + model.lsb**2 / 12
         pred_wdot = math.sqrt(np.sum((S[:3] ** 2) @ var))
         pred_p = math.sqrt(np.sum((S[3:] ** 2) @ var))
-        errs = {"wdot": [], "w": [], "p": []}
+        errs = {"wdot": [], "w": [], "p": [], "w_aug": []}
+        augmented = augmented_observability(m)[0]
         diverged = 0
         growth = []
         with np.errstate(all="ignore"):
@@ -92,6 +94,9 @@ def main(argv=None) -> None:
                 est = estimate(m, run.readings, RATE, estimator="recursive")
                 if seed == 0:
                     growth = recursion_growth_rate(m, run.w_true)
+                if augmented:
+                    aug = estimate(m, run.readings, RATE, estimator="augmented")
+                    errs["w_aug"].append(np.mean(np.sum((aug.w - run.w_true) ** 2, axis=1)))
                 if not np.all(np.isfinite(est.w)) or np.abs(est.w - run.w_true).max() > DIVERGED:
                     diverged += 1
                     continue
@@ -116,6 +121,7 @@ def main(argv=None) -> None:
                 "rms_wdot": rms["wdot"],
                 "pred_wdot": pred_wdot,
                 "rms_w": rms["w"],
+                "rms_w_augmented": rms["w_aug"],
                 "rms_p": rms["p"],
                 "pred_p": pred_p,
             }
@@ -159,6 +165,7 @@ def main(argv=None) -> None:
         "rms_wdot",
         "pred_wdot",
         "rms_w",
+        "rms_w_augmented",
         "rms_p",
         "pred_p",
     ]
@@ -170,18 +177,22 @@ def main(argv=None) -> None:
             f"quantisation, {args.seeds} seeds, recursive estimator. Errors are RMS of the vector "
             "norm over the run, over the seeds that did not diverge (rate error > "
             f"{DIVERGED:g} rad/s); growth is the median over the run of the largest real "
-            "eigenvalue of the recursion's error dynamics; GDOP is for the normalised cube (L/2 = 1)."
+            "eigenvalue of the recursion's error dynamics; the augmented column is the augmented "
+            "estimator on the same runs (— where the layout does not allow it); GDOP is for the "
+            "normalised cube (L/2 = 1)."
         ),
         "",
-        "| layout | N | κ | GDOP | GDOP ang | GDOP lin | coupled | growth (1/s) | diverged | ω̇ rms (rad/s²) | ω̇ pred | ω rms (rad/s) | p rms (m/s²) | p pred |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| layout | N | κ | GDOP | GDOP ang | GDOP lin | coupled | growth (1/s) | diverged | ω̇ rms (rad/s²) | ω̇ pred | ω rms (rad/s) | ω rms, augmented | p rms (m/s²) | p pred |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         md.append(
             f"| {r['layout']} | {r['n']} | {r['kappa']:.3f} | {r['gdop']:.3f} | {r['gdop_angular']:.3f} | "
             f"{r['gdop_linear']:.3f} | {r['coupling']} | {r['growth_median']:.2f} | "
             f"{r['diverged']}/{args.seeds} | {r['rms_wdot']:.3f} | {r['pred_wdot']:.3f} | "
-            f"{r['rms_w']:.3f} | {r['rms_p']:.4f} | {r['pred_p']:.4f} |"
+            f"{r['rms_w']:.3f} | "
+            + ("—" if math.isnan(r["rms_w_augmented"]) else f"{r['rms_w_augmented']:.3f}")
+            + f" | {r['rms_p']:.4f} | {r['pred_p']:.4f} |"
         )
     md += [
         "",
