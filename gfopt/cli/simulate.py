@@ -46,6 +46,14 @@ def simulate(
         float | None,
         typer.Option("--table-rate-dps", help="rotating-table: commanded rate, deg/s."),
     ] = None,
+    noise: Annotated[bool, typer.Option("--noise/--no-noise", help="ADXL345 white noise.")] = True,
+    quantise: Annotated[
+        bool,
+        typer.Option("--quantise/--no-quantise", help="3.9 mg/LSB counts and +/-16 g saturation."),
+    ] = True,
+    odr: Annotated[
+        float, typer.Option("--odr", help="ADXL345 output data rate, Hz (noise bandwidth ODR/2).")
+    ] = 100.0,
     bias_mg: Annotated[float, typer.Option("--bias-mg", help="Random bias std, mg.")] = 0.0,
     scale_ppm: Annotated[
         float, typer.Option("--scale-ppm", help="Random scale-factor std, ppm.")
@@ -74,6 +82,8 @@ def simulate(
         check_plot_path(plot)  # before any work, so a bad name leaves no output behind
     if edge is not None and not edge > 0:
         raise GfoptError(f"must be positive, got {edge}", where="--edge")
+    if not odr > 0:
+        raise GfoptError(f"must be positive, got {odr}", where="--odr")
     for name, value in (
         ("--bias-mg", bias_mg),
         ("--scale-ppm", scale_ppm),
@@ -87,6 +97,10 @@ def simulate(
         model = SensorModel.ideal()
     else:
         model = SensorModel.adxl345(
+            noise=noise,
+            quantise=quantise,
+            saturate=quantise,
+            odr_hz=odr,
             bias_std=bias_mg * 1e-3 * 9.80665,
             scale_factor_std=scale_ppm * 1e-6,
             misalignment_std_rad=misalign_mrad * 1e-3,
