@@ -108,3 +108,21 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, args, message):
     assert message is None or message in lines[0], lines[0]
     assert "Traceback" not in res.stderr
     assert not (tmp_path / "out.csv").exists()
+
+
+def test_switching_noise_and_quantisation_off(tmp_path):
+    res = gfopt(
+        "simulate",
+        "hm2017-proposed",
+        "--duration",
+        "2",
+        "--no-noise",
+        "--no-quantise",
+        "-o",
+        "run.csv",
+        cwd=tmp_path,
+    )
+    assert res.returncode == 0, res.stderr
+    df = pd.read_csv(tmp_path / "run.csv")
+    assert not any(c.startswith("n_") for c in df.columns)  # no counts without quantisation
+    assert np.allclose(df["wdot_z_est"], df["wdot_z_true"], atol=1e-9)
