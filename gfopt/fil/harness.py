@@ -12,8 +12,8 @@ processes samples strictly in sequence order and answers each with an
 estimate of the same sequence number; a sample is sent again when the board
 NAKs it (it expected that one), when a later estimate arrives first (this one
 was processed but its estimate was lost), or when nothing has arrived for a
-retry timeout (then only the oldest missing sample is sent, as a probe, with
-exponential back-off, so a stalled link is never flooded).  A board that stays
+retry timeout (adapted to the measured round trips, and backed off
+exponentially while nothing arrives, so a stalled link is never flooded).  A board that stays
 silent for `dead_timeout` seconds is an error, not a hang.
 """
 
@@ -206,7 +206,7 @@ def handshake(link: _Link, *, timeout: float = 5.0, probes: int = 20) -> tuple[H
     return hello, float(np.median(times)) if times else math.nan
 
 
-def stream(link: _Link, counts: np.ndarray, *, window: int, retry_s: float, nak_guard_s: float,
+def stream(link: _Link, counts: np.ndarray, *, window: int, retry_s: float,
            dead_timeout_s: float) -> StreamResult:
     """Deliver every row of `counts` and return the board's estimates, in order."""
     total = counts.shape[0]
@@ -222,6 +222,7 @@ def stream(link: _Link, counts: np.ndarray, *, window: int, retry_s: float, nak_
     # Retransmission timeout from the measured sample->estimate times
     # (Jacobson/Karels, as TCP): queueing in a full window must not look like loss.
     srtt, rttvar, rto = None, 0.0, retry_s
+    nak_k, nak_time = -1, -math.inf
     t_start = last_progress = time.monotonic()
     last_probe = -math.inf
 
@@ -261,29 +262,35 @@ def stream(link: _Link, counts: np.ndarray, *, window: int, retry_s: float, nak_
                     rto = max(retry_s, srtt + 4 * rttvar)
                 last_progress = time.monotonic()
                 backoff = 0
-                # Everything before k was processed too: its estimate was lost.
+                # The board works in order: a sample sent before k's last send
+                # was processed, so its missing estimate was lost on the way.
                 for j in range(base, k):
-                    if not got[j] and time.monotonic() - last_sent[j] > nak_guard_s:
+                    if not got[j] and last_sent[j] <= last_sent[k]:
                         send(j)
                 while base < total and got[base]:
                     base += 1
             elif frame.type == MSG.NAK:
                 naks += 1
                 k = index(frame.seq)
-                if base <= k < nxt:
+                now = time.monotonic()
+                # Go back to k, once per round trip for the same k (the board
+                # repeats a NAK while the resent frames are still on the way).
+                if base <= k < nxt and not (k == nak_k and now - nak_time < rto):
+                    nak_k, nak_time = k, now
                     for j in range(k, nxt):
-                        if not got[j] and time.monotonic() - last_sent[j] > nak_guard_s:
+                        if not got[j]:
                             send(j)
         now = time.monotonic()
-        # Nothing for a while: probe with the oldest missing sample only (its
-        # estimate, or a NAK naming what the board expects, restarts the
-        # flow), backing off so that a stalled link is not flooded.
+        # Nothing for a while: send every missing sample in the window again,
+        # backing off exponentially so that a stalled link is not flooded.
         wait = min(rto * 2.0 ** min(backoff, 8), max(rto, 1.0))
         if base < total and now - max(last_progress, last_probe) > wait:
             timeouts += 1
             backoff += 1
             last_probe = now
-            send(base)
+            for j in range(base, nxt):
+                if not got[j]:
+                    send(j)
         if now - max(last_progress, link.last_rx) > dead_timeout_s:
             raise GfoptError(f"board stopped answering after {int(got.sum())} of {total} frames "
                              f"({dead_timeout_s:g} s without a frame)", where=link.board.device)
@@ -399,8 +406,7 @@ def run_fil(
         link_time = 0.0 if port is None else (
             window * (wire_bytes + est_bytes) / LINK_8N1_BYTES_PER_S(baud))
         retry = max(0.02, 4 * rtt + link_time)
-        guard = max(0.005, 2 * rtt + link_time / 2)
-        result = stream(link, counts, window=window, retry_s=retry, nak_guard_s=guard,
+        result = stream(link, counts, window=window, retry_s=retry,
                         dead_timeout_s=dead_timeout_s)
         link.injector = None
         link.decoder.bad = 0
