@@ -110,6 +110,7 @@ def main(argv=None) -> None:
         rows.append(
             {
                 "layout": label,
+                "content_hash": layout.content_hash(),
                 "n": layout.n_sensors,
                 "kappa": metrics.kappa,
                 "gdop": metrics.gdop,
