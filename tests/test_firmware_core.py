@@ -83,7 +83,7 @@ def test_c_core_matches_python_reference(name, scenario):
     assert np.allclose(_numpy_reference(layout_m, readings, 1 / RATE), ref, rtol=1e-9, atol=1e-9)
     program = build("host-vectors", render_c_header(load(name), edge_m=EDGE, fixed_point=True)).program
     for mode, samples, rtol in (("float", readings, 2e-5), ("counts", counts, 2e-5),
-                                ("counts-float", counts, 2e-5)):
+                                ("counts-hybrid", counts, 2e-5), ("counts-float", counts, 2e-5)):
         got = _run_vectors(program, mode, samples)
         _assert_float32_close(got, ref, rtol)
 

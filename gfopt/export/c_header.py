@@ -43,6 +43,7 @@ __all__ = [
     "ChipChannel",
     "chip_channels",
     "fixed_point_frac_bits",
+    "fixed_point_rate_format",
     "layout_coefficients",
     "render_c_header",
     "write_c_header",
@@ -181,6 +182,39 @@ def fixed_point_frac_bits(matrix: np.ndarray) -> int:
     if peak == 0.0:
         return 30
     return min(62, int(math.floor(math.log2((2**31 - 1) / peak))))
+
+
+#: ADXL345 full scale at full resolution: counts -4096..4095 (+-16 g).
+_FULL_SCALE_COUNTS = 4096
+
+
+def fixed_point_rate_format(metric: Layout, S: np.ndarray, C: np.ndarray,
+                            sample_rate_hz: float) -> tuple[int, float]:
+    """(W, rate_max): w in Q(W) int32 and ``wdot``, ``p`` in Q(2W) int64 never overflow.
+
+    ``rate_max`` is 4 x the angular rate at which the outermost element reads
+    16 g of centripetal force (beyond it that chip saturates anyway).  W is
+    the most fractional bits with ``2 * rate_max * max(1, |C|)`` inside int32
+    (so each ``C_rc w_a`` fits too) and with the bound of ``S a - C q(w)`` for
+    full-scale counts, times 4, inside int64 at Q(2W).
+
+    Raises:
+        GfoptError: a rate of 1 Hz or less (h must fit Q31), or no W > 0.
+    """
+    if sample_rate_hz <= 1.0:
+        raise GfoptError("the fixed-point estimator needs a sample rate above 1 Hz",
+                         where="--rate")
+    full = _FULL_SCALE_COUNTS * ADXL345_LSB_MPS2
+    r_max = float(np.max(np.linalg.norm(metric.positions, axis=1)))
+    rate_max = 4.0 * math.sqrt(full / r_max)
+    c_max = float(np.max(np.abs(C)))
+    bits = int(math.floor(math.log2((2**31 - 1) / (2 * rate_max * max(1.0, c_max)))))
+    bound = float(np.max(np.abs(S).sum(1) * full + np.abs(C).sum(1) * rate_max**2))
+    bits = min(bits, int(math.floor((62 - math.log2(4 * bound)) / 2)), 30)
+    if bits <= 0:
+        raise GfoptError(f"no fixed-point format holds rates up to {rate_max:.3g} rad/s",
+                         where=metric.name)
+    return bits, rate_max
 
 
 def _quantise(matrix: np.ndarray, frac_bits: int) -> np.ndarray:
@@ -324,6 +358,15 @@ def render_c_header(
             f"#define GFOPT_ESTIMATOR_COUNTS_Q_FRAC_BITS {fn}",
             "#define GFOPT_HAVE_FIXED_POINT 1",
             "/* S in Q(GFOPT_ESTIMATOR_Q_FRAC_BITS), SI units as gfopt_estimator. */",
+        ]
+        rate_bits, rate_max = fixed_point_rate_format(metric, S, C, sample_rate_hz)
+        lines += [
+            "/* Fixed-point estimator (the firmware's raw-count path): w in",
+            f" * Q(GFOPT_FIXED_RATE_FRAC_BITS) int32, |w| <= GFOPT_FIXED_RATE_MAX (4 x the rate at",
+            " * which the outermost element reads 16 g); wdot, p and S a in",
+            " * Q(2 * GFOPT_FIXED_RATE_FRAC_BITS) int64. */",
+            f"#define GFOPT_FIXED_RATE_FRAC_BITS {rate_bits}",
+            f"#define GFOPT_FIXED_RATE_MAX {_float_literal(rate_max)} /* rad/s */",
         ]
         fmt = lambda v: f"{int(v)}" if v != -(2**31) else "INT32_MIN"  # noqa: E731
         lines += _matrix("gfopt_estimator_q", "int32_t", _quantise(S, fs), fmt, _ROWS,

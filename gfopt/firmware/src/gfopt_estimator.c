@@ -3,6 +3,8 @@
 
 #include <stddef.h>
 
+static int64_t asr64(int64_t v, unsigned s);
+
 /* The products q(w) = (wx^2, wy^2, wz^2, wx wy, wx wz, wy wz) that `used` names. */
 static void omega_products(const float w[3], unsigned used, float q[6])
 {
@@ -71,6 +73,40 @@ int gfopt_estimator_init(gfopt_estimator_t *est, const gfopt_config_t *config, c
         est->counts_scale *= 0.5f;
     }
     index_coupling(est, config->centripetal);
+    est->fixed = 0;
+    if (config->estimator_counts_q != NULL && config->centripetal_q != NULL) {
+        int r;
+        uint8_t j;
+        if (config->rate_frac_bits < 1 || config->rate_frac_bits > 30 ||
+            !(config->sample_rate_hz > 1.0f) || config->centripetal_frac_bits > 62) {
+            return -1;
+        }
+        est->fixed = 1;
+        est->counts_shift = (int8_t)(2 * config->rate_frac_bits - config->counts_frac_bits);
+        est->h_q31 = (int32_t)(est->h * 2147483648.0f + 0.5f);
+        est->half_h_q31 = (int32_t)(est->half_h * 2147483648.0f + 0.5f);
+        est->sixth_h_q31 = (int32_t)(est->sixth_h * 2147483648.0f + 0.5f);
+        /* Coefficients rescaled to Q(32 - g), g the fewest guard bits that
+         * keep every one inside int32. */
+        est->guard_bits = 0;
+        for (r = 0; r < 36; ++r) {
+            int64_t v = config->centripetal_q[r];
+            int shift = 32 - (int)config->centripetal_frac_bits - (int)est->guard_bits;
+            int64_t scaled = shift >= 0 ? v * ((int64_t)1 << shift) : asr64(v, (unsigned)-shift);
+            while (scaled > 0x7FFFFFFF || scaled < -0x7FFFFFFF) {
+                est->guard_bits++;
+                scaled = asr64(scaled, 1);
+            }
+        }
+        for (r = 0; r < 6; ++r) {
+            for (j = 0; j < est->nz_count[r]; ++j) {
+                const int64_t v = config->centripetal_q[6 * r + est->nz_col[r][j]];
+                const int shift = 32 - (int)config->centripetal_frac_bits - (int)est->guard_bits;
+                est->nz_coef_q[r][j] = (int32_t)(shift >= 0 ? v * ((int64_t)1 << shift)
+                                                            : asr64(v, (unsigned)-shift));
+            }
+        }
+    }
     gfopt_estimator_reset(est, w0);
     return 0;
 }
@@ -83,6 +119,13 @@ void gfopt_estimator_reset(gfopt_estimator_t *est, const float w0[3])
     }
     for (i = 0; i < 6; ++i) {
         est->u_prev[i] = 0.0f;
+        est->uq_prev[i] = 0;
+    }
+    if (est->fixed) {
+        const float one = (float)((int32_t)1 << est->config->rate_frac_bits);
+        for (i = 0; i < 3; ++i) {
+            est->wq[i] = (int32_t)(est->w[i] * one + (est->w[i] < 0.0f ? -0.5f : 0.5f));
+        }
     }
     est->samples = 0;
 }
@@ -154,6 +197,139 @@ void gfopt_estimator_update(gfopt_estimator_t *est, const float *readings, gfopt
     advance(est, u, out);
 }
 
+/* ---- fixed-point path ------------------------------------------------------
+ * Signed right shifts are arithmetic (as on every compiler this code targets:
+ * gcc, clang, arm-none-eabi-gcc); shifts round to nearest. */
+
+static int64_t asr64(int64_t v, unsigned s)
+{
+    return s ? (v + ((int64_t)1 << (s - 1))) >> s : v;
+}
+
+/* (k * m) >> s, rounded, for an int64 k, a Q31 constant 0 <= m < 2^31 and
+ * 32 <= s < 64, without a 96-bit type: k = hi 2^32 + lo. */
+static int64_t mul_q31_shr(int64_t k, int32_t m, unsigned s)
+{
+    const int64_t hi = (k >> 32) * (int64_t)m;
+    const uint64_t lo = (uint64_t)(uint32_t)(k & 0xFFFFFFFF) * (uint32_t)m;
+    return asr64(hi + (int64_t)(lo >> 32), s - 32u);
+}
+
+/* v / 2^frac as a float: convert, then lower the exponent (exact; |v| >= 1
+ * keeps the result normal for frac < 64). C99 allows the union pun. */
+typedef union {
+    float f;
+    uint32_t u;
+} float_bits_t;
+
+static float q64_to_float(int64_t v, unsigned frac)
+{
+    float_bits_t x;
+    if (v == 0) {
+        return 0.0f;
+    }
+    x.f = (float)v;
+    x.u -= (uint32_t)frac << 23;
+    return x.f;
+}
+
+static float q32_to_float(int32_t v, unsigned frac)
+{
+    float_bits_t x;
+    if (v == 0) {
+        return 0.0f;
+    }
+    x.f = (float)v;
+    x.u -= (uint32_t)frac << 23;
+    return x.f;
+}
+
+static const uint8_t pair_a[6] = {0, 1, 2, 0, 0, 1};
+static const uint8_t pair_b[6] = {0, 1, 2, 1, 2, 2};
+
+/* out[r] = u[first + r] - sum C q(w) over the nonzero entries, Q(2W).
+ * Each term takes the high word of (C 2^(32-g)) w, which is C w / 2^g in Q(W)
+ * (g guard bits keep C 2^(32-g) inside int32), times the other rate; the row
+ * sum is scaled by 2^g once. */
+static void fixed_rows(const gfopt_estimator_t *est, int first, const int64_t u[6],
+                       const int32_t w[3], int64_t out[3])
+{
+    int r;
+    uint8_t j;
+    for (r = 0; r < 3; ++r) {
+        const int row = first + r;
+        int64_t acc = 0;
+        for (j = 0; j < est->nz_count[row]; ++j) {
+            const uint8_t c = est->nz_col[row][j];
+            const int32_t t = (int32_t)(((int64_t)est->nz_coef_q[row][j] * w[pair_a[c]]) >> 32);
+            acc += (int64_t)t * w[pair_b[c]];
+        }
+        out[r] = u[row] - acc * ((int64_t)1 << est->guard_bits);
+    }
+}
+
+static int32_t add_rate(int32_t w, int64_t dw)
+{
+    /* Saturate at half the int32 range (above GFOPT_FIXED_RATE_MAX, by construction). */
+    int64_t v = (int64_t)w + dw;
+    if (v > 0x3FFFFFFF) v = 0x3FFFFFFF;
+    if (v < -0x3FFFFFFF) v = -0x3FFFFFFF;
+    return (int32_t)v;
+}
+
+static void advance_fixed(gfopt_estimator_t *est, const int64_t u[6], gfopt_output_t *out)
+{
+    const unsigned W = est->config->rate_frac_bits;
+    const unsigned shift = W + 31u; /* Q(2W) x Q31 -> Q(W) */
+    int64_t wdot[3], p[3];
+    int i;
+    if (est->samples > 0) {
+        if (est->angular_coupled) {
+            int64_t um[6], k1[3], k2[3], k3[3], k4[3];
+            int32_t y[3];
+            for (i = 0; i < 3; ++i) {
+                um[i] = (est->uq_prev[i] + u[i]) / 2;
+            }
+            fixed_rows(est, 0, est->uq_prev, est->wq, k1);
+            for (i = 0; i < 3; ++i) y[i] = add_rate(est->wq[i], mul_q31_shr(k1[i], est->half_h_q31, shift));
+            fixed_rows(est, 0, um, y, k2);
+            for (i = 0; i < 3; ++i) y[i] = add_rate(est->wq[i], mul_q31_shr(k2[i], est->half_h_q31, shift));
+            fixed_rows(est, 0, um, y, k3);
+            for (i = 0; i < 3; ++i) y[i] = add_rate(est->wq[i], mul_q31_shr(k3[i], est->h_q31, shift));
+            fixed_rows(est, 0, u, y, k4);
+            for (i = 0; i < 3; ++i) {
+                const int64_t sum = k1[i] + 2 * (k2[i] + k3[i]) + k4[i];
+                est->wq[i] = add_rate(est->wq[i], mul_q31_shr(sum, est->sixth_h_q31, shift));
+            }
+        } else {
+            for (i = 0; i < 3; ++i) {
+                est->wq[i] = add_rate(est->wq[i],
+                                      mul_q31_shr(est->uq_prev[i] + u[i], est->half_h_q31, shift));
+            }
+        }
+    }
+    for (i = 0; i < 6; ++i) {
+        est->uq_prev[i] = u[i];
+    }
+    est->samples++;
+    if (est->angular_coupled) {
+        fixed_rows(est, 0, u, est->wq, wdot);
+    } else {
+        for (i = 0; i < 3; ++i) wdot[i] = u[i];
+    }
+    if (est->linear_coupled) {
+        fixed_rows(est, 3, u, est->wq, p);
+    } else {
+        for (i = 0; i < 3; ++i) p[i] = u[3 + i];
+    }
+    for (i = 0; i < 3; ++i) {
+        out->wdot[i] = q64_to_float(wdot[i], 2u * W);
+        out->p[i] = q64_to_float(p[i], 2u * W);
+        out->w[i] = q32_to_float(est->wq[i], W);
+        est->w[i] = out->w[i];
+    }
+}
+
 void gfopt_estimator_update_counts(gfopt_estimator_t *est, const int16_t *counts,
                                    gfopt_output_t *out)
 {
@@ -164,14 +340,26 @@ void gfopt_estimator_update_counts(gfopt_estimator_t *est, const int16_t *counts
     uint16_t i;
     if (cfg->estimator_counts_q != NULL) {
         /* Exact integer dot products (|coef| < 2^31, |count| < 2^15, N <= 64
-         * fit in 64 bits), one rounding per row when converting to float. */
+         * fit in 64 bits). */
+        int64_t acc[6];
         for (r = 0; r < 6; ++r) {
             const int32_t *row = cfg->estimator_counts_q + (size_t)r * n;
-            int64_t acc = 0;
+            int64_t sum = 0;
             for (i = 0; i < n; ++i) {
-                acc += (int64_t)row[i] * counts[i];
+                sum += (int64_t)row[i] * counts[i];
             }
-            u[r] = (float)acc * est->counts_scale;
+            acc[r] = sum;
+        }
+        if (est->fixed) {
+            for (r = 0; r < 6; ++r) {
+                acc[r] = est->counts_shift >= 0 ? acc[r] * ((int64_t)1 << est->counts_shift)
+                                                : asr64(acc[r], (unsigned)(-est->counts_shift));
+            }
+            advance_fixed(est, acc, out);
+            return;
+        }
+        for (r = 0; r < 6; ++r) {
+            u[r] = (float)acc[r] * est->counts_scale; /* one rounding per row */
         }
         advance(est, u, out);
     } else {

@@ -10,7 +10,11 @@
  *              h = 1 / rate, with a(t) linear between a_{k-1} and a_k (the
  *              midpoint stages use (a_{k-1} + a_k) / 2);
  *   outputs:   wdot_k = S_w a_k - C_w q(w_k),  p_k = S_p a_k - C_p q(w_k).
- * Rows of C that are exactly zero (a non-recursive part) are skipped.
+ * Only the nonzero entries of C are evaluated (exactly zero rows: a
+ * non-recursive part). With the raw-count inputs and the header's fixed-point
+ * tables, the whole update runs in integers (the LPC1768 has no FPU): w in
+ * Q(W) int32, S a, wdot, p and the RK4 stages in Q(2W) int64, converted to
+ * float only for the output.
  */
 #ifndef GFOPT_ESTIMATOR_H
 #define GFOPT_ESTIMATOR_H
@@ -28,6 +32,9 @@ typedef struct {
     const int32_t *estimator_counts_q; /* S * count_to_mps2 in Q(counts_frac_bits), [6][N]; or NULL */
     uint8_t counts_frac_bits;      /* fractional bits of estimator_counts_q */
     float count_to_mps2;           /* m/s^2 per raw count (used when estimator_counts_q is NULL) */
+    const int32_t *centripetal_q;  /* C in Q(centripetal_frac_bits), [6][6]; NULL: float RK4 */
+    uint8_t centripetal_frac_bits; /* fractional bits of centripetal_q */
+    uint8_t rate_frac_bits;        /* W: w in Q(W), 1..30 (GFOPT_FIXED_RATE_FRAC_BITS) */
 } gfopt_config_t;
 
 typedef struct {
@@ -53,9 +60,18 @@ typedef struct {
     uint8_t nz_col[6][6];
     float nz_coef[6][6];
     uint16_t q_used;
+    /* Fixed-point path (raw counts with estimator_counts_q and centripetal_q). */
+    uint8_t fixed;
+    int8_t counts_shift;       /* 2W - counts_frac_bits */
+    int32_t wq[3];             /* w, Q(W) */
+    int64_t uq_prev[6];        /* S a of the previous sample, Q(2W) */
+    int32_t nz_coef_q[6][6];   /* nonzero entries of C, Q(32 - guard_bits) */
+    uint8_t guard_bits;
+    int32_t half_h_q31, h_q31, sixth_h_q31; /* h/2, h, h/6 in Q31 (h < 1 s) */
 } gfopt_estimator_t;
 
-/* Returns 0, or -1 for a bad configuration (N out of range, rate <= 0, NULL S or C). */
+/* Returns 0, or -1 for a bad configuration (N out of range, rate <= 0, NULL S
+ * or C, or a fixed-point configuration with W out of range or rate <= 1 Hz). */
 int gfopt_estimator_init(gfopt_estimator_t *est, const gfopt_config_t *config, const float w0[3]);
 
 /* Reset to sample 0 with initial rate w0 (NULL: zero). */

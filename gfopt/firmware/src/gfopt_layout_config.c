@@ -15,6 +15,9 @@ const gfopt_config_t gfopt_layout_config = {
     &gfopt_estimator_counts_q[0][0],
     GFOPT_ESTIMATOR_COUNTS_Q_FRAC_BITS,
     GFOPT_COUNT_TO_MPS2,
+    &gfopt_centripetal_q[0][0],
+    GFOPT_CENTRIPETAL_Q_FRAC_BITS,
+    GFOPT_FIXED_RATE_FRAC_BITS,
 };
 
 const uint8_t gfopt_layout_hash[8] = GFOPT_GEOMETRY_HASH_BYTES;
