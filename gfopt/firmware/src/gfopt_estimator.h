@@ -77,6 +77,9 @@ int gfopt_estimator_init(gfopt_estimator_t *est, const gfopt_config_t *config, c
 /* Reset to sample 0 with initial rate w0 (NULL: zero). */
 void gfopt_estimator_reset(gfopt_estimator_t *est, const float w0[3]);
 
+/* Feed an estimator one kind of input only (readings or raw counts): the two
+ * keep their state in different formats. */
+
 /* One sample of N readings in m/s^2. */
 void gfopt_estimator_update(gfopt_estimator_t *est, const float *readings, gfopt_output_t *out);
 
