@@ -124,7 +124,8 @@ void gfopt_estimator_reset(gfopt_estimator_t *est, const float w0[3])
     if (est->fixed) {
         const float one = (float)((int32_t)1 << est->config->rate_frac_bits);
         for (i = 0; i < 3; ++i) {
-            est->wq[i] = (int32_t)(est->w[i] * one + (est->w[i] < 0.0f ? -0.5f : 0.5f));
+            const int32_t w = (int32_t)(est->w[i] * one + (est->w[i] < 0.0f ? -0.5f : 0.5f));
+            est->wq[i] = (int64_t)w * ((int64_t)1 << est->config->rate_frac_bits);
         }
     }
     est->samples = 0;
@@ -206,13 +207,13 @@ static int64_t asr64(int64_t v, unsigned s)
     return s ? (v + ((int64_t)1 << (s - 1))) >> s : v;
 }
 
-/* (k * m) >> s, rounded, for an int64 k, a Q31 constant 0 <= m < 2^31 and
- * 32 <= s < 64, without a 96-bit type: k = hi 2^32 + lo. */
-static int64_t mul_q31_shr(int64_t k, int32_t m, unsigned s)
+/* floor(k * m / 2^31) for an int64 k and a Q31 constant 0 <= m < 2^31,
+ * without a 96-bit type: k = hi 2^32 + lo. */
+static int64_t mul_q31(int64_t k, int32_t m)
 {
     const int64_t hi = (k >> 32) * (int64_t)m;
     const uint64_t lo = (uint64_t)(uint32_t)(k & 0xFFFFFFFF) * (uint32_t)m;
-    return asr64(hi + (int64_t)(lo >> 32), s - 32u);
+    return 2 * (hi + (int64_t)(lo >> 32)) + (int64_t)((lo >> 31) & 1u);
 }
 
 /* v / 2^frac as a float: convert, then lower the exponent (exact; |v| >= 1
@@ -223,17 +224,6 @@ typedef union {
 } float_bits_t;
 
 static float q64_to_float(int64_t v, unsigned frac)
-{
-    float_bits_t x;
-    if (v == 0) {
-        return 0.0f;
-    }
-    x.f = (float)v;
-    x.u -= (uint32_t)frac << 23;
-    return x.f;
-}
-
-static float q32_to_float(int32_t v, unsigned frac)
 {
     float_bits_t x;
     if (v == 0) {
@@ -268,43 +258,59 @@ static void fixed_rows(const gfopt_estimator_t *est, int first, const int64_t u[
     }
 }
 
-static int32_t add_rate(int32_t w, int64_t dw)
+/* The rate is kept in Q(2W) (rounding at 2^-2W does not accumulate) and
+ * saturates at a quarter of the int32 range of Q(W), above GFOPT_FIXED_RATE_MAX
+ * by construction. */
+static int64_t add_rate(int64_t w, int64_t dw, unsigned W)
 {
-    /* Saturate at half the int32 range (above GFOPT_FIXED_RATE_MAX, by construction). */
-    int64_t v = (int64_t)w + dw;
-    if (v > 0x3FFFFFFF) v = 0x3FFFFFFF;
-    if (v < -0x3FFFFFFF) v = -0x3FFFFFFF;
-    return (int32_t)v;
+    const int64_t limit = (int64_t)0x1FFFFFFF << W;
+    int64_t v = w + dw;
+    if (v > limit) v = limit;
+    if (v < -limit) v = -limit;
+    return v;
+}
+
+/* A Q(2W) rate as Q(W) int32 for the centripetal terms. */
+static void rate_words(const int64_t w[3], unsigned W, int32_t out[3])
+{
+    int i;
+    for (i = 0; i < 3; ++i) {
+        out[i] = (int32_t)asr64(w[i], W);
+    }
 }
 
 static void advance_fixed(gfopt_estimator_t *est, const int64_t u[6], gfopt_output_t *out)
 {
     const unsigned W = est->config->rate_frac_bits;
-    const unsigned shift = W + 31u; /* Q(2W) x Q31 -> Q(W) */
     int64_t wdot[3], p[3];
+    int32_t wq[3];
     int i;
     if (est->samples > 0) {
         if (est->angular_coupled) {
-            int64_t um[6], k1[3], k2[3], k3[3], k4[3];
-            int32_t y[3];
+            int64_t um[6], k1[3], k2[3], k3[3], k4[3], y[3];
+            int32_t yq[3];
             for (i = 0; i < 3; ++i) {
                 um[i] = (est->uq_prev[i] + u[i]) / 2;
             }
-            fixed_rows(est, 0, est->uq_prev, est->wq, k1);
-            for (i = 0; i < 3; ++i) y[i] = add_rate(est->wq[i], mul_q31_shr(k1[i], est->half_h_q31, shift));
-            fixed_rows(est, 0, um, y, k2);
-            for (i = 0; i < 3; ++i) y[i] = add_rate(est->wq[i], mul_q31_shr(k2[i], est->half_h_q31, shift));
-            fixed_rows(est, 0, um, y, k3);
-            for (i = 0; i < 3; ++i) y[i] = add_rate(est->wq[i], mul_q31_shr(k3[i], est->h_q31, shift));
-            fixed_rows(est, 0, u, y, k4);
+            rate_words(est->wq, W, wq);
+            fixed_rows(est, 0, est->uq_prev, wq, k1);
+            for (i = 0; i < 3; ++i) y[i] = add_rate(est->wq[i], mul_q31(k1[i], est->half_h_q31), W);
+            rate_words(y, W, yq);
+            fixed_rows(est, 0, um, yq, k2);
+            for (i = 0; i < 3; ++i) y[i] = add_rate(est->wq[i], mul_q31(k2[i], est->half_h_q31), W);
+            rate_words(y, W, yq);
+            fixed_rows(est, 0, um, yq, k3);
+            for (i = 0; i < 3; ++i) y[i] = add_rate(est->wq[i], mul_q31(k3[i], est->h_q31), W);
+            rate_words(y, W, yq);
+            fixed_rows(est, 0, u, yq, k4);
             for (i = 0; i < 3; ++i) {
                 const int64_t sum = k1[i] + 2 * (k2[i] + k3[i]) + k4[i];
-                est->wq[i] = add_rate(est->wq[i], mul_q31_shr(sum, est->sixth_h_q31, shift));
+                est->wq[i] = add_rate(est->wq[i], mul_q31(sum, est->sixth_h_q31), W);
             }
         } else {
             for (i = 0; i < 3; ++i) {
-                est->wq[i] = add_rate(est->wq[i],
-                                      mul_q31_shr(est->uq_prev[i] + u[i], est->half_h_q31, shift));
+                est->wq[i] = add_rate(est->wq[i], mul_q31(est->uq_prev[i] + u[i],
+                                                          est->half_h_q31), W);
             }
         }
     }
@@ -312,20 +318,21 @@ static void advance_fixed(gfopt_estimator_t *est, const int64_t u[6], gfopt_outp
         est->uq_prev[i] = u[i];
     }
     est->samples++;
+    rate_words(est->wq, W, wq);
     if (est->angular_coupled) {
-        fixed_rows(est, 0, u, est->wq, wdot);
+        fixed_rows(est, 0, u, wq, wdot);
     } else {
         for (i = 0; i < 3; ++i) wdot[i] = u[i];
     }
     if (est->linear_coupled) {
-        fixed_rows(est, 3, u, est->wq, p);
+        fixed_rows(est, 3, u, wq, p);
     } else {
         for (i = 0; i < 3; ++i) p[i] = u[3 + i];
     }
     for (i = 0; i < 3; ++i) {
         out->wdot[i] = q64_to_float(wdot[i], 2u * W);
         out->p[i] = q64_to_float(p[i], 2u * W);
-        out->w[i] = q32_to_float(est->wq[i], W);
+        out->w[i] = q64_to_float(est->wq[i], 2u * W);
         est->w[i] = out->w[i];
     }
 }

@@ -12,9 +12,9 @@
  *   outputs:   wdot_k = S_w a_k - C_w q(w_k),  p_k = S_p a_k - C_p q(w_k).
  * Only the nonzero entries of C are evaluated (exactly zero rows: a
  * non-recursive part). With the raw-count inputs and the header's fixed-point
- * tables, the whole update runs in integers (the LPC1768 has no FPU): w in
- * Q(W) int32, S a, wdot, p and the RK4 stages in Q(2W) int64, converted to
- * float only for the output.
+ * tables, the whole update runs in integers (the LPC1768 has no FPU): w, S a,
+ * wdot, p and the RK4 stages in Q(2W) int64 (w as Q(W) int32 inside the
+ * centripetal terms), converted to float only for the output.
  */
 #ifndef GFOPT_ESTIMATOR_H
 #define GFOPT_ESTIMATOR_H
@@ -63,7 +63,7 @@ typedef struct {
     /* Fixed-point path (raw counts with estimator_counts_q and centripetal_q). */
     uint8_t fixed;
     int8_t counts_shift;       /* 2W - counts_frac_bits */
-    int32_t wq[3];             /* w, Q(W) */
+    int64_t wq[3];             /* w, Q(2W) */
     int64_t uq_prev[6];        /* S a of the previous sample, Q(2W) */
     int32_t nz_coef_q[6][6];   /* nonzero entries of C, Q(32 - guard_bits) */
     uint8_t guard_bits;
