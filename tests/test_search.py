@@ -149,6 +149,21 @@ def test_certified_bound_is_close_to_the_analytic_bound_on_the_surface():
     assert 0.99 < cert <= 1.0
 
 
+@pytest.mark.parametrize("n", [6, 9, 12, 24])
+def test_analytic_bound_refines_the_numeric_layer_bound(n):
+    from gfopt.search import analytic_bound
+
+    general = gfopt.gdop_lower_bound(n)
+    free = dict(decouple="none")
+    assert analytic_bound(SearchProblem(n, **free)) == pytest.approx(general)
+    assert analytic_bound(SearchProblem(n, aligned=True, **free)) > general
+    if n <= 18:  # the face centres hold at most 18 elements
+        assert analytic_bound(SearchProblem(n, mount="faces", **free)) > general
+    assert analytic_bound(SearchProblem(4, triaxial=True)) == pytest.approx(
+        gfopt.gdop_lower_bound(12, triaxial=True)
+    )
+
+
 def test_aligned_relaxation_shows_axis_directions_cannot_beat_the_paper():
     """With axis directions and 12 elements the relaxation gives sqrt(9/8), the paper's value."""
     p = SearchProblem(12, aligned=True, decouple="none")
@@ -169,14 +184,15 @@ def test_exact_search_four_chips_at_corners_is_the_tetrahedron():
 
 
 def test_exact_search_reports_infeasible_decoupling():
-    res = exact_search(SearchProblem(6, mount="faces", aligned=True))
+    res = exact_search(SearchProblem(7, mount="faces", aligned=True))
     assert not res.feasible and res.feasible_designs == 0
     # the returned layout is the best coupled one
-    assert res.objective == pytest.approx(3.0)
+    coupled = exact_search(SearchProblem(7, mount="faces", aligned=True, decouple="none"))
+    assert res.objective == pytest.approx(coupled.objective)
 
 
 def test_search_marks_recursive_layout_when_nothing_decouples(tmp_path):
-    r = search(SearchProblem(6, mount="faces", aligned=True), seed=0)
+    r = search(SearchProblem(7, mount="faces", aligned=True), seed=0)
     assert not r.feasible
     assert r.layout.source.get("recursive") is True
     assert "recursive" in r.layout.notes
@@ -211,7 +227,7 @@ def test_search_is_deterministic_under_a_seed(chips4):
 
 
 def test_six_elements_small_budget_respects_bounds():
-    r = search(SearchProblem(6), starts=16, seed=1, batch_size=16)
+    r = search(SearchProblem(6, decouple="angular"), starts=16, seed=1, batch_size=16)
     assert r.layout.n_sensors == 6
     assert r.bounds.relaxation is not None
     # bound <= found, and the found value is what the numeric layer says
@@ -219,8 +235,8 @@ def test_six_elements_small_budget_respects_bounds():
     assert r.bounds.relaxation_uncoupled <= r.gdop + 1e-9
     assert r.gdop == pytest.approx(_gdop(r.layout.positions, r.layout.directions), rel=1e-12)
     if r.feasible:
-        assert r.metrics.coupling_label == "none"
-        assert np.max(np.abs(r.metrics.coupling)) < 1e-9
+        assert r.metrics.decoupled_angular
+        assert np.max(np.abs(r.metrics.coupling[:3])) < 1e-9
     assert np.all(np.isclose(np.max(np.abs(r.layout.positions), axis=1), 1.0))
 
 
@@ -229,6 +245,7 @@ def test_six_elements_small_budget_respects_bounds():
     "kwargs, where",
     [
         (dict(n_units=5), "--sensors"),
+        (dict(n_units=6), "--decouple"),
         (dict(n_units=2, triaxial=True), "--chips"),
         (dict(n_units=9, triaxial=True, mount="corners"), "--mount"),
         (dict(n_units=19, mount="faces"), "--mount"),

@@ -24,6 +24,7 @@ def run(*args, cwd=None):
     [
         (["--sensors", "5"], "at least 6"),
         (["--sensors", "12", "--chips", "4"], "exclude each other"),
+        (["--sensors", "6"], "cannot be fully decoupled"),
         (["--sensors", "12", "--triaxial"], "--triaxial needs --chips"),
         (["--chips", "4"], "add --triaxial"),
         (["--sensors", "12", "--time-limit", "0"], "--time-limit"),

@@ -16,7 +16,7 @@ from gfopt.search._mounts import MOUNTS, Mount, proper_axis_rotations
 from gfopt.search._problem import DECOUPLE_MODES, MIN_CHIPS, OBJECTIVES, SearchProblem
 from gfopt.search._relax import CandidateSet, Relaxation, candidate_set, certified_bound, relax
 from gfopt.search._discrete import ExactResult, exact_search
-from gfopt.search._search import FEASIBLE_TOL, Bounds, SearchResult, search
+from gfopt.search._search import FEASIBLE_TOL, Bounds, SearchResult, analytic_bound, search
 
 __all__ = [
     "Bounds",
@@ -31,6 +31,7 @@ __all__ = [
     "Relaxation",
     "SearchProblem",
     "SearchResult",
+    "analytic_bound",
     "candidate_set",
     "certified_bound",
     "exact_search",

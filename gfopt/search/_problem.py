@@ -85,6 +85,14 @@ class SearchProblem:
                     "unknowns",
                     where="--sensors",
                 )
+            if self.n_units == MIN_SENSORS and self.decouple == "full":
+                # J is square, so C = J^-1 K vanishes only if K = 0, i.e. every
+                # K_i = 0, which forces r_i = 0 (docs/search.md): rank J <= 3.
+                raise GfoptError(
+                    "6 elements cannot be fully decoupled (J is square, so C = J^-1 K, and K = 0 "
+                    "only with every element at the centre); use --decouple angular, linear or none",
+                    where="--decouple",
+                )
             if m.discrete and self.n_units > POINT_CAPACITY * m.n_slots:
                 raise GfoptError(
                     f"{self.n_units} sensors do not fit on the {m.n_slots} {self.mount} of the cube "

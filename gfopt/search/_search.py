@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from gfopt.geometry import LayoutMetrics, analyse, gdop_lower_bound
+from gfopt.geometry import LayoutMetrics, analyse
 from gfopt.layout import Layout
 from gfopt.search._continuous import EXPLORE, MU0, POLISH, batch_solver, random_starts
 from gfopt.search._discrete import exact_search, n_designs
@@ -22,7 +22,7 @@ from gfopt.search._polish import kkt_refine, scorer
 from gfopt.search._problem import SearchProblem
 from gfopt.search._relax import Relaxation, certified_bound, relax
 
-__all__ = ["search", "SearchResult", "Bounds", "FEASIBLE_TOL"]
+__all__ = ["search", "SearchResult", "Bounds", "FEASIBLE_TOL", "analytic_bound"]
 
 #: A design counts as decoupled (numerically) when its coupling rows are below this.
 FEASIBLE_TOL = 1e-10
@@ -274,8 +274,38 @@ def _symbolic_check(layout: Layout) -> tuple[Layout, dict[str, Any] | None]:
     }
 
 
+#: Largest |r x theta|^2 an element can have on each mount set at half-edge 1,
+#: for free and for axis directions (chips: the largest |c|^2, see below).
+_MOMENT_ARM2 = {
+    # mount: (free directions, axis directions, chip |c|^2)
+    "surface": (3.0, 2.0, 3.0),
+    "edges": (3.0, 2.0, 3.0),
+    "corners": (3.0, 2.0, 3.0),
+    "interior": (3.0, 2.0, 3.0),
+    "faces": (1.0, 1.0, 1.0),
+}
+
+
+def analytic_bound(problem: SearchProblem) -> float:
+    """The trace bound ``GDOP^2 >= 9 / tr A + 9 / tr D`` for the problem's design space.
+
+    Single-axis: ``tr D = N`` and ``tr A = sum |r_i x theta_i|^2 <= N rho^2``, where
+    ``rho^2`` is 3 on a cube's corners (``|r|^2 <= 3``), 2 when theta is a body
+    axis (``|r x e_k|^2 = |r|^2 - r_k^2 <= 2``) and 1 at face centres.  Chips:
+    ``tr D = 3M`` and ``tr A = 2 sum |c_i|^2``.  With ``rho^2 = 3`` this is
+    :func:`gfopt.gdop_lower_bound`.
+    """
+    free, axis, chip = _MOMENT_ARM2[problem.mount]
+    if problem.triaxial:
+        m = problem.n_units
+        return math.sqrt(3.0 / m + 9.0 / (2.0 * m * chip))
+    n = problem.n_units
+    rho2 = axis if problem.aligned else free
+    return math.sqrt(9.0 / n + 9.0 / (n * rho2))
+
+
 def _bounds(problem, *, exact=None, with_relaxation=True, certify=True):
-    analytic = gdop_lower_bound(problem.n_sensors, 1.0, triaxial=problem.triaxial)
+    analytic = analytic_bound(problem)
     if not with_relaxation:
         return Bounds(analytic=analytic, exact=exact), None
     rel_c = relax(problem, criterion="A", decoupled=problem.decouple == "full")
@@ -385,6 +415,7 @@ def search(
             report("search", done, starts, best)
         X, S, A = np.concatenate(xs), np.concatenate(ss), np.concatenate(aa)
         F, V = np.concatenate(fs), np.concatenate(vs)
+        X0, S0, A0, F0, V0 = X, S, A, F, V
         n_starts = done
         # Polish the most promising results.
         o = _rank(F, V, NEAR_FEASIBLE)[:POLISH_COUNT]
@@ -411,6 +442,12 @@ def search(
             if not improved:
                 break
             bx, bs, ba, bf, bv = PX[j], PS[j], PA[j], PF[j], PV[j]
+        if bv > FEASIBLE_TOL:
+            # Nothing decoupled: the best layout is then the best objective
+            # among everything tried (exploration and polish), coupled or not.
+            j = int(np.argmin(F0))
+            if F0[j] < bf:
+                bx, bs, ba, bf, bv = X0[j], S0[j], A0[j], F0[j], V0[j]
         pos, dirs = space.geometry(jnp.asarray(bx), jnp.asarray(bs), jnp.asarray(ba))
         positions, directions = np.asarray(pos), np.asarray(dirs)
         feasible = bool(bv <= FEASIBLE_TOL)
