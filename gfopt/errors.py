@@ -22,7 +22,7 @@ class GfoptError(ValueError):
         self.where = where
         super().__init__(f"{where}: {message}" if where else message)
 
-    def located(self, where: str) -> "GfoptError":
+    def located(self, where: str) -> GfoptError:
         """Return the same error with `where` prefixed (e.g. the file name)."""
         inner = f"{where}: {self.where}" if self.where else where
         return type(self)(self.message, where=inner)

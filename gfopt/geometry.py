@@ -34,31 +34,31 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-from jaxtyping import Array, Float  # noqa: E402
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
 
-from gfopt.errors import RankDeficientError  # noqa: E402
-from gfopt.layout import Layout  # noqa: E402
+from gfopt.errors import RankDeficientError
+from gfopt.layout import Layout
 
 __all__ = [
-    "UNKNOWNS",
+    "COUPLING_TOL",
     "OMEGA_PRODUCTS",
-    "regression_matrix",
-    "centripetal_matrix",
-    "omega_products",
-    "information_matrix",
-    "estimator_matrix",
-    "coupling_matrix",
-    "condition_number",
-    "gdop",
-    "gdop_parts",
-    "gdop_lower_bound",
+    "RANK_TOL",
+    "UNKNOWNS",
     "LayoutMetrics",
     "analyse",
+    "centripetal_matrix",
+    "condition_number",
+    "coupling_matrix",
+    "estimator_matrix",
+    "gdop",
+    "gdop_lower_bound",
+    "gdop_parts",
+    "information_matrix",
+    "omega_products",
+    "regression_matrix",
     "specific_force",
-    "RANK_TOL",
-    "COUPLING_TOL",
 ]
 
 #: Order of the unknowns: angular acceleration then linear specific force.

@@ -37,15 +37,15 @@ from gfopt.errors import FormatError, GfoptError, LayoutError
 from gfopt.layout import Layout
 
 __all__ = [
+    "CSV_COLUMNS",
     "FORMAT_NAME",
     "FORMAT_VERSION",
-    "CSV_COLUMNS",
-    "layout_schema",
-    "layout_to_dict",
-    "layout_from_dict",
-    "layout_to_json",
-    "layout_to_csv",
     "layout_from_csv",
+    "layout_from_dict",
+    "layout_schema",
+    "layout_to_csv",
+    "layout_to_dict",
+    "layout_to_json",
     "read_layout",
     "write_layout",
 ]

@@ -28,7 +28,7 @@ import numpy as np
 
 from gfopt.errors import LayoutError
 
-__all__ = ["Layout", "LENGTH_UNITS", "RESERVED_NAMES", "MIN_SENSORS"]
+__all__ = ["LENGTH_UNITS", "MIN_SENSORS", "RESERVED_NAMES", "Layout"]
 
 #: Length units a layout may be written in.  ``"normalised"`` means the
 #: paper's convention: the cube has half-edge 1 (``L/2 = 1``).
@@ -190,11 +190,11 @@ class Layout:
             raise LayoutError(f"no sensor with id {sensor_id!r}", where=self.name) from None
 
     # -- derived layouts ----------------------------------------------------
-    def replace(self, **changes: Any) -> "Layout":
+    def replace(self, **changes: Any) -> Layout:
         """A copy with some fields changed, validated again."""
         return dataclasses.replace(self, **changes)
 
-    def scaled_to(self, cube_edge: float, length_unit: str = "m") -> "Layout":
+    def scaled_to(self, cube_edge: float, length_unit: str = "m") -> Layout:
         """The same layout on a cube of edge `cube_edge` (in `length_unit`).
 
         Positions are scaled by ``cube_edge / self.cube_edge``; directions are
@@ -226,7 +226,7 @@ class Layout:
         return self.positions * factor
 
     # -- identity -----------------------------------------------------------
-    def geometry_equal(self, other: "Layout") -> bool:
+    def geometry_equal(self, other: Layout) -> bool:
         """True when ids, chips, positions and directions match exactly."""
         return (
             self.ids == other.ids
@@ -280,7 +280,7 @@ class Layout:
         chip_positions: Sequence[Sequence[float]],
         chip_axes: Sequence[Sequence[Sequence[float]]],
         **kwargs: Any,
-    ) -> "Layout":
+    ) -> Layout:
         """Build a layout of triaxial chips.
 
         Args:

@@ -39,18 +39,18 @@ from gfopt.layout import Layout
 
 __all__ = [
     "L",
-    "W",
     "Q",
-    "parse_equations",
-    "snap_value",
-    "exact_geometry",
-    "snap_layout",
     "SymbolicAnalysis",
+    "W",
     "analyse",
     "decoupling",
-    "equations_text",
-    "equations_latex",
     "equations_json",
+    "equations_latex",
+    "equations_text",
+    "exact_geometry",
+    "parse_equations",
+    "snap_layout",
+    "snap_value",
 ]
 
 #: The cube edge.

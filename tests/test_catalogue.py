@@ -73,7 +73,7 @@ def test_coupling_pattern_matches_the_paper(name):
 
 def test_proposed_layout_gives_equations_25_and_26_term_by_term():
     a = {f"a{i}{j}": sp.Symbol(f"a{i}{j}") for i in range(1, 5) for j in range(1, 4)}
-    g = lambda *names_: sum(a[n] for n in names_)  # noqa: E731
+    g = lambda *names_: sum(a[n] for n in names_)
     paper = {
         "a_x": sp.Rational(1, 4) * (-a["a12"] + a["a22"] + a["a32"] - a["a42"]),
         "a_y": sp.Rational(1, 4) * (a["a11"] - a["a21"] + a["a31"] - a["a41"]),

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pytest
+from helpers import run_cli
 
 from gfopt.catalogue import load
 from gfopt.export.tables import format_records
 from gfopt.interchange import layout_to_dict, read_layout
-from helpers import run_cli
 
 
 def test_help_for_every_command():

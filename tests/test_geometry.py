@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import layouts, random_layout
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -20,7 +21,6 @@ from gfopt.geometry import (
     regression_matrix,
     specific_force,
 )
-from helpers import layouts, random_layout
 
 
 def _reading_by_cross_products(r, theta, w, w_dot, p):

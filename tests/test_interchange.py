@@ -8,6 +8,7 @@ import jsonschema
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import layouts
 from hypothesis import given
 
 from gfopt.catalogue import load, names
@@ -22,7 +23,6 @@ from gfopt.interchange import (
     read_layout,
     write_layout,
 )
-from helpers import layouts
 
 
 @pytest.mark.parametrize("name", names())

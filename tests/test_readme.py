@@ -13,7 +13,7 @@ README = (ROOT / "README.md").read_text()
 
 
 def _block(marker: str) -> str:
-    match = re.search(rf"<!-- {marker} -->\n(.*?)<!-- /{marker} -->", README, re.S)
+    match = re.search(rf"<!-- {marker} -->\n(.*?)<!-- /{marker} -->", README, re.DOTALL)
     assert match, marker
     return match.group(1)
 

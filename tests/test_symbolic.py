@@ -7,13 +7,13 @@ import json
 import numpy as np
 import pytest
 import sympy as sp
+from helpers import layouts
 from hypothesis import given, settings
 
 from gfopt import analyse as numeric_analyse
 from gfopt import symbolic
 from gfopt.catalogue import load, names
 from gfopt.geometry import centripetal_matrix, coupling_matrix, estimator_matrix, regression_matrix
-from helpers import layouts
 
 
 def _numeric(layout):

@@ -9,7 +9,7 @@ every discrepancy found in the source and how it was resolved.
 from __future__ import annotations
 
 import json
-from functools import lru_cache
+from functools import cache, lru_cache
 from importlib import resources
 from pathlib import Path
 
@@ -17,14 +17,14 @@ from gfopt.errors import GfoptError
 from gfopt.interchange import layout_from_dict, read_layout
 from gfopt.layout import Layout
 
-__all__ = ["names", "load", "load_all", "resolve"]
+__all__ = ["load", "load_all", "names", "resolve"]
 
 
 def _data_dir():
     return resources.files("gfopt").joinpath("catalogue/data")
 
 
-@lru_cache(maxsize=None)
+@cache
 def names() -> tuple[str, ...]:
     """Catalogue names, in the order the entries' ``source.order`` gives."""
     entries = []
@@ -35,7 +35,7 @@ def names() -> tuple[str, ...]:
     return tuple(name for _, name in sorted(entries))
 
 
-@lru_cache(maxsize=None)
+@cache
 def _load_cached(name: str) -> Layout:
     item = _data_dir().joinpath(f"{name}.json")
     try:

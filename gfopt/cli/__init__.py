@@ -12,10 +12,15 @@ import sys
 import typer
 
 from gfopt.cli._app import app
-from gfopt.cli import core as _core  # noqa: F401  (registers commands)
+
+# Importing a command module registers its commands; the order is the order of `--help`.
+# isort: off
+from gfopt.cli import core as _core  # noqa: F401
 from gfopt.cli import search as _search  # noqa: F401
 from gfopt.cli import simulate as _simulate  # noqa: F401
 from gfopt.cli import firmware as _firmware  # noqa: F401
+
+# isort: on
 from gfopt.errors import GfoptError
 
 __all__ = ["app", "main"]

@@ -10,7 +10,7 @@ import json
 import sys
 from enum import Enum
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -133,11 +133,11 @@ def export(
     layout: LayoutArg,
     output: Annotated[Path, typer.Option("--output", "-o", help="File to write.")],
     fmt: Annotated[
-        Optional[ExportFormat],
+        ExportFormat | None,
         typer.Option("--format", "-f", help="json, csv or c (default: from the file suffix)."),
     ] = None,
     edge: Annotated[
-        Optional[float],
+        float | None,
         typer.Option("--edge", help="Cube edge in metres: rescale a normalised layout to SI."),
     ] = None,
     rate: Annotated[

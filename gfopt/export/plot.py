@@ -12,7 +12,7 @@ from gfopt._atomic import atomic_open
 from gfopt.errors import GfoptError
 from gfopt.layout import Layout
 
-__all__ = ["plot_layout", "FIGURE_SUFFIXES"]
+__all__ = ["FIGURE_SUFFIXES", "plot_layout"]
 
 FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
 

@@ -18,7 +18,7 @@ import numpy as np
 from gfopt.geometry import UNKNOWNS, analyse
 from gfopt.layout import Layout
 
-__all__ = ["layout_record", "format_records", "TABLE_FORMATS", "COUPLING_WORDS"]
+__all__ = ["COUPLING_WORDS", "TABLE_FORMATS", "format_records", "layout_record"]
 
 TABLE_FORMATS = ("table", "csv", "markdown", "latex", "json")
 
