@@ -52,11 +52,16 @@ def pareto_front(
 
 
 def front_rows(results: list[SearchResult]) -> list[dict]:
-    """Rows ``weight, kappa, gdop, coupling, feasible, dominated`` (sorted by kappa)."""
-    pts = [(r.kappa, r.gdop) for r in results]
+    """Rows ``weight, kappa, gdop, coupling, feasible, dominated`` (sorted by kappa).
+
+    Only layouts that meet the decoupling asked for are on the front; the
+    others are listed as dominated.
+    """
+    pts = [(r.kappa, r.gdop) for r in results if r.feasible]
     rows = []
-    for (kap, g), r in zip(pts, results):
-        dominated = any(
+    for r in results:
+        kap, g = r.kappa, r.gdop
+        dominated = not r.feasible or any(
             (k2 <= kap and g2 <= g) and (k2 < kap - 1e-9 or g2 < g - 1e-9) for k2, g2 in pts
         )
         rows.append(
@@ -109,7 +114,7 @@ def write_front(rows: list[dict], prefix: str | Path, *, title: str = "") -> lis
     k = np.array([r["kappa"] for r in rows])
     g = np.array([r["gdop"] for r in rows])
     front = np.array([not r["dominated"] for r in rows])
-    ax.scatter(k[~front], g[~front], c="0.6", label="dominated")
+    ax.scatter(k[~front], g[~front], c="0.6", label="dominated or not decoupled")
     ax.plot(k[front], g[front], "o-", c="C0", label="front")
     for r in rows:
         ax.annotate(f"t={r['weight']:g}", (r["kappa"], r["gdop"]), fontsize=7,

@@ -178,6 +178,27 @@ def _seeds_from_relaxation(space: DesignSpace, rel: Relaxation, count: int, rng)
     return seeds
 
 
+def _corner_seeds(problem: SearchProblem, space: DesignSpace) -> list:
+    """The exact optimum on the corners, as a start, where that is a finite search.
+
+    Corners belong to the surface, the edges and the solid cube; with axis
+    directions (or chips, whose rotation does not matter) the corner problem
+    is finite and solved exactly in seconds, and it is a strong start for a
+    combinatorial choice (the axes) that local search handles poorly.
+    """
+    if problem.mount not in ("surface", "edges", "interior"):
+        return []
+    if not (problem.aligned or problem.triaxial):
+        return []
+    capacity = 8 if problem.triaxial else 24
+    if problem.n_units > capacity:
+        return []
+    res = exact_search(dataclasses.replace(problem, mount="corners"))
+    if not res.feasible:
+        return []
+    return [space.encode(res.positions, res.directions)]
+
+
 def _neighbours(problem: SearchProblem, slots: np.ndarray, axes: np.ndarray):
     """Designs one discrete move away: another axis (aligned) or another point (points)."""
     m = MOUNTS[problem.mount]
@@ -387,6 +408,7 @@ def search(
         seeds = []
         if rel is not None and rel.status in ("optimal", "optimal_inaccurate"):
             seeds = _seeds_from_relaxation(space, rel, min(8, max(1, starts // 8)), rng)
+        seeds += _corner_seeds(problem, space)
         key = jax.random.PRNGKey(seed)
         n_batches = math.ceil(starts / batch_size)
         xs, ss, aa, fs, vs = [], [], [], [], []
@@ -452,7 +474,10 @@ def search(
         positions, directions = np.asarray(pos), np.asarray(dirs)
         feasible = bool(bv <= FEASIBLE_TOL)
         violation, objective = float(bv), float(bf)
-        method = f"multistart ({n_starts} starts, {len(seeds)} from the relaxation) + KKT polish"
+        method = (
+            f"multistart ({n_starts} starts, {len(seeds)} seeded by the relaxation or the exact "
+            "corner optimum) + KKT polish"
+        )
 
     options = problem.options()
     options["weight"] = weight
