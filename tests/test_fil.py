@@ -25,11 +25,11 @@ FAULTS = "drop=0.003,flip=0.003,burst=0.02,stall=0.01"
 def _check_clean(report, frames):
     assert report.passed, "\n".join(report.lines())
     s, b = report.stream, report.board_stats
-    # Nothing corrupted or lost (a resend may still come from a slow, loaded
-    # machine: the retry timeout adapts, but the first frames have no history).
-    assert s.bad_at_host == 0 and b.bad == 0 and b.out_of_order == 0
+    # Nothing corrupted, lost or out of order.  A loaded machine can still stall
+    # the emulator past the retry timeout: such resends are timeout probes only.
+    assert s.bad_at_host == 0 and b.bad == 0 and b.out_of_order == 0 and s.naks == 0
     assert b.samples == frames and s.sent == frames + s.resent
-    assert s.resent <= frames // 20
+    assert s.resent <= s.timeouts * 16 and b.resent <= s.resent
     assert np.all(np.isfinite(s.estimates))
     # Far inside the limits: the C core and Python agree to float32 rounding.
     for q in ("wdot", "w", "p"):

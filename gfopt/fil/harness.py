@@ -221,7 +221,8 @@ def stream(link: _Link, counts: np.ndarray, *, window: int, retry_s: float,
     resent = timeouts = naks = backoff = 0
     # Retransmission timeout from the measured sample->estimate times
     # (Jacobson/Karels, as TCP): queueing in a full window must not look like loss.
-    srtt, rttvar, rto = None, 0.0, retry_s
+    # Until a first sample has been timed, wait at least 0.25 s (TCP starts at 1 s).
+    srtt, rttvar, rto = None, 0.0, max(retry_s, 0.25)
     nak_k, nak_time = -1, -math.inf
     t_start = last_progress = time.monotonic()
     last_probe = -math.inf

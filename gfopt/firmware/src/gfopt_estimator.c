@@ -143,7 +143,8 @@ static void advance(gfopt_estimator_t *est, const float u[6], gfopt_output_t *ou
             for (i = 0; i < 3; ++i) {
                 um[i] = 0.5f * (est->u_prev[i] + u[i]);
             }
-            coupled_rows(est, 0, est->u_prev, est->w, k1);
+            /* k1 = f(w_{k-1}, u_{k-1}) is the previous sample's wdot. */
+            for (i = 0; i < 3; ++i) k1[i] = est->wdot_prev[i];
             for (i = 0; i < 3; ++i) y[i] = est->w[i] + est->half_h * k1[i];
             coupled_rows(est, 0, um, y, k2);
             for (i = 0; i < 3; ++i) y[i] = est->w[i] + est->half_h * k2[i];
@@ -167,6 +168,7 @@ static void advance(gfopt_estimator_t *est, const float u[6], gfopt_output_t *ou
     est->samples++;
     if (est->angular_coupled) {
         coupled_rows(est, 0, u, est->w, out->wdot);
+        for (i = 0; i < 3; ++i) est->wdot_prev[i] = out->wdot[i];
     } else {
         for (i = 0; i < 3; ++i) out->wdot[i] = u[i];
     }
@@ -292,8 +294,8 @@ static void advance_fixed(gfopt_estimator_t *est, const int64_t u[6], gfopt_outp
             for (i = 0; i < 3; ++i) {
                 um[i] = (est->uq_prev[i] + u[i]) / 2;
             }
-            rate_words(est->wq, W, wq);
-            fixed_rows(est, 0, est->uq_prev, wq, k1);
+            /* k1 = f(w_{k-1}, u_{k-1}) is the previous sample's wdot. */
+            for (i = 0; i < 3; ++i) k1[i] = est->wdot_prev_q[i];
             for (i = 0; i < 3; ++i) y[i] = add_rate(est->wq[i], mul_q31(k1[i], est->half_h_q31), W);
             rate_words(y, W, yq);
             fixed_rows(est, 0, um, yq, k2);
@@ -321,6 +323,7 @@ static void advance_fixed(gfopt_estimator_t *est, const int64_t u[6], gfopt_outp
     rate_words(est->wq, W, wq);
     if (est->angular_coupled) {
         fixed_rows(est, 0, u, wq, wdot);
+        for (i = 0; i < 3; ++i) est->wdot_prev_q[i] = wdot[i];
     } else {
         for (i = 0; i < 3; ++i) wdot[i] = u[i];
     }

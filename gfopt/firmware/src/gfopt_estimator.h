@@ -47,6 +47,7 @@ typedef struct {
     const gfopt_config_t *config;
     float w[3];          /* current angular rate, rad/s */
     float u_prev[6];     /* S a of the previous sample */
+    float wdot_prev[3];  /* wdot of the previous sample (the next RK4 step's k1) */
     float h;             /* sample period, s */
     float half_h;        /* h / 2, s */
     float sixth_h;       /* h / 6, s */
@@ -65,6 +66,7 @@ typedef struct {
     int8_t counts_shift;       /* 2W - counts_frac_bits */
     int64_t wq[3];             /* w, Q(2W) */
     int64_t uq_prev[6];        /* S a of the previous sample, Q(2W) */
+    int64_t wdot_prev_q[3];    /* wdot of the previous sample, Q(2W) (next k1) */
     int32_t nz_coef_q[6][6];   /* nonzero entries of C, Q(32 - guard_bits) */
     uint8_t guard_bits;
     int32_t half_h_q31, h_q31, sixth_h_q31; /* h/2, h, h/6 in Q31 (h < 1 s) */
