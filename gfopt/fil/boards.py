@@ -47,19 +47,49 @@ class Board:
                  reader: "_OutputReader | None" = None) -> None:
         self.name = name
         self.reader = reader
+        self._pending = bytearray()
         self.port = port
         self.device = device
         self.process = process
         self._cleanup = cleanup
 
+    #: A write that makes no progress for this long means the board is gone.
+    WRITE_TIMEOUT_S = 5.0
+
     def write(self, data: bytes) -> None:
+        """Send `data`, reading whatever arrives meanwhile.
+
+        Both directions are pumped together: a board blocked on sending (its
+        side of the link full) never stops reading because of the host, so the
+        two cannot wait on each other.
+        """
+        fd = self.port.fileno()
+        view = memoryview(data)
+        deadline = time.monotonic() + self.WRITE_TIMEOUT_S
         try:
-            self.port.write(data)
+            while view:
+                readable, writable, _ = select.select([fd], [fd], [], 0.05)
+                if readable:
+                    self._pending += os.read(fd, 65536)
+                if writable:
+                    try:
+                        n = os.write(fd, view)
+                    except BlockingIOError:
+                        n = 0
+                    if n:
+                        view = view[n:]
+                        deadline = time.monotonic() + self.WRITE_TIMEOUT_S
+                if time.monotonic() > deadline:
+                    raise GfoptError(f"write made no progress for {self.WRITE_TIMEOUT_S:g} s",
+                                     where=self.device)
         except (serial.SerialException, OSError) as exc:
             raise GfoptError(f"write failed: {exc}", where=self.device) from None
 
     def read(self, timeout: float) -> bytes:
         """Whatever arrives within `timeout` seconds (possibly nothing)."""
+        if self._pending:
+            data, self._pending = bytes(self._pending), bytearray()
+            return data
         try:
             ready, _, _ = select.select([self.port.fileno()], [], [], max(timeout, 0.0))
             if not ready:
@@ -99,7 +129,7 @@ class Board:
 
 def _open_serial(device: str, baud: int) -> serial.Serial:
     try:
-        port = serial.Serial(device, baudrate=baud, timeout=0, write_timeout=5,
+        port = serial.Serial(device, baudrate=baud, timeout=0, write_timeout=0,
                              exclusive=False)
     except (serial.SerialException, OSError, ValueError) as exc:
         reason = getattr(exc, "strerror", None) or str(exc)
