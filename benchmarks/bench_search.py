@@ -242,7 +242,7 @@ def main(argv=None):
              "|---:|---|---|---:|---:|---|---:|---:|---:|---:|"]
     for r in rows:
         lines.append(f"| {r['N']} | {r['directions']} | {r['decouple']} | {r['gdop']:.6f} | {r['kappa']:.4f} | "
-                     f"{'yes' if r['decoupled'] else 'NO'} | {r['bound']:.6f} | {r['gap_pct']:.2f} | "
+                     f"{'yes' if r['decoupled'] else 'NO'} | {r['bound']:.6f} | {(r['gap_pct'] if abs(r['gap_pct']) > 1e-9 else 0.0):.2f} | "
                      f"{r['starts']} | {r['seconds']:.1f} |")
     lines += ["", "## SLSQP baseline (12 elements, decouple full, same starts)", "",
               "| seed | gfopt s | gfopt GDOP | SLSQP s to reach gfopt's GDOP | SLSQP best GDOP (s to reach it) | ratio |",

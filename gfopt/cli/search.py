@@ -38,7 +38,7 @@ class Decouple(str, Enum):
 #: Default exploration budget: the default run (12 elements) stays well
 #: inside a minute on two cores, compilation included.
 DEFAULT_STARTS = 256
-DEFAULT_TIME_LIMIT = 40.0
+DEFAULT_TIME_LIMIT = 30.0
 LAYOUT_SUFFIXES = (".json", ".csv")
 PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 

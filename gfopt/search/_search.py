@@ -331,7 +331,8 @@ def _bounds(problem, *, exact=None, with_relaxation=True, certify=True):
         return Bounds(analytic=analytic, exact=exact), None
     rel_c = relax(problem, criterion="A", decoupled=problem.decouple == "full")
     rel_u = rel_c if problem.decouple != "full" else relax(problem, criterion="A", decoupled=False)
-    rel_e = relax(problem, criterion="E", decoupled=False)
+    # The E-optimal relaxation (a kappa bound and kappa seeds) only where kappa counts.
+    rel_e = relax(problem, criterion="E", decoupled=False) if problem.objective != "gdop" else None
     cert = None
     if certify and np.isfinite(rel_u.value):
         Minv = np.linalg.inv(rel_u.information)
@@ -345,9 +346,10 @@ def _bounds(problem, *, exact=None, with_relaxation=True, certify=True):
         certified=cert,
         candidates_exhaustive=exhaustive,
         exact=exact,
-        kappa=max(1.0, rel_e.kappa_bound) if np.isfinite(rel_e.kappa_bound) else 1.0,
+        kappa=None if rel_e is None else max(1.0, rel_e.kappa_bound),
     )
-    return bounds, rel_c
+    # Seeds: E-optimal roundings for kappa, A-optimal ones otherwise.
+    return bounds, (rel_e if problem.objective == "kappa" else rel_c)
 
 
 # -- the driver ---------------------------------------------------------------------
