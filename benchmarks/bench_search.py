@@ -80,10 +80,10 @@ def scipy_multistart(n, x0s, slots, target, time_cap):
     t_best = math.nan
     for x0, s in zip(x0s, slots):
         res = scipy.optimize.minimize(
-            lambda x: _np_terms(x, s, n)[0],
+            lambda x, s=s: _np_terms(x, s, n)[0],
             x0,
             method="SLSQP",
-            constraints=[{"type": "eq", "fun": lambda x: _np_terms(x, s, n)[1]}],
+            constraints=[{"type": "eq", "fun": lambda x, s=s: _np_terms(x, s, n)[1]}],
             options={"maxiter": 300, "ftol": 1e-12},
         )
         f, c = _np_terms(res.x, s, n)

@@ -6,7 +6,7 @@ import math
 import sys
 from enum import Enum
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -72,22 +72,22 @@ def _check_options(sensors, chips, triaxial, starts, time_limit, edge, seed, out
 
 @app.command()
 def search(
-    sensors: Annotated[Optional[int], typer.Option("--sensors", "-n", help="Number of single-axis elements N (>= 6).")] = None,
-    chips: Annotated[Optional[int], typer.Option("--chips", help="Number of chips M (with --triaxial).")] = None,
+    sensors: Annotated[int | None, typer.Option("--sensors", "-n", help="Number of single-axis elements N (>= 6).")] = None,
+    chips: Annotated[int | None, typer.Option("--chips", help="Number of chips M (with --triaxial).")] = None,
     triaxial: Annotated[bool, typer.Option("--triaxial", help="Chips are triaxial (three orthogonal axes at one point).")] = False,
     mount: Annotated[Mount, typer.Option("--mount", help="Where elements may sit.")] = Mount.surface,
     aligned: Annotated[bool, typer.Option("--aligned", help="Directions along body axes; chip rotations axis-aligned.")] = False,
-    objective: Annotated[Optional[Objective], typer.Option("--objective", help="gdop (default), kappa, or weighted = GDOP + weight*kappa.")] = None,
+    objective: Annotated[Objective | None, typer.Option("--objective", help="gdop (default), kappa, or weighted = GDOP + weight*kappa.")] = None,
     weight: Annotated[float, typer.Option("--weight", help="Weight of kappa in the weighted objective.")] = 0.25,
     decouple: Annotated[Decouple, typer.Option("--decouple", help="Which parts must be free of w terms (C = S K rows vanish).")] = Decouple.full,
     pareto: Annotated[bool, typer.Option("--pareto", help="Sweep the kappa-GDOP trade-off; write a table and a figure.")] = False,
     front: Annotated[Path, typer.Option("--front", help="With --pareto: write PREFIX.csv, PREFIX.md, PREFIX.png.")] = Path("pareto-front"),
-    edge: Annotated[Optional[float], typer.Option("--edge", metavar="METRES", help="Rescale the written layout to a cube of this edge (m).")] = None,
+    edge: Annotated[float | None, typer.Option("--edge", metavar="METRES", help="Rescale the written layout to a cube of this edge (m).")] = None,
     starts: Annotated[int, typer.Option("--starts", help="Local-search starts.")] = DEFAULT_STARTS,
     seed: Annotated[int, typer.Option("--seed", help="Random seed; the same seed gives the same layout.")] = 0,
     time_limit: Annotated[float, typer.Option("--time-limit", help="Seconds after which no new batch of starts begins.")] = DEFAULT_TIME_LIMIT,
-    output: Annotated[Optional[Path], typer.Option("--output", "-o", help="Write the layout (.json or .csv).")] = None,
-    plot: Annotated[Optional[Path], typer.Option("--plot", help="Draw the layout in 3-D (.png, .pdf, .svg).")] = None,
+    output: Annotated[Path | None, typer.Option("--output", "-o", help="Write the layout (.json or .csv).")] = None,
+    plot: Annotated[Path | None, typer.Option("--plot", help="Draw the layout in 3-D (.png, .pdf, .svg).")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Search for the layout with the best GDOP (or kappa) on the cube, with bounds."""
@@ -96,7 +96,8 @@ def search(
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from gfopt.search import SearchProblem, front_rows, pareto_front, search as run_search
+    from gfopt.search import SearchProblem, front_rows, pareto_front
+    from gfopt.search import search as run_search
 
     problem = SearchProblem(
         n_units=chips if chips is not None else sensors,

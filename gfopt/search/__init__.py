@@ -12,22 +12,22 @@
 See ``docs/search.md`` for the method and the proofs.
 """
 
+from gfopt.search._discrete import ExactResult, exact_search
 from gfopt.search._mounts import MOUNTS, Mount, proper_axis_rotations
 from gfopt.search._problem import DECOUPLE_MODES, MIN_CHIPS, OBJECTIVES, SearchProblem
 from gfopt.search._relax import CandidateSet, Relaxation, candidate_set, certified_bound, relax
-from gfopt.search._discrete import ExactResult, exact_search
 from gfopt.search._search import FEASIBLE_TOL, Bounds, SearchResult, analytic_bound, search
 
 __all__ = [
-    "Bounds",
-    "CandidateSet",
     "DECOUPLE_MODES",
-    "ExactResult",
     "FEASIBLE_TOL",
     "MIN_CHIPS",
     "MOUNTS",
-    "Mount",
     "OBJECTIVES",
+    "Bounds",
+    "CandidateSet",
+    "ExactResult",
+    "Mount",
     "Relaxation",
     "SearchProblem",
     "SearchResult",
@@ -40,6 +40,6 @@ __all__ = [
     "search",
 ]
 
-from gfopt.search._pareto import PARETO_WEIGHTS, front_rows, pareto_front, write_front  # noqa: E402
+from gfopt.search._pareto import PARETO_WEIGHTS, front_rows, pareto_front, write_front
 
 __all__ += ["PARETO_WEIGHTS", "front_rows", "pareto_front", "write_front"]

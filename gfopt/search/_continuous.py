@@ -25,7 +25,7 @@ import optimistix as optx
 from gfopt.search._model import DesignSpace
 from gfopt.search._problem import SearchProblem
 
-__all__ = ["batch_solver", "random_starts", "EXPLORE", "POLISH", "MU0"]
+__all__ = ["EXPLORE", "MU0", "POLISH", "batch_solver", "random_starts"]
 
 #: Solver settings: (augmented-Lagrangian rounds, BFGS steps per round,
 #: initial mu, growth of mu per round, BFGS tolerance).  Exploration is
@@ -48,7 +48,7 @@ def batch_solver(problem: SearchProblem, settings=EXPLORE):
     return _batch_solver(dataclasses.replace(problem, weight=0.0), tuple(settings))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _batch_solver(problem: SearchProblem, settings):
     space = DesignSpace(problem)
     constrained = problem.coupling_rows[1] > problem.coupling_rows[0]
@@ -89,7 +89,7 @@ def _batch_solver(problem: SearchProblem, settings):
     return jax.jit(jax.vmap(solve_one))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _starts_fn(problem: SearchProblem, count: int):
     space = DesignSpace(problem)
     return jax.jit(lambda key: space.random_starts(key, count))

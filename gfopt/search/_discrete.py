@@ -21,7 +21,7 @@ from gfopt.search._mounts import AXES, MOUNTS
 from gfopt.search._problem import SearchProblem
 from gfopt.search._relax import _centripetal_rows
 
-__all__ = ["exact_search", "ExactResult", "MAX_CANDIDATES"]
+__all__ = ["MAX_CANDIDATES", "ExactResult", "exact_search"]
 
 #: Enumerate by bit masks up to this many candidates (2^24 masks).
 MAX_CANDIDATES = 24

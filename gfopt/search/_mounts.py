@@ -27,7 +27,7 @@ import itertools
 
 import numpy as np
 
-__all__ = ["MOUNTS", "Mount", "mount", "POINT_CAPACITY", "AXES", "proper_axis_rotations"]
+__all__ = ["AXES", "MOUNTS", "POINT_CAPACITY", "Mount", "mount", "proper_axis_rotations"]
 
 #: Single-axis elements one discrete point may hold (a triaxial chip's worth).
 POINT_CAPACITY = 3

@@ -12,7 +12,7 @@ from gfopt._atomic import write_bytes_atomic, write_text_atomic
 from gfopt.search._problem import SearchProblem
 from gfopt.search._search import SearchResult, search
 
-__all__ = ["PARETO_WEIGHTS", "pareto_front", "front_rows", "write_front"]
+__all__ = ["PARETO_WEIGHTS", "front_rows", "pareto_front", "write_front"]
 
 #: Weights t of kappa in ``GDOP + t kappa``: from GDOP alone to kappa alone.
 PARETO_WEIGHTS = (0.0, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 20.0)

@@ -27,7 +27,7 @@ __all__ = ["kkt_refine", "scorer"]
 
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _scorer(problem: SearchProblem):
     space = DesignSpace(problem)
     lo, hi = problem.coupling_rows
@@ -46,7 +46,7 @@ def scorer(problem: SearchProblem):
     return _scorer(dataclasses.replace(problem, weight=0.0))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _kkt_step(problem: SearchProblem):
     space = DesignSpace(problem)
     constrained = problem.coupling_rows[1] > problem.coupling_rows[0]

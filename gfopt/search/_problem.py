@@ -9,7 +9,7 @@ from gfopt.errors import GfoptError
 from gfopt.layout import MIN_SENSORS
 from gfopt.search._mounts import MOUNTS, POINT_CAPACITY
 
-__all__ = ["SearchProblem", "OBJECTIVES", "DECOUPLE_MODES", "MIN_CHIPS"]
+__all__ = ["DECOUPLE_MODES", "MIN_CHIPS", "OBJECTIVES", "SearchProblem"]
 
 OBJECTIVES = ("gdop", "kappa", "weighted")
 #: Which rows of the coupling matrix C = S K must vanish.

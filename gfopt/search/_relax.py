@@ -55,7 +55,7 @@ import numpy as np
 from gfopt.search._mounts import AXES, MOUNTS, POINT_CAPACITY
 from gfopt.search._problem import SearchProblem
 
-__all__ = ["candidate_set", "Relaxation", "relax", "certified_bound", "CandidateSet"]
+__all__ = ["CandidateSet", "Relaxation", "candidate_set", "certified_bound", "relax"]
 
 
 def _cross_matrix(r: np.ndarray) -> np.ndarray:

@@ -22,7 +22,7 @@ from gfopt.search._polish import kkt_refine, scorer
 from gfopt.search._problem import SearchProblem
 from gfopt.search._relax import Relaxation, certified_bound, relax
 
-__all__ = ["search", "SearchResult", "Bounds", "FEASIBLE_TOL", "analytic_bound"]
+__all__ = ["FEASIBLE_TOL", "Bounds", "SearchResult", "analytic_bound", "search"]
 
 #: A design counts as decoupled (numerically) when its coupling rows are below this.
 FEASIBLE_TOL = 1e-10
@@ -537,8 +537,3 @@ def _polish(problem, space, X, S, A, weight):
         f, v, _, _ = score(jnp.asarray(PX[i]), Si, Ai, w)
         F[i], V[i] = float(f), float(v)
     return PX, S, A, F, V
-
-
-def rotation_index_to_matrix(index: int) -> np.ndarray:
-    """One of the 24 axis-aligned rotations (for ``--aligned`` chips)."""
-    return proper_axis_rotations()[index]
