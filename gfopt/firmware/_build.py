@@ -119,6 +119,7 @@ def _key(target: str, header: str, defines: dict[str, str]) -> str:
     h.update(target.encode())
     h.update(header.encode())
     h.update(repr(sorted(defines.items())).encode())
+    h.update(repr((_WARN, _ARM)).encode())  # new flags, new build
     root = source_root()
     for rel in sorted(set(_SOURCES[target]) | {"src/cortexm_sections.ld"}):
         h.update(rel.encode())

@@ -3,7 +3,10 @@
 
 #include <stddef.h>
 
-static int64_t asr64(int64_t v, unsigned s);
+static void index_estimator(gfopt_estimator_t *est, const gfopt_config_t *cfg);
+static void index_terms(gfopt_terms_t *set, const gfopt_config_t *cfg, int first,
+                        const gfopt_scale_t *scale);
+static gfopt_scale_t reciprocal_scale(float rate, uint32_t d);
 
 /* The products q(w) = (wx^2, wy^2, wz^2, wx wy, wx wz, wy wz) that `used` names. */
 static void omega_products(const float w[3], unsigned used, float q[6])
@@ -73,39 +76,24 @@ int gfopt_estimator_init(gfopt_estimator_t *est, const gfopt_config_t *config, c
         est->counts_scale *= 0.5f;
     }
     index_coupling(est, config->centripetal);
+    index_estimator(est, config);
     est->fixed = 0;
     if (config->estimator_counts_q != NULL && config->centripetal_q != NULL) {
-        int r;
-        uint8_t j;
         if (config->rate_frac_bits < 1 || config->rate_frac_bits > 30 ||
             !(config->sample_rate_hz > 1.0f) || config->centripetal_frac_bits > 62) {
             return -1;
         }
         est->fixed = 1;
         est->counts_shift = (int8_t)(2 * config->rate_frac_bits - config->counts_frac_bits);
-        est->h_q31 = (int32_t)(est->h * 2147483648.0f + 0.5f);
-        est->half_h_q31 = (int32_t)(est->half_h * 2147483648.0f + 0.5f);
-        est->sixth_h_q31 = (int32_t)(est->sixth_h * 2147483648.0f + 0.5f);
-        /* Coefficients rescaled to Q(32 - g), g the fewest guard bits that
-         * keep every one inside int32. */
-        est->guard_bits = 0;
-        for (r = 0; r < 36; ++r) {
-            int64_t v = config->centripetal_q[r];
-            int shift = 32 - (int)config->centripetal_frac_bits - (int)est->guard_bits;
-            int64_t scaled = shift >= 0 ? v * ((int64_t)1 << shift) : asr64(v, (unsigned)-shift);
-            while (scaled > 0x7FFFFFFF || scaled < -0x7FFFFFFF) {
-                est->guard_bits++;
-                scaled = asr64(scaled, 1);
-            }
+        /* h/2 = 1 / (2 rate) and h/6 = 1 / (6 rate), below 1/2 for rate > 1 Hz. */
+        est->half_h_q = reciprocal_scale(config->sample_rate_hz, 2u);
+        est->sixth_h_q = reciprocal_scale(config->sample_rate_hz, 6u);
+        if (est->half_h_q.s > 62 || est->sixth_h_q.s > 62) {
+            return -1;
         }
-        for (r = 0; r < 6; ++r) {
-            for (j = 0; j < est->nz_count[r]; ++j) {
-                const int64_t v = config->centripetal_q[6 * r + est->nz_col[r][j]];
-                const int shift = 32 - (int)config->centripetal_frac_bits - (int)est->guard_bits;
-                est->nz_coef_q[r][j] = (int32_t)(shift >= 0 ? v * ((int64_t)1 << shift)
-                                                            : asr64(v, (unsigned)-shift));
-            }
-        }
+        index_terms(&est->c_w, config, 0, NULL);
+        index_terms(&est->c_p, config, 3, NULL);
+        index_terms(&est->ch_w, config, 0, &est->sixth_h_q);
     }
     gfopt_estimator_reset(est, w0);
     return 0;
@@ -120,6 +108,10 @@ void gfopt_estimator_reset(gfopt_estimator_t *est, const float w0[3])
     for (i = 0; i < 6; ++i) {
         est->u_prev[i] = 0.0f;
         est->uq_prev[i] = 0;
+    }
+    for (i = 0; i < 3; ++i) {
+        est->uh_prev[i] = 0;
+        est->eh_prev[i] = 0;
     }
     if (est->fixed) {
         const float one = (float)((int32_t)1 << est->config->rate_frac_bits);
@@ -202,30 +194,174 @@ void gfopt_estimator_update(gfopt_estimator_t *est, const float *readings, gfopt
 
 /* ---- fixed-point path ------------------------------------------------------
  * Signed right shifts are arithmetic (as on every compiler this code targets:
- * gcc, clang, arm-none-eabi-gcc); shifts round to nearest. */
+ * gcc, clang, arm-none-eabi-gcc); shifts round to nearest. Every product of an
+ * update is 32 x 32 -> 64 bits (one SMULL or SMLAL on a Cortex-M3, no 64-bit
+ * multiply call), and each sum is shifted once. */
+
+/* Small helpers of the update, inlined where the compiler allows. */
+#if defined(__GNUC__)
+#define GFOPT_INLINE static inline __attribute__((always_inline))
+#else
+#define GFOPT_INLINE static inline
+#endif
 
 static int64_t asr64(int64_t v, unsigned s)
 {
     return s ? (v + ((int64_t)1 << (s - 1))) >> s : v;
 }
 
-/* floor(k * m / 2^31) for an int64 k and a Q31 constant 0 <= m < 2^31,
- * without a 96-bit type: k = hi 2^32 + lo. */
-static int64_t mul_q31(int64_t k, int32_t m)
+/* v 2^s: a left shift for s >= 0, a rounded right shift for s < 0. For
+ * |s| < 32 in 32-bit halves (a Cortex-M3 has no 64-bit shift instruction). */
+GFOPT_INLINE int64_t shift64(int64_t v, int s)
 {
-    const int64_t hi = (k >> 32) * (int64_t)m;
-    const uint64_t lo = (uint64_t)(uint32_t)(k & 0xFFFFFFFF) * (uint32_t)m;
-    return 2 * (hi + (int64_t)(lo >> 32)) + (int64_t)((lo >> 31) & 1u);
+    if (s > -32 && s < 32) {
+        uint32_t lo, hi;
+        if (s < 0) {
+            v += (int64_t)1 << (-s - 1);
+        }
+        lo = (uint32_t)v;
+        hi = (uint32_t)((uint64_t)v >> 32);
+        if (s >= 0) {
+            hi = (hi << s) | ((lo >> 1) >> (31 - s));
+            lo <<= s;
+        } else {
+            lo = (lo >> -s) | (hi << (32 + s));
+            hi = (uint32_t)((int32_t)hi >> -s);
+        }
+        return (int64_t)(((uint64_t)hi << 32) | lo);
+    }
+    return s >= 0 ? v * ((int64_t)1 << s) : asr64(v, (unsigned)-s);
 }
 
-/* v / 2^frac as a float: convert, then lower the exponent (exact; |v| >= 1
- * keeps the result normal for frac < 64). C99 allows the union pun. */
+/* C99 allows the union pun. */
 typedef union {
     float f;
     uint32_t u;
 } float_bits_t;
 
-static float q64_to_float(int64_t v, unsigned frac)
+/* 1 / (d rate) as m / 2^(31 + s), 2^30 <= m < 2^31, for a rate > 1 Hz and
+ * d >= 2 (so the constant is below 1/2 and s >= 1). The float rate is
+ * M 2^e exactly (M < 2^24), and m is 2^63 / (d M) rounded to 31 bits: correct
+ * to 2^-30 relative, where h / 6 in Q31 would keep only 22 bits at 100 Hz. */
+static gfopt_scale_t reciprocal_scale(float rate, uint32_t d)
+{
+    float_bits_t x;
+    gfopt_scale_t out;
+    uint64_t q;
+    int e, t = 1;
+    x.f = rate;
+    e = (int)((x.u >> 23) & 0xFFu) - 150;
+    q = ((uint64_t)1 << 63) / ((uint64_t)d * ((x.u & 0x7FFFFFu) | 0x800000u));
+    while ((q >> t) >= ((uint64_t)1 << 31)) {
+        ++t;
+    }
+    q = (q + ((uint64_t)1 << (t - 1))) >> t; /* q >= 2^36 before, so t > 1 */
+    if (q >> 31) {                           /* rounded up to 2^31 */
+        q >>= 1;
+        ++t;
+    }
+    out.m = (int32_t)q; /* m / 2^(63 - t) = 1 / (d M), so 31 + s = 63 - t + e */
+    out.s = (uint8_t)(32 - t + e);
+    return out;
+}
+
+/* round(k c) for an int64 k and c = m / 2^(31 + s): with k = hi 2^32 + lo,
+ * floor(k m / 2^32) = hi m + floor(lo m / 2^32) (two 32 x 32 products). */
+GFOPT_INLINE int64_t mul_scale(int64_t k, gfopt_scale_t c)
+{
+    const int64_t hi = (int64_t)(int32_t)((uint64_t)k >> 32) * (int64_t)c.m;
+    const uint64_t lo = (uint64_t)(uint32_t)k * (uint32_t)c.m;
+    return asr64(hi + (int64_t)(lo >> 32), c.s - 1u);
+}
+
+/* The nonzero columns of each row of estimator_counts_q. */
+static void index_estimator(gfopt_estimator_t *est, const gfopt_config_t *cfg)
+{
+    const uint16_t n = cfg->n_sensors;
+    int r;
+    uint16_t i;
+    for (r = 0; r < 6; ++r) {
+        est->s_count[r] = 0;
+        if (cfg->estimator_counts_q == NULL) {
+            continue;
+        }
+        for (i = 0; i < n; ++i) {
+            if (cfg->estimator_counts_q[(size_t)r * n + i] != 0) {
+                est->s_col[r][est->s_count[r]++] = (uint8_t)i;
+            }
+        }
+    }
+}
+
+static const uint8_t pair_a[6] = {0, 1, 2, 0, 0, 1};
+static const uint8_t pair_b[6] = {0, 1, 2, 1, 2, 2};
+
+/* The nonzero entries of rows first..first+2 of centripetal_q, times `scale`
+ * where given, as terms whose coefficients use all 31 bits of an int32. */
+static void index_terms(gfopt_terms_t *set, const gfopt_config_t *cfg, int first,
+                        const gfopt_scale_t *scale)
+{
+    int64_t value[18], peak = 0;
+    int frac = cfg->centripetal_frac_bits, k, n = 0, r, c, j, fits;
+    if (scale != NULL) {
+        frac += 31 + scale->s;
+    }
+    for (r = 0; r < 3; ++r) {
+        set->count[r] = 0;
+        for (c = 0; c < 6; ++c) {
+            const int32_t v = cfg->centripetal_q[6 * (first + r) + c];
+            if (v != 0) {
+                value[n] = scale != NULL ? (int64_t)v * scale->m : v;
+                if (value[n] > peak) peak = value[n];
+                if (-value[n] > peak) peak = -value[n];
+                set->term[n].a = pair_a[c];
+                set->term[n].b = pair_b[c];
+                set->count[r]++;
+                ++n;
+            }
+        }
+    }
+    /* coef = value 2^k = C 2^(frac + k), with k the largest that fits. */
+    for (k = 31; k > -32 && (peak >> (31 - k)) != 0; --k) {
+    }
+    if (k > 63 - frac) {
+        k = 63 - frac; /* a shift of the sum of at most 31 bits (tiny entries lose bits) */
+    }
+    do {
+        fits = 1;
+        for (j = 0; j < n; ++j) {
+            const int64_t coef = shift64(value[j], k);
+            fits &= coef <= 0x7FFFFFFF && coef >= -0x7FFFFFFF;
+        }
+        k -= !fits;
+    } while (!fits);
+    for (j = 0; j < n; ++j) {
+        set->term[j].coef = (int32_t)shift64(value[j], k);
+    }
+    set->shift = (int8_t)(32 - frac - k);
+}
+
+/* out[r] = base[r] - sum of the row's terms, Q(2W), for w in Q(W): each term
+ * is the high word of coef w_a (C w_a in Q(W), scaled) times w_b. */
+static void centripetal_fixed(const gfopt_terms_t *set, const int64_t base[3],
+                              const int32_t w[3], int64_t out[3])
+{
+    const gfopt_term_t *t = set->term;
+    int r;
+    for (r = 0; r < 3; ++r) {
+        const gfopt_term_t *end = t + set->count[r];
+        int64_t acc = 0;
+        for (; t != end; ++t) {
+            const int32_t cw = (int32_t)(((int64_t)t->coef * w[t->a]) >> 32);
+            acc += (int64_t)cw * w[t->b];
+        }
+        out[r] = base[r] - shift64(acc, set->shift);
+    }
+}
+
+/* v / 2^frac as a float: convert, then lower the exponent (exact; |v| >= 1
+ * keeps the result normal for frac < 64). */
+GFOPT_INLINE float q64_to_float(int64_t v, unsigned frac)
 {
     float_bits_t x;
     if (v == 0) {
@@ -236,34 +372,10 @@ static float q64_to_float(int64_t v, unsigned frac)
     return x.f;
 }
 
-static const uint8_t pair_a[6] = {0, 1, 2, 0, 0, 1};
-static const uint8_t pair_b[6] = {0, 1, 2, 1, 2, 2};
-
-/* out[r] = u[first + r] - sum C q(w) over the nonzero entries, Q(2W).
- * Each term takes the high word of (C 2^(32-g)) w, which is C w / 2^g in Q(W)
- * (g guard bits keep C 2^(32-g) inside int32), times the other rate; the row
- * sum is scaled by 2^g once. */
-static void fixed_rows(const gfopt_estimator_t *est, int first, const int64_t u[6],
-                       const int32_t w[3], int64_t out[3])
-{
-    int r;
-    uint8_t j;
-    for (r = 0; r < 3; ++r) {
-        const int row = first + r;
-        int64_t acc = 0;
-        for (j = 0; j < est->nz_count[row]; ++j) {
-            const uint8_t c = est->nz_col[row][j];
-            const int32_t t = (int32_t)(((int64_t)est->nz_coef_q[row][j] * w[pair_a[c]]) >> 32);
-            acc += (int64_t)t * w[pair_b[c]];
-        }
-        out[r] = u[row] - acc * ((int64_t)1 << est->guard_bits);
-    }
-}
-
 /* The rate is kept in Q(2W) (rounding at 2^-2W does not accumulate) and
  * saturates at a quarter of the int32 range of Q(W), above GFOPT_FIXED_RATE_MAX
  * by construction. */
-static int64_t add_rate(int64_t w, int64_t dw, unsigned W)
+GFOPT_INLINE int64_t add_rate(int64_t w, int64_t dw, unsigned W)
 {
     const int64_t limit = (int64_t)0x1FFFFFFF << W;
     int64_t v = w + dw;
@@ -272,63 +384,80 @@ static int64_t add_rate(int64_t w, int64_t dw, unsigned W)
     return v;
 }
 
-/* A Q(2W) rate as Q(W) int32 for the centripetal terms. */
-static void rate_words(const int64_t w[3], unsigned W, int32_t out[3])
+/* A Q(2W) rate as Q(W) int32 for the centripetal terms (|w| < 2^(31 + W)). */
+GFOPT_INLINE int32_t rate_word(int64_t w, unsigned W)
 {
-    int i;
-    for (i = 0; i < 3; ++i) {
-        out[i] = (int32_t)asr64(w[i], W);
-    }
+    w += (int64_t)1 << (W - 1);
+    return (int32_t)(((uint32_t)w >> W) | ((uint32_t)((uint64_t)w >> 32) << (32 - W)));
+}
+
+/* The rate w + dw of an RK4 stage, saturated, as Q(W) int32. */
+GFOPT_INLINE int32_t stage_rate(int64_t w, int64_t dw, unsigned W)
+{
+    return rate_word(add_rate(w, dw, W), W);
 }
 
 static void advance_fixed(gfopt_estimator_t *est, const int64_t u[6], gfopt_output_t *out)
 {
     const unsigned W = est->config->rate_frac_bits;
-    int64_t wdot[3], p[3];
+    int64_t wdot[3], p[3], uh[3];
     int32_t wq[3];
     int i;
+    if (est->angular_coupled) {
+        for (i = 0; i < 3; ++i) uh[i] = mul_scale(u[i], est->sixth_h_q);
+    }
     if (est->samples > 0) {
         if (est->angular_coupled) {
-            int64_t um[6], k1[3], k2[3], k3[3], k4[3], y[3];
-            int32_t yq[3];
+            /* RK4 in rate increments e_j = h/6 k_j = h/6 S_w a - (h/6 C_w) q(y_j):
+             * e_1 = h/6 wdot_{k-1}, y_2 = w + 3 e_1, y_3 = w + 3 e_2,
+             * y_4 = w + 6 e_3, and w += e_1 + 2 e_2 + 2 e_3 + e_4. */
+            int64_t um[3], e[3], sum[3];
+            int32_t y[3];
             for (i = 0; i < 3; ++i) {
-                um[i] = (est->uq_prev[i] + u[i]) / 2;
+                um[i] = (est->uh_prev[i] + uh[i]) >> 1;
+                sum[i] = est->eh_prev[i];
+                y[i] = stage_rate(est->wq[i], 3 * est->eh_prev[i], W);
             }
-            /* k1 = f(w_{k-1}, u_{k-1}) is the previous sample's wdot. */
-            for (i = 0; i < 3; ++i) k1[i] = est->wdot_prev_q[i];
-            for (i = 0; i < 3; ++i) y[i] = add_rate(est->wq[i], mul_q31(k1[i], est->half_h_q31), W);
-            rate_words(y, W, yq);
-            fixed_rows(est, 0, um, yq, k2);
-            for (i = 0; i < 3; ++i) y[i] = add_rate(est->wq[i], mul_q31(k2[i], est->half_h_q31), W);
-            rate_words(y, W, yq);
-            fixed_rows(est, 0, um, yq, k3);
-            for (i = 0; i < 3; ++i) y[i] = add_rate(est->wq[i], mul_q31(k3[i], est->h_q31), W);
-            rate_words(y, W, yq);
-            fixed_rows(est, 0, u, yq, k4);
+            centripetal_fixed(&est->ch_w, um, y, e);
             for (i = 0; i < 3; ++i) {
-                const int64_t sum = k1[i] + 2 * (k2[i] + k3[i]) + k4[i];
-                est->wq[i] = add_rate(est->wq[i], mul_q31(sum, est->sixth_h_q31), W);
+                sum[i] += 2 * e[i];
+                y[i] = stage_rate(est->wq[i], 3 * e[i], W);
+            }
+            centripetal_fixed(&est->ch_w, um, y, e);
+            for (i = 0; i < 3; ++i) {
+                sum[i] += 2 * e[i];
+                y[i] = stage_rate(est->wq[i], 6 * e[i], W);
+            }
+            centripetal_fixed(&est->ch_w, uh, y, e);
+            for (i = 0; i < 3; ++i) {
+                est->wq[i] = add_rate(est->wq[i], sum[i] + e[i], W);
             }
         } else {
+            /* The trapezoid h/2 (u0 + u1) (see advance). */
             for (i = 0; i < 3; ++i) {
-                est->wq[i] = add_rate(est->wq[i], mul_q31(est->uq_prev[i] + u[i],
-                                                          est->half_h_q31), W);
+                est->wq[i] = add_rate(est->wq[i], mul_scale(est->uq_prev[i] + u[i],
+                                                            est->half_h_q), W);
             }
         }
     }
-    for (i = 0; i < 6; ++i) {
-        est->uq_prev[i] = u[i];
-    }
     est->samples++;
-    rate_words(est->wq, W, wq);
+    for (i = 0; i < 3; ++i) {
+        wq[i] = rate_word(est->wq[i], W);
+    }
     if (est->angular_coupled) {
-        fixed_rows(est, 0, u, wq, wdot);
-        for (i = 0; i < 3; ++i) est->wdot_prev_q[i] = wdot[i];
+        centripetal_fixed(&est->c_w, u, wq, wdot);
+        for (i = 0; i < 3; ++i) {
+            est->uh_prev[i] = uh[i];
+            est->eh_prev[i] = mul_scale(wdot[i], est->sixth_h_q);
+        }
     } else {
-        for (i = 0; i < 3; ++i) wdot[i] = u[i];
+        for (i = 0; i < 3; ++i) {
+            wdot[i] = u[i];
+            est->uq_prev[i] = u[i];
+        }
     }
     if (est->linear_coupled) {
-        fixed_rows(est, 3, u, wq, p);
+        centripetal_fixed(&est->c_p, u + 3, wq, p);
     } else {
         for (i = 0; i < 3; ++i) p[i] = u[3 + i];
     }
@@ -340,41 +469,48 @@ static void advance_fixed(gfopt_estimator_t *est, const int64_t u[6], gfopt_outp
     }
 }
 
+/* S a from raw counts: exact integer dot products over the nonzero entries
+ * (|coef| < 2^31, |count| < 2^15, N <= 64 fit in 64 bits). */
+static void counts_products(const gfopt_estimator_t *est, const int16_t *counts, int64_t acc[6])
+{
+    const uint16_t n = est->config->n_sensors;
+    int r;
+    for (r = 0; r < 6; ++r) {
+        const int32_t *row = est->config->estimator_counts_q + (size_t)r * n;
+        const uint8_t *col = est->s_col[r];
+        const uint8_t *end = col + est->s_count[r];
+        int64_t sum = 0;
+        for (; col != end; ++col) {
+            sum += (int64_t)row[*col] * counts[*col];
+        }
+        acc[r] = sum;
+    }
+}
+
 void gfopt_estimator_update_counts(gfopt_estimator_t *est, const int16_t *counts,
                                    gfopt_output_t *out)
 {
     const gfopt_config_t *cfg = est->config;
-    const uint16_t n = cfg->n_sensors;
-    float u[6];
     int r;
-    uint16_t i;
     if (cfg->estimator_counts_q != NULL) {
-        /* Exact integer dot products (|coef| < 2^31, |count| < 2^15, N <= 64
-         * fit in 64 bits). */
         int64_t acc[6];
-        for (r = 0; r < 6; ++r) {
-            const int32_t *row = cfg->estimator_counts_q + (size_t)r * n;
-            int64_t sum = 0;
-            for (i = 0; i < n; ++i) {
-                sum += (int64_t)row[i] * counts[i];
-            }
-            acc[r] = sum;
-        }
+        counts_products(est, counts, acc);
         if (est->fixed) {
             for (r = 0; r < 6; ++r) {
-                acc[r] = est->counts_shift >= 0 ? acc[r] * ((int64_t)1 << est->counts_shift)
-                                                : asr64(acc[r], (unsigned)(-est->counts_shift));
+                acc[r] = shift64(acc[r], est->counts_shift);
             }
             advance_fixed(est, acc, out);
-            return;
+        } else {
+            float u[6];
+            for (r = 0; r < 6; ++r) {
+                u[r] = (float)acc[r] * est->counts_scale; /* one rounding per row */
+            }
+            advance(est, u, out);
         }
-        for (r = 0; r < 6; ++r) {
-            u[r] = (float)acc[r] * est->counts_scale; /* one rounding per row */
-        }
-        advance(est, u, out);
     } else {
         float readings[GFOPT_MAX_SENSORS];
-        for (i = 0; i < n; ++i) {
+        uint16_t i;
+        for (i = 0; i < cfg->n_sensors; ++i) {
             readings[i] = (float)counts[i] * cfg->count_to_mps2;
         }
         gfopt_estimator_update(est, readings, out);

@@ -43,6 +43,26 @@ typedef struct {
     float p[3];    /* specific force at the block origin, m/s^2 */
 } gfopt_output_t;
 
+/* The centripetal terms of three rows in fixed point: row r (0..2) is
+ *   sum over its terms of hi32(coef * w_a) * w_b, times 2^shift, in Q(2W),
+ * with w in Q(W) and coef = C_rc 2^(32 - shift) (q_c = w_a w_b). */
+typedef struct {
+    int32_t coef;
+    uint8_t a, b;
+} gfopt_term_t;
+
+typedef struct {
+    gfopt_term_t term[18];
+    uint8_t count[3]; /* terms of rows 0, 1, 2, stored in that order */
+    int8_t shift;
+} gfopt_terms_t;
+
+/* A positive constant c < 1/2 as m / 2^(31 + s) with 2^30 <= m < 2^31. */
+typedef struct {
+    int32_t m;
+    uint8_t s;
+} gfopt_scale_t;
+
 typedef struct {
     const gfopt_config_t *config;
     float w[3];          /* current angular rate, rad/s */
@@ -61,15 +81,20 @@ typedef struct {
     uint8_t nz_col[6][6];
     float nz_coef[6][6];
     uint16_t q_used;
+    /* Nonzero columns of each row of estimator_counts_q (S a is a sparse sum). */
+    uint8_t s_count[6];
+    uint8_t s_col[6][GFOPT_MAX_SENSORS];
     /* Fixed-point path (raw counts with estimator_counts_q and centripetal_q). */
     uint8_t fixed;
     int8_t counts_shift;       /* 2W - counts_frac_bits */
     int64_t wq[3];             /* w, Q(2W) */
     int64_t uq_prev[6];        /* S a of the previous sample, Q(2W) */
-    int64_t wdot_prev_q[3];    /* wdot of the previous sample, Q(2W) (next k1) */
-    int32_t nz_coef_q[6][6];   /* nonzero entries of C, Q(32 - guard_bits) */
-    uint8_t guard_bits;
-    int32_t half_h_q31, h_q31, sixth_h_q31; /* h/2, h, h/6 in Q31 (h < 1 s) */
+    int64_t uh_prev[3];        /* h/6 S_w a of the previous sample, Q(2W) */
+    int64_t eh_prev[3];        /* h/6 wdot of the previous sample, Q(2W) (next step's h/6 k1) */
+    gfopt_terms_t c_w;         /* C_w q(w): angular rows of C */
+    gfopt_terms_t c_p;         /* C_p q(w): linear rows of C */
+    gfopt_terms_t ch_w;        /* h/6 C_w q(w): the RK4 stages in rate increments */
+    gfopt_scale_t half_h_q, sixth_h_q; /* h/2 and h/6 */
 } gfopt_estimator_t;
 
 /* Returns 0, or -1 for a bad configuration (N out of range, rate <= 0, NULL S
