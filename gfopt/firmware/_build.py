@@ -62,7 +62,7 @@ _SOURCES = {
 _LINKER = {"qemu": "boards/qemu", "qemu-bench": "boards/qemu", "lpc1768": "boards/lpc1768"}
 _SCRIPT = {"qemu": "mps2_an385.ld", "qemu-bench": "mps2_an385.ld", "lpc1768": "lpc1768.ld"}
 _WARN = ["-std=c99", "-Wall", "-Wextra", "-Werror"]
-_ARM = ["-mcpu=cortex-m3", "-mthumb", "-O2", "-ffunction-sections", "-fdata-sections",
+_ARM = ["-mcpu=cortex-m3", "-mthumb", "-O3", "-ffunction-sections", "-fdata-sections",
         "-nostartfiles", "--specs=nano.specs", "-Wl,--gc-sections"]
 _INSTALL_HINT = "install it with .ci/install-firmware-deps.sh (Debian: {pkg})"
 _TOOLS = {"gcc": "gcc", "arm-none-eabi-gcc": "gcc-arm-none-eabi",

@@ -85,6 +85,8 @@ int gfopt_estimator_init(gfopt_estimator_t *est, const gfopt_config_t *config, c
         }
         est->fixed = 1;
         est->counts_shift = (int8_t)(2 * config->rate_frac_bits - config->counts_frac_bits);
+        est->rate_limit = (int64_t)0x1FFFFFFF << config->rate_frac_bits;
+        est->rate_half = (int64_t)1 << (config->rate_frac_bits - 1);
         /* h/2 = 1 / (2 rate) and h/6 = 1 / (6 rate), below 1/2 for rate > 1 Hz. */
         est->half_h_q = reciprocal_scale(config->sample_rate_hz, 2u);
         est->sixth_h_q = reciprocal_scale(config->sample_rate_hz, 6u);
@@ -94,6 +96,9 @@ int gfopt_estimator_init(gfopt_estimator_t *est, const gfopt_config_t *config, c
         index_terms(&est->c_w, config, 0, NULL);
         index_terms(&est->c_p, config, 3, NULL);
         index_terms(&est->ch_w, config, 0, &est->sixth_h_q);
+        if (est->c_w.shift > 31 || est->c_p.shift > 31 || est->ch_w.shift > 31) {
+            return -1; /* |C| >= 2^30 */
+        }
     }
     gfopt_estimator_reset(est, w0);
     return 0;
@@ -210,27 +215,34 @@ static int64_t asr64(int64_t v, unsigned s)
     return s ? (v + ((int64_t)1 << (s - 1))) >> s : v;
 }
 
-/* v 2^s: a left shift for s >= 0, a rounded right shift for s < 0. For
- * |s| < 32 in 32-bit halves (a Cortex-M3 has no 64-bit shift instruction). */
+/* v 2^s for |s| < 32 in 32-bit halves (a Cortex-M3 has no 64-bit shift):
+ * a left shift, or for s < 0 an arithmetic right shift (floor). */
+GFOPT_INLINE int64_t shift_halves(int64_t v, int s)
+{
+    uint32_t lo = (uint32_t)v, hi = (uint32_t)((uint64_t)v >> 32);
+    if (s >= 0) {
+        hi = (hi << s) | ((lo >> 1) >> (31 - s));
+        lo <<= s;
+    } else {
+        lo = (lo >> -s) | (hi << (32 + s));
+        hi = (uint32_t)((int32_t)hi >> -s);
+    }
+    return (int64_t)(((uint64_t)hi << 32) | lo);
+}
+
+/* v 2^s: a left shift for s >= 0, a rounded right shift for s < 0. */
 GFOPT_INLINE int64_t shift64(int64_t v, int s)
 {
     if (s > -32 && s < 32) {
-        uint32_t lo, hi;
-        if (s < 0) {
-            v += (int64_t)1 << (-s - 1);
-        }
-        lo = (uint32_t)v;
-        hi = (uint32_t)((uint64_t)v >> 32);
-        if (s >= 0) {
-            hi = (hi << s) | ((lo >> 1) >> (31 - s));
-            lo <<= s;
-        } else {
-            lo = (lo >> -s) | (hi << (32 + s));
-            hi = (uint32_t)((int32_t)hi >> -s);
-        }
-        return (int64_t)(((uint64_t)hi << 32) | lo);
+        return shift_halves(s < 0 ? v + ((int64_t)1 << (-s - 1)) : v, s);
     }
     return s >= 0 ? v * ((int64_t)1 << s) : asr64(v, (unsigned)-s);
+}
+
+/* The rounding constant a sum starts at when it is shifted by s afterwards. */
+static int64_t round_for(int s)
+{
+    return s < 0 ? (int64_t)1 << (-s - 1) : 0;
 }
 
 /* C99 allows the union pun. */
@@ -262,32 +274,35 @@ static gfopt_scale_t reciprocal_scale(float rate, uint32_t d)
     }
     out.m = (int32_t)q; /* m / 2^(63 - t) = 1 / (d M), so 31 + s = 63 - t + e */
     out.s = (uint8_t)(32 - t + e);
+    out.round = out.s >= 2 && out.s <= 62 ? (int64_t)1 << (out.s - 2) : 0;
     return out;
 }
 
 /* round(k c) for an int64 k and c = m / 2^(31 + s): with k = hi 2^32 + lo,
- * floor(k m / 2^32) = hi m + floor(lo m / 2^32) (two 32 x 32 products). */
+ * floor(k m / 2^32) = hi m + floor(lo m / 2^32) (two 32 x 32 products), then
+ * a rounded shift by s - 1 (in 32-bit halves below 32). */
 GFOPT_INLINE int64_t mul_scale(int64_t k, gfopt_scale_t c)
 {
     const int64_t hi = (int64_t)(int32_t)((uint64_t)k >> 32) * (int64_t)c.m;
     const uint64_t lo = (uint64_t)(uint32_t)k * (uint32_t)c.m;
-    return asr64(hi + (int64_t)(lo >> 32), c.s - 1u);
+    const int64_t v = hi + (int64_t)(lo >> 32) + c.round;
+    return c.s <= 32 ? shift_halves(v, 1 - (int)c.s) : v >> (c.s - 1u);
 }
 
-/* The nonzero columns of each row of estimator_counts_q. */
+/* The nonzero entries of estimator_counts_q, row by row, and their columns. */
 static void index_estimator(gfopt_estimator_t *est, const gfopt_config_t *cfg)
 {
     const uint16_t n = cfg->n_sensors;
     int r;
-    uint16_t i;
+    uint16_t i, k = 0;
     for (r = 0; r < 6; ++r) {
         est->s_count[r] = 0;
-        if (cfg->estimator_counts_q == NULL) {
-            continue;
-        }
-        for (i = 0; i < n; ++i) {
-            if (cfg->estimator_counts_q[(size_t)r * n + i] != 0) {
-                est->s_col[r][est->s_count[r]++] = (uint8_t)i;
+        for (i = 0; cfg->estimator_counts_q != NULL && i < n; ++i) {
+            const int32_t v = cfg->estimator_counts_q[(size_t)r * n + i];
+            if (v != 0) {
+                est->s_coef[k] = v;
+                est->s_col[k++] = (uint8_t)i;
+                est->s_count[r]++;
             }
         }
     }
@@ -339,67 +354,119 @@ static void index_terms(gfopt_terms_t *set, const gfopt_config_t *cfg, int first
         set->term[j].coef = (int32_t)shift64(value[j], k);
     }
     set->shift = (int8_t)(32 - frac - k);
+    set->round = round_for(set->shift);
 }
 
 /* out[r] = base[r] - sum of the row's terms, Q(2W), for w in Q(W): each term
- * is the high word of coef w_a (C w_a in Q(W), scaled) times w_b. */
+ * is the high word of coef w_a (C w_a in Q(W), scaled) times w_b. The sum
+ * starts at the rounding constant of its shift (|shift| < 32, see
+ * index_terms), which is done in 32-bit halves. */
 static void centripetal_fixed(const gfopt_terms_t *set, const int64_t base[3],
                               const int32_t w[3], int64_t out[3])
 {
     const gfopt_term_t *t = set->term;
+    const int s = set->shift;
     int r;
     for (r = 0; r < 3; ++r) {
         const gfopt_term_t *end = t + set->count[r];
-        int64_t acc = 0;
+        int64_t acc = set->round;
         for (; t != end; ++t) {
             const int32_t cw = (int32_t)(((int64_t)t->coef * w[t->a]) >> 32);
             acc += (int64_t)cw * w[t->b];
         }
-        out[r] = base[r] - shift64(acc, set->shift);
+        out[r] = base[r] - shift_halves(acc, s);
     }
 }
 
-/* v / 2^frac as a float: convert, then lower the exponent (exact; |v| >= 1
- * keeps the result normal for frac < 64). */
+/* Leading zeros of a nonzero word (one CLZ instruction on a Cortex-M3). */
+GFOPT_INLINE int clz32(uint32_t x)
+{
+#if defined(__GNUC__)
+    return __builtin_clz(x);
+#else
+    int n = 0;
+    while (!(x & 0x80000000u)) {
+        x <<= 1;
+        ++n;
+    }
+    return n;
+#endif
+}
+
+/* v / 2^frac as a float, rounded to nearest even as (float)v would be, with
+ * the exponent lowered by frac (|v| >= 1 keeps the result normal for
+ * frac < 64): the 24 leading bits found with CLZ, no soft-float call. */
 GFOPT_INLINE float q64_to_float(int64_t v, unsigned frac)
 {
     float_bits_t x;
-    if (v == 0) {
+    const uint32_t sign = v < 0 ? 0x80000000u : 0u;
+    const uint64_t m = v < 0 ? (uint64_t)0 - (uint64_t)v : (uint64_t)v;
+    uint32_t hi = (uint32_t)(m >> 32), lo = (uint32_t)m, top, mant, rest;
+    int n, e;
+    if (hi != 0) {
+        n = clz32(hi);
+        top = n ? (hi << n) | (lo >> (32 - n)) : hi;
+        lo = n ? lo << n : lo; /* the bits below top */
+        e = 63 - n;
+    } else if (lo != 0) {
+        n = clz32(lo);
+        top = lo << n;
+        lo = 0;
+        e = 31 - n;
+    } else {
         return 0.0f;
     }
-    x.f = (float)v;
-    x.u -= (uint32_t)frac << 23;
+    mant = top >> 8; /* 24 bits, the leading one at bit 23 */
+    rest = top & 0xFFu;
+    if (rest > 0x80u || (rest == 0x80u && (lo != 0 || (mant & 1u)))) {
+        ++mant; /* 2^24 carries into the exponent */
+    }
+    x.u = sign | (((uint32_t)(e + 126 - (int)frac) << 23) + mant);
     return x.f;
 }
 
 /* The rate is kept in Q(2W) (rounding at 2^-2W does not accumulate) and
- * saturates at a quarter of the int32 range of Q(W), above GFOPT_FIXED_RATE_MAX
- * by construction. */
-GFOPT_INLINE int64_t add_rate(int64_t w, int64_t dw, unsigned W)
+ * saturates at est->rate_limit, a quarter of the int32 range of Q(W), above
+ * GFOPT_FIXED_RATE_MAX by construction. */
+GFOPT_INLINE int64_t add_rate(int64_t w, int64_t dw, int64_t limit, unsigned W)
 {
-    const int64_t limit = (int64_t)0x1FFFFFFF << W;
-    int64_t v = w + dw;
-    if (v > limit) v = limit;
-    if (v < -limit) v = -limit;
-    return v;
+    const int64_t v = w + dw;
+    if (W >= 4) { /* |v| < 2^(28 + W) < limit exactly when v >> (28 + W) is 0 or -1 */
+        const int32_t hi = (int32_t)((uint64_t)v >> 32);
+        if ((uint32_t)((hi >> (W - 4)) + 1) <= 1u) {
+            return v;
+        }
+    }
+    return v > limit ? limit : (v < -limit ? -limit : v);
 }
 
-/* A Q(2W) rate as Q(W) int32 for the centripetal terms (|w| < 2^(31 + W)). */
-GFOPT_INLINE int32_t rate_word(int64_t w, unsigned W)
+/* A saturated Q(2W) rate as Q(W) int32 for the centripetal terms. */
+GFOPT_INLINE int32_t rate_word(int64_t w, int64_t half, unsigned W)
 {
-    w += (int64_t)1 << (W - 1);
+    w += half;
     return (int32_t)(((uint32_t)w >> W) | ((uint32_t)((uint64_t)w >> 32) << (32 - W)));
 }
 
-/* The rate w + dw of an RK4 stage, saturated, as Q(W) int32. */
-GFOPT_INLINE int32_t stage_rate(int64_t w, int64_t dw, unsigned W)
+/* The rate w + dw of an RK4 stage as Q(W) int32, saturated at the limit of
+ * add_rate, from wh = w + half: for W >= 3 from the high word alone
+ * (|v| < 2^(29 + W) exactly when v >> (29 + W) is 0 or -1). */
+GFOPT_INLINE int32_t stage_rate(int64_t wh, int64_t dw, int64_t limit, int64_t half, unsigned W)
 {
-    return rate_word(add_rate(w, dw, W), W);
+    if (W >= 3) {
+        const int64_t v = wh + dw;
+        const int32_t hi = (int32_t)((uint64_t)v >> 32);
+        if ((uint32_t)((hi >> (W - 3)) + 1) > 1u) {
+            return hi < 0 ? -0x1FFFFFFF : 0x1FFFFFFF;
+        }
+        return (int32_t)(((uint32_t)v >> W) | ((uint32_t)hi << (32 - W)));
+    }
+    return rate_word(add_rate(wh - half, dw, limit, W), half, W);
 }
 
 static void advance_fixed(gfopt_estimator_t *est, const int64_t u[6], gfopt_output_t *out)
 {
     const unsigned W = est->config->rate_frac_bits;
+    const int64_t limit = est->rate_limit, half = est->rate_half;
     int64_t wdot[3], p[3], uh[3];
     int32_t wq[3];
     int i;
@@ -411,38 +478,39 @@ static void advance_fixed(gfopt_estimator_t *est, const int64_t u[6], gfopt_outp
             /* RK4 in rate increments e_j = h/6 k_j = h/6 S_w a - (h/6 C_w) q(y_j):
              * e_1 = h/6 wdot_{k-1}, y_2 = w + 3 e_1, y_3 = w + 3 e_2,
              * y_4 = w + 6 e_3, and w += e_1 + 2 e_2 + 2 e_3 + e_4. */
-            int64_t um[3], e[3], sum[3];
+            int64_t um[3], e[3], sum[3], wh[3];
             int32_t y[3];
             for (i = 0; i < 3; ++i) {
+                wh[i] = est->wq[i] + half;
                 um[i] = (est->uh_prev[i] + uh[i]) >> 1;
                 sum[i] = est->eh_prev[i];
-                y[i] = stage_rate(est->wq[i], 3 * est->eh_prev[i], W);
+                y[i] = stage_rate(wh[i], 3 * est->eh_prev[i], limit, half, W);
             }
             centripetal_fixed(&est->ch_w, um, y, e);
             for (i = 0; i < 3; ++i) {
                 sum[i] += 2 * e[i];
-                y[i] = stage_rate(est->wq[i], 3 * e[i], W);
+                y[i] = stage_rate(wh[i], 3 * e[i], limit, half, W);
             }
             centripetal_fixed(&est->ch_w, um, y, e);
             for (i = 0; i < 3; ++i) {
                 sum[i] += 2 * e[i];
-                y[i] = stage_rate(est->wq[i], 6 * e[i], W);
+                y[i] = stage_rate(wh[i], 6 * e[i], limit, half, W);
             }
             centripetal_fixed(&est->ch_w, uh, y, e);
             for (i = 0; i < 3; ++i) {
-                est->wq[i] = add_rate(est->wq[i], sum[i] + e[i], W);
+                est->wq[i] = add_rate(est->wq[i], sum[i] + e[i], limit, W);
             }
         } else {
             /* The trapezoid h/2 (u0 + u1) (see advance). */
             for (i = 0; i < 3; ++i) {
-                est->wq[i] = add_rate(est->wq[i], mul_scale(est->uq_prev[i] + u[i],
-                                                            est->half_h_q), W);
+                est->wq[i] = add_rate(est->wq[i],
+                                      mul_scale(est->uq_prev[i] + u[i], est->half_h_q), limit, W);
             }
         }
     }
     est->samples++;
     for (i = 0; i < 3; ++i) {
-        wq[i] = rate_word(est->wq[i], W);
+        wq[i] = rate_word(est->wq[i], half, W);
     }
     if (est->angular_coupled) {
         centripetal_fixed(&est->c_w, u, wq, wdot);
@@ -471,17 +539,17 @@ static void advance_fixed(gfopt_estimator_t *est, const int64_t u[6], gfopt_outp
 
 /* S a from raw counts: exact integer dot products over the nonzero entries
  * (|coef| < 2^31, |count| < 2^15, N <= 64 fit in 64 bits). */
-static void counts_products(const gfopt_estimator_t *est, const int16_t *counts, int64_t acc[6])
+static void counts_products(const gfopt_estimator_t *est, const int16_t *counts, int64_t start,
+                            int64_t acc[6])
 {
-    const uint16_t n = est->config->n_sensors;
+    const int32_t *coef = est->s_coef;
+    const uint8_t *col = est->s_col;
     int r;
     for (r = 0; r < 6; ++r) {
-        const int32_t *row = est->config->estimator_counts_q + (size_t)r * n;
-        const uint8_t *col = est->s_col[r];
         const uint8_t *end = col + est->s_count[r];
-        int64_t sum = 0;
-        for (; col != end; ++col) {
-            sum += (int64_t)row[*col] * counts[*col];
+        int64_t sum = start;
+        while (col != end) {
+            sum += (int64_t)*coef++ * counts[*col++];
         }
         acc[r] = sum;
     }
@@ -494,14 +562,18 @@ void gfopt_estimator_update_counts(gfopt_estimator_t *est, const int16_t *counts
     int r;
     if (cfg->estimator_counts_q != NULL) {
         int64_t acc[6];
-        counts_products(est, counts, acc);
         if (est->fixed) {
+            const int cs = est->counts_shift;
+            /* S a in Q(2W): the sums start at the rounding constant of the shift. */
+            counts_products(est, counts, round_for(cs), acc);
             for (r = 0; r < 6; ++r) {
-                acc[r] = shift64(acc[r], est->counts_shift);
+                acc[r] = cs > -32 && cs < 32 ? shift_halves(acc[r], cs)
+                                             : shift64(acc[r] - round_for(cs), cs);
             }
             advance_fixed(est, acc, out);
         } else {
             float u[6];
+            counts_products(est, counts, 0, acc);
             for (r = 0; r < 6; ++r) {
                 u[r] = (float)acc[r] * est->counts_scale; /* one rounding per row */
             }

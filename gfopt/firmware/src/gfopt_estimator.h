@@ -54,11 +54,13 @@ typedef struct {
 typedef struct {
     gfopt_term_t term[18];
     uint8_t count[3]; /* terms of rows 0, 1, 2, stored in that order */
-    int8_t shift;
+    int8_t shift;     /* -31..31 */
+    int64_t round;    /* 2^(-shift - 1) for shift < 0, else 0 */
 } gfopt_terms_t;
 
 /* A positive constant c < 1/2 as m / 2^(31 + s) with 2^30 <= m < 2^31. */
 typedef struct {
+    int64_t round; /* 2^(s - 2): rounds the product's final shift */
     int32_t m;
     uint8_t s;
 } gfopt_scale_t;
@@ -81,12 +83,16 @@ typedef struct {
     uint8_t nz_col[6][6];
     float nz_coef[6][6];
     uint16_t q_used;
-    /* Nonzero columns of each row of estimator_counts_q (S a is a sparse sum). */
+    /* The nonzero entries of estimator_counts_q, row by row (S a is a sparse
+     * sum): s_count[r] of them for row r, with their columns. */
     uint8_t s_count[6];
-    uint8_t s_col[6][GFOPT_MAX_SENSORS];
+    uint8_t s_col[6 * GFOPT_MAX_SENSORS];
+    int32_t s_coef[6 * GFOPT_MAX_SENSORS];
     /* Fixed-point path (raw counts with estimator_counts_q and centripetal_q). */
     uint8_t fixed;
     int8_t counts_shift;       /* 2W - counts_frac_bits */
+    int64_t rate_limit;        /* saturation of w, Q(2W): (2^29 - 1) 2^W */
+    int64_t rate_half;         /* 2^(W - 1): rounds Q(2W) to Q(W) */
     int64_t wq[3];             /* w, Q(2W) */
     int64_t uq_prev[6];        /* S a of the previous sample, Q(2W) */
     int64_t uh_prev[3];        /* h/6 S_w a of the previous sample, Q(2W) */
