@@ -22,7 +22,8 @@ from gfopt.search import (
     relax,
     search,
 )
-from gfopt.search._model import DesignSpace, quaternion_to_rotation
+from gfopt.rotations import quaternion_to_matrix as quaternion_to_rotation
+from gfopt.search._model import DesignSpace
 
 SQRT_9_8 = math.sqrt(9 / 8)
 

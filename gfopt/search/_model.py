@@ -19,30 +19,17 @@ import jax.numpy as jnp
 import numpy as np
 
 from gfopt.geometry import centripetal_matrix, regression_matrix
+from gfopt.rotations import matrix_to_quaternion, quaternion_to_matrix
 from gfopt.search._mounts import AXES, MOUNTS, proper_axis_rotations
 from gfopt.search._problem import SearchProblem
 
-__all__ = ["DesignSpace", "quaternion_to_rotation"]
+__all__ = ["DesignSpace"]
 
 #: Weight of the gauge penalty on |v| and |q|.
 GAUGE_WEIGHT = 1e-2
 #: Ridge added to J^T J inside objectives so that a degenerate start yields a
 #: large finite value rather than NaN; far below any reported digit.
 RIDGE = 1e-12
-
-
-def quaternion_to_rotation(q: jnp.ndarray) -> jnp.ndarray:
-    """Rotation matrices ``(..., 3, 3)`` of (not necessarily unit) quaternions ``(w, x, y, z)``."""
-    q = q / jnp.linalg.norm(q, axis=-1, keepdims=True)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return jnp.stack(
-        [
-            jnp.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-            jnp.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-            jnp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        -2,
-    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,7 +70,7 @@ class DesignSpace:
             if p.aligned:
                 rot = jnp.asarray(proper_axis_rotations())[axes]
             else:
-                rot = quaternion_to_rotation(rest.reshape(n, 4))
+                rot = quaternion_to_matrix(rest.reshape(n, 4))
             positions = jnp.repeat(centres, 3, axis=0)
             directions = rot.reshape(3 * n, 3)
         else:
@@ -209,7 +196,7 @@ class DesignSpace:
         else:
             axes = [0] * p.n_units
             if p.triaxial:
-                d = np.concatenate([_rotation_to_quaternion(a) for a in directions])
+                d = np.concatenate([matrix_to_quaternion(a) for a in directions])
             else:
                 d = np.asarray(directions, float).ravel()
         return (
@@ -217,13 +204,3 @@ class DesignSpace:
             np.asarray(slots, np.int32),
             np.asarray(axes, np.int32),
         )
-
-
-def _rotation_to_quaternion(rows: np.ndarray) -> np.ndarray:
-    """Quaternion ``(w, x, y, z)`` whose rotation matrix is `rows` (right-handed)."""
-    R = np.asarray(rows, float)
-    w = np.sqrt(max(0.0, 1 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
-    x = np.copysign(np.sqrt(max(0.0, 1 + R[0, 0] - R[1, 1] - R[2, 2])) / 2, R[2, 1] - R[1, 2])
-    y = np.copysign(np.sqrt(max(0.0, 1 - R[0, 0] + R[1, 1] - R[2, 2])) / 2, R[0, 2] - R[2, 0])
-    z = np.copysign(np.sqrt(max(0.0, 1 - R[0, 0] - R[1, 1] + R[2, 2])) / 2, R[1, 0] - R[0, 1])
-    return np.array([w, x, y, z])

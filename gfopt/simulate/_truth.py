@@ -27,6 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from gfopt.errors import FormatError, GfoptError
+from gfopt.rotations import matrix_to_quaternion, quaternion_to_matrix
 
 __all__ = [
     "GRAVITY",
@@ -94,38 +95,6 @@ def tilt_matrix(tilt_rad: float, azimuth_rad: float = 0.0) -> np.ndarray:
     return rz @ _rot_y(tilt_rad) @ rz.T
 
 
-def _quat_to_matrix(q):
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return jnp.stack(
-        [
-            jnp.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-            jnp.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-            jnp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        -2,
-    )
-
-
-def _matrix_to_quat(R: np.ndarray) -> np.ndarray:
-    # Shepperd's method for one proper rotation matrix.
-    m = np.asarray(R, dtype=np.float64)
-    tr = np.trace(m)
-    if tr > 0:
-        s = math.sqrt(tr + 1.0) * 2
-        q = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
-    else:
-        i = int(np.argmax(np.diag(m)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = math.sqrt(1.0 + m[i, i] - m[j, j] - m[k, k]) * 2
-        q = [0.0] * 4
-        q[0] = (m[k, j] - m[j, k]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (m[j, i] + m[i, j]) / s
-        q[1 + k] = (m[k, i] + m[i, k]) / s
-    q = np.array(q)
-    return q / np.linalg.norm(q)
-
-
 def _quat_rate(q, w):
     # dq/dt = 1/2 q (x) (0, w): body-frame rate.
     qw, qx, qy, qz = q[0], q[1], q[2], q[3]
@@ -153,11 +122,11 @@ def integrate_attitude(
     qs = _integrate_quaternion(
         w_fn,
         jnp.asarray(t, dtype=jnp.float64),
-        jnp.asarray(_matrix_to_quat(R0)),
+        jnp.asarray(matrix_to_quaternion(R0)),
         jax.tree_util.tree_map(jnp.asarray, params),
         substeps,
     )
-    return np.asarray(_quat_to_matrix(qs))
+    return np.asarray(quaternion_to_matrix(qs, normalise=False))
 
 
 @partial(jax.jit, static_argnums=(0, 4))
