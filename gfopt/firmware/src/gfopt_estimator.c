@@ -122,7 +122,8 @@ void gfopt_estimator_reset(gfopt_estimator_t *est, const float w0[3])
         const float one = (float)((int32_t)1 << est->config->rate_frac_bits);
         for (i = 0; i < 3; ++i) {
             const int32_t w = (int32_t)(est->w[i] * one + (est->w[i] < 0.0f ? -0.5f : 0.5f));
-            est->wq[i] = (int64_t)w * ((int64_t)1 << est->config->rate_frac_bits);
+            est->wq[i] = (int64_t)w * ((int64_t)1 << est->config->rate_frac_bits) +
+                         est->rate_half;
         }
     }
     est->samples = 0;
@@ -355,6 +356,8 @@ static void index_terms(gfopt_terms_t *set, const gfopt_config_t *cfg, int first
     }
     set->shift = (int8_t)(32 - frac - k);
     set->round = round_for(set->shift);
+    set->by = (uint8_t)(set->shift >= 0 ? set->shift : -set->shift);
+    set->rest = (uint8_t)(set->shift >= 0 ? 31 - set->by : 32 - set->by);
 }
 
 /* out[r] = base[r] - sum of the row's terms, Q(2W), for w in Q(W): each term
@@ -365,16 +368,26 @@ static void centripetal_fixed(const gfopt_terms_t *set, const int64_t base[3],
                               const int32_t w[3], int64_t out[3])
 {
     const gfopt_term_t *t = set->term;
-    const int s = set->shift;
+    const unsigned by = set->by, rest = set->rest;
     int r;
     for (r = 0; r < 3; ++r) {
         const gfopt_term_t *end = t + set->count[r];
         int64_t acc = set->round;
+        uint32_t lo, hi;
         for (; t != end; ++t) {
             const int32_t cw = (int32_t)(((int64_t)t->coef * w[t->a]) >> 32);
             acc += (int64_t)cw * w[t->b];
         }
-        out[r] = base[r] - shift_halves(acc, s);
+        lo = (uint32_t)acc;
+        hi = (uint32_t)((uint64_t)acc >> 32);
+        if (set->shift >= 0) { /* rest = 31 - by */
+            hi = (hi << by) | ((lo >> 1) >> rest);
+            lo <<= by;
+        } else { /* rest = 32 - by */
+            lo = (lo >> by) | (hi << rest);
+            hi = (uint32_t)((int32_t)hi >> by);
+        }
+        out[r] = base[r] - (int64_t)(((uint64_t)hi << 32) | lo);
     }
 }
 
@@ -425,7 +438,8 @@ GFOPT_INLINE float q64_to_float(int64_t v, unsigned frac)
     return x.f;
 }
 
-/* The rate is kept in Q(2W) (rounding at 2^-2W does not accumulate) and
+/* The rate is kept in Q(2W) (rounding at 2^-2W does not accumulate), biased
+ * by 2^(W-1) so that a shift rounds it to Q(W), and
  * saturates at est->rate_limit, a quarter of the int32 range of Q(W), above
  * GFOPT_FIXED_RATE_MAX by construction. */
 GFOPT_INLINE int64_t add_rate(int64_t w, int64_t dw, int64_t limit, unsigned W)
@@ -440,27 +454,26 @@ GFOPT_INLINE int64_t add_rate(int64_t w, int64_t dw, int64_t limit, unsigned W)
     return v > limit ? limit : (v < -limit ? -limit : v);
 }
 
-/* A saturated Q(2W) rate as Q(W) int32 for the centripetal terms. */
-GFOPT_INLINE int32_t rate_word(int64_t w, int64_t half, unsigned W)
+/* A saturated, biased Q(2W) rate as Q(W) int32 (rounded by the bias). */
+GFOPT_INLINE int32_t rate_word(int64_t w, unsigned W)
 {
-    w += half;
     return (int32_t)(((uint32_t)w >> W) | ((uint32_t)((uint64_t)w >> 32) << (32 - W)));
 }
 
-/* The rate w + dw of an RK4 stage as Q(W) int32, saturated at the limit of
- * add_rate, from wh = w + half: for W >= 3 from the high word alone
+/* The rate w + dw of an RK4 stage as Q(W) int32 (w biased, see advance_fixed),
+ * saturated at the limit of add_rate: for W >= 3 from the high word alone
  * (|v| < 2^(29 + W) exactly when v >> (29 + W) is 0 or -1). */
-GFOPT_INLINE int32_t stage_rate(int64_t wh, int64_t dw, int64_t limit, int64_t half, unsigned W)
+GFOPT_INLINE int32_t stage_rate(int64_t w, int64_t dw, int64_t limit, unsigned W)
 {
     if (W >= 3) {
-        const int64_t v = wh + dw;
+        const int64_t v = w + dw;
         const int32_t hi = (int32_t)((uint64_t)v >> 32);
         if ((uint32_t)((hi >> (W - 3)) + 1) > 1u) {
             return hi < 0 ? -0x1FFFFFFF : 0x1FFFFFFF;
         }
         return (int32_t)(((uint32_t)v >> W) | ((uint32_t)hi << (32 - W)));
     }
-    return rate_word(add_rate(wh - half, dw, limit, W), half, W);
+    return rate_word(add_rate(w, dw, limit, W), W);
 }
 
 static void advance_fixed(gfopt_estimator_t *est, const int64_t u[6], gfopt_output_t *out)
@@ -478,23 +491,22 @@ static void advance_fixed(gfopt_estimator_t *est, const int64_t u[6], gfopt_outp
             /* RK4 in rate increments e_j = h/6 k_j = h/6 S_w a - (h/6 C_w) q(y_j):
              * e_1 = h/6 wdot_{k-1}, y_2 = w + 3 e_1, y_3 = w + 3 e_2,
              * y_4 = w + 6 e_3, and w += e_1 + 2 e_2 + 2 e_3 + e_4. */
-            int64_t um[3], e[3], sum[3], wh[3];
+            int64_t um[3], e[3], sum[3];
             int32_t y[3];
             for (i = 0; i < 3; ++i) {
-                wh[i] = est->wq[i] + half;
                 um[i] = (est->uh_prev[i] + uh[i]) >> 1;
                 sum[i] = est->eh_prev[i];
-                y[i] = stage_rate(wh[i], 3 * est->eh_prev[i], limit, half, W);
+                y[i] = stage_rate(est->wq[i], 3 * est->eh_prev[i], limit, W);
             }
             centripetal_fixed(&est->ch_w, um, y, e);
             for (i = 0; i < 3; ++i) {
                 sum[i] += 2 * e[i];
-                y[i] = stage_rate(wh[i], 3 * e[i], limit, half, W);
+                y[i] = stage_rate(est->wq[i], 3 * e[i], limit, W);
             }
             centripetal_fixed(&est->ch_w, um, y, e);
             for (i = 0; i < 3; ++i) {
                 sum[i] += 2 * e[i];
-                y[i] = stage_rate(wh[i], 6 * e[i], limit, half, W);
+                y[i] = stage_rate(est->wq[i], 6 * e[i], limit, W);
             }
             centripetal_fixed(&est->ch_w, uh, y, e);
             for (i = 0; i < 3; ++i) {
@@ -510,7 +522,7 @@ static void advance_fixed(gfopt_estimator_t *est, const int64_t u[6], gfopt_outp
     }
     est->samples++;
     for (i = 0; i < 3; ++i) {
-        wq[i] = rate_word(est->wq[i], half, W);
+        wq[i] = rate_word(est->wq[i], W);
     }
     if (est->angular_coupled) {
         centripetal_fixed(&est->c_w, u, wq, wdot);
@@ -532,7 +544,7 @@ static void advance_fixed(gfopt_estimator_t *est, const int64_t u[6], gfopt_outp
     for (i = 0; i < 3; ++i) {
         out->wdot[i] = q64_to_float(wdot[i], 2u * W);
         out->p[i] = q64_to_float(p[i], 2u * W);
-        out->w[i] = q64_to_float(est->wq[i], 2u * W);
+        out->w[i] = q64_to_float(est->wq[i] - half, 2u * W);
         est->w[i] = out->w[i];
     }
 }

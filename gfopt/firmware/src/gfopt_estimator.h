@@ -55,6 +55,7 @@ typedef struct {
     gfopt_term_t term[18];
     uint8_t count[3]; /* terms of rows 0, 1, 2, stored in that order */
     int8_t shift;     /* -31..31 */
+    uint8_t by, rest; /* |shift|, and 31 - |shift| (shift >= 0) or 32 - |shift| */
     int64_t round;    /* 2^(-shift - 1) for shift < 0, else 0 */
 } gfopt_terms_t;
 
@@ -93,7 +94,7 @@ typedef struct {
     int8_t counts_shift;       /* 2W - counts_frac_bits */
     int64_t rate_limit;        /* saturation of w, Q(2W): (2^29 - 1) 2^W */
     int64_t rate_half;         /* 2^(W - 1): rounds Q(2W) to Q(W) */
-    int64_t wq[3];             /* w, Q(2W) */
+    int64_t wq[3];             /* w + 2^(W-1), Q(2W): the bias rounds it to Q(W) by a shift */
     int64_t uq_prev[6];        /* S a of the previous sample, Q(2W) */
     int64_t uh_prev[3];        /* h/6 S_w a of the previous sample, Q(2W) */
     int64_t eh_prev[3];        /* h/6 wdot of the previous sample, Q(2W) (next step's h/6 k1) */
