@@ -179,6 +179,15 @@ class SymbolicAnalysis:
     ``J``, ``K``, ``S``, ``C`` carry the symbol :data:`L` when the layout
     lives on a cube.  ``equations`` maps each unknown (``wdot_x`` ...
     ``a_z``) to its expression in the sensor ids, ``L`` and ``w_x, w_y, w_z``.
+
+    When every coordinate snapped to a short exact number (``snapped``), or
+    snapping was switched off (exact rationals of the floats), the
+    equations and ``offending_terms`` are exact and so is the decoupling
+    decision.  Otherwise the equations carry coefficients rounded to 10
+    significant digits (``rounded``), ``offending_terms`` lists only the w terms above
+    :data:`gfopt.geometry.COUPLING_TOL` (the decision is then numeric, see
+    :attr:`check`), and ``exact_offending_terms`` keeps the exact answer for
+    the stored binary values.
     """
 
     layout_name: str
@@ -189,8 +198,24 @@ class SymbolicAnalysis:
     C: sp.Matrix
     equations: Mapping[str, sp.Expr]
     offending_terms: Mapping[str, tuple[str, ...]]
+    exact_offending_terms: Mapping[str, tuple[str, ...]]
+    rounded: bool
     snapped: bool
     on_cube: bool
+
+    @property
+    def check(self) -> str:
+        """``"exact"`` when the decoupling was decided on exact values, else ``"numeric"``."""
+        return "numeric" if self.rounded else "exact"
+
+    @property
+    def exactly_decoupled(self) -> dict[str, bool]:
+        """The exact decision on the stored values, even where they did not snap."""
+        t = self.exact_offending_terms
+        return {
+            "angular": not any(t[u] for u in UNKNOWNS[:3]),
+            "linear": not any(t[u] for u in UNKNOWNS[3:]),
+        }
 
     @property
     def decoupled_angular(self) -> bool:
@@ -211,6 +236,41 @@ class SymbolicAnalysis:
         matrix = getattr(self, name)
         subs = {L: edge} if edge is not None else {}
         return np.array(matrix.subs(subs).evalf(30).tolist(), dtype=np.float64)
+
+
+def _exact_equations(S, C, signals, q):
+    equations: dict[str, sp.Expr] = {}
+    for row, unknown in enumerate(UNKNOWNS):
+        signal_part = sp.factor_terms(sp.expand((S.row(row) * signals)[0]))
+        omega_terms = [-C[row, k] * q[k] for k in range(6) if C[row, k] != 0]
+        equations[unknown] = sp.Add(*omega_terms, signal_part)
+    return equations
+
+
+def _rounded_equations(S_hat, C_hat, scale, signals, q, digits: int = 10):
+    from gfopt.geometry import COUPLING_TOL
+
+    S_num = np.array(S_hat.evalf(30).tolist(), dtype=np.float64)
+    C_num = np.array(C_hat.evalf(30).tolist(), dtype=np.float64)
+    equations: dict[str, sp.Expr] = {}
+    offending: dict[str, tuple[str, ...]] = {}
+    for row, unknown in enumerate(UNKNOWNS):
+        coeffs = S_num[row]
+        keep = np.abs(coeffs) > 1e-12 * np.max(np.abs(coeffs))
+        # Angular rows: S = S_hat / (L/2), C = C_hat; linear rows: S = S_hat, C = (L/2) C_hat.
+        s_factor, c_factor = (1 / scale, 1) if row < 3 else (1, scale)
+        omega = [
+            -sp.Float(C_num[row, k], digits) * c_factor * q[k]
+            for k in range(6)
+            if abs(C_num[row, k]) > COUPLING_TOL
+        ]
+        signal = [
+            sp.Float(v, digits) * s_factor * a for v, a, k in zip(coeffs, signals, keep) if k
+        ]
+        # Unevaluated, so that the printers keep the sensors in layout order.
+        equations[unknown] = sp.Add(*omega, *signal, evaluate=False)
+        offending[unknown] = tuple(str(t) for t in omega)
+    return equations, offending
 
 
 def analyse(layout: Layout, *, snap: bool = True, tolerance: float = 1e-9) -> SymbolicAnalysis:
@@ -245,13 +305,19 @@ def analyse(layout: Layout, *, snap: bool = True, tolerance: float = 1e-9) -> Sy
     C = sp.diag(1, 1, 1, s, s, s) * C_hat
     signals = sp.Matrix([sp.Symbol(i) for i in layout.ids])
     q = sp.Matrix(Q)
-    equations: dict[str, sp.Expr] = {}
-    offending: dict[str, tuple[str, ...]] = {}
-    for row, unknown in enumerate(UNKNOWNS):
-        signal_part = sp.factor_terms(sp.expand((S.row(row) * signals)[0]))
-        omega_terms = [-C[row, k] * q[k] for k in range(6) if C[row, k] != 0]
-        equations[unknown] = sp.Add(*omega_terms, signal_part, evaluate=True)
-        offending[unknown] = tuple(str(sp.simplify(t)) for t in omega_terms)
+    exact_terms = {
+        u: tuple(str(sp.simplify(-C[row, k] * q[k])) for k in range(6) if C[row, k] != 0)
+        for row, u in enumerate(UNKNOWNS)
+    }
+    rounded = snap and not geom.snapped
+    if not rounded:
+        equations, offending = _exact_equations(S, C, signals, q), exact_terms
+    else:
+        # Coordinates that are not short exact numbers (an optimiser's output): the exact
+        # answer on the floats' binary values carries round-off terms of order 1e-16, which
+        # say nothing about the design.  Print rounded coefficients and the w terms that
+        # are numerically significant; `exact_offending_terms` keeps the exact answer.
+        equations, offending = _rounded_equations(S_hat, C_hat, s, signals, q)
     return SymbolicAnalysis(
         layout_name=layout.name,
         sensor_ids=layout.ids,
@@ -261,6 +327,8 @@ def analyse(layout: Layout, *, snap: bool = True, tolerance: float = 1e-9) -> Sy
         C=C,
         equations=equations,
         offending_terms=offending,
+        exact_offending_terms=exact_terms,
+        rounded=rounded,
         snapped=geom.snapped,
         on_cube=layout.half_edge is not None,
     )
@@ -290,16 +358,26 @@ _LHS_LATEX = {
 }
 
 
+def _order(analysis: SymbolicAnalysis) -> str | None:
+    # Rounded equations are built unevaluated in layout order; exact ones print canonically.
+    return "none" if analysis.rounded else None
+
+
+def _sstr(analysis: SymbolicAnalysis, unknown: str) -> str:
+    return sp.sstr(analysis.equations[unknown], order=_order(analysis))
+
+
 def equations_text(analysis: SymbolicAnalysis) -> str:
     """One line per unknown, ``name = expression`` (sympy's plain printer)."""
-    return "\n".join(f"{_LHS_TEXT[u]} = {sp.sstr(analysis.equations[u])}" for u in UNKNOWNS)
+    return "\n".join(f"{_LHS_TEXT[u]} = {_sstr(analysis, u)}" for u in UNKNOWNS)
 
 
 def equations_latex(analysis: SymbolicAnalysis) -> str:
     """A LaTeX ``cases`` block in the paper's notation (``a_{ij}``, ``\\omega``)."""
     names = {W[0]: r"\omega_x", W[1]: r"\omega_y", W[2]: r"\omega_z"}
     lines = [
-        f"{_LHS_LATEX[u]} &= {sp.latex(analysis.equations[u], symbol_names=names)}"
+        f"{_LHS_LATEX[u]} &= "
+        f"{sp.latex(analysis.equations[u], symbol_names=names, order=_order(analysis))}"
         for u in UNKNOWNS
     ]
     return "\\begin{aligned}\n" + " \\\\\n".join(lines) + "\n\\end{aligned}"
@@ -307,7 +385,7 @@ def equations_latex(analysis: SymbolicAnalysis) -> str:
 
 def equations_json(analysis: SymbolicAnalysis) -> dict[str, str]:
     """``{unknown: expression string}``; each string parses with :func:`sympy.sympify`."""
-    return {u: sp.sstr(analysis.equations[u]) for u in UNKNOWNS}
+    return {u: _sstr(analysis, u) for u in UNKNOWNS}
 
 
 def parse_equations(payload: Mapping[str, str], sensor_ids: tuple[str, ...]) -> dict[str, sp.Expr]:

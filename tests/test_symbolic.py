@@ -89,3 +89,28 @@ def test_json_printer_parses_back_and_latex_uses_paper_notation():
         assert sp.simplify(parsed[unknown] - expr) == 0
     latex = symbolic.equations_latex(exact)
     assert r"\dot{\omega}_x" in latex and "a_{11}" in latex and r"4 L" in latex
+
+
+def test_layouts_that_do_not_snap_get_rounded_equations_and_a_numeric_check(rng):
+    """A rigidly rotated decoupled layout stays decoupled, but its coordinates are
+    arbitrary floats: the check is numeric and the equations carry rounded numbers."""
+    base = load("hm2017-proposed")
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    q *= np.sign(np.linalg.det(q))
+    rotated = base.replace(
+        positions=base.positions @ q.T / np.sqrt(3), directions=base.directions @ q.T
+    )
+    exact = symbolic.analyse(rotated)
+    assert exact.rounded and not exact.snapped and exact.check == "numeric"
+    assert exact.decoupled == {"angular": True, "linear": True}
+    assert exact.exactly_decoupled == {"angular": False, "linear": False}  # 1e-16 round-off
+    numeric = _numeric(rotated)
+    a = rng.normal(size=12)
+    subs = {sp.Symbol(i): v for i, v in zip(rotated.ids, a)}
+    subs[symbolic.L] = rotated.cube_edge
+    got = [float(exact.equations[u].subs(subs)) for u in exact.equations]
+    assert np.allclose(got, numeric["S"] @ a, rtol=1e-9, atol=1e-9)
+    text = symbolic.equations_text(exact)
+    assert text.splitlines()[3].startswith("a_x = ") and "a11" in text.splitlines()[3]
+    parsed = symbolic.parse_equations(symbolic.equations_json(exact), rotated.ids)
+    assert float(parsed["a_x"].subs(subs)) == pytest.approx(got[3])

@@ -78,7 +78,12 @@ def _show_text(record: dict, equations: str) -> str:
         f"coupling    {record['coupling']} (angular part "
         f"{'free of' if dec['angular'] else 'has'} w terms, linear part "
         f"{'free of' if dec['linear'] else 'has'} w terms"
-        + ("" if record["exact_values"] else "; decided on the exact values of the floats")
+        + (
+            ""
+            if record["decoupling_check"] == "exact"
+            else "; decided numerically, the coordinates are not short exact numbers: "
+            f"largest |C| entry {max(record['coupling_residual'].values()):.1e}"
+        )
         + ")"
     )
     if record["reported"]:

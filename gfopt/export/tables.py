@@ -36,7 +36,9 @@ def layout_record(layout: Layout, *, equations: bool = False) -> dict[str, Any]:
 
     Keys: ``name``, ``n_sensors``, ``n_chips``, ``kappa``, ``gdop``,
     ``gdop_angular``, ``gdop_linear``, ``gdop_bound``, ``gdop_gap``,
-    ``decoupled`` (exact, ``{"angular": bool, "linear": bool}``),
+    ``decoupled`` (``{"angular": bool, "linear": bool}``), ``decoupling_check``
+    (``"exact"``, or ``"numeric"`` for coordinates that are not short exact
+    numbers, see :class:`gfopt.symbolic.SymbolicAnalysis`),
     ``coupling`` (a word), ``coupling_residual`` (largest numeric |C| entry
     per part), ``offending_terms``, ``reported``, ``source``; with
     `equations`, also ``equations`` (sympy-parsable strings).
@@ -59,6 +61,7 @@ def layout_record(layout: Layout, *, equations: bool = False) -> dict[str, Any]:
         "gdop_bound": metrics.gdop_bound,
         "gdop_gap": metrics.gdop_gap,
         "decoupled": exact.decoupled,
+        "decoupling_check": exact.check,
         "coupling": COUPLING_WORDS[(exact.decoupled_angular, exact.decoupled_linear)],
         "coupling_residual": {
             "angular": float(np.max(np.abs(C[:3]))),
