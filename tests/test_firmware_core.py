@@ -114,3 +114,23 @@ def test_c_core_first_sample_and_rest():
     assert np.all(got[0, 3:6] == 0.0)
     assert np.allclose(got[:, 3:6], 0.0, atol=1e-5)
     assert np.allclose(got[:, 6:9], rest.p_true, atol=1e-5)
+
+
+@pytest.mark.parametrize("rate", [250.0, 37.5])
+def test_c_core_fixed_point_at_other_rates(rate):
+    """The integer path derives h/2 and h/6 from the configured rate (not only 100 Hz)."""
+    name = "hm2017-a3"  # coupled: the RK4 stages use h/6 C
+    layout_m = load(name).scaled_to(EDGE, "m")
+    model = SensorModel.adxl345()
+    run = simulate(layout_m, scenario="tumble", duration=(FRAMES - 1) / rate, rate_hz=rate,
+                   seed=7, sensor_model=model)
+    ref = estimate(layout_m, run.counts * model.lsb, rate, estimator="recursive")
+    ref_all = np.hstack([ref.wdot, ref.w, ref.p])
+    header = render_c_header(load(name), edge_m=EDGE, sample_rate_hz=rate, fixed_point=True)
+    got = _run_vectors(build("host-vectors", header).program, "counts", run.counts)
+    _assert_float32_close(got, ref_all, 2e-5)
+    # The same samples read at 100 Hz are not the same motion: the rate matters.
+    other = render_c_header(load(name), edge_m=EDGE, sample_rate_hz=RATE, fixed_point=True)
+    wrong = _run_vectors(build("host-vectors", other).program, "counts", run.counts)
+    with pytest.raises(AssertionError):
+        _assert_float32_close(wrong, ref_all, 2e-5)

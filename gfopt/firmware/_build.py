@@ -62,8 +62,12 @@ _SOURCES = {
 _LINKER = {"qemu": "boards/qemu", "qemu-bench": "boards/qemu", "lpc1768": "boards/lpc1768"}
 _SCRIPT = {"qemu": "mps2_an385.ld", "qemu-bench": "mps2_an385.ld", "lpc1768": "lpc1768.ld"}
 _WARN = ["-std=c99", "-Wall", "-Wextra", "-Werror"]
-_ARM = ["-mcpu=cortex-m3", "-mthumb", "-O3", "-ffunction-sections", "-fdata-sections",
+_ARM = ["-mcpu=cortex-m3", "-mthumb", "-O2", "-ffunction-sections", "-fdata-sections",
         "-nostartfiles", "--specs=nano.specs", "-Wl,--gc-sections"]
+#: The estimator's update is the hot path: on the Cortex-M3 it is built at -O3 (fewer
+#: instructions per update, benchmarks/bench_firmware.py), everything else at -O2 (smaller).
+_HOT = "src/gfopt_estimator.c"
+_HOT_OPT = "-O3"
 _INSTALL_HINT = "install it with .ci/install-firmware-deps.sh (Debian: {pkg})"
 _TOOLS = {"gcc": "gcc", "arm-none-eabi-gcc": "gcc-arm-none-eabi",
           "arm-none-eabi-objcopy": "binutils-arm-none-eabi",
@@ -119,7 +123,7 @@ def _key(target: str, header: str, defines: dict[str, str]) -> str:
     h.update(target.encode())
     h.update(header.encode())
     h.update(repr(sorted(defines.items())).encode())
-    h.update(repr((_WARN, _ARM)).encode())  # new flags, new build
+    h.update(repr((_WARN, _ARM, _HOT, _HOT_OPT)).encode())  # new flags, new build
     root = source_root()
     for rel in sorted(set(_SOURCES[target]) | {"src/cortexm_sections.ld"}):
         h.update(rel.encode())
@@ -154,7 +158,13 @@ def _compile(target: str, work: Path, defines: dict[str, str]) -> Build:
         return Build(target, work, out)
     elf = work / f"{name}.elf"
     map_file = work / f"{name}.map"
-    _run([require_tool("arm-none-eabi-gcc"), *_WARN, *_ARM, *incs, *dflags, *srcs,
+    cc = require_tool("arm-none-eabi-gcc")
+    if _HOT in _SOURCES[target]:
+        hot = work / "gfopt_estimator.o"
+        _run([cc, *_WARN, *_ARM, _HOT_OPT, *incs, *dflags, "-c", str(root / _HOT), "-o", str(hot)],
+             work)
+        srcs = [str(hot) if src == str(root / _HOT) else src for src in srcs]
+    _run([cc, *_WARN, *_ARM, *incs, *dflags, *srcs,
           "-L", str(root / "src"), "-L", str(root / _LINKER[target]),
           "-T", _SCRIPT[target], f"-Wl,-Map={map_file}", "-o", str(elf), "-lc", "-lgcc"], work)
     if target != "lpc1768":
