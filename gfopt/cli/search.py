@@ -195,11 +195,13 @@ def _print_summary(console, result) -> None:
         table.add_row("exact check", "not run")
     elif "error" in sym:
         table.add_row("exact check", sym["error"])
+    elif not sym["snapped"]:
+        table.add_row("exact check", "no exact proof: the coordinates do not snap to short exact "
+                      f"values; decoupling holds to a numeric residual of {result.violation:.1e}")
     else:
         exact = "both" if sym["decoupled_angular"] and sym["decoupled_linear"] else (
             "angular" if sym["decoupled_angular"] else "linear" if sym["decoupled_linear"] else "neither")
-        table.add_row("exact check", f"decoupled exactly: {exact}; snapped to exact values: "
-                      f"{'yes' if sym['snapped'] else 'no (numeric residual ' + format(result.violation, '.1e') + ')'}")
+        table.add_row("exact check", f"snapped to exact values; parts proved free of w terms: {exact}")
     table.add_row("starts", f"{result.starts} ({result.method})")
     table.add_row("time", f"{result.seconds:.1f} s" + (" (time limit reached)" if result.time_limited else ""))
     table.add_row("seed", str(result.seed))
