@@ -139,8 +139,15 @@ def format_records(records: Sequence[dict[str, Any]], fmt: str) -> str:
         return "\n".join(lines) + "\n"
     if fmt == "table":
         widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(headers)]
-        line = lambda cells: "  ".join(c.rjust(w) if i and i < len(cells) - 1 else c.ljust(w)
-                                       for i, (c, w) in enumerate(zip(cells, widths)))
+
+        def line(cells: list[str]) -> str:
+            # Numbers right-aligned; the first (name) and last (coupling) columns left-aligned.
+            last = len(cells) - 1
+            return "  ".join(
+                c.rjust(w) if 0 < i < last else c.ljust(w)
+                for i, (c, w) in enumerate(zip(cells, widths))
+            )
+
         out = [line(headers), line(["-" * w for w in widths])]
         out += [line(r) for r in rows]
         return "\n".join(s.rstrip() for s in out) + "\n"
