@@ -42,6 +42,21 @@ class ExportFormat(str, Enum):
     c = "c"
 
 
+def _write(what, path: Path) -> None:
+    """Run the write `what`; an unwritable `path` becomes one line, not a traceback."""
+    if path.is_dir():
+        raise GfoptError("is a directory; give a file name", where=str(path))
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise GfoptError(f"cannot write: {parent} is not a directory", where=str(path))
+    try:
+        what()
+    except OSError as exc:
+        raise GfoptError(f"cannot write ({exc.strerror or exc})", where=str(path)) from None
+
+
 def _positive(value: float | None, option: str) -> None:
     if value is not None and not value > 0:
         raise GfoptError(f"must be a positive number, got {value}", where=option)
@@ -163,15 +178,18 @@ def export(
     )
     if kind is None:
         raise GfoptError("cannot tell the format from the suffix; give --format", where=str(output))
+    if fixed_point and kind != "c":
+        raise GfoptError("applies to --format c only", where="--fixed-point")
     lay = resolve(layout)
     if kind == "c":
         from gfopt.export.c_header import write_c_header
 
-        write_c_header(lay, output, edge_m=edge, sample_rate_hz=rate, fixed_point=fixed_point)
+        _write(lambda: write_c_header(lay, output, edge_m=edge, sample_rate_hz=rate,
+                                      fixed_point=fixed_point), output)
     else:
         if edge is not None:
             lay = lay.scaled_to(edge, "m")
-        write_layout(lay, output, fmt=kind)
+        _write(lambda: write_layout(lay, output, fmt=kind), output)
     typer.echo(f"wrote {output}", err=True)
 
 
@@ -184,7 +202,8 @@ def plot(
     from gfopt.catalogue import resolve
     from gfopt.export.plot import plot_layout
 
-    plot_layout(resolve(layout), output)
+    lay = resolve(layout)
+    _write(lambda: plot_layout(lay, output), output)
     typer.echo(f"wrote {output}", err=True)
 
 
