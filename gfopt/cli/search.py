@@ -68,6 +68,28 @@ def _check_options(sensors, chips, triaxial, starts, time_limit, edge, seed, out
     if pareto and objective is not None:
         raise GfoptError("--pareto sweeps GDOP against kappa itself; drop --objective",
                          where="--pareto")
+    if output is not None:
+        _check_writable(output, "-o")
+    if plot is not None:
+        _check_writable(plot, "--plot")
+
+
+def _check_writable(path: Path, option: str) -> None:
+    """Fail before the search if `path` can never be written (a directory, or under a file)."""
+    if path.is_dir():
+        raise GfoptError("is a directory; give a file name", where=f"{option} {path}")
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise GfoptError(f"cannot write: {parent} is not a directory", where=f"{option} {path}")
+
+
+def _write(what, path: Path, option: str) -> None:
+    try:
+        what()
+    except OSError as exc:
+        raise GfoptError(f"cannot write ({exc.strerror or exc})", where=f"{option} {path}") from None
 
 
 @app.command()
@@ -93,6 +115,8 @@ def search(
     """Search for the layout with the best GDOP (or kappa) on the cube, with bounds."""
     _check_options(sensors, chips, triaxial, starts, time_limit, edge, seed, output, plot,
                    pareto, objective)
+    if pareto:
+        _check_writable(front.with_name(front.name + ".csv"), "--front")
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -136,7 +160,13 @@ def search(
         from gfopt.search import write_front
 
         rows = front_rows(results)
-        paths = write_front(rows, front, title=f"{problem.n_sensors} elements, {problem.mount}")
+        paths = None
+
+        def _front():
+            nonlocal paths
+            paths = write_front(rows, front, title=f"{problem.n_sensors} elements, {problem.mount}")
+
+        _write(_front, front, "--front")
         _print_front(out, rows, paths)
         result = min(results, key=lambda r: (not r.feasible, r.gdop))
     else:
@@ -148,12 +178,13 @@ def search(
     if output is not None:
         from gfopt.interchange import write_layout
 
-        write_layout(layout, output)
+        _write(lambda: write_layout(layout, output), output, "-o")
         out.print(f"wrote {output}")
     if plot is not None:
         from gfopt.export.plot import plot_layout
 
-        plot_layout(layout, plot, title=f"{layout.name}: GDOP {result.gdop:.4f}")
+        _write(lambda: plot_layout(layout, plot, title=f"{layout.name}: GDOP {result.gdop:.4f}"),
+               plot, "--plot")
         out.print(f"wrote {plot}")
 
 
