@@ -9,24 +9,52 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
+from gfopt.errors import GfoptError
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
 
 @contextlib.contextmanager
 def atomic_open(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO]:
     """Open `path` for writing so that it appears whole or not at all.
 
     The content goes to a temporary file in the same directory, which is
-    renamed over `path` only when the block ends without an exception.
+    renamed over `path` only when the block ends without an exception.  The
+    file gets the usual mode (0666 less the umask).
+
+    Raises:
+        GfoptError: `path` is a directory, lies under a file, or cannot be
+            written; the message names the path.
     """
     target = Path(path)
     directory = target.parent if str(target.parent) else Path(".")
-    directory.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=directory)
+    where = str(target)
+    if target.is_dir():
+        raise GfoptError("is a directory", where=where)
+    blocker = next((p for p in (directory, *directory.parents) if p.exists()), None)
+    if blocker is not None and not blocker.is_dir():
+        raise GfoptError(f"cannot write: {blocker} is not a directory", where=where)
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=directory)
+        # mkstemp makes the file private (0600); give it the mode a plain open() would.
+        os.chmod(tmp, 0o666 & ~_umask())
+    except OSError as exc:
+        raise GfoptError(f"cannot write ({exc.strerror or exc})", where=where) from None
     try:
         with os.fdopen(fd, mode, **({} if "b" in mode else {"encoding": "utf-8", "newline": ""})) as fh:
             yield fh
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, target)
+    except OSError as exc:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise GfoptError(f"cannot write ({exc.strerror or exc})", where=where) from None
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)

@@ -162,3 +162,34 @@ def test_bad_arguments(tmp_path, args, message):
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], result.stderr
     assert not (tmp_path / "x.json").exists() and not (tmp_path / "x.gif").exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("export", "hm2017-a1", "-o", "notes.txt/x.json"), "cannot write: notes.txt is not a directory"),
+        (("plot", "hm2017-a1", "-o", "notes.txt/x.png"), "cannot write: notes.txt is not a directory"),
+        (("export", "hm2017-a1", "-o", "adir.json"), "adir.json: is a directory"),
+    ],
+)
+def test_unwritable_outputs(tmp_path, args, message):
+    (tmp_path / "notes.txt").write_text("hello")
+    (tmp_path / "adir.json").mkdir()
+    result = run_cli(*args, cwd=tmp_path)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0] and "Traceback" not in result.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["adir.json", "notes.txt"]
+
+
+def test_written_files_follow_the_umask(tmp_path):
+    import os
+
+    from gfopt.interchange import write_layout
+
+    old = os.umask(0o022)
+    try:
+        write_layout(load("hm2017-a1"), tmp_path / "a.json")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "a.json").stat().st_mode & 0o777 == 0o644

@@ -6,6 +6,7 @@ Each command resolves LAYOUT (a catalogue name or a .json/.csv file) with
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
 from enum import Enum
@@ -55,6 +56,17 @@ def _write(what, path: Path) -> None:
         what()
     except OSError as exc:
         raise GfoptError(f"cannot write ({exc.strerror or exc})", where=str(path)) from None
+
+
+@contextlib.contextmanager
+def _naming_file(spec: str):
+    """Put the file name in front of errors found after reading (e.g. a rank-deficient J)."""
+    try:
+        yield
+    except GfoptError as exc:
+        if Path(spec).suffix.lower() in (".json", ".csv") and not str(exc).startswith(spec):
+            raise exc.located(spec) from None
+        raise
 
 
 def _positive(value: float | None, option: str) -> None:
@@ -116,16 +128,16 @@ def show(
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of text.")] = False,
 ) -> None:
     """Metrics, bound, coupling and equations of one layout."""
-    from gfopt import symbolic
     from gfopt.catalogue import resolve
     from gfopt.export.tables import layout_record
 
-    lay = resolve(layout)
-    record = layout_record(lay, equations=True)
+    with _naming_file(layout):
+        record = layout_record(resolve(layout), equations=True)
     if as_json:
         sys.stdout.write(json.dumps(record, indent=2) + "\n")
         return
-    sys.stdout.write(_show_text(record, symbolic.equations_text(symbolic.analyse(lay))))
+    text = "\n".join(f"{u} = {e}" for u, e in record["equations"].items())
+    sys.stdout.write(_show_text(record, text))
 
 
 @app.command()
@@ -139,7 +151,8 @@ def equations(
     from gfopt import symbolic
     from gfopt.catalogue import resolve
 
-    analysis = symbolic.analyse(resolve(layout))
+    with _naming_file(layout):
+        analysis = symbolic.analyse(resolve(layout))
     if fmt is EquationFormat.text:
         sys.stdout.write(symbolic.equations_text(analysis) + "\n")
     elif fmt is EquationFormat.latex:
