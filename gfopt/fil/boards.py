@@ -170,6 +170,14 @@ class _OutputReader:
         raise GfoptError(f"did not report its pty within {_START_TIMEOUT_S:g} s", where=what)
 
 
+def _kill(process: subprocess.Popen, reader: _OutputReader) -> None:
+    """Stop a board process that failed to come up, and release its output reader."""
+    process.kill()
+    process.wait()
+    reader.join()
+    process.stdout.close()
+
+
 def _start(cmd: list[str], what: str) -> tuple[subprocess.Popen, str, _OutputReader]:
     process = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                stderr=subprocess.STDOUT)
@@ -177,10 +185,7 @@ def _start(cmd: list[str], what: str) -> tuple[subprocess.Popen, str, _OutputRea
     try:
         device = reader.wait_for(_PTY_LINE, process, what).group(1).decode()
     except BaseException:
-        process.kill()
-        process.wait()
-        reader.join()
-        process.stdout.close()
+        _kill(process, reader)
         raise
     return process, device, reader
 
@@ -227,10 +232,7 @@ def _open_qemu(elf: Path, baud: int) -> Board:
         _qmp(sock, "qmp_capabilities")
         _qmp(sock, "cont")
     except BaseException:
-        process.kill()
-        process.wait()
-        reader.join()
-        process.stdout.close()
+        _kill(process, reader)
         if sock is not None:
             sock.close()
         shutil.rmtree(tmp, ignore_errors=True)
@@ -275,9 +277,6 @@ def open_board(kind: str | None, layout, *, edge_m: float | None, sample_rate_hz
     try:
         link = _open_serial(device, baud)
     except BaseException:
-        process.kill()
-        process.wait()
-        reader.join()
-        process.stdout.close()
+        _kill(process, reader)
         raise
     return Board("host", link, device, process, reader=reader)
