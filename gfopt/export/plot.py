@@ -12,9 +12,19 @@ from gfopt._atomic import atomic_open
 from gfopt.errors import GfoptError
 from gfopt.layout import Layout
 
-__all__ = ["FIGURE_SUFFIXES", "plot_layout"]
+__all__ = ["FIGURE_SUFFIXES", "plot_layout", "save_figure"]
 
 FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
+
+
+def save_figure(fig, path: str | os.PathLike[str], *, dpi: int = 120) -> None:
+    """Save a matplotlib figure atomically in the format its suffix names, then close it."""
+    import matplotlib.pyplot as plt
+
+    target = Path(path)
+    with atomic_open(target, "wb") as fh:
+        fig.savefig(fh, format=target.suffix.lower().lstrip("."), dpi=dpi)
+    plt.close(fig)
 
 
 def _cube_edges(half: float):
@@ -73,6 +83,4 @@ def plot_layout(layout: Layout, path: str | os.PathLike[str], *, title: str | No
     ax.set_zlabel(f"z [{unit}]")
     ax.set_title(title or f"{layout.name}: {layout.n_sensors} elements")
     fig.tight_layout()
-    with atomic_open(target, "wb") as fh:
-        fig.savefig(fh, format=suffix.lstrip("."), dpi=150)
-    plt.close(fig)
+    save_figure(fig, target, dpi=150)

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
-import io
 from pathlib import Path
 
 import numpy as np
 
-from gfopt._atomic import write_bytes_atomic, write_text_atomic
+from gfopt._atomic import write_text_atomic
+from gfopt.export.plot import save_figure
 from gfopt.search._problem import SearchProblem
 from gfopt.search._search import SearchResult, search
 
@@ -124,8 +124,5 @@ def write_front(rows: list[dict], prefix: str | Path, *, title: str = "") -> lis
     ax.set_title(title or "kappa-GDOP trade-off")
     ax.legend()
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=120)
-    plt.close(fig)
-    write_bytes_atomic(paths[2], buf.getvalue())
+    save_figure(fig, paths[2])
     return paths

@@ -7,8 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from gfopt._atomic import write_bytes_atomic, write_text_atomic
+from gfopt._atomic import write_text_atomic
 from gfopt.errors import GfoptError
+from gfopt.export.plot import save_figure
 from gfopt.simulate._estimate import Estimate
 from gfopt.simulate._run import Run
 
@@ -99,7 +100,7 @@ def plot_run(run: Run, est: Estimate, path: str | Path) -> None:
     import matplotlib.pyplot as plt
 
     path = Path(path)
-    fmt = check_plot_path(path)
+    check_plot_path(path)
     fig, axes = plt.subplots(3, 3, figsize=(11, 7), sharex=True)
     rows = (
         ("w", "rad/s", run.w_true, est.w),
@@ -117,10 +118,4 @@ def plot_run(run: Run, est: Estimate, path: str | Path) -> None:
     axes[0, 0].legend(fontsize=8)
     fig.suptitle(f"{run.layout.name}: {run.scenario}, estimator {est.estimator}", fontsize=10)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format=fmt, dpi=110)
-    plt.close(fig)
-    try:
-        write_bytes_atomic(path, buf.getvalue())
-    except OSError as exc:
-        raise GfoptError(f"cannot write ({exc.strerror})", where=str(path)) from None
+    save_figure(fig, path, dpi=110)

@@ -16,7 +16,6 @@ the per-element noise.  Writes ``table.md``, ``table.csv``, ``summary.json`` and
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import math
 from pathlib import Path
@@ -28,8 +27,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from gfopt import analyse, catalogue
-from gfopt._atomic import write_bytes_atomic, write_text_atomic
+from gfopt._atomic import write_text_atomic
 from gfopt.errors import GfoptError
+from gfopt.export.plot import save_figure
 from gfopt.interchange import read_layout
 from gfopt.simulate import (
     SensorModel,
@@ -230,10 +230,7 @@ def main(argv=None) -> None:
             ax.set_ylabel(f"{key} ({unit})")
     fig.suptitle("RMS estimation error against GDOP and its parts (tumble, ADXL345)")
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=120)
-    plt.close(fig)
-    write_bytes_atomic(args.out / "gdop_vs_error.png", buf.getvalue())
+    save_figure(fig, args.out / "gdop_vs_error.png")
 
 
 if __name__ == "__main__":

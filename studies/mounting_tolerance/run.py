@@ -21,7 +21,6 @@ simulator.  Writes ``table.md``, ``table.csv``, ``summary.json``,
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import math
 from pathlib import Path
@@ -33,7 +32,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from gfopt import catalogue, centripetal_matrix, regression_matrix
-from gfopt._atomic import write_bytes_atomic, write_text_atomic
+from gfopt._atomic import write_text_atomic
+from gfopt.export.plot import save_figure
 from gfopt.simulate import (
     GRAVITY,
     SensorModel,
@@ -195,10 +195,7 @@ def main(argv=None) -> None:
         f"{layout.name}: degradation with chip mounting errors ({args.edge * 1000:g} mm cube)"
     )
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=120)
-    plt.close(fig)
-    write_bytes_atomic(args.out / "mounting_tolerance.png", buf.getvalue())
+    save_figure(fig, args.out / "mounting_tolerance.png")
 
 
 if __name__ == "__main__":

@@ -10,7 +10,6 @@ seeded; the same command gives the same files.
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import math
 from pathlib import Path
@@ -22,7 +21,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from gfopt import catalogue
-from gfopt._atomic import write_bytes_atomic, write_text_atomic
+from gfopt._atomic import write_text_atomic
+from gfopt.export.plot import save_figure
 from gfopt.simulate import (
     GRAVITY,
     SensorModel,
@@ -40,13 +40,6 @@ TABLE1_MG = np.array([4.2, 2.5, 5.4])
 DEG_H = 180 / math.pi * 3600  # rad/s -> deg/h
 DURATION, RATE = 30.0, 100.0
 TABLE = {"rate_dps": 60.0, "tilt_deg": 1.0, "ramp_s": 1.0}
-
-
-def save(fig, path: Path) -> None:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=120)
-    plt.close(fig)
-    write_bytes_atomic(path, buf.getvalue())
 
 
 def table1_bias_per_element(layout) -> np.ndarray:
@@ -131,7 +124,7 @@ def main(argv=None) -> None:
         ax.set_xlabel("t (s)")
     fig.suptitle("Fig 6: raw ADXL345 outputs (12 signals)")
     fig.tight_layout()
-    save(fig, out / "fig6_raw_signals.png")
+    save_figure(fig, out / "fig6_raw_signals.png")
 
     # Fig 7: linear accelerations (eq 25).
     fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
@@ -143,7 +136,7 @@ def main(argv=None) -> None:
     axes[-1].set_xlabel("t (s)")
     fig.suptitle("Fig 7: linear specific force at the centre (gravity on z, tilt leaks into x, y)")
     fig.tight_layout()
-    save(fig, out / "fig7_linear_acceleration.png")
+    save_figure(fig, out / "fig7_linear_acceleration.png")
 
     # Fig 8: angular acceleration about z (eq 26).
     fig, ax = plt.subplots(figsize=(8, 3.5))
@@ -154,7 +147,7 @@ def main(argv=None) -> None:
     ax.legend(fontsize=8)
     ax.set_title("Fig 8: angular acceleration about z")
     fig.tight_layout()
-    save(fig, out / "fig8_angular_acceleration_z.png")
+    save_figure(fig, out / "fig8_angular_acceleration_z.png")
 
     # Fig 9: angular rate against the tachometer and the command.
     fig, ax = plt.subplots(figsize=(8, 3.8))
@@ -167,7 +160,7 @@ def main(argv=None) -> None:
     ax.legend(fontsize=8)
     ax.set_title("Fig 9: angular rate about z")
     fig.tight_layout()
-    save(fig, out / "fig9_angular_rate.png")
+    save_figure(fig, out / "fig9_angular_rate.png")
 
     # Fig 10: angle.
     h = 1 / RATE
@@ -180,7 +173,7 @@ def main(argv=None) -> None:
     ax.legend(fontsize=8)
     ax.set_title("Fig 10: angle about z")
     fig.tight_layout()
-    save(fig, out / "fig10_angle.png")
+    save_figure(fig, out / "fig10_angle.png")
 
     # Fig 11: position error (the block does not move), with eq (27).
     pred = predict_position_error(t, accel_bias=TABLE1_MG * 1e-3 * GRAVITY)
@@ -203,7 +196,7 @@ def main(argv=None) -> None:
     ax.legend(fontsize=7, ncol=2)
     ax.set_title("Fig 11: position error of the strapdown solution")
     fig.tight_layout()
-    save(fig, out / "fig11_position_error.png")
+    save_figure(fig, out / "fig11_position_error.png")
 
     # -- causes, one at a time ------------------------------------------------------------
     _, est_b, nav_b = one_run(layout, 0, bias, noise=False)
@@ -246,7 +239,7 @@ def main(argv=None) -> None:
     ax.set_title(f"Rate error about z, {min(args.seeds, 20)} seeds: a random walk, not a drift")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    save(fig, out / "fig12_rate_error_monte_carlo.png")
+    save_figure(fig, out / "fig12_rate_error_monte_carlo.png")
 
     # -- the 30 deg/h claim -----------------------------------------------------------------
     b = TABLE1_MG * 1e-3 * GRAVITY
