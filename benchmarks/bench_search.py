@@ -2,16 +2,18 @@
 
 Run:  .venv/bin/python benchmarks/bench_search.py [--quick]
 
-Prints and writes (atomically) results/search/bench_search.md and .csv:
+Prints and writes (atomically) results/search/bench_search.md, .csv and .json:
 
 1. four triaxial chips reach sqrt(9/8) within 1e-6, decoupled (exact check);
-2. the default `gfopt search --sensors 12` (a fresh process: compile included):
-   wall time, GDOP, kappa, bounds with and without decoupling, and a longer
-   run for the best 12-element layout;
+2. the default `gfopt search --sensors 12` twice, in fresh processes sharing
+   an empty JAX compilation cache (first: compile included; second: loaded
+   from the cache); `--mount interior` with its bounds inside the time limit;
+   a longer run for the best 12-element layout;
 3. N in {6, 9, 12, 15, 18, 24}: best found against the bound, free and aligned;
-4. a scipy SLSQP multistart on the same objective, constraints and starts:
-   time each needs to reach the same GDOP, ratio in the same run, medians
-   over seeds.
+4. baselines on the same objective, constraints and starts, each given exact
+   derivatives by JAX (jit-compiled gradient, constraint Jacobian, and for
+   IPOPT the Hessians): scipy SLSQP and IPOPT (cyipopt).  Time each needs to
+   reach a decoupled GDOP <= 1.035, ratios in the same run, medians over seeds.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import statistics
 import subprocess
 import sys
@@ -33,68 +36,86 @@ import gfopt
 from gfopt._atomic import write_text_atomic
 from gfopt.interchange import read_layout, write_layout
 from gfopt.search import SearchProblem, search
+from gfopt.search._cache import CACHE_ENV
 from gfopt.search._continuous import random_starts
-from gfopt.search._mounts import MOUNTS
+from gfopt.search._model import DesignSpace
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "results" / "search"
 SQRT_9_8 = math.sqrt(9 / 8)
 
 
-# -- the baseline a user would write: numpy + scipy SLSQP -----------------------
-def _np_geometry(x, slots, n):
-    m = MOUNTS["surface"]
-    u = x[: 2 * n].reshape(n, 2)
-    r = m.base[slots] + np.einsum("nk,nkd->nd", np.sin(u), m.tangents[slots])
-    v = x[2 * n :].reshape(n, 3)
-    th = v / np.linalg.norm(v, axis=1, keepdims=True)
-    return r, th
+# -- baselines: the same objective and constraints, exact JAX derivatives ---------------
+class ExactProblem:
+    """GDOP^2 + gauge and the decoupling rows of one design, with jit-compiled derivatives.
+
+    The same functions gfopt's own solver minimises (``DesignSpace.objective``
+    and ``gauge``), differentiated by JAX: gradient, constraint Jacobian and
+    the Hessians IPOPT asks for.  One compilation serves every start (the
+    slot choice is data).
+    """
+
+    def __init__(self, problem):
+        import jax
+        import jax.numpy as jnp
+
+        space = DesignSpace(problem)
+        zeros = jnp.zeros(problem.n_units, jnp.int32)
+
+        def f(x, slots):
+            return space.objective(x, slots, zeros)[0] + space.gauge(x)
+
+        def c(x, slots):
+            return space.objective(x, slots, zeros)[1]
+
+        self.f = jax.jit(f)
+        self.grad = jax.jit(jax.grad(f))
+        self.c = jax.jit(c)
+        self.jac = jax.jit(jax.jacfwd(c))
+        self.hess = jax.jit(jax.hessian(f))
+        self.con_hess = jax.jit(lambda x, slots, v: jax.hessian(lambda y: jnp.dot(v, c(y, slots)))(x))
+        self.gdop = jax.jit(lambda x, slots: space.figures(x, slots, zeros)[0])
+
+    def numpy(self, fn, slots):
+        return lambda x, *rest: np.asarray(fn(x, slots, *rest), dtype=np.float64)
 
 
-def _np_terms(x, slots, n):
-    r, th = _np_geometry(x, slots, n)
-    J = np.concatenate([np.cross(r, th), th], 1)
-    dot = np.sum(r * th, 1)
-    K = np.concatenate(
-        [
-            th * r - dot[:, None],
-            np.stack(
-                [th[:, 0] * r[:, 1] + th[:, 1] * r[:, 0], th[:, 0] * r[:, 2] + th[:, 2] * r[:, 0],
-                 th[:, 1] * r[:, 2] + th[:, 2] * r[:, 1]], 1),
-        ],
-        1,
-    )
-    M = J.T @ J + 1e-12 * np.eye(6)
-    return np.trace(np.linalg.inv(M)), np.linalg.solve(M, J.T @ K).ravel()
+def _solve_one(method, ep, x0, slots):
+    """One local solve with exact derivatives; returns the final x."""
+    fun, jac = ep.numpy(ep.f, slots), ep.numpy(ep.grad, slots)
+    con = {"type": "eq", "fun": ep.numpy(ep.c, slots), "jac": ep.numpy(ep.jac, slots)}
+    if method == "SLSQP":
+        return scipy.optimize.minimize(fun, x0, jac=jac, method="SLSQP", constraints=[con],
+                                       options={"maxiter": 300, "ftol": 1e-12}).x
+    import cyipopt
+
+    con["hess"] = ep.numpy(ep.con_hess, slots)
+    return cyipopt.minimize_ipopt(fun, x0, jac=jac, hess=ep.numpy(ep.hess, slots),
+                                  constraints=[con],
+                                  options={"max_iter": 300, "tol": 1e-10, "print_level": 0}).x
 
 
-def scipy_multistart(n, x0s, slots, target, time_cap):
-    """SLSQP from each start in turn.
+def multistart(method, ep, x0s, slots, target, time_cap):
+    """`method` from each start in turn, until a decoupled design reaches `target`.
 
     Returns ``(seconds to reach GDOP <= target or None, best GDOP, seconds
-    when that best was reached, seconds spent)``.
+    when that best was reached, seconds spent, starts used)``.
     """
     t0 = time.perf_counter()
-    best = math.inf
-    reached = None
-    t_best = math.nan
+    best, reached, t_best, used = math.inf, None, math.nan, 0
     for x0, s in zip(x0s, slots):
-        res = scipy.optimize.minimize(
-            lambda x, s=s: _np_terms(x, s, n)[0],
-            x0,
-            method="SLSQP",
-            constraints=[{"type": "eq", "fun": lambda x, s=s: _np_terms(x, s, n)[1]}],
-            options={"maxiter": 300, "ftol": 1e-12},
-        )
-        f, c = _np_terms(res.x, s, n)
-        if np.max(np.abs(c)) <= 1e-8 and math.sqrt(f) < best:
-            best, t_best = math.sqrt(f), time.perf_counter() - t0
-        if reached is None and best <= target:
+        x = _solve_one(method, ep, x0, s)
+        used += 1
+        viol = float(np.max(np.abs(np.asarray(ep.c(x, s)))))
+        g = float(ep.gdop(x, s))
+        if viol <= 1e-8 and g < best:
+            best, t_best = g, time.perf_counter() - t0
+        if best <= target:
             reached = time.perf_counter() - t0
             break
         if time.perf_counter() - t0 > time_cap:
             break
-    return reached, best, t_best, time.perf_counter() - t0
+    return reached, best, t_best, time.perf_counter() - t0, used
 
 
 # -- sections -----------------------------------------------------------------------
@@ -104,24 +125,41 @@ def chips4():
         "gdop": r.gdop,
         "error": abs(r.gdop - SQRT_9_8),
         "kappa": r.kappa,
-        "exact_decoupled": bool(r.symbolic and r.symbolic["decoupled_angular"] and r.symbolic["decoupled_linear"]),
+        "check": r.check.kind,
+        "exact_decoupled": bool(r.check.kind == "exact" and r.check.decoupled_angular
+                                and r.check.decoupled_linear),
         "seconds": r.seconds,
     }
 
 
-def default_run():
+def default_runs():
+    """`gfopt search --sensors 12` twice in fresh processes sharing an empty compilation cache."""
+    runs = []
     with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "s12.json"
+        env = {**os.environ, CACHE_ENV: str(Path(tmp) / "jax-cache")}
         exe = Path(sys.executable).with_name("gfopt")
-        t0 = time.perf_counter()
-        proc = subprocess.run([str(exe), "search", "--sensors", "12", "-o", str(path), "--quiet"],
-                              capture_output=True, text=True)
-        wall = time.perf_counter() - t0
-        if proc.returncode:
-            raise SystemExit(proc.stderr)
-        layout = read_layout(path)
-    m = gfopt.analyse(layout)
-    return {"wall": wall, "gdop": m.gdop, "kappa": m.kappa, "coupling": m.coupling_label}
+        for k in range(2):
+            path = Path(tmp) / f"s12-{k}.json"
+            t0 = time.perf_counter()
+            proc = subprocess.run([str(exe), "search", "--sensors", "12", "-o", str(path), "--json"],
+                                  capture_output=True, text=True, env=env)
+            wall = time.perf_counter() - t0
+            if proc.returncode:
+                raise SystemExit(proc.stderr)
+            summary = json.loads(proc.stdout)
+            m = gfopt.analyse(read_layout(path))
+            runs.append({"wall": wall, "search_s": summary["seconds"], "gdop": m.gdop,
+                         "kappa": m.kappa, "coupling": m.coupling_label})
+            print(f"  run {k + 1}: {wall:.1f} s wall, GDOP {m.gdop:.7f}", flush=True)
+    return runs
+
+
+def interior(starts):
+    """`--mount interior`: the whole search, bounds included, inside the time limit."""
+    t0 = time.perf_counter()
+    r = search(SearchProblem(12, mount="interior"), starts=starts, seed=0, time_limit=30)
+    return {"wall": time.perf_counter() - t0, "gdop": r.gdop, "feasible": r.feasible,
+            "certified": r.bounds.certified, "bound": r.bounds.best}
 
 
 def best12(starts):
@@ -145,9 +183,11 @@ def table(ns, starts):
                 "kappa": r.kappa,
                 "decoupled": r.feasible,
                 "bound": r.bounds.best,
+                "bound_source": r.bounds.best_source,
                 "bound_uncoupled": r.bounds.best_uncoupled,
                 "relaxation": r.bounds.relaxation,
-                "gap_pct": 100 * (r.gdop - r.bounds.best) / r.bounds.best,
+                "gap_pct": None if r.gap is None else 100 * r.gap / r.bounds.best,
+                "check": r.check.kind,
                 "starts": r.starts,
                 "seconds": r.seconds,
             })
@@ -156,117 +196,171 @@ def table(ns, starts):
     return rows
 
 
-def baseline(seeds, starts, cap):
-    """gfopt against SLSQP on the same starts; both must reach the same GDOP."""
+BASELINES = ("SLSQP", "IPOPT")
+
+
+def baseline(seeds, starts, target, cap):
+    """gfopt against SLSQP and IPOPT (exact JAX derivatives) on the same starts and target."""
     n = 12
     p = SearchProblem(n)
-    search(p, starts=64, seed=99)  # compile once, outside the timed runs
+    search(p, starts=64, seed=99, relaxation=False)  # compile once, outside the timed runs
+    ep = ExactProblem(p)
     out = []
     for seed in seeds:
         import jax
 
-        t0 = time.perf_counter()
-        r = search(p, starts=starts, seed=seed, relaxation=False)
-        t_gf = time.perf_counter() - t0
-        # The same starts gfopt drew (its random starts for this seed, batch by batch).
+        # The starts gfopt draws for this seed (no relaxation seeds), batch by batch.
         xs, ss = [], []
         key = jax.random.PRNGKey(seed)
         for b in range(math.ceil(starts / 64)):
             x, s, _ = random_starts(p, jax.random.fold_in(key, b), 64)
             xs.append(np.asarray(x)), ss.append(np.asarray(s))
         x0s, slots = np.concatenate(xs)[:starts], np.concatenate(ss)[:starts]
-        target = r.gdop + 1e-6
-        reached, best_sp, t_best, spent = scipy_multistart(n, x0s, slots, target, cap)
-        if reached is None:
-            # SLSQP never got there: compare at the GDOP SLSQP did reach, which
-            # it took t_best to reach and gfopt at most t_gf (it went further):
-            # the ratio is then a lower bound.
-            out.append({"seed": seed, "gfopt_s": t_gf, "gfopt_gdop": r.gdop, "scipy_s": None,
-                        "scipy_gdop": best_sp, "scipy_spent": spent, "scipy_best_s": t_best,
-                        "ratio_lower": t_best / t_gf})
-        else:
-            out.append({"seed": seed, "gfopt_s": t_gf, "gfopt_gdop": r.gdop, "scipy_s": reached,
-                        "scipy_gdop": best_sp, "scipy_spent": spent, "scipy_best_s": t_best,
-                        "ratio_lower": reached / t_gf})
-        print(f"  seed {seed}: gfopt {t_gf:.1f}s -> {r.gdop:.6f}; SLSQP "
-              f"{'reached in %.1fs' % reached if reached else 'not reached in %.0fs' % spent} "
-              f"(best {best_sp:.6f})", flush=True)
+        if seed == seeds[0]:  # compile the baselines' derivatives outside the timed runs
+            for method in BASELINES:
+                _solve_one(method, ep, x0s[0], slots[0])
+        t0 = time.perf_counter()
+        r = search(p, starts=starts, seed=seed, relaxation=False, certify=False)
+        t_gf = time.perf_counter() - t0
+        row = {"seed": seed, "target": target, "gfopt_s": t_gf, "gfopt_gdop": r.gdop,
+               "gfopt_reached": bool(r.feasible and r.gdop <= target)}
+        for method in BASELINES:
+            reached, best, t_best, spent, used = multistart(method, ep, x0s, slots, target, cap)
+            row[method] = {"reached_s": reached, "best_gdop": best, "best_s": t_best,
+                           "spent_s": spent, "starts_used": used,
+                           "ratio": None if reached is None else reached / t_gf,
+                           "ratio_lower": (reached if reached is not None else spent) / t_gf}
+            print(f"  seed {seed}: gfopt {t_gf:.1f}s -> {r.gdop:.6f}; {method} "
+                  f"{'reached in %.1fs' % reached if reached else 'not reached in %.0fs' % spent} "
+                  f"(best {best:.6f}, {used} starts)", flush=True)
+        out.append(row)
     return out
+
+
+def _ratio_text(base, method):
+    ratios = [r[method]["ratio_lower"] for r in base]
+    lower = any(r[method]["reached_s"] is None for r in base)
+    return statistics.median(ratios), ("lower bound: " if lower else "")
+
+
+def _cell(v, fmt="{:.1f}"):
+    return "—" if v is None else fmt.format(v)
+
+
+def report(quick, c4, runs, inner, b, rows, base, total):
+    first, second = runs
+    lines = ["# gfopt search benchmark", "",
+             f"Command: `.venv/bin/python benchmarks/bench_search.py{' --quick' if quick else ''}`; "
+             f"total {total:.0f} s.", "",
+             "## Targets", "",
+             "| target | measured | met |", "|---|---|---|",
+             f"| 4 triaxial chips: GDOP = sqrt(9/8) within 1e-6, decoupled | GDOP {c4['gdop']:.9f} "
+             f"(error {c4['error']:.1e}), decoupling check {c4['check']} | "
+             f"{'yes' if c4['error'] < 1e-6 and c4['exact_decoupled'] else 'NO'} |",
+             f"| 12 elements, decoupled, GDOP <= 1.035 | GDOP {b.gdop:.7f}, kappa {b.kappa:.6f}, "
+             f"coupling {b.metrics.coupling_label} | {'yes' if b.feasible and b.gdop <= 1.035 else 'NO'} |",
+             f"| default `gfopt search --sensors 12` <= 60 s wall (empty compilation cache) | "
+             f"{first['wall']:.1f} s, GDOP {first['gdop']:.7f}, coupling {first['coupling']} | "
+             f"{'yes' if first['wall'] <= 60 else 'NO'} |",
+             f"| the same command again <= 10 s wall (compilation cache filled) | "
+             f"{second['wall']:.1f} s (search {second['search_s']:.1f} s), GDOP {second['gdop']:.7f} | "
+             f"{'yes' if second['wall'] <= 10 else 'NO'} |",
+             f"| `--mount interior`, 12 elements, bounds inside `--time-limit 30` | "
+             f"{inner['wall']:.1f} s in all, GDOP {inner['gdop']:.6f}, certified bound "
+             f"{inner['certified']:.6f} | {'yes' if inner['wall'] <= 60 else 'NO'} |"]
+    for method in BASELINES:
+        med, lower = _ratio_text(base, method)
+        lines.append(f"| time to GDOP <= {base[0]['target']} against {method} (exact JAX derivatives), "
+                     f"median | {med:.2f}x ({lower}{method} time / gfopt time) | reported |")
+    lines += ["", "## 12 elements: bounds", "",
+              f"best found GDOP {b.gdop:.7f} (kappa {b.kappa:.6f}), decoupled {b.feasible}; "
+              f"best lower bound with decoupling {b.bounds.best:.7f} ({b.bounds.best_source}), "
+              f"without {b.bounds.best_uncoupled:.7f} (analytic {b.bounds.analytic:.6f}; dual bound "
+              f"of the relaxation over the candidate grid with J^T K = 0: {_cell(b.bounds.relaxation, '{:.7f}')}, "
+              f"without: {_cell(b.bounds.relaxation_uncoupled, '{:.7f}')}; dual certificate over the "
+              f"whole surface {_cell(b.bounds.certified, '{:.7f}')}).", "",
+              "## Best found against the bound (surface mount)", "",
+              "Bound: the largest valid over the whole design space (analytic trace bound, dual "
+              "certificate); N = 6 asks for angular decoupling only, as full decoupling of 6 elements "
+              "is impossible.  No gap is given where no decoupled layout was found.", "",
+              "| N | directions | decouple | GDOP | kappa | decoupled | check | bound | gap % | starts | time s |",
+              "|---:|---|---|---:|---:|---|---|---:|---:|---:|---:|"]
+    for r in rows:
+        gap = r["gap_pct"]
+        gap = None if gap is None else (gap if abs(gap) > 1e-9 else 0.0)
+        lines.append(f"| {r['N']} | {r['directions']} | {r['decouple']} | {r['gdop']:.6f} | {r['kappa']:.4f} | "
+                     f"{'yes' if r['decoupled'] else 'NO'} | {r['check']} | {r['bound']:.6f} | "
+                     f"{_cell(gap, '{:.2f}')} | {r['starts']} | {r['seconds']:.1f} |")
+    lines += ["", f"## Baselines (12 elements, decouple full, the same {base[0]['SLSQP']['starts_used'] and 64} "
+              "random starts; exact JAX derivatives)", "",
+              "Time to the first decoupled layout (residual <= 1e-8) with GDOP <= the target; "
+              "gfopt's time is its whole search (exploration of all starts, polish, swaps), the "
+              "baselines stop at the first start that reaches the target.", "",
+              "| seed | gfopt s | gfopt GDOP | " + " | ".join(
+                  f"{m} s to target | {m} best GDOP (starts) | {m} / gfopt" for m in BASELINES) + " |",
+              "|---:|---:|---:|" + "---:|---:|---:|" * len(BASELINES)]
+    for r in base:
+        cells = []
+        for m in BASELINES:
+            d = r[m]
+            cells += [_cell(d["reached_s"]) if d["reached_s"] is not None else f"not in {d['spent_s']:.0f}",
+                      f"{d['best_gdop']:.6f} ({d['starts_used']})",
+                      ("" if d["reached_s"] is not None else ">=") + f"{d['ratio_lower']:.2f}"]
+        lines.append(f"| {r['seed']} | {r['gfopt_s']:.2f} | {r['gfopt_gdop']:.6f} | " + " | ".join(cells) + " |")
+    for m in BASELINES:
+        med, lower = _ratio_text(base, m)
+        lines.append("")
+        lines.append(f"Median {m} / gfopt: {lower}{med:.2f}x.")
+    return "\n".join(lines) + "\n"
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="fewer sizes, starts and seeds (~4 min)")
+    ap.add_argument("--quick", action="store_true", help="fewer sizes, starts and seeds")
+    ap.add_argument("--only-baseline", action="store_true", help="section 5 alone (no files written)")
     args = ap.parse_args(argv)
     quick = args.quick
     t_all = time.perf_counter()
+    if args.only_baseline:
+        print(baseline([0] if quick else [0, 1, 2], 64, 1.035, 60 if quick else 120))
+        return
     print("1. four triaxial chips", flush=True)
     c4 = chips4()
-    print("2. default run (fresh process)", flush=True)
-    d = default_run()
+    print("2. default run, twice (fresh processes, one compilation cache)", flush=True)
+    runs = default_runs()
+    print("   interior mount", flush=True)
+    inner = interior(64)
     print("   best 12-element search", flush=True)
     b = best12(256 if quick else 1024)
     print("3. table", flush=True)
     rows = table([6, 12] if quick else [6, 9, 12, 15, 18, 24], 64 if quick else 128)
-    print("4. SLSQP baseline", flush=True)
-    base = baseline([0] if quick else [0, 1, 2], 64, 60 if quick else 90)
-
-    ratios = [r["ratio_lower"] for r in base]
-    lines = ["# gfopt search benchmark", "",
-             f"Command: `.venv/bin/python benchmarks/bench_search.py{' --quick' if quick else ''}`; "
-             f"total {time.perf_counter() - t_all:.0f} s.", "",
-             "## Targets", "",
-             "| target | measured | met |", "|---|---|---|",
-             f"| 4 triaxial chips: GDOP = sqrt(9/8) within 1e-6, decoupled | GDOP {c4['gdop']:.9f} "
-             f"(error {c4['error']:.1e}), exact decoupling {c4['exact_decoupled']} | "
-             f"{'yes' if c4['error'] < 1e-6 and c4['exact_decoupled'] else 'NO'} |",
-             f"| 12 elements, decoupled, GDOP <= 1.035 | GDOP {b.gdop:.7f}, kappa {b.kappa:.6f}, "
-             f"coupling {b.metrics.coupling_label} | {'yes' if b.feasible and b.gdop <= 1.035 else 'NO'} |",
-             f"| default `gfopt search --sensors 12` <= 60 s wall | {d['wall']:.1f} s, GDOP {d['gdop']:.7f}, "
-             f"coupling {d['coupling']} | {'yes' if d['wall'] <= 60 else 'NO'} |",
-             f"| gfopt >= 10x faster than SLSQP multistart (median) | {statistics.median(ratios):.1f}x"
-             f"{' (lower bound: SLSQP never reached it)' if any(r['scipy_s'] is None for r in base) else ''} | "
-             f"{'yes' if statistics.median(ratios) >= 10 else 'NO'} |",
-             "",
-             "## 12 elements: bounds", "",
-             f"best found GDOP {b.gdop:.7f} (kappa {b.kappa:.6f}), decoupled {b.feasible}; "
-             f"certified lower bound with decoupling {b.bounds.best:.7f}, without {b.bounds.best_uncoupled:.7f} "
-             f"(analytic {b.bounds.analytic:.6f}; relaxation over the candidate grid with J^T K = 0: "
-             f"{b.bounds.relaxation:.7f}, without: {b.bounds.relaxation_uncoupled:.7f}; dual certificate "
-             f"over the whole surface {b.bounds.certified:.7f}).", "",
-             "## Best found against the bound (surface mount)", "",
-             "Bound: the largest valid over the whole design space (analytic trace bound, dual "
-             "certificate); N = 6 asks for angular decoupling only, as full decoupling of 6 elements "
-             "is impossible.", "",
-             "| N | directions | decouple | GDOP | kappa | decoupled | bound | gap % | starts | time s |",
-             "|---:|---|---|---:|---:|---|---:|---:|---:|---:|"]
-    for r in rows:
-        lines.append(f"| {r['N']} | {r['directions']} | {r['decouple']} | {r['gdop']:.6f} | {r['kappa']:.4f} | "
-                     f"{'yes' if r['decoupled'] else 'NO'} | {r['bound']:.6f} | {(r['gap_pct'] if abs(r['gap_pct']) > 1e-9 else 0.0):.2f} | "
-                     f"{r['starts']} | {r['seconds']:.1f} |")
-    lines += ["", "## SLSQP baseline (12 elements, decouple full, same starts)", "",
-              "| seed | gfopt s | gfopt GDOP | SLSQP s to reach gfopt's GDOP | SLSQP best GDOP (s to reach it) | ratio |",
-              "|---:|---:|---:|---:|---:|---:|"]
-    for r in base:
-        lines.append(f"| {r['seed']} | {r['gfopt_s']:.2f} | {r['gfopt_gdop']:.6f} | "
-                     f"{'%.1f' % r['scipy_s'] if r['scipy_s'] else 'not reached in %.0f' % r['scipy_spent']} | "
-                     f"{r['scipy_gdop']:.6f} ({r['scipy_best_s']:.1f}) | {'' if r['scipy_s'] else '>='}{r['ratio_lower']:.1f} |")
-    lines += ["", f"Median ratio {'>= ' if any(r['scipy_s'] is None for r in base) else ''}"
-              f"{statistics.median(ratios):.1f}x.  Ratio = SLSQP's time to reach the GDOP both reached "
-              "(gfopt's, or SLSQP's best when SLSQP never reached gfopt's) over gfopt's whole search time "
-              "(64 starts, exploration + polish, no relaxation; compiled once before timing — the cold "
-              "default run above includes compilation)."]
-    text = "\n".join(lines) + "\n"
+    print("4. baselines", flush=True)
+    base = baseline([0] if quick else [0, 1, 2], 64, 1.035, 60 if quick else 120)
+    text = report(quick, c4, runs, inner, b, rows, base, time.perf_counter() - t_all)
     print(text)
     OUT.mkdir(parents=True, exist_ok=True)
     write_text_atomic(OUT / "bench_search.md", text)
-    csv = ["N,directions,decouple,gdop,kappa,decoupled,bound,bound_uncoupled,gap_pct,starts,seconds"]
-    csv += [f"{r['N']},{r['directions']},{r['decouple']},{r['gdop']!r},{r['kappa']!r},{r['decoupled']},{r['bound']!r},"
-            f"{r['bound_uncoupled']!r},{r['gap_pct']!r},{r['starts']},{r['seconds']!r}" for r in rows]
+    keys = list(rows[0])
+    csv = [",".join(keys)] + [",".join("" if r[k] is None else repr(r[k]) if isinstance(r[k], float)
+                                       else str(r[k]) for k in keys) for r in rows]
     write_text_atomic(OUT / "bench_search.csv", "\n".join(csv) + "\n")
     write_text_atomic(OUT / "bench_search.json", json.dumps(
-        {"chips4": c4, "default": d, "best12": {"gdop": b.gdop, "kappa": b.kappa, "bounds": b.bounds.as_dict()},
-         "table": rows, "baseline": base}, indent=2))
+        {"command": f"benchmarks/bench_search.py{' --quick' if quick else ''}",
+         "commit": _commit(), "versions": _versions(),
+         "chips4": c4, "default_runs": runs, "interior": inner,
+         "best12": {"gdop": b.gdop, "kappa": b.kappa, "bounds": b.bounds.as_dict()},
+         "table": rows, "baselines": base}, indent=2))
+
+
+def _commit() -> str:
+    proc = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=ROOT)
+    return proc.stdout.strip()
+
+
+def _versions() -> dict:
+    from importlib.metadata import version
+
+    return {name: version(name) for name in ("jax", "optimistix", "cvxpy", "scipy", "cyipopt-wheels")}
 
 
 if __name__ == "__main__":

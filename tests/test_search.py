@@ -138,7 +138,7 @@ def _surface_relaxation():
 
 def _certificate(p, Y):
     if "cert" not in _CACHE:
-        _CACHE["cert"] = certified_bound(p, Y, per_edge=101)
+        _CACHE["cert"] = certified_bound(p, Y)
     return _CACHE["cert"]
 
 
@@ -198,6 +198,10 @@ def test_search_marks_recursive_layout_when_nothing_decouples(tmp_path):
     assert r.layout.source.get("recursive") is True
     assert "recursive" in r.layout.notes
     assert r.metrics.coupling_label != "none"
+    # No decoupled design exists: no exact optimum, no optimality gap.
+    assert r.bounds.exact is None and r.gap is None
+    assert r.check.kind == "numeric" and r.check.residual > 0.1
+    assert r.summary()["gap"] is None
 
 
 # -- continuous search ----------------------------------------------------------
@@ -212,9 +216,10 @@ def test_four_triaxial_chips_reach_the_optimum_decoupled(chips4):
     assert chips4.metrics.coupling_label == "none"
     assert chips4.gdop >= chips4.bounds.best - 1e-9
     assert chips4.bounds.analytic == pytest.approx(SQRT_9_8)
-    # the exact layer proves the decoupling of the output
-    assert chips4.symbolic is not None and chips4.symbolic["snapped"]
-    assert chips4.symbolic["decoupled_angular"] and chips4.symbolic["decoupled_linear"]
+    # the exact layer proves the decoupling of the output, whose values are exact
+    assert chips4.check.kind == "exact" and chips4.check.moved == 0.0
+    assert chips4.check.decoupled_angular and chips4.check.decoupled_linear
+    assert chips4.gap == pytest.approx(0.0, abs=1e-9)
     from gfopt import symbolic
 
     exact = symbolic.analyse(chips4.layout, snap=True)
@@ -259,3 +264,91 @@ def test_bad_problems_are_one_line_errors(kwargs, where):
         SearchProblem(**kwargs)
     assert info.value.where == where
     assert "\n" not in str(info.value)
+
+
+# -- honest bounds ------------------------------------------------------------------
+def test_relaxation_dual_bound_is_below_its_primal_and_every_decoupled_selection():
+    """The decoupled relaxation's bound is a dual value: <= its primal and <= every decoupled pick."""
+    p = SearchProblem(12, mount="corners", aligned=True)
+    rel = relax(p)
+    assert rel.status == "optimal" and rel.decoupled
+    assert 0 <= rel.duality_gap < 1e-5
+    res = exact_search(p)  # the decoupled optimum over the same 24 candidates
+    assert res.feasible and rel.value <= math.sqrt(res.objective)
+    assert rel.value == pytest.approx(SQRT_9_8, rel=1e-6)
+
+
+def test_a_failed_relaxation_gives_no_bound():
+    """An infeasible relaxation (fewer candidates than elements) contributes no bound, not +inf."""
+    from gfopt.search._candidates import element_candidates
+
+    p = SearchProblem(12, decouple="none")
+    few = element_candidates(np.eye(3), np.eye(3)[:2])  # 6 candidates for 12 elements
+    rel = relax(p, candidates=few, decoupled=False)
+    assert rel.status != "optimal"
+    assert rel.value is None and rel.duality_gap is None
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.floats(-1, 1), min_size=3, max_size=3), st.integers(0, 2))
+def test_certificate_maximum_over_the_cube_is_at_a_corner(r, kind):
+    """phi(r) = max over directions of j^T Y j is convex in r: no point of the cube beats the corners."""
+    from gfopt.search._candidates import chip_rows
+    from gfopt.search._mounts import CORNERS
+
+    Minv = np.linalg.inv(_surface_relaxation().information)
+    Y = Minv @ Minv
+
+    def phi(points):
+        Gt = chip_rows(np.atleast_2d(points))
+        Q = np.einsum("pki,ij,plj->pkl", Gt, Y, Gt)
+        return [np.linalg.eigvalsh(Q)[:, -1], np.max(np.diagonal(Q, axis1=1, axis2=2), 1),
+                np.trace(Q, axis1=1, axis2=2)][kind]
+
+    assert phi(np.asarray(r))[0] <= np.max(phi(CORNERS)) * (1 + 1e-12)
+
+
+def test_interior_certificate_needs_no_grid():
+    """--mount interior: the certificate is cheap and bounds random interior layouts."""
+    p = SearchProblem(12, mount="interior", decouple="none")
+    Minv = np.linalg.inv(_surface_relaxation().information)
+    bound = certified_bound(p, Minv @ Minv)
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        pos = rng.uniform(-1, 1, (12, 3))
+        dirs = rng.normal(size=(12, 3))
+        dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+        assert bound <= _gdop(pos, dirs)
+    # the same Y gives the same bound on the surface (both are maxima over the corners)
+    assert bound == pytest.approx(_certificate(SearchProblem(12, decouple="none"), Minv @ Minv))
+
+
+def test_snapped_check_reports_distance_moved_and_stored_residual():
+    """hm2017-proposed moved by 5e-10: decided for the exact layout, labelled snapped, not exact."""
+    from gfopt.search._search import _exact_check
+
+    paper = catalogue.load("hm2017-proposed")
+    half = paper.half_edge or 1.0
+    pos = np.asarray(paper.positions, float).copy()
+    pos[0, :] += 5e-10 * half
+    moved = paper.replace(positions=pos)
+    check = _exact_check(SearchProblem(12, aligned=True), moved)
+    assert check.kind == "snapped"
+    assert check.moved == pytest.approx(5e-10 * half, rel=1e-3)
+    assert 0 < check.residual < 1e-8
+    exact = _exact_check(SearchProblem(12, aligned=True), paper)
+    assert exact.kind == "exact" and exact.moved == 0.0 and exact.residual < 1e-12
+
+
+# -- the 12-element result ----------------------------------------------------------------
+@pytest.mark.slow
+def test_twelve_elements_decoupled_below_1_035():
+    """The main result: 12 free elements on the surface, decoupled, GDOP <= 1.035."""
+    r = search(SearchProblem(12), starts=64, seed=0, relaxation=False)
+    assert r.feasible and r.metrics.coupling_label == "none"
+    assert r.gdop <= 1.035
+    assert r.gdop == pytest.approx(_gdop(r.layout.positions, r.layout.directions), rel=1e-12)
+    C = np.asarray(gfopt.coupling_matrix(r.layout.positions, r.layout.directions))
+    assert np.max(np.abs(C)) < 1e-9
+    assert r.check.kind == "numeric" and r.check.residual < 1e-9
+    assert r.gap == pytest.approx(r.gdop - 1.0)  # the analytic bound is 1 at N = 12

@@ -33,6 +33,10 @@ def run(*args, cwd=None):
         (["--sensors", "12", "--edge", "-0.1"], "--edge"),
         (["--sensors", "12", "-o", "out.txt"], "json or .csv"),
         (["--sensors", "12", "--pareto", "--objective", "kappa"], "--pareto"),
+        (["--sensors", "12", "--seed", "-1"], "--seed"),
+        (["--sensors", "12", "--mount", "sphere"], "unknown mount set 'sphere'"),
+        (["--sensors", "12", "--objective", "speed"], "unknown objective 'speed'"),
+        (["--sensors", "12", "--decouple", "half"], "unknown mode 'half'"),
         ([], "give --sensors"),
     ],
 )
@@ -70,3 +74,31 @@ def test_search_writes_layout_scaled_and_front(tmp_path):
         assert prefix.with_suffix(suffix).stat().st_size > 0
     header = prefix.with_suffix(".csv").read_text().splitlines()[0]
     assert header == "weight,kappa,gdop,coupling,feasible,dominated"
+
+
+def test_search_json_is_one_object_with_the_summary(tmp_path):
+    out = tmp_path / "chips.json"
+    res = run("search", "--chips", "4", "--triaxial", "--mount", "corners", "--json", "-o", str(out))
+    assert res.returncode == 0, res.stderr
+    summary = json.loads(res.stdout)  # the whole of stdout is one JSON object
+    assert summary["gdop"] == pytest.approx(math.sqrt(9 / 8), abs=1e-12)
+    assert summary["kappa"] == pytest.approx(math.sqrt(2))
+    assert summary["gdop_angular"] ** 2 + summary["gdop_linear"] ** 2 == pytest.approx(9 / 8)
+    assert summary["decoupled"] is True and summary["coupling"] == "none"
+    assert summary["decoupling_check"]["kind"] == "exact"
+    assert summary["bound"] == pytest.approx(math.sqrt(9 / 8)) and summary["bound_source"] in (
+        "analytic", "exact")
+    assert summary["gap"] == pytest.approx(0.0, abs=1e-12)
+    assert summary["starts"] == math.comb(8, 4) and summary["seed"] == 0
+    assert summary["seconds"] > 0 and summary["layout"] == str(out)
+    assert read_layout(out).n_sensors == 12
+
+
+def test_search_json_reports_no_gap_without_a_decoupled_layout(tmp_path):
+    res = run("search", "--sensors", "7", "--mount", "faces", "--aligned", "--json")
+    assert res.returncode == 0, res.stderr
+    summary = json.loads(res.stdout)
+    assert summary["decoupled"] is False and summary["gap"] is None
+    assert summary["bounds"]["exact"] is None
+    assert summary["decoupling_check"]["kind"] == "numeric"
+    assert summary["layout"] is None

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import math
 import sys
-from enum import Enum
 from pathlib import Path
 from typing import Annotated
 
@@ -12,28 +12,8 @@ import typer
 
 from gfopt.cli._app import app
 from gfopt.errors import GfoptError
-
-
-class Mount(str, Enum):
-    surface = "surface"
-    faces = "faces"
-    edges = "edges"
-    corners = "corners"
-    interior = "interior"
-
-
-class Objective(str, Enum):
-    gdop = "gdop"
-    kappa = "kappa"
-    weighted = "weighted"
-
-
-class Decouple(str, Enum):
-    full = "full"
-    angular = "angular"
-    linear = "linear"
-    none = "none"
-
+from gfopt.search._mounts import MOUNTS
+from gfopt.search._problem import DECOUPLE_MODES, OBJECTIVES
 
 #: Default exploration budget: the default run (12 elements) stays well
 #: inside a minute on two cores, compilation included.
@@ -43,8 +23,8 @@ LAYOUT_SUFFIXES = (".json", ".csv")
 PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
 
-def _check_options(sensors, chips, triaxial, starts, time_limit, edge, seed, output, plot,
-                   pareto, objective) -> None:
+def _check_options(sensors, chips, triaxial, edge, output, plot, pareto, objective) -> None:
+    """The checks of options that only the command line has (the library checks the rest)."""
     if sensors is None and chips is None:
         raise GfoptError("give --sensors N or --chips M --triaxial", where="search")
     if sensors is not None and chips is not None:
@@ -53,14 +33,8 @@ def _check_options(sensors, chips, triaxial, starts, time_limit, edge, seed, out
         raise GfoptError("--triaxial needs --chips M (the number of chips)", where="--triaxial")
     if chips is not None and not triaxial:
         raise GfoptError("only triaxial chips are supported; add --triaxial", where="--chips")
-    if starts < 1:
-        raise GfoptError(f"must be at least 1, got {starts}", where="--starts")
-    if not (math.isfinite(time_limit) and time_limit > 0):
-        raise GfoptError(f"must be a positive number of seconds, got {time_limit}", where="--time-limit")
     if edge is not None and not (math.isfinite(edge) and edge > 0):
         raise GfoptError(f"must be a positive length in metres, got {edge}", where="--edge")
-    if seed < 0:
-        raise GfoptError(f"must be a non-negative integer, got {seed}", where="--seed")
     if output is not None and output.suffix.lower() not in LAYOUT_SUFFIXES:
         raise GfoptError("unknown layout format; use .json or .csv", where=f"-o {output}")
     if plot is not None and plot.suffix.lower() not in PLOT_SUFFIXES:
@@ -97,11 +71,11 @@ def search(
     sensors: Annotated[int | None, typer.Option("--sensors", "-n", help="Number of single-axis elements N (>= 6).")] = None,
     chips: Annotated[int | None, typer.Option("--chips", help="Number of chips M (with --triaxial).")] = None,
     triaxial: Annotated[bool, typer.Option("--triaxial", help="Chips are triaxial (three orthogonal axes at one point).")] = False,
-    mount: Annotated[Mount, typer.Option("--mount", help="Where elements may sit.")] = Mount.surface,
+    mount: Annotated[str, typer.Option("--mount", help=f"Where elements may sit: {', '.join(MOUNTS)}.")] = "surface",
     aligned: Annotated[bool, typer.Option("--aligned", help="Directions along body axes; chip rotations axis-aligned.")] = False,
-    objective: Annotated[Objective | None, typer.Option("--objective", help="gdop (default), kappa, or weighted = GDOP + weight*kappa.")] = None,
+    objective: Annotated[str | None, typer.Option("--objective", help=f"{', '.join(OBJECTIVES)} (default {OBJECTIVES[0]}); weighted = GDOP + weight*kappa.")] = None,
     weight: Annotated[float, typer.Option("--weight", help="Weight of kappa in the weighted objective.")] = 0.25,
-    decouple: Annotated[Decouple, typer.Option("--decouple", help="Which parts must be free of w terms (C = S K rows vanish).")] = Decouple.full,
+    decouple: Annotated[str, typer.Option("--decouple", help=f"Which parts must be free of w terms (rows of C = S K that vanish): {', '.join(DECOUPLE_MODES)}.")] = "full",
     pareto: Annotated[bool, typer.Option("--pareto", help="Sweep the kappa-GDOP trade-off; write a table and a figure.")] = False,
     front: Annotated[Path, typer.Option("--front", help="With --pareto: write PREFIX.csv, PREFIX.md, PREFIX.png.")] = Path("pareto-front"),
     edge: Annotated[float | None, typer.Option("--edge", metavar="METRES", help="Rescale the written layout to a cube of this edge (m).")] = None,
@@ -111,36 +85,68 @@ def search(
     output: Annotated[Path | None, typer.Option("--output", "-o", help="Write the layout (.json or .csv).")] = None,
     plot: Annotated[Path | None, typer.Option("--plot", help="Draw the layout in 3-D (.png, .pdf, .svg).")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the summary as one JSON object.")] = False,
 ) -> None:
     """Search for the layout with the best GDOP (or kappa) on the cube, with bounds."""
-    _check_options(sensors, chips, triaxial, starts, time_limit, edge, seed, output, plot,
-                   pareto, objective)
+    _check_options(sensors, chips, triaxial, edge, output, plot, pareto, objective)
     if pareto:
         _check_writable(front.with_name(front.name + ".csv"), "--front")
-    from rich.console import Console
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+    from gfopt.search import SearchProblem, check_budget, enable_compilation_cache
 
-    from gfopt.search import SearchProblem, front_rows, pareto_front
-    from gfopt.search import search as run_search
-
+    check_budget(starts, seed, time_limit)
     problem = SearchProblem(
         n_units=chips if chips is not None else sensors,
         triaxial=triaxial,
-        mount=mount.value,
+        mount=mount,
         aligned=aligned,
-        objective=(objective.value if objective else "gdop"),
+        objective=objective or OBJECTIVES[0],
         weight=weight,
-        decouple=decouple.value,
+        decouple=decouple,
     )
-    err = Console(stderr=True)
+    enable_compilation_cache()
+    results = _run(problem, pareto=pareto, starts=starts, seed=seed, time_limit=time_limit,
+                   quiet=quiet)
+    from rich.console import Console
+
     out = Console()
+    written: list[Path] = []
+    front_rows = None
+    if pareto:
+        front_rows, paths = _write_front(problem, results, front)
+        written += paths
+        result = min(results, key=lambda r: (not r.feasible, r.gdop))
+    else:
+        result = results[0]
+    if not as_json:
+        if front_rows is not None:
+            _print_front(out, front_rows)
+        _print_summary(out, result)
+    written += _write_layout(result, edge=edge, output=output, plot=plot)
+    if as_json:
+        summary = result.summary(layout_path=None if output is None else str(output))
+        if front_rows is not None:
+            summary["front"] = front_rows
+        summary["written"] = [str(p) for p in written]
+        sys.stdout.write(json.dumps(summary, indent=2, allow_nan=False, default=float) + "\n")
+    else:
+        for path in written:
+            out.print(f"wrote {path}")
+
+
+def _run(problem, *, pareto: bool, starts: int, seed: int, time_limit: float, quiet: bool) -> list:
+    """Run the search (or the Pareto sweep) under a progress bar on stderr."""
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from gfopt.search import pareto_front, search
+
     with Progress(
         TextColumn("[bold]{task.description}"),
         BarColumn(),
         TextColumn("{task.completed:.0f}/{task.total:.0f}"),
         TextColumn("{task.fields[best]}"),
         TimeElapsedColumn(),
-        console=err,
+        console=Console(stderr=True),
         disable=quiet or not sys.stderr.isatty(),
         transient=True,
     ) as bar:
@@ -151,44 +157,45 @@ def search(
             bar.update(task, description=stage, completed=done, total=total, best=label)
 
         if pareto:
-            results = pareto_front(problem, starts=max(8, starts // 4), seed=seed,
-                                   time_limit=time_limit, progress=progress)
-        else:
-            results = [run_search(problem, starts=starts, seed=seed, time_limit=time_limit,
-                                  progress=progress)]
-    if pareto:
-        from gfopt.search import write_front
+            return pareto_front(problem, starts=max(8, starts // 4), seed=seed,
+                                time_limit=time_limit, progress=progress)
+        return [search(problem, starts=starts, seed=seed, time_limit=time_limit, progress=progress)]
 
-        rows = front_rows(results)
-        paths = None
 
-        def _front():
-            nonlocal paths
-            paths = write_front(rows, front, title=f"{problem.n_sensors} elements, {problem.mount}")
+def _write_front(problem, results, front: Path) -> tuple[list[dict], list[Path]]:
+    from gfopt.search import front_rows, write_front
 
-        _write(_front, front, "--front")
-        _print_front(out, rows, paths)
-        result = min(results, key=lambda r: (not r.feasible, r.gdop))
-    else:
-        result = results[0]
-    _print_summary(out, result)
+    rows = front_rows(results)
+    paths: list[Path] = []
+
+    def write():
+        paths.extend(write_front(rows, front, title=f"{problem.n_sensors} elements, {problem.mount}"))
+
+    _write(write, front, "--front")
+    return rows, paths
+
+
+def _write_layout(result, *, edge, output, plot) -> list[Path]:
+    """Write the layout (-o) and its figure (--plot); return the paths written."""
     layout = result.layout
     if edge is not None:
         layout = layout.scaled_to(edge, "m")
+    written = []
     if output is not None:
         from gfopt.interchange import write_layout
 
         _write(lambda: write_layout(layout, output), output, "-o")
-        out.print(f"wrote {output}")
+        written.append(output)
     if plot is not None:
         from gfopt.export.plot import plot_layout
 
         _write(lambda: plot_layout(layout, plot, title=f"{layout.name}: GDOP {result.gdop:.4f}"),
                plot, "--plot")
-        out.print(f"wrote {plot}")
+        written.append(plot)
+    return written
 
 
-def _print_front(console, rows, paths) -> None:
+def _print_front(console, rows) -> None:
     from rich.table import Table
 
     table = Table(title="kappa-GDOP front (GDOP + t kappa)")
@@ -198,42 +205,35 @@ def _print_front(console, rows, paths) -> None:
         table.add_row(f"{r['weight']:g}", f"{r['kappa']:.6f}", f"{r['gdop']:.6f}", r["coupling"],
                       "no" if r["dominated"] else "yes")
     console.print(table)
-    console.print("wrote " + ", ".join(str(p) for p in paths))
 
 
 def _print_summary(console, result) -> None:
+    """The summary table, from :meth:`gfopt.search.SearchResult.summary` (the same as --json)."""
     from rich.table import Table
 
-    p, m, b = result.problem, result.metrics, result.bounds
+    p, s = result.problem, result.summary()
+    b = s["bounds"]
     what = f"{p.n_units} triaxial chips" if p.triaxial else f"{p.n_units} single-axis elements"
     table = Table(title=f"gfopt search: {what}, mount {p.mount}"
                   f"{', aligned' if p.aligned else ''}, decouple {p.decouple}", show_header=False)
     table.add_column("quantity")
     table.add_column("value")
-    table.add_row("kappa", f"{m.kappa:.6f}")
-    table.add_row("GDOP", f"{m.gdop:.7f} (angular {m.gdop_angular:.6f}, linear {m.gdop_linear:.6f})")
-    table.add_row("lower bound", f"{b.best:.7f} (analytic {b.analytic:.6f}"
-                  + (f", certified {b.certified:.6f}" if b.certified is not None else "")
-                  + (f", relaxation {b.relaxation:.6f}" if b.relaxation is not None else "")
-                  + (f", exact {b.exact:.6f}" if b.exact is not None else "") + ")")
-    table.add_row("gap", f"{result.gap:.7f} ({100 * result.gap / b.best:.3f} %)")
-    coupling = m.coupling_label
-    if not result.feasible:
-        coupling += f" (RECURSIVE: no {p.decouple}-decoupled layout found; residual {result.violation:.2g})"
+    table.add_row("kappa", f"{s['kappa']:.6f}")
+    table.add_row("GDOP", f"{s['gdop']:.7f} (angular {s['gdop_angular']:.6f}, "
+                  f"linear {s['gdop_linear']:.6f})")
+    parts = [f"{name} {b[name]:.6f}" for name in ("analytic", "certified", "relaxation", "exact")
+             if b[name] is not None]
+    table.add_row("lower bound", f"{s['bound']:.7f} ({s['bound_source']}; {', '.join(parts)})")
+    gap = s["gap"]
+    table.add_row("gap", "none reported: no decoupled layout was found" if gap is None
+                  else f"{gap:.7f} ({100 * gap / s['bound']:.3f} %)")
+    coupling = s["coupling"]
+    if not s["decoupled"]:
+        coupling += (f" (RECURSIVE: no {p.decouple}-decoupled layout found; "
+                     f"residual {s['violation']:.2g})")
     table.add_row("coupling (w terms in)", coupling)
-    sym = result.symbolic
-    if sym is None:
-        table.add_row("exact check", "not run")
-    elif "error" in sym:
-        table.add_row("exact check", sym["error"])
-    elif not sym["snapped"]:
-        table.add_row("exact check", "no exact proof: the coordinates do not snap to short exact "
-                      f"values; decoupling holds to a numeric residual of {result.violation:.1e}")
-    else:
-        exact = "both" if sym["decoupled_angular"] and sym["decoupled_linear"] else (
-            "angular" if sym["decoupled_angular"] else "linear" if sym["decoupled_linear"] else "neither")
-        table.add_row("exact check", f"snapped to exact values; parts proved free of w terms: {exact}")
-    table.add_row("starts", f"{result.starts} ({result.method})")
-    table.add_row("time", f"{result.seconds:.1f} s" + (" (time limit reached)" if result.time_limited else ""))
-    table.add_row("seed", str(result.seed))
+    table.add_row("decoupling check", result.check.describe())
+    table.add_row("starts", f"{s['starts']} ({s['method']})")
+    table.add_row("time", f"{s['seconds']:.1f} s" + (" (time limit reached)" if s["time_limited"] else ""))
+    table.add_row("seed", str(s["seed"]))
     console.print(table)

@@ -2,44 +2,46 @@
 
 * :class:`SearchProblem` says what is searched for (elements or chips, mount
   set, alignment, objective, decoupling).
-* :func:`search` runs it: cvxpy relaxation (bounds and seeds), batched
-  multistart local search in JAX/optimistix with an augmented Lagrangian for
-  decoupling, Newton polish, local swaps of discrete choices, exact
-  enumeration of finite design spaces, and the exact symbolic check.
+* :func:`search` runs it in named stages (:mod:`gfopt.search._search`): cvxpy
+  relaxation (bounds and seeds), batched multistart local search in
+  JAX/optimistix with an augmented Lagrangian for decoupling, Newton polish,
+  local swaps of discrete choices, exact enumeration of finite design
+  spaces, and the exact symbolic check.
 * :func:`relax` and :func:`certified_bound` are the convex relaxation and the
   dual certificate on their own; :func:`pareto_front` sweeps kappa against GDOP.
 
-See ``docs/search.md`` for the method and the proofs.
+The names are loaded on first use, so that ``gfopt.search.MOUNTS`` and the
+problem's vocabularies come without JAX or cvxpy.  See ``docs/search.md`` for
+the method and the proofs.
 """
 
-from gfopt.search._discrete import ExactResult, exact_search
-from gfopt.search._mounts import MOUNTS, Mount, proper_axis_rotations
-from gfopt.search._problem import DECOUPLE_MODES, MIN_CHIPS, OBJECTIVES, SearchProblem
-from gfopt.search._relax import CandidateSet, Relaxation, candidate_set, certified_bound, relax
-from gfopt.search._search import FEASIBLE_TOL, Bounds, SearchResult, analytic_bound, search
+from __future__ import annotations
 
-__all__ = [
-    "DECOUPLE_MODES",
-    "FEASIBLE_TOL",
-    "MIN_CHIPS",
-    "MOUNTS",
-    "OBJECTIVES",
-    "Bounds",
-    "CandidateSet",
-    "ExactResult",
-    "Mount",
-    "Relaxation",
-    "SearchProblem",
-    "SearchResult",
-    "analytic_bound",
-    "candidate_set",
-    "certified_bound",
-    "exact_search",
-    "proper_axis_rotations",
-    "relax",
-    "search",
-]
+import importlib
 
-from gfopt.search._pareto import PARETO_WEIGHTS, front_rows, pareto_front, write_front
+_HOMES = {
+    "gfopt.search._problem": ("DECOUPLE_MODES", "MIN_CHIPS", "OBJECTIVES", "SearchProblem"),
+    "gfopt.search._mounts": ("MOUNTS", "Mount", "proper_axis_rotations"),
+    "gfopt.search._cache": ("enable_compilation_cache",),
+    "gfopt.search._candidates": ("CandidateSet",),
+    "gfopt.search._discrete": ("ExactResult", "exact_search"),
+    "gfopt.search._relax": ("Relaxation", "candidate_set", "certified_bound", "relax"),
+    "gfopt.search._search": ("Bounds", "DecouplingCheck", "SearchResult", "analytic_bound",
+                             "check_budget", "search"),
+    "gfopt.search._pareto": ("PARETO_WEIGHTS", "front_rows", "pareto_front", "write_front"),
+}
+_WHERE = {name: module for module, names in _HOMES.items() for name in names}
 
-__all__ += ["PARETO_WEIGHTS", "front_rows", "pareto_front", "write_front"]
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str):
+    if name not in _WHERE:
+        raise AttributeError(f"module 'gfopt.search' has no attribute {name!r}")
+    value = getattr(importlib.import_module(_WHERE[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return __all__

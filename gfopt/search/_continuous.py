@@ -17,44 +17,70 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from typing import NamedTuple
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import optimistix as optx
+from jaxtyping import Array, Float
 
 from gfopt.search._model import DesignSpace
 from gfopt.search._problem import SearchProblem
 
-__all__ = ["EXPLORE", "MU0", "POLISH", "batch_solver", "random_starts"]
+__all__ = ["EXPLORE", "MU0", "POLISH", "Settings", "Solved", "batch_solver", "random_starts"]
 
-#: Solver settings: (augmented-Lagrangian rounds, BFGS steps per round,
-#: initial mu, growth of mu per round, BFGS tolerance).  Exploration is
-#: cheap and rough; the polish, run on a few designs, is long and tight and
-#: leaves the KKT Newton steps (:mod:`gfopt.search._polish`) little to do.
-EXPLORE = (6, 120, 10.0, 8.0, 1e-9)
-POLISH = (10, 400, 10.0, 6.0, 1e-13)
+
+class Settings(NamedTuple):
+    """Augmented-Lagrangian settings: outer rounds, BFGS steps per round, growth of mu, BFGS tolerance."""
+
+    rounds: int
+    steps: int
+    growth: float
+    tol: float
+
+
+#: Exploration is cheap and rough; the polish, run on a few designs, is long
+#: and tight and leaves the KKT Newton steps (:mod:`gfopt.search._polish`)
+#: little to do.
+EXPLORE = Settings(rounds=6, steps=120, growth=8.0, tol=1e-9)
+POLISH = Settings(rounds=10, steps=400, growth=6.0, tol=1e-13)
+#: The penalty weight mu every solve starts from, and its cap.
 MU0 = 10.0
 MU_MAX = 1e9
 
 
-def batch_solver(problem: SearchProblem, settings=EXPLORE):
+class Solved(eqx.Module):
+    """A batch of local solutions (a JAX pytree; leading axis: the batch).
+
+    ``violation`` is the largest absolute entry of the coupling rows that must
+    vanish (0 without decoupling); a solve that broke down scores ``inf`` in
+    ``objective`` and ``violation``.
+    """
+
+    x: Float[Array, "b p"]
+    lam: Float[Array, "b m"]
+    mu: Float[Array, " b"]
+    objective: Float[Array, " b"]
+    violation: Float[Array, " b"]
+    gdop: Float[Array, " b"]
+    kappa: Float[Array, " b"]
+
+
+def batch_solver(problem: SearchProblem, settings: Settings = EXPLORE):
     """A jitted batched solver.
 
-    ``(x (B,P), slots (B,n), axes (B,n), weight (B,), lam (B,m), mu (B,))
-    -> (x, lam, mu, f, |c|, gdop, kappa)``.  ``|c|`` is the largest
-    absolute entry of the coupling rows that must vanish (0 without
-    decoupling); a start that breaks down scores ``inf``.
+    ``(x (B,P), slots (B,n), axes (B,n), weight (B,), lam (B,m), mu (B,)) -> Solved``.
     """
-    return _batch_solver(dataclasses.replace(problem, weight=0.0), tuple(settings))
+    return _batch_solver(dataclasses.replace(problem, weight=0.0), Settings(*settings))
 
 
 @functools.cache
-def _batch_solver(problem: SearchProblem, settings):
+def _batch_solver(problem: SearchProblem, settings: Settings):
     space = DesignSpace(problem)
     constrained = problem.coupling_rows[1] > problem.coupling_rows[0]
-    outer, inner, _, growth, tol = settings
-    solver = optx.BFGS(rtol=tol, atol=tol)
-    n_rounds = outer if constrained else 2
+    solver = optx.BFGS(rtol=settings.tol, atol=settings.tol)
+    n_rounds = settings.rounds if constrained else 2
 
     def merit(x, args):
         slots, axes, weight, lam, mu = args
@@ -67,18 +93,18 @@ def _batch_solver(problem: SearchProblem, settings):
         viol = jnp.max(jnp.abs(c)) if constrained else jnp.zeros((), x.dtype)
         bad = ~(jnp.isfinite(f) & jnp.isfinite(viol) & jnp.isfinite(g))
         inf = jnp.asarray(jnp.inf, x.dtype)
-        return x, lam, mu, jnp.where(bad, inf, f), jnp.where(bad, inf, viol), g, k
+        return Solved(x, lam, mu, jnp.where(bad, inf, f), jnp.where(bad, inf, viol), g, k)
 
     def solve_one(x0, slots, axes, weight, lam0, mu0):
         def round_(carry, _):
             x, lam, mu = carry
             args = (slots, axes, weight, lam, mu)
-            sol = optx.minimise(merit, solver, x, args, max_steps=inner, throw=False)
+            sol = optx.minimise(merit, solver, x, args, max_steps=settings.steps, throw=False)
             x = jnp.where(jnp.all(jnp.isfinite(sol.value)), sol.value, x)
             if constrained:
                 _, c = space.objective(x, slots, axes, weight)
                 lam = lam + mu * c
-                mu = jnp.minimum(mu * growth, MU_MAX)
+                mu = jnp.minimum(mu * settings.growth, MU_MAX)
             return (x, lam, mu), None
 
         (x, lam, mu), _ = jax.lax.scan(round_, (x0, lam0, mu0), None, length=n_rounds)

@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from gfopt.geometry import centripetal_matrix, regression_matrix
+from gfopt.geometry import coupling_matrix, information_matrix, regression_matrix
 from gfopt.rotations import matrix_to_quaternion, quaternion_to_matrix
 from gfopt.search._mounts import AXES, MOUNTS, proper_axis_rotations
 from gfopt.search._problem import SearchProblem
@@ -104,7 +104,7 @@ class DesignSpace:
         p = self.problem
         positions, directions = self.geometry(x, slots, axes)
         J = regression_matrix(positions, directions)
-        info = J.T @ J + RIDGE * jnp.eye(6, dtype=J.dtype)
+        info = information_matrix(J) + RIDGE * jnp.eye(6, dtype=J.dtype)
         if p.objective == "gdop":
             f = jnp.trace(jnp.linalg.inv(info))
         else:
@@ -117,9 +117,7 @@ class DesignSpace:
                 f = gdop + (p.weight if weight is None else weight) * kappa
         lo, hi = p.coupling_rows
         if hi > lo:
-            K = centripetal_matrix(positions, directions)
-            C = jnp.linalg.solve(info, J.T @ K)
-            c = C[lo:hi].ravel()
+            c = coupling_matrix(positions, directions)[lo:hi].ravel()
         else:
             c = jnp.zeros((1,), J.dtype)
         return f, c
@@ -127,9 +125,7 @@ class DesignSpace:
     def figures(self, x, slots, axes):
         """``(gdop, kappa)`` of a design (not differentiated)."""
         positions, directions = self.geometry(x, slots, axes)
-        J = regression_matrix(positions, directions)
-        info = J.T @ J
-        eig = jnp.linalg.eigvalsh(info)
+        eig = jnp.linalg.eigvalsh(information_matrix(regression_matrix(positions, directions)))
         return jnp.sqrt(jnp.sum(1.0 / eig)), jnp.sqrt(eig[-1] / eig[0])
 
     @property

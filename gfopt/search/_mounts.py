@@ -27,7 +27,7 @@ import itertools
 
 import numpy as np
 
-__all__ = ["AXES", "MOUNTS", "POINT_CAPACITY", "Mount", "mount", "proper_axis_rotations"]
+__all__ = ["AXES", "CORNERS", "MOUNTS", "POINT_CAPACITY", "Mount", "mount", "proper_axis_rotations"]
 
 #: Single-axis elements one discrete point may hold (a triaxial chip's worth).
 POINT_CAPACITY = 3
@@ -35,6 +35,8 @@ POINT_CAPACITY = 3
 #: The body axes, the directions ``--aligned`` allows (up to sign, which
 #: changes neither J^T J nor J^T K).
 AXES = np.eye(3)
+#: The corners of the normalised cube.
+CORNERS = np.asarray(list(itertools.product((1.0, -1.0), repeat=3)))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,12 +71,20 @@ class Mount:
         if self.discrete:
             return self.base.copy()
         ticks = np.linspace(-1.0, 1.0, per_edge)
-        pts = []
-        for b, tan in zip(self.base, self.tangents):
-            for coef in itertools.product(ticks, repeat=self.n_free):
-                pts.append(b + np.asarray(coef) @ tan)
-        pts = np.round(np.asarray(pts), 12) + 0.0
+        coefs = np.stack(np.meshgrid(*[ticks] * self.n_free, indexing="ij"), -1).reshape(-1, self.n_free)
+        # (slots, grid points, 3): every slot's base plus every combination of its tangents.
+        pts = self.base[:, None, :] + np.einsum("gk,skd->sgd", coefs, self.tangents)
+        pts = np.round(pts.reshape(-1, 3), 12) + 0.0
         return np.unique(pts, axis=0)
+
+    def hull_vertices(self) -> np.ndarray:
+        """Points whose convex hull contains the mount set and which belong to it.
+
+        A convex function of the position is largest over the mount set at one
+        of these: the points themselves for a discrete set, the cube's corners
+        for the others (each contains the corners).
+        """
+        return self.base.copy() if self.discrete else CORNERS.copy()
 
 
 def _faces() -> tuple[np.ndarray, np.ndarray]:
@@ -97,14 +107,10 @@ def _edges() -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(base), np.asarray(tangents)
 
 
-def _corners() -> np.ndarray:
-    return np.asarray(list(itertools.product((1.0, -1.0), repeat=3)))
-
-
 def _build() -> dict[str, Mount]:
     fb, ft = _faces()
     eb, et = _edges()
-    corners = _corners()
+    corners = CORNERS
     return {
         "surface": Mount("surface", fb, ft, "anywhere on the cube's surface"),
         "faces": Mount("faces", fb, np.zeros((6, 0, 3)), "the centres of the six faces"),

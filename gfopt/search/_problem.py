@@ -4,16 +4,22 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Literal, get_args
 
 from gfopt.errors import GfoptError
-from gfopt.layout import MIN_SENSORS
 from gfopt.search._mounts import MOUNTS, POINT_CAPACITY
 
-__all__ = ["DECOUPLE_MODES", "MIN_CHIPS", "OBJECTIVES", "SearchProblem"]
+__all__ = ["DECOUPLE_MODES", "MIN_CHIPS", "OBJECTIVES", "Decouple", "Objective", "SearchProblem"]
 
-OBJECTIVES = ("gdop", "kappa", "weighted")
-#: Which rows of the coupling matrix C = S K must vanish.
-DECOUPLE_MODES = {"full": (0, 6), "angular": (0, 3), "linear": (3, 6), "none": (0, 0)}
+#: What is minimised: GDOP, kappa, or ``GDOP + weight * kappa``.
+Objective = Literal["gdop", "kappa", "weighted"]
+OBJECTIVES: tuple[str, ...] = get_args(Objective)
+#: Which parts must be free of w terms.
+Decouple = Literal["full", "angular", "linear", "none"]
+#: Which rows of the coupling matrix C = S K must vanish, per mode.
+DECOUPLE_MODES: dict[str, tuple[int, int]] = dict(
+    zip(get_args(Decouple), ((0, 6), (0, 3), (3, 6), (0, 0)), strict=True)
+)
 #: Two chips leave the rotation about the line through them unobservable
 #: (the Schur complement of J^T J has rank 2), so three is the least.
 MIN_CHIPS = 3
@@ -42,11 +48,13 @@ class SearchProblem:
     triaxial: bool = False
     mount: str = "surface"
     aligned: bool = False
-    objective: str = "gdop"
+    objective: Objective = "gdop"
     weight: float = 0.25
-    decouple: str = "full"
+    decouple: Decouple = "full"
 
     def __post_init__(self) -> None:
+        from gfopt.layout import MIN_SENSORS
+
         if self.mount not in MOUNTS:
             raise GfoptError(
                 f"unknown mount set {self.mount!r} (expected one of {', '.join(MOUNTS)})",

@@ -23,6 +23,24 @@ is not linear in ``w``; those searches are bounded without it.)  Triaxial
 chips are candidates as a whole: chip ``i`` at ``c_i`` has
 ``F_i = G_i G_i^T`` with ``G_i = [[c_i x]; I]`` whatever its rotation.
 
+**Which numbers are bounds.**  A solver's primal objective is accurate only
+to its tolerance, so the value reported is the *dual* (Lagrangian) bound
+below, evaluated by this module for the solver's dual point; it holds for
+any dual point, accurate or not.  Only a solve that ends ``optimal``
+contributes a bound (``optimal_inaccurate`` and failures give ``None``);
+the primal-dual gap is reported beside it.
+
+**Dual bound of the candidate relaxation.**  For any ``Y >= 0``,
+``tr M^-1 >= 2 tr Y^(1/2) - tr(Y M)`` (below), and ``tr(Y M(w)) = sum w_i a_i``
+with ``a_i = tr(Y F_i)``.  On the feasible weights ``J^T K(w) = B w = 0``, so
+``sum w_i a_i = sum w_i (a_i + (B^T nu)_i)`` for any ``nu``, which is at most
+its maximum ``phi`` over ``0 <= w <= 1``, ``sum w = N`` and the point
+capacities (a laminar, hence integral, polytope: greedy solves it exactly).
+Scaling ``Y`` optimally gives ``GDOP^2 >= (tr Y^(1/2))^2 / phi`` for every
+selection.  ``Y = M*^-2`` and ``nu`` from the solver make it tight.  The
+E-optimal bound is dual in the same way: ``lambda_min(M) <= tr(Z M) / tr Z``
+for any ``Z >= 0``, maximised over the same polytope.
+
 **Certificate over the whole mount set** (no decoupling).  For any
 ``Y >= 0`` and any design with information ``M = sum_i j_i j_i^T``,
 ``tr M^-1 >= 2 tr Y^(1/2) - tr(Y M)`` (the minimum over ``M > 0`` of
@@ -34,10 +52,11 @@ chips are candidates as a whole: chip ``i`` at ``c_i`` has
 
 For free directions ``max_theta j^T Y j = lambda_max(Q(r))`` with
 ``Q(r) = G(r)^T Y G(r)``; for axis directions it is the largest of the three
-diagonal entries.  ``phi*`` is bounded above by its maximum over a grid plus
-``L rho``: ``||Q(r) - Q(r')|| <= (2 sqrt(3) ||Y_11|| + 2 ||Y_12||) |r - r'|``
-(``||[r x]|| = |r| <= sqrt 3``) and ``rho`` is the covering radius of the
-grid.  ``Y = M*^-2`` from the candidate relaxation makes the bound tight
+diagonal entries.  (for chips, the trace of ``Q``).  Each is a maximum of convex quadratics in
+``r`` (``G(r) theta`` is affine in ``r``), hence convex, so over the cube its
+maximum is at a corner; every continuous mount set contains the corners and
+lies in the cube, so ``phi*`` is the maximum over the 8 corners, exactly (over
+the points themselves for ``faces`` and ``corners``).  ``Y = M*^-2`` from the candidate relaxation makes the bound tight
 when the candidates contain an optimal support (Kiefer's equivalence
 theorem: ``max_x j^T M*^-2 j = tr M*^-1 / N``).
 """
@@ -49,37 +68,16 @@ import itertools
 import math
 import time
 
-import cvxpy as cp
 import numpy as np
 
+from gfopt.search._candidates import CandidateSet, chip_candidates, chip_rows, element_candidates
 from gfopt.search._mounts import AXES, MOUNTS, POINT_CAPACITY
 from gfopt.search._problem import SearchProblem
 
 __all__ = ["CandidateSet", "Relaxation", "candidate_set", "certified_bound", "relax"]
 
-
-def _cross_matrix(r: np.ndarray) -> np.ndarray:
-    """``[r x]`` with ``[r x] v = r x v`` (batched over leading axes)."""
-    r = np.asarray(r, float)
-    z = np.zeros(r.shape[:-1])
-    x, y, w = r[..., 0], r[..., 1], r[..., 2]
-    return np.stack(
-        [np.stack([z, -w, y], -1), np.stack([w, z, -x], -1), np.stack([-y, x, z], -1)], -2
-    )
-
-
-def _centripetal_rows(r: np.ndarray, th: np.ndarray) -> np.ndarray:
-    dot = np.sum(r * th, axis=-1)
-    sq = th * r - dot[..., None]
-    pr = np.stack(
-        [
-            th[..., 0] * r[..., 1] + th[..., 1] * r[..., 0],
-            th[..., 0] * r[..., 2] + th[..., 2] * r[..., 0],
-            th[..., 1] * r[..., 2] + th[..., 2] * r[..., 1],
-        ],
-        -1,
-    )
-    return np.concatenate([sq, pr], -1)
+#: Relative safety margin on a computed bound (rounding in its float evaluation).
+BOUND_MARGIN = 1e-10
 
 
 def candidate_directions(aligned: bool) -> np.ndarray:
@@ -97,94 +95,120 @@ def candidate_directions(aligned: bool) -> np.ndarray:
     return np.asarray(dirs)
 
 
-@dataclasses.dataclass(frozen=True)
-class CandidateSet:
-    """Candidates for the relaxation: per candidate, its point index and direction."""
-
-    points: np.ndarray  # (P, 3)
-    point_of: np.ndarray  # (C,) index into points
-    directions: np.ndarray  # (C, 3) or (C, 3, 3) for chips (identity rotation)
-    info: np.ndarray  # (C, 6, 6) information F_i
-    coupling: np.ndarray  # (C, 6, 6) contribution to J^T K
-    capacity: float  # the most weight one point may carry
-
-
 def candidate_set(problem: SearchProblem, per_edge: int = 5) -> CandidateSet:
     """Grid of the mount set (``per_edge`` ticks per free coordinate) times directions."""
     m = MOUNTS[problem.mount]
     pts = m.grid(per_edge)
     if problem.triaxial:
-        G = np.concatenate([-_cross_matrix(pts), np.broadcast_to(np.eye(3), (len(pts), 3, 3))], 1)
-        # J rows of a chip with axes Theta (rows): Theta @ G^T ... with G = [[-[c x]]^T ...]
-        # Row of axis theta: [(c x theta)^T, theta^T] = theta^T [[c x]^T, I]... see _chip_blocks.
-        Jt = np.concatenate([np.transpose(_cross_matrix(pts), (0, 2, 1)), np.broadcast_to(np.eye(3), (len(pts), 3, 3))], 2)
-        info = np.einsum("pki,pkj->pij", Jt, Jt)
-        Kc = np.stack([_centripetal_rows(pts, np.broadcast_to(AXES[k], pts.shape)) for k in range(3)], 1)
-        coupling = np.einsum("pki,pkj->pij", Jt, Kc)
-        del G
-        return CandidateSet(
-            points=pts,
-            point_of=np.arange(len(pts)),
-            directions=np.broadcast_to(np.eye(3), (len(pts), 3, 3)).copy(),
-            info=info,
-            coupling=coupling,
-            capacity=1.0,
-        )
-    dirs = candidate_directions(problem.aligned)
-    point_of = np.repeat(np.arange(len(pts)), len(dirs))
-    th = np.tile(dirs, (len(pts), 1))
-    r = pts[point_of]
-    j = np.concatenate([np.cross(r, th), th], 1)
-    k = _centripetal_rows(r, th)
-    return CandidateSet(
-        points=pts,
-        point_of=point_of,
-        directions=th,
-        info=np.einsum("ci,cj->cij", j, j),
-        coupling=np.einsum("ci,cj->cij", j, k),
-        capacity=float(POINT_CAPACITY) if m.discrete else math.inf,
-    )
+        return chip_candidates(pts)
+    capacity = float(POINT_CAPACITY) if m.discrete else math.inf
+    return element_candidates(pts, candidate_directions(problem.aligned), capacity)
 
 
 @dataclasses.dataclass(frozen=True)
 class Relaxation:
-    """Result of a candidate relaxation."""
+    """Result of a candidate relaxation.
+
+    ``value`` is a bound valid for every selection from the candidates (A: a
+    lower bound on GDOP; E: an upper bound on lambda_min), or ``None`` when
+    the solve did not end ``optimal``.  ``duality_gap`` is the relative gap
+    between the primal value at the solver's weights and that bound.
+    """
 
     criterion: str  # "A" or "E"
     decoupled: bool
-    value: float  # A: lower bound on GDOP (sqrt of the optimum); E: max lambda_min
+    value: float | None
     weights: np.ndarray
     candidates: CandidateSet
     information: np.ndarray  # sum w_i F_i at the optimum
     status: str
     seconds: float
+    n_sensors: int
+    duality_gap: float | None = None
 
     @property
-    def kappa_bound(self) -> float:
-        """For E: the implied lower bound ``sqrt(N / (6 lambda*))`` on kappa."""
-        n = float(np.sum(self.weights)) * (3 if self.candidates.directions.ndim == 3 else 1)
-        return math.sqrt(n / (6 * self.value)) if self.criterion == "E" else math.nan
+    def kappa_bound(self) -> float | None:
+        """For E: ``sqrt(N / (6 lambda*))``, a lower bound on kappa (``tr M >= N``)."""
+        if self.criterion != "E" or self.value is None:
+            return None
+        return math.sqrt(self.n_sensors / (6 * self.value))
 
     def rounded(self, n_units: int) -> np.ndarray:
         """Indices of the ``n_units`` largest weights that respect point capacity."""
-        order = np.argsort(-self.weights, kind="stable")
-        used: dict[int, int] = {}
-        chosen = []
-        cap = self.candidates.capacity
-        for i in order:
-            p = int(self.candidates.point_of[i])
-            if used.get(p, 0) + 1 > cap:
-                continue
-            used[p] = used.get(p, 0) + 1
-            chosen.append(int(i))
-            if len(chosen) == n_units:
-                break
-        return np.asarray(chosen)
+        return _greedy(self.weights, self.candidates, n_units)
 
     def sampled(self, n_units: int, rng: np.random.Generator) -> np.ndarray:
         """A randomised rounding: ``n_units`` candidates drawn with probability ~ w."""
         p = np.clip(self.weights, 0, None) + 1e-9
         return rng.choice(len(p), size=n_units, replace=False, p=p / p.sum())
+
+
+def _greedy(values: np.ndarray, cands: CandidateSet, n: int) -> np.ndarray:
+    """The ``n`` candidates of largest value that respect point capacity (stable order).
+
+    The capacities and ``sum w = n`` form a laminar system, so this greedy
+    choice also maximises ``values . w`` over the fractional polytope.
+    """
+    used: dict[int, int] = {}
+    chosen = []
+    for i in np.argsort(-values, kind="stable"):
+        p = int(cands.point_of[i])
+        if used.get(p, 0) + 1 > cands.capacity:
+            continue
+        used[p] = used.get(p, 0) + 1
+        chosen.append(int(i))
+        if len(chosen) == n:
+            break
+    return np.asarray(chosen, dtype=np.int64)
+
+
+def _polytope_max(values: np.ndarray, cands: CandidateSet, n: int) -> float:
+    """``max values . w`` over ``0 <= w <= 1``, ``sum w = n``, point capacities."""
+    chosen = _greedy(values, cands, n)
+    return float(np.sum(values[chosen])) if len(chosen) == n else math.inf
+
+
+def _psd_part(Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(Y, eigenvalues)`` of the nearest symmetric PSD matrix (negative eigenvalues clipped)."""
+    Y = (np.asarray(Y, float) + np.asarray(Y, float).T) / 2
+    evals, evecs = np.linalg.eigh(Y)
+    evals = np.clip(evals, 0.0, None)
+    return (evecs * evals) @ evecs.T, evals
+
+
+def _multiplier_shifts(cands: CandidateSet, decoupled: bool, nu) -> list[np.ndarray]:
+    """Per-candidate shifts ``B^T nu`` to try (any shift gives a valid bound)."""
+    shifts = [np.zeros(len(cands.info))]
+    if decoupled and nu is not None:
+        b = cands.coupling.reshape(len(cands.info), 36) @ np.asarray(nu, float).ravel()
+        shifts += [b, -b]
+    return shifts
+
+
+def a_dual_bound(cands: CandidateSet, n: int, Y: np.ndarray, *, decoupled: bool = False,
+                 nu=None) -> float | None:
+    """The dual lower bound on GDOP over selections of `n` candidates, from ``Y >= 0``.
+
+    See the module docstring; `nu` (36 entries) multiplies ``J^T K = 0`` when
+    `decoupled`.  ``None`` when ``Y`` gives no bound.
+    """
+    Y, evals = _psd_part(Y)
+    tr_sqrt = float(np.sum(np.sqrt(evals)))
+    a = np.einsum("ij,cij->c", Y, cands.info)
+    phis = [_polytope_max(a + shift, cands, n) for shift in _multiplier_shifts(cands, decoupled, nu)]
+    phi = min(phis) * (1 + BOUND_MARGIN)
+    if not (tr_sqrt > 0 and 0 < phi < math.inf):
+        return None
+    return math.sqrt(tr_sqrt**2 / phi) * (1 - BOUND_MARGIN)
+
+
+def e_dual_bound(cands: CandidateSet, n: int, Z: np.ndarray) -> float | None:
+    """An upper bound on ``max lambda_min`` over selections of `n` candidates, from ``Z >= 0``."""
+    Z, evals = _psd_part(Z)
+    if not np.sum(evals) > 0:
+        return None
+    phi = _polytope_max(np.einsum("ij,cij->c", Z, cands.info), cands, n)
+    return phi / float(np.sum(evals)) * (1 + BOUND_MARGIN) if math.isfinite(phi) else None
 
 
 def relax(
@@ -203,28 +227,30 @@ def relax(
         decoupled: add ``J^T K = 0``; default: when ``problem.decouple == "full"``.
         per_edge: grid ticks per free coordinate of the mount set.
     """
+    import cvxpy as cp
+
+    if criterion not in ("A", "E"):
+        raise ValueError(f"criterion must be 'A' or 'E', got {criterion!r}")
     cands = candidates if candidates is not None else candidate_set(problem, per_edge)
     if decoupled is None:
         decoupled = problem.decouple == "full"
     n = problem.n_units
     c = len(cands.info)
     w = cp.Variable(c)
-    M = sum_info = cp.reshape(cands.info.reshape(c, 36).T @ w, (6, 6), order="F")
+    sum_info = cp.reshape(cands.info.reshape(c, 36).T @ w, (6, 6), order="F")
     cons = [w >= 0, w <= 1, cp.sum(w) == n]
     if np.isfinite(cands.capacity):
-        npts = len(cands.points)
-        A = np.zeros((npts, c))
+        A = np.zeros((len(cands.points), c))
         A[cands.point_of, np.arange(c)] = 1.0
         cons.append(A @ w <= cands.capacity)
+    coupling = cands.coupling.reshape(c, 36).T @ w == 0
     if decoupled:
-        cons.append(cands.coupling.reshape(c, 36).T @ w == 0)
+        cons.append(coupling)
     M = (sum_info + sum_info.T) / 2
     if criterion == "A":
         prob = cp.Problem(cp.Minimize(cp.tr_inv(M)), cons)
-    elif criterion == "E":
-        prob = cp.Problem(cp.Maximize(cp.lambda_min(M)), cons)
     else:
-        raise ValueError(f"criterion must be 'A' or 'E', got {criterion!r}")
+        prob = cp.Problem(cp.Maximize(cp.lambda_min(M)), cons)
     t0 = time.perf_counter()
     try:
         prob.solve(solver=cp.CLARABEL)
@@ -233,49 +259,46 @@ def relax(
     seconds = time.perf_counter() - t0
     weights = np.clip(np.asarray(w.value if w.value is not None else np.zeros(c)), 0.0, 1.0)
     info = np.einsum("c,cij->ij", weights, cands.info)
-    if prob.status not in ("optimal", "optimal_inaccurate"):
-        value = math.inf if criterion == "A" else 0.0
-    elif criterion == "A":
-        # The solver's objective is only accurate to its tolerance; a lower
-        # bound must not be rounded up, so take the smaller of the reported
-        # optimum and the value at the returned (feasible) weights, minus the
-        # solver's duality-gap tolerance.
-        value = math.sqrt(max(0.0, min(float(prob.value), float(np.trace(np.linalg.inv(info))))) * (1 - 1e-7))
-    else:
-        value = float(prob.value) * (1 + 1e-7)
-    return Relaxation(criterion, bool(decoupled), value, weights, cands, info, prob.status, seconds)
+    value, gap = _dual_value(prob.status, criterion, cands, n, info,
+                             coupling.dual_value if decoupled else None, decoupled)
+    return Relaxation(criterion, bool(decoupled), value, weights, cands, info, prob.status, seconds,
+                      problem.n_sensors, gap)
 
 
-def certified_bound(problem: SearchProblem, Y: np.ndarray, *, per_edge: int = 201) -> float:
+def _dual_value(status, criterion, cands, n, info, nu, decoupled):
+    """``(bound, relative primal-dual gap)`` at the solver's point; ``(None, None)`` unless optimal."""
+    evals = np.linalg.eigvalsh(info)
+    if status != "optimal" or not evals[0] > 0:
+        return None, None
+    if criterion == "A":
+        Minv = np.linalg.inv(info)
+        value = a_dual_bound(cands, n, Minv @ Minv, decoupled=decoupled, nu=nu)
+        primal = math.sqrt(float(np.trace(Minv)))
+        return value, None if value is None else (primal - value) / primal
+    vecs = np.linalg.eigh(info)[1]
+    near = evals <= evals[0] * (1 + 1e-6) + 1e-12
+    Z = vecs[:, near] @ vecs[:, near].T
+    value = e_dual_bound(cands, n, Z)
+    return value, None if value is None else (value - float(evals[0])) / value
+
+
+def certified_bound(problem: SearchProblem, Y: np.ndarray) -> float:
     """The certified lower bound on GDOP over the whole mount set from a dual matrix ``Y``.
 
-    See the module docstring.  Valid for any symmetric PSD ``Y``.
+    See the module docstring: ``phi*`` is a maximum of convex functions of
+    the position, attained at the mount set's hull vertices (the cube's
+    corners, or the points of a discrete set), so no grid is needed.  Valid
+    for any symmetric ``Y`` (its PSD part is used).
     """
-    Y = (np.asarray(Y, float) + np.asarray(Y, float).T) / 2
-    evals, evecs = np.linalg.eigh(Y)
-    evals = np.clip(evals, 0.0, None)
-    Y = (evecs * evals) @ evecs.T
+    Y, evals = _psd_part(Y)
     tr_sqrt = float(np.sum(np.sqrt(evals)))
-    m = MOUNTS[problem.mount]
-    pts = m.grid(per_edge)
-    S = _cross_matrix(pts)  # [r x]
-    # j = [[r x]; I] theta = G theta
-    G = np.concatenate([S, np.broadcast_to(np.eye(3), S.shape)], 1)  # (P, 6, 3)
-    Q = np.einsum("pki,kl,plj->pij", G, Y, G)
+    Gt = chip_rows(MOUNTS[problem.mount].hull_vertices())  # G(r)^T, (P, 3, 6)
+    Q = np.einsum("pki,ij,plj->pkl", Gt, Y, Gt)  # G^T Y G, (P, 3, 3)
     if problem.triaxial:
         phi = np.trace(Q, axis1=1, axis2=2)
-        factor = 3.0
     elif problem.aligned:
         phi = np.max(np.diagonal(Q, axis1=1, axis2=2), axis=1)
-        factor = 1.0
     else:
         phi = np.linalg.eigvalsh(Q)[:, -1]
-        factor = 1.0
-    lip = factor * (2 * math.sqrt(3) * np.linalg.norm(Y[:3, :3], 2) + 2 * np.linalg.norm(Y[:3, 3:], 2))
-    step = 2.0 / (per_edge - 1)
-    rho = 0.0 if m.discrete else step * math.sqrt(m.n_free) / 2
-    phi_max = float(np.max(phi)) + lip * rho
-    # Guard against rounding in the eigen-decompositions.
-    phi_max *= 1 + 1e-12
-    bound2 = tr_sqrt**2 / (problem.n_units * phi_max)
-    return math.sqrt(bound2)
+    phi_max = float(np.max(phi)) * (1 + BOUND_MARGIN)
+    return math.sqrt(tr_sqrt**2 / (problem.n_units * phi_max)) * (1 - BOUND_MARGIN)
