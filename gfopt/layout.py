@@ -27,18 +27,13 @@ import jax
 import numpy as np
 
 from gfopt.errors import LayoutError
+from gfopt.units import METRES_PER_UNIT
 
 __all__ = ["LENGTH_UNITS", "MIN_SENSORS", "RESERVED_NAMES", "Layout"]
 
 #: Length units a layout may be written in.  ``"normalised"`` means the
 #: paper's convention: the cube has half-edge 1 (``L/2 = 1``).
-LENGTH_UNITS: dict[str, float | None] = {
-    "normalised": None,
-    "m": 1.0,
-    "cm": 1e-2,
-    "mm": 1e-3,
-    "in": 0.0254,
-}
+LENGTH_UNITS: dict[str, float | None] = {"normalised": None, **METRES_PER_UNIT}
 
 #: Symbols used in equations, which sensor ids may not shadow.
 RESERVED_NAMES = frozenset({"L", "w_x", "w_y", "w_z", "t", "I", "E", "S", "N", "O", "Q"})

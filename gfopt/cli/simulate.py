@@ -72,6 +72,7 @@ def simulate(
 
     Prints the RMS and maximum error of each estimated quantity.
     """
+    from gfopt import units
     from gfopt.catalogue import resolve
     from gfopt.errors import GfoptError
     from gfopt.simulate import SensorModel, error_summary, estimate, layout_in_metres
@@ -101,11 +102,11 @@ def simulate(
             quantise=quantise,
             saturate=quantise,
             odr_hz=odr,
-            bias_std=bias_mg * 1e-3 * 9.80665,
-            scale_factor_std=scale_ppm * 1e-6,
-            misalignment_std_rad=misalign_mrad * 1e-3,
-            mount_position_std_m=mount_mm * 1e-3,
-            mount_angle_std_rad=mount_mrad * 1e-3,
+            bias_std=units.mg_to_mps2(bias_mg),
+            scale_factor_std=units.ppm_to_fraction(scale_ppm),
+            misalignment_std_rad=units.mrad_to_rad(misalign_mrad),
+            mount_position_std_m=units.mm_to_m(mount_mm),
+            mount_angle_std_rad=units.mrad_to_rad(mount_mrad),
         )
     options: dict = {}
     if scenario == "csv":

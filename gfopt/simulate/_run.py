@@ -14,6 +14,7 @@ from gfopt.layout import Layout
 from gfopt.simulate._estimate import Estimate, _check_layout_in_metres
 from gfopt.simulate._sensor import SensorModel
 from gfopt.simulate._truth import SCENARIOS, Trajectory, make_trajectory
+from gfopt.units import metres_per
 
 __all__ = ["DEFAULT_EDGE_M", "Run", "error_summary", "layout_in_metres", "sample_times", "simulate"]
 
@@ -33,13 +34,11 @@ def layout_in_metres(layout: Layout, edge_m: float | None = None) -> Layout:
     :data:`DEFAULT_EDGE_M`); a layout in physical units is converted to metres,
     and rescaled to `edge_m` when that is given.
     """
-    from gfopt.layout import LENGTH_UNITS
-
     if edge_m is not None and not (math.isfinite(edge_m) and edge_m > 0):
         raise GfoptError(f"must be positive, got {edge_m}", where="edge")
     if layout.length_unit == "normalised":
         return layout.scaled_to(DEFAULT_EDGE_M if edge_m is None else edge_m, "m")
-    factor = LENGTH_UNITS[layout.length_unit]
+    factor = metres_per(layout.length_unit)
     if layout.cube_edge is not None:
         edge = layout.cube_edge * factor if edge_m is None else edge_m
         return layout.replace(

@@ -31,12 +31,12 @@ import math
 import numpy as np
 
 from gfopt.layout import Layout
-from gfopt.simulate._truth import GRAVITY
+from gfopt.units import g_to_mps2, mg_to_mps2, ug_to_mps2
 
 __all__ = ["ADXL345_LSB", "SensorModel", "chip_axis_index"]
 
 #: ADXL345 full-resolution scale: 3.9 mg per LSB, in m/s^2.
-ADXL345_LSB = 3.9e-3 * GRAVITY
+ADXL345_LSB = mg_to_mps2(3.9)
 
 
 def chip_axis_index(layout: Layout) -> np.ndarray:
@@ -129,7 +129,7 @@ class SensorModel:
         if not self.noise:
             return np.zeros(layout.n_sensors)
         odr = rate_hz if self.odr_hz is None else self.odr_hz
-        density = np.asarray(self.noise_density_ug)[chip_axis_index(layout)] * 1e-6 * GRAVITY
+        density = ug_to_mps2(np.asarray(self.noise_density_ug)[chip_axis_index(layout)])
         return density * math.sqrt(odr / 2.0)
 
     # -- the true geometry ------------------------------------------------------
@@ -185,7 +185,7 @@ class SensorModel:
             draws = rng.standard_normal((n_ticks, exact.shape[1])) * noise_std
             a = a + draws[tick]
         if self.saturate:
-            limit = self.range_g * GRAVITY
+            limit = g_to_mps2(self.range_g)
             a = np.clip(a, -limit, limit)
         if not self.quantise:
             return a, None

@@ -28,6 +28,7 @@ import numpy as np
 
 from gfopt.errors import FormatError, GfoptError
 from gfopt.rotations import matrix_to_quaternion, quaternion_to_matrix
+from gfopt.units import G0
 
 __all__ = [
     "GRAVITY",
@@ -42,8 +43,8 @@ __all__ = [
     "tumble",
 ]
 
-#: Standard gravity (m/s^2); also the ADXL345's "g".
-GRAVITY = 9.80665
+#: Standard gravity (m/s^2); also the ADXL345's "g" (:data:`gfopt.units.G0`).
+GRAVITY = G0
 
 
 @dataclasses.dataclass(frozen=True)
