@@ -8,6 +8,8 @@ import jax
 import pytest
 from hypothesis import HealthCheck, settings
 
+from helpers import require_tools
+
 jax.config.update("jax_enable_x64", True)
 
 settings.register_profile(
@@ -18,6 +20,12 @@ settings.register_profile(
     derandomize=True,
 )
 settings.load_profile("gfopt")
+
+
+def pytest_runtest_setup(item):
+    """``@pytest.mark.requires(TOOL, ...)``: skip without the tools, but fail under CI=true."""
+    for mark in item.iter_markers("requires"):
+        require_tools(*mark.args)
 
 
 @pytest.fixture

@@ -8,9 +8,11 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from hypothesis import strategies as st
 
 from gfopt import Layout
+from gfopt.firmware import TOOL_PACKAGES, find_tool
 
 GFOPT = [sys.executable, "-m", "gfopt"]
 
@@ -20,6 +22,28 @@ def run_cli(*args: str, cwd: str | os.PathLike[str] | None = None, timeout: floa
     return subprocess.run(
         [*GFOPT, *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=timeout
     )
+
+
+def in_ci() -> bool:
+    """True where the CI sets ``CI=true`` (as .ci/run's caller does)."""
+    return os.environ.get("CI", "").strip().lower() in ("true", "1", "yes")
+
+
+def require_tools(*tools: str) -> None:
+    """Skip the calling test when a tool is missing; under CI, fail and name the package.
+
+    In CI a skipped firmware test would hide a missing install step, so there a
+    missing tool is a failure whose message names the Debian package to install.
+    """
+    missing = [tool for tool in tools if find_tool(tool) is None]
+    if not missing:
+        return
+    packages = " ".join(sorted({TOOL_PACKAGES.get(tool, tool) for tool in missing}))
+    message = (f"{', '.join(missing)} not found: install the Debian package(s) {packages} "
+               "(bash .ci/install-firmware-deps.sh)")
+    if in_ci():
+        pytest.fail(f"CI=true and {message}", pytrace=False)
+    pytest.skip(message)
 
 
 def random_layout(rng: np.random.Generator, n: int = 12, *, name: str = "random") -> Layout:

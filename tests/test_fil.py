@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import shutil
 import time
 
 import numpy as np
@@ -15,9 +14,9 @@ from gfopt.fil import Tolerance, open_board, parse_faults, run_fil
 
 from helpers import run_cli
 
-needs_qemu = pytest.mark.skipif(
-    shutil.which("qemu-system-arm") is None or shutil.which("arm-none-eabi-gcc") is None,
-    reason="qemu-system-arm / gcc-arm-none-eabi not installed (.ci/install-firmware-deps.sh)")
+# Every board here is built from the C sources: the host board with gcc.
+pytestmark = pytest.mark.requires("gcc")
+needs_qemu = pytest.mark.requires("qemu-system-arm", "arm-none-eabi-gcc")
 
 FAULTS = "drop=0.003,flip=0.003,burst=0.02,stall=0.01"
 

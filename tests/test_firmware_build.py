@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import shutil
 import struct
 import subprocess
 
@@ -18,8 +17,7 @@ from gfopt.firmware import build_firmware, patch_bin, patch_elf, verify_bin, ver
 
 from helpers import run_cli
 
-pytestmark = pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None,
-                                reason="gcc-arm-none-eabi not installed")
+pytestmark = pytest.mark.requires("arm-none-eabi-gcc")
 
 FLASH, RAM_START, RAM_SIZE = 512 * 1024, 0x1000_0000, 32 * 1024
 

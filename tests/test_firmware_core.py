@@ -12,6 +12,8 @@ from gfopt.export.c_header import render_c_header
 from gfopt.firmware import build
 from gfopt.simulate import SensorModel, estimate, simulate
 
+pytestmark = pytest.mark.requires("gcc")
+
 EDGE = 0.05
 RATE = 100.0
 FRAMES = 400

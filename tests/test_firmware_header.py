@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import re
-import shutil
 import subprocess
 
 import numpy as np
@@ -21,6 +20,8 @@ from gfopt.export.c_header import (
     render_c_header,
     write_c_header,
 )
+
+from helpers import require_tools
 
 EDGE = 0.05
 
@@ -75,8 +76,7 @@ def _compile_and_dump(tmp_path, header: str, compiler: str) -> np.ndarray:
 @pytest.mark.parametrize("name", ["hm2017-proposed", "hm2017-a1", "hm2017-a2", "hm2017-a3"])
 @pytest.mark.parametrize("compiler", ["gcc", "clang"])
 def test_header_compiles_and_holds_S_and_C(tmp_path, name, compiler):
-    if shutil.which(compiler) is None:
-        pytest.skip(f"{compiler} not installed (.ci/install-firmware-deps.sh)")
+    require_tools(compiler)
     layout = load(name)
     header = render_c_header(layout, edge_m=EDGE, fixed_point=True)
     out = _compile_and_dump(tmp_path, header, compiler)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import ctypes
-import shutil
 import subprocess
 
 import numpy as np
@@ -15,6 +14,10 @@ from gfopt.catalogue import load
 from gfopt.export.c_header import render_c_header
 from gfopt.fil.protocol import MSG, FrameDecoder, cobs_decode, cobs_encode, crc16, encode_frame
 from gfopt.firmware import build
+
+from helpers import require_tools
+
+pytestmark = pytest.mark.requires("gcc")
 
 MAX_BODY = 160
 MAX_WIRE = MAX_BODY + 6
@@ -151,8 +154,7 @@ def test_lpc_uart_divisors(lib, baud):
 
 def test_fuzz_target_runs(tmp_path):
     """A short libFuzzer run of the C frame decoder finds no crash (CI runs the same)."""
-    if shutil.which("clang") is None:
-        pytest.skip("clang not installed (.ci/install-firmware-deps.sh)")
+    require_tools("clang", "libfuzzer")
     header = render_c_header(load("hm2017-proposed"), edge_m=0.05, fixed_point=True)
     fuzzer = build("fuzz", header).program
     corpus = tmp_path / "corpus"

@@ -14,15 +14,26 @@ from pathlib import Path
 from gfopt._atomic import write_bytes_atomic
 from gfopt.errors import GfoptError
 from gfopt.export.c_header import render_c_header
-from gfopt.firmware._build import TARGETS, Build, build, cache_root, require_tool, source_root
+from gfopt.firmware._build import (
+    TARGETS,
+    TOOL_PACKAGES,
+    Build,
+    build,
+    cache_root,
+    find_tool,
+    require_tool,
+    source_root,
+)
 from gfopt.firmware.checksum import patch_bin, patch_elf, verify_bin, verify_elf
 
 __all__ = [
     "TARGETS",
+    "TOOL_PACKAGES",
     "Build",
     "build",
     "build_firmware",
     "cache_root",
+    "find_tool",
     "patch_bin",
     "patch_elf",
     "require_tool",

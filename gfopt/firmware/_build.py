@@ -69,10 +69,13 @@ _ARM = ["-mcpu=cortex-m3", "-mthumb", "-O2", "-ffunction-sections", "-fdata-sect
 _HOT = "src/gfopt_estimator.c"
 _HOT_OPT = "-O3"
 _INSTALL_HINT = "install it with .ci/install-firmware-deps.sh (Debian: {pkg})"
-_TOOLS = {"gcc": "gcc", "arm-none-eabi-gcc": "gcc-arm-none-eabi",
-          "arm-none-eabi-objcopy": "binutils-arm-none-eabi",
-          "arm-none-eabi-size": "binutils-arm-none-eabi", "clang": "clang",
-          "qemu-system-arm": "qemu-system-arm"}
+#: The Debian package that provides each tool the builds and the board runners need.
+#: ``libfuzzer`` is clang's libFuzzer runtime, which Debian ships apart from clang
+#: (``libclang-rt-dev`` tracks the default clang, as the ``clang`` package does).
+TOOL_PACKAGES = {"gcc": "gcc", "arm-none-eabi-gcc": "gcc-arm-none-eabi",
+                 "arm-none-eabi-objcopy": "binutils-arm-none-eabi",
+                 "arm-none-eabi-size": "binutils-arm-none-eabi", "clang": "clang",
+                 "libfuzzer": "libclang-rt-dev", "qemu-system-arm": "qemu-system-arm"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -100,12 +103,29 @@ def cache_root() -> Path:
     return base / "firmware"
 
 
+def find_tool(name: str) -> str | None:
+    """Absolute path of tool `name` (a program, or ``libfuzzer``: clang's runtime archive)."""
+    if name != "libfuzzer":
+        return shutil.which(name)
+    clang = shutil.which("clang")
+    if clang is None:
+        return None
+    proc = subprocess.run([clang, "--print-runtime-dir"], capture_output=True, text=True)
+    runtime_dir = Path(proc.stdout.strip()) if proc.returncode == 0 else None
+    if runtime_dir is None or not runtime_dir.is_dir():
+        return None
+    # clang <= 15 names it libclang_rt.fuzzer-ARCH.a, later ones libclang_rt.fuzzer.a in a
+    # per-target directory: either lies in the directory clang itself reports.
+    found = sorted(runtime_dir.glob("libclang_rt.fuzzer*.a"))
+    return str(found[0]) if found else None
+
+
 def require_tool(name: str) -> str:
     """Absolute path of tool `name`, or a GfoptError saying which package provides it."""
-    path = shutil.which(name)
+    path = find_tool(name)
     if path is None:
-        raise GfoptError(f"{name} not found; " + _INSTALL_HINT.format(pkg=_TOOLS.get(name, name)),
-                         where="firmware")
+        hint = _INSTALL_HINT.format(pkg=TOOL_PACKAGES.get(name, name))
+        raise GfoptError(f"{name} not found; {hint}", where="firmware")
     return path
 
 
@@ -152,6 +172,7 @@ def _compile(target: str, work: Path, defines: dict[str, str]) -> Build:
         return Build(target, work, out)
     if target == "fuzz":
         out = work / name
+        require_tool("libfuzzer")
         _run([require_tool("clang"), *_WARN, "-g", "-O1",
               "-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=all",
               *incs, *dflags, *srcs, "-o", str(out)], work)
