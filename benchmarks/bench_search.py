@@ -35,6 +35,7 @@ from gfopt.interchange import read_layout, write_layout
 from gfopt.search import SearchProblem, search
 from gfopt.search._continuous import random_starts
 from gfopt.search._mounts import MOUNTS
+from gfopt.study import provenance
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "results" / "search"
@@ -199,6 +200,7 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="fewer sizes, starts and seeds (~4 min)")
     args = ap.parse_args(argv)
     quick = args.quick
+    record = provenance.start(argv)
     t_all = time.perf_counter()
     print("1. four triaxial chips", flush=True)
     c4 = chips4()
@@ -267,6 +269,7 @@ def main(argv=None):
     write_text_atomic(OUT / "bench_search.json", json.dumps(
         {"chips4": c4, "default": d, "best12": {"gdop": b.gdop, "kappa": b.kappa, "bounds": b.bounds.as_dict()},
          "table": rows, "baseline": base}, indent=2))
+    record.write(OUT, seeds=sorted({0, 1, 99, *(r["seed"] for r in base)}))
 
 
 if __name__ == "__main__":

@@ -30,6 +30,7 @@ from gfopt import analyse, catalogue
 from gfopt._atomic import write_text_atomic
 from gfopt.errors import GfoptError
 from gfopt.export.plot import save_figure
+from gfopt.study import provenance
 from gfopt.interchange import read_layout
 from gfopt.simulate import (
     SensorModel,
@@ -71,6 +72,7 @@ def main(argv=None) -> None:
     parser.add_argument("--search", type=Path, default=Path("results/search"))
     parser.add_argument("--out", type=Path, default=Path("results/gdop_vs_error"))
     args = parser.parse_args(argv)
+    record = provenance.start(argv)
     model = SensorModel.adxl345()
     rows = []
     for label, layout in candidate_layouts(args.search):
@@ -231,6 +233,7 @@ def main(argv=None) -> None:
     fig.suptitle("RMS estimation error against GDOP and its parts (tumble, ADXL345)")
     fig.tight_layout()
     save_figure(fig, args.out / "gdop_vs_error.png")
+    record.write(args.out, seeds=range(args.seeds))
 
 
 if __name__ == "__main__":

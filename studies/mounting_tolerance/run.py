@@ -34,6 +34,7 @@ import numpy as np
 from gfopt import catalogue, centripetal_matrix, regression_matrix
 from gfopt._atomic import write_text_atomic
 from gfopt.export.plot import save_figure
+from gfopt.study import provenance
 from gfopt.simulate import (
     GRAVITY,
     SensorModel,
@@ -80,6 +81,7 @@ def main(argv=None) -> None:
     parser.add_argument("--layout", default="hm2017-proposed")
     parser.add_argument("--out", type=Path, default=Path("results/mounting_tolerance"))
     args = parser.parse_args(argv)
+    record = provenance.start(argv)
     layout = layout_in_metres(catalogue.load(args.layout), args.edge)
     _, _, S_nom, _ = layout_matrices(layout)
     rows = []
@@ -196,6 +198,7 @@ def main(argv=None) -> None:
     )
     fig.tight_layout()
     save_figure(fig, args.out / "mounting_tolerance.png")
+    record.write(args.out, seeds=range(max(args.draws, 3)))
 
 
 if __name__ == "__main__":

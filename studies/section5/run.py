@@ -23,6 +23,7 @@ import numpy as np
 from gfopt import catalogue
 from gfopt._atomic import write_text_atomic
 from gfopt.export.plot import save_figure
+from gfopt.study import provenance
 from gfopt.simulate import (
     GRAVITY,
     SensorModel,
@@ -99,6 +100,7 @@ def main(argv=None) -> None:
     parser.add_argument("--out", type=Path, default=Path("results/section5"))
     args = parser.parse_args(argv)
     out: Path = args.out
+    record = provenance.start(argv)
     layout = layout_in_metres(catalogue.load("hm2017-proposed"), args.edge)
     bias = table1_bias_per_element(layout)
     _, _, S, _ = layout_matrices(layout)
@@ -359,6 +361,7 @@ def main(argv=None) -> None:
         "",
     ]
     write_text_atomic(out / "summary.md", "\n".join(lines))
+    record.write(out, seeds=range(args.seeds))
     print("\n".join(lines))
 
 

@@ -1,0 +1,64 @@
+"""``gfopt study``: run a study into results/ with its provenance, list studies, check results."""
+
+from __future__ import annotations
+
+import sys
+from typing import Annotated
+
+import typer
+
+from gfopt.cli._app import app
+from gfopt.errors import GfoptError
+
+
+@app.command()
+def study(
+    name: Annotated[
+        str | None, typer.Argument(metavar="[NAME]", help="A study: a folder of studies/.")
+    ] = None,
+    run_all: Annotated[bool, typer.Option("--all", help="Run every study.")] = False,
+    list_: Annotated[bool, typer.Option("--list", help="List the studies and their state.")] = False,
+    check: Annotated[
+        bool,
+        typer.Option(
+            "--check",
+            help="List results whose code or inputs changed since they were made; "
+            "exit 1 when one is stale or missing.",
+        ),
+    ] = False,
+) -> None:
+    """Run studies/NAME into results/NAME (atomically, with provenance.json)."""
+    from gfopt import study as lib
+
+    chosen = [flag for flag, on in (("NAME", name is not None), ("--all", run_all),
+                                    ("--list", list_), ("--check", check)) if on]
+    if len(chosen) != 1:
+        raise GfoptError(
+            "give exactly one of NAME, --all, --list, --check"
+            + (f" (got {', '.join(chosen)})" if chosen else ""),
+            where="study",
+        )
+    root = lib.find_root()
+    if name is not None or run_all:
+        names = lib.study_order(root, [name] if name is not None else None)
+        for each in names:
+            typer.echo(f"running studies/{each} ...", err=True)
+            folder = lib.run_study(each, root)
+            typer.echo(f"wrote {folder.relative_to(root)}/ ({lib.FILE_NAME} included)", err=True)
+        return
+    statuses = {s.name: s for s in lib.check(root)}
+    if list_:
+        for each in lib.study_names(root):
+            state = statuses[each].state if each in statuses else "missing"
+            typer.echo(f"{each:22s} {state:10s} {lib.description(root, each)}")
+        return
+    failing = False
+    for status in statuses.values():
+        typer.echo(f"{status.name:22s} {status.state}")
+        for change in status.changes:
+            typer.echo(f"    {change}")
+        failing |= status.failing
+    if failing:
+        typer.echo("stale or missing results: rerun them with 'gfopt study NAME'", err=True)
+        sys.stdout.flush()
+        sys.exit(1)  # (a typer.Exit would come back from the app as a return value)

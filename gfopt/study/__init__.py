@@ -1,0 +1,26 @@
+"""Reproducible studies: run ``studies/NAME/`` into ``results/NAME/`` with a provenance.
+
+- :func:`start` / :class:`Recorder` (in :mod:`gfopt.study.provenance`): what a
+  study or benchmark calls to write ``provenance.json`` beside its results;
+- :func:`run_study`, :func:`run_all`, :func:`check`, :func:`study_names`
+  (in :mod:`gfopt.study.runner`): what ``gfopt study`` calls.
+"""
+
+from gfopt.study.provenance import FILE_NAME, Recorder, find_root, read_provenance, staleness, start
+from gfopt.study.runner import Status, check, description, run_all, run_study, study_names, study_order
+
+__all__ = [
+    "FILE_NAME",
+    "Recorder",
+    "Status",
+    "check",
+    "description",
+    "find_root",
+    "read_provenance",
+    "run_all",
+    "run_study",
+    "staleness",
+    "start",
+    "study_names",
+    "study_order",
+]
