@@ -1,60 +1,61 @@
 """gfopt: design, analysis and firmware export of gyro-free IMUs.
 
 The public surface is re-exported here; import names from ``gfopt``.
+
+The names are loaded on first use (PEP 562), so that ``import gfopt`` and the
+command line start without NumPy, JAX or sympy; ``from gfopt import Layout``
+works as usual.  JAX is set up for gfopt (float64, the Layout as a pytree)
+whenever it is imported, before or after gfopt: see :mod:`gfopt._jax`.
 """
 
-from gfopt.errors import FormatError, GfoptError, LayoutError, RankDeficientError
-from gfopt.layout import Layout
-from gfopt.geometry import (
-    LayoutMetrics,
-    analyse,
-    centripetal_matrix,
-    condition_number,
-    coupling_matrix,
-    estimator_matrix,
-    gdop,
-    gdop_lower_bound,
-    gdop_parts,
-    omega_products,
-    regression_matrix,
-    specific_force,
-)
+from __future__ import annotations
 
-from gfopt import catalogue, interchange
-from gfopt.interchange import read_layout, write_layout
+import importlib
+
+from gfopt import _jax
 
 __version__ = "0.1.0"
 
+#: Public name -> the module that defines it.
+_EXPORTS = {
+    "FormatError": "gfopt.errors",
+    "GfoptError": "gfopt.errors",
+    "LayoutError": "gfopt.errors",
+    "RankDeficientError": "gfopt.errors",
+    "Layout": "gfopt.layout",
+    "LayoutMetrics": "gfopt.geometry",
+    "analyse": "gfopt.geometry",
+    "centripetal_matrix": "gfopt.geometry",
+    "condition_number": "gfopt.geometry",
+    "coupling_matrix": "gfopt.geometry",
+    "estimator_matrix": "gfopt.geometry",
+    "gdop": "gfopt.geometry",
+    "gdop_lower_bound": "gfopt.geometry",
+    "gdop_parts": "gfopt.geometry",
+    "omega_products": "gfopt.geometry",
+    "regression_matrix": "gfopt.geometry",
+    "specific_force": "gfopt.geometry",
+    "read_layout": "gfopt.interchange",
+    "write_layout": "gfopt.interchange",
+}
+#: Subpackages reachable as attributes (``gfopt.catalogue``) without an import.
+_SUBMODULES = ("catalogue", "interchange", "symbolic")
+
+__all__ = sorted([*_EXPORTS, "catalogue", "interchange", "__version__"])
+
+_jax.configure_when_imported()
+
 
 def __getattr__(name: str):
-    # The exact layer imports sympy; load it on first use.
-    if name == "symbolic":
-        import importlib
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(_EXPORTS[name]), name)
+    elif name in _SUBMODULES:
+        value = importlib.import_module(f"gfopt.{name}")
+    else:
+        raise AttributeError(f"module 'gfopt' has no attribute {name!r}")
+    globals()[name] = value
+    return value
 
-        return importlib.import_module("gfopt.symbolic")
-    raise AttributeError(f"module 'gfopt' has no attribute {name!r}")
 
-__all__ = [
-    "FormatError",
-    "GfoptError",
-    "Layout",
-    "LayoutError",
-    "LayoutMetrics",
-    "RankDeficientError",
-    "analyse",
-    "catalogue",
-    "interchange",
-    "read_layout",
-    "write_layout",
-    "centripetal_matrix",
-    "condition_number",
-    "coupling_matrix",
-    "estimator_matrix",
-    "gdop",
-    "gdop_lower_bound",
-    "gdop_parts",
-    "omega_products",
-    "regression_matrix",
-    "specific_force",
-    "__version__",
-]
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_EXPORTS, *_SUBMODULES})

@@ -29,17 +29,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TYPE_CHECKING
 
-import jax
-
-jax.config.update("jax_enable_x64", True)
-
-import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
 
 from gfopt.errors import RankDeficientError
 from gfopt.layout import Layout
+
+if TYPE_CHECKING:
+    from jaxtyping import Array, Float
 
 __all__ = [
     "COUPLING_TOL",
@@ -82,6 +80,8 @@ def _namespace(*arrays):
     """
     if all(isinstance(a, (np.ndarray, np.generic, float, int, list, tuple)) for a in arrays):
         return np
+    import jax.numpy as jnp  # only here: the CLI's NumPy paths start without JAX
+
     return jnp
 
 
@@ -152,6 +152,8 @@ def information_matrix(J: Float[Array, "n 6"]) -> Float[Array, "6 6"]:
 
 def estimator_matrix(J: Float[Array, "n 6"]) -> Float[Array, "6 n"]:
     """S = (J^T J)^-1 J^T, the least-squares left inverse (eq 22)."""
+    import jax.numpy as jnp
+
     return jnp.linalg.solve(information_matrix(J), J.T)
 
 
@@ -165,12 +167,16 @@ def coupling_matrix(
 
 def condition_number(J: Float[Array, "n 6"]) -> Float[Array, ""]:
     """kappa(J) = sigma_max / sigma_min (eq 23)."""
+    import jax.numpy as jnp
+
     s = jnp.linalg.svd(J, compute_uv=False)
     return s[0] / s[-1]
 
 
 def gdop_parts(J: Float[Array, "n 6"]) -> tuple[Array, Array, Array]:
     """(GDOP, angular GDOP, linear GDOP) from the diagonal of (J^T J)^-1."""
+    import jax.numpy as jnp
+
     diag = jnp.diag(jnp.linalg.inv(information_matrix(J)))
     return jnp.sqrt(jnp.sum(diag)), jnp.sqrt(jnp.sum(diag[:3])), jnp.sqrt(jnp.sum(diag[3:]))
 

@@ -23,7 +23,6 @@ import re
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-import jax
 import numpy as np
 
 from gfopt.errors import LayoutError
@@ -403,4 +402,6 @@ def _unflatten(aux, leaves) -> Layout:
     return layout
 
 
-jax.tree_util.register_pytree_node(Layout, _flatten, _unflatten)
+def _register_pytree(tree_util) -> None:
+    """Register Layout with ``jax.tree_util``; :mod:`gfopt._jax` calls this when JAX is imported."""
+    tree_util.register_pytree_node(Layout, _flatten, _unflatten)
