@@ -279,7 +279,7 @@ def layout_from_csv(text: str, *, name: str = "layout") -> Layout:
 
 
 def read_layout(path: str | os.PathLike[str]) -> Layout:
-    """Read a layout from a ``.json`` or ``.csv`` file.
+    """Read a layout from a ``.json``, ``.csv`` or ``.mat`` file.
 
     Raises:
         FormatError / LayoutError: with the file name in the message.
@@ -287,8 +287,12 @@ def read_layout(path: str | os.PathLike[str]) -> Layout:
     p = Path(path)
     where = str(p)
     suffix = p.suffix.lower()
+    if suffix == ".mat":  # MATLAB interchange (gfopt.export.matlab)
+        from gfopt.export.matlab import read_mat
+
+        return read_mat(p)
     if suffix not in (".json", ".csv"):
-        raise FormatError("is not a .json or .csv layout file", where=where)
+        raise FormatError("is not a .json, .csv or .mat layout file", where=where)
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:

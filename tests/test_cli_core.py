@@ -145,7 +145,7 @@ def test_bad_layout_files_give_one_line_and_exit_2(tmp_path, filename):
     [
         (("show", "no-such-layout"), "unknown catalogue name 'no-such-layout'"),
         (("show", "missing.json"), "missing.json: no such file"),
-        (("show", "notes.txt"), "notes.txt: is not a .json or .csv layout file"),
+        (("show", "notes.txt"), "notes.txt: is not a .json, .csv or .mat layout file"),
         (("show", "garbage.json"), "garbage.json: is not valid JSON"),
         (("show", "garbage.csv"), "garbage.csv: missing column(s)"),
         (("export", "hm2017-a1", "-o", "x.json", "--edge", "-1"), "--edge: must be a positive"),

@@ -105,7 +105,7 @@ def test_read_errors_name_the_file(tmp_path):
         read_layout(bad)
     txt = tmp_path / "layout.txt"
     txt.write_text("")
-    with pytest.raises(GfoptError, match=r"layout\.txt: is not a \.json or \.csv"):
+    with pytest.raises(GfoptError, match=r"layout\.txt: is not a \.json, \.csv or \.mat"):
         read_layout(txt)
     csv = tmp_path / "c.csv"
     csv.write_text("id,chip,x,y,z,dx,dy,dz\na1,,1,0,zero,0,1,0\n")

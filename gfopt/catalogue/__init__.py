@@ -68,6 +68,6 @@ def resolve(spec: str) -> Layout:
     This is what every CLI command that takes LAYOUT calls.
     """
     path = Path(spec)
-    if path.suffix.lower() in (".json", ".csv") or path.exists():
+    if path.suffix.lower() in (".json", ".csv", ".mat") or path.exists():
         return read_layout(path)
     return load(spec)

@@ -19,7 +19,7 @@ from gfopt.cli._app import app
 from gfopt.errors import GfoptError
 
 LayoutArg = Annotated[
-    str, typer.Argument(metavar="LAYOUT", help="A catalogue name or a .json/.csv layout file.")
+    str, typer.Argument(metavar="LAYOUT", help="A catalogue name or a .json/.csv/.mat layout file.")
 ]
 
 
@@ -41,6 +41,7 @@ class ExportFormat(str, Enum):
     json = "json"
     csv = "csv"
     c = "c"
+    mat = "mat"
 
 
 def _write(what, path: Path) -> None:
@@ -64,7 +65,7 @@ def _naming_file(spec: str):
     try:
         yield
     except GfoptError as exc:
-        if Path(spec).suffix.lower() in (".json", ".csv") and not str(exc).startswith(spec):
+        if Path(spec).suffix.lower() in (".json", ".csv", ".mat") and not str(exc).startswith(spec):
             raise exc.located(spec) from None
         raise
 
@@ -167,7 +168,7 @@ def export(
     output: Annotated[Path, typer.Option("--output", "-o", help="File to write.")],
     fmt: Annotated[
         ExportFormat | None,
-        typer.Option("--format", "-f", help="json, csv or c (default: from the file suffix)."),
+        typer.Option("--format", "-f", help="json, csv, c or mat (default: from the file suffix)."),
     ] = None,
     edge: Annotated[
         float | None,
@@ -186,7 +187,7 @@ def export(
 
     _positive(edge, "--edge")
     _positive(rate, "--rate")
-    kind = fmt.value if fmt else {".json": "json", ".csv": "csv", ".h": "c"}.get(
+    kind = fmt.value if fmt else {".json": "json", ".csv": "csv", ".h": "c", ".mat": "mat"}.get(
         output.suffix.lower()
     )
     if kind is None:
@@ -202,7 +203,12 @@ def export(
     else:
         if edge is not None:
             lay = lay.scaled_to(edge, "m")
-        _write(lambda: write_layout(lay, output, fmt=kind), output)
+        if kind == "mat":
+            from gfopt.export.matlab import write_mat
+
+            _write(lambda: write_mat(lay, output), output)
+        else:
+            _write(lambda: write_layout(lay, output, fmt=kind), output)
     typer.echo(f"wrote {output}", err=True)
 
 

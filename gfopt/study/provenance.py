@@ -363,6 +363,8 @@ def start(
     ``gfopt study NAME``.
     """
     caller = sys._getframe(1).f_globals.get("__file__")
+    if caller and _inside(Path(caller), Path(__file__).parent):
+        caller = None  # the runner itself
     if Recorder._active is not None:
         if caller:
             Recorder._active.uses_code(caller)
