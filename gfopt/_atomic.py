@@ -11,6 +11,8 @@ from typing import IO
 
 from gfopt.errors import GfoptError
 
+__all__ = ["atomic_open", "check_writable", "write_bytes_atomic", "write_text_atomic"]
+
 
 def _umask() -> int:
     mask = os.umask(0)
@@ -18,26 +20,43 @@ def _umask() -> int:
     return mask
 
 
+def check_writable(path: str | os.PathLike[str], *, where: str | None = None) -> None:
+    """Raise now if `path` can never be written: it is a directory, or lies under a file.
+
+    Commands call this before long work (a search) so that a bad output path
+    fails at once; :func:`atomic_open` calls it before every write.  A missing
+    parent directory is fine (it is created).
+
+    Raises:
+        GfoptError: naming `where` (default: the path).
+    """
+    target = Path(path)
+    where = str(target) if where is None else where
+    if target.is_dir():
+        raise GfoptError("is a directory; give a file name", where=where)
+    directory = target.parent
+    blocker = next((p for p in (directory, *directory.parents) if p.exists()), None)
+    if blocker is not None and not blocker.is_dir():
+        raise GfoptError(f"cannot write: {blocker} is not a directory", where=where)
+
+
 @contextlib.contextmanager
 def atomic_open(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO]:
     """Open `path` for writing so that it appears whole or not at all.
 
     The content goes to a temporary file in the same directory, which is
-    renamed over `path` only when the block ends without an exception.  The
-    file gets the usual mode (0666 less the umask).
+    renamed over `path` only when the block ends without an exception; on an
+    exception the temporary file is removed and `path` keeps its old content.
+    The file gets the usual mode (0666 less the umask).
 
     Raises:
         GfoptError: `path` is a directory, lies under a file, or cannot be
-            written; the message names the path.
+            written (e.g. the disk is full); the message names the path.
     """
     target = Path(path)
-    directory = target.parent if str(target.parent) else Path(".")
+    directory = target.parent
     where = str(target)
-    if target.is_dir():
-        raise GfoptError("is a directory", where=where)
-    blocker = next((p for p in (directory, *directory.parents) if p.exists()), None)
-    if blocker is not None and not blocker.is_dir():
-        raise GfoptError(f"cannot write: {blocker} is not a directory", where=where)
+    check_writable(target)
     try:
         directory.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=directory)
