@@ -15,6 +15,7 @@ from typing import Annotated
 
 import typer
 
+from gfopt._atomic import check_writable
 from gfopt.cli._app import app
 from gfopt.errors import GfoptError
 
@@ -41,21 +42,6 @@ class ExportFormat(str, Enum):
     json = "json"
     csv = "csv"
     c = "c"
-
-
-def _write(what, path: Path) -> None:
-    """Run the write `what`; an unwritable `path` becomes one line, not a traceback."""
-    if path.is_dir():
-        raise GfoptError("is a directory; give a file name", where=str(path))
-    parent = path.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir():
-        raise GfoptError(f"cannot write: {parent} is not a directory", where=str(path))
-    try:
-        what()
-    except OSError as exc:
-        raise GfoptError(f"cannot write ({exc.strerror or exc})", where=str(path)) from None
 
 
 @contextlib.contextmanager
@@ -194,15 +180,15 @@ def export(
     if fixed_point and kind != "c":
         raise GfoptError("applies to --format c only", where="--fixed-point")
     lay = resolve(layout)
+    check_writable(output)
     if kind == "c":
         from gfopt.export.c_header import write_c_header
 
-        _write(lambda: write_c_header(lay, output, edge_m=edge, sample_rate_hz=rate,
-                                      fixed_point=fixed_point), output)
+        write_c_header(lay, output, edge_m=edge, sample_rate_hz=rate, fixed_point=fixed_point)
     else:
         if edge is not None:
             lay = lay.scaled_to(edge, "m")
-        _write(lambda: write_layout(lay, output, fmt=kind), output)
+        write_layout(lay, output, fmt=kind)
     typer.echo(f"wrote {output}", err=True)
 
 
@@ -216,7 +202,8 @@ def plot(
     from gfopt.export.plot import plot_layout
 
     lay = resolve(layout)
-    _write(lambda: plot_layout(lay, output), output)
+    check_writable(output)
+    plot_layout(lay, output)
     typer.echo(f"wrote {output}", err=True)
 
 

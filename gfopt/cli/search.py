@@ -10,6 +10,7 @@ from typing import Annotated
 
 import typer
 
+from gfopt._atomic import check_writable
 from gfopt.cli._app import app
 from gfopt.errors import GfoptError
 
@@ -69,27 +70,9 @@ def _check_options(sensors, chips, triaxial, starts, time_limit, edge, seed, out
         raise GfoptError("--pareto sweeps GDOP against kappa itself; drop --objective",
                          where="--pareto")
     if output is not None:
-        _check_writable(output, "-o")
+        check_writable(output, where=f"-o {output}")
     if plot is not None:
-        _check_writable(plot, "--plot")
-
-
-def _check_writable(path: Path, option: str) -> None:
-    """Fail before the search if `path` can never be written (a directory, or under a file)."""
-    if path.is_dir():
-        raise GfoptError("is a directory; give a file name", where=f"{option} {path}")
-    parent = path.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir():
-        raise GfoptError(f"cannot write: {parent} is not a directory", where=f"{option} {path}")
-
-
-def _write(what, path: Path, option: str) -> None:
-    try:
-        what()
-    except OSError as exc:
-        raise GfoptError(f"cannot write ({exc.strerror or exc})", where=f"{option} {path}") from None
+        check_writable(plot, where=f"--plot {plot}")
 
 
 @app.command()
@@ -116,7 +99,8 @@ def search(
     _check_options(sensors, chips, triaxial, starts, time_limit, edge, seed, output, plot,
                    pareto, objective)
     if pareto:
-        _check_writable(front.with_name(front.name + ".csv"), "--front")
+        csv = front.with_name(front.name + ".csv")
+        check_writable(csv, where=f"--front {csv}")
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -160,13 +144,7 @@ def search(
         from gfopt.search import write_front
 
         rows = front_rows(results)
-        paths = None
-
-        def _front():
-            nonlocal paths
-            paths = write_front(rows, front, title=f"{problem.n_sensors} elements, {problem.mount}")
-
-        _write(_front, front, "--front")
+        paths = write_front(rows, front, title=f"{problem.n_sensors} elements, {problem.mount}")
         _print_front(out, rows, paths)
         result = min(results, key=lambda r: (not r.feasible, r.gdop))
     else:
@@ -178,13 +156,12 @@ def search(
     if output is not None:
         from gfopt.interchange import write_layout
 
-        _write(lambda: write_layout(layout, output), output, "-o")
+        write_layout(layout, output)
         out.print(f"wrote {output}")
     if plot is not None:
         from gfopt.export.plot import plot_layout
 
-        _write(lambda: plot_layout(layout, plot, title=f"{layout.name}: GDOP {result.gdop:.4f}"),
-               plot, "--plot")
+        plot_layout(layout, plot, title=f"{layout.name}: GDOP {result.gdop:.4f}")
         out.print(f"wrote {plot}")
 
 

@@ -62,10 +62,7 @@ def write_run_csv(run: Run, est: Estimate, path: str | Path) -> None:
     integer = [n.startswith("n_") for n in names]
     fmt = ["%d" if i else "%.10g" for i in integer]
     np.savetxt(buf, table, fmt=fmt, delimiter=",")
-    try:
-        write_text_atomic(path, buf.getvalue())
-    except OSError as exc:
-        raise GfoptError(f"cannot write ({exc.strerror})", where=str(path)) from None
+    write_text_atomic(path, buf.getvalue())  # an unwritable path is a GfoptError naming it
 
 
 def format_summary(run: Run, est: Estimate, summary: dict[str, dict[str, float]]) -> str:
