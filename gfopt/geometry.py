@@ -16,19 +16,27 @@ where ``p`` is the specific force at the body origin and
 is *non-recursive* (decoupled) in its angular part when rows 0-2 of ``C``
 vanish and in its linear part when rows 3-5 vanish.
 
+``S`` is computed from a QR factorisation ``J = Q R`` as ``R^-1 Q^T`` (never
+from the normal equations, which square the condition number), and
+``(J^T J)^-1 = S S^T``.
+
 Figures of merit: ``kappa(J)``, the 2-norm condition number (eq 23), and
 ``GDOP(J) = sqrt(tr (J^T J)^-1)`` (eq 24), split into the angular part
 ``sqrt(tr [(J^T J)^-1]_{0:3,0:3})`` and the linear part (rows 3-5).
 
-Everything here is written with :mod:`jax.numpy` in float64 and is
-differentiable; :func:`analyse` is the checked, user-facing entry point that
-returns plain numbers.
+This module is the one home of J, K, S, C, the metrics, the decoupling
+tolerance and the coupling label.  Each array function is written once
+against the array API that NumPy and :mod:`jax.numpy` share: NumPy in gives
+NumPy out (no compilation), JAX arrays or tracers in give JAX arrays out
+(differentiable, jittable).  :func:`analyse` is the checked, user-facing entry
+point that returns plain numbers.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import jax
 
@@ -43,19 +51,28 @@ from gfopt.layout import Layout
 
 __all__ = [
     "COUPLING_TOL",
+    "DECOUPLING_KINDS",
+    "KAPPA_LIMIT",
     "OMEGA_PRODUCTS",
     "RANK_TOL",
     "UNKNOWNS",
+    "DecouplingCheck",
     "LayoutMetrics",
     "analyse",
     "centripetal_matrix",
     "condition_number",
+    "coupling_label",
     "coupling_matrix",
+    "coupling_residual",
+    "coupling_tolerance",
+    "decoupled_parts",
     "estimator_matrix",
     "gdop",
     "gdop_lower_bound",
     "gdop_parts",
     "information_matrix",
+    "layout_scale",
+    "numeric_check",
     "omega_products",
     "regression_matrix",
     "specific_force",
@@ -66,23 +83,160 @@ UNKNOWNS = ("wdot_x", "wdot_y", "wdot_z", "a_x", "a_y", "a_z")
 #: Order of the centripetal products q(w).
 OMEGA_PRODUCTS = ("w_x**2", "w_y**2", "w_z**2", "w_x*w_y", "w_x*w_z", "w_y*w_z")
 
-#: J is treated as rank-deficient when sigma_min / sigma_max falls below this.
-RANK_TOL = 1e-9
-#: A coupling entry counts as zero (numerically) below this, relative to the
-#: layout's size.  The symbolic layer decides exactly.
+#: Largest condition number kappa(J) = sigma_max / sigma_min that :func:`analyse`
+#: accepts.  S and C come from a QR solve whose relative round-off is about
+#: ``eps * kappa`` (2e-10 at the limit), below :data:`COUPLING_TOL`, so that a
+#: decoupling decision at that tolerance still means something beyond it.
+KAPPA_LIMIT = 1e6
+#: The rank of J is the number of its singular values above ``RANK_TOL * sigma_max``,
+#: so a layout beyond :data:`KAPPA_LIMIT` has rank below 6 and is refused.
+RANK_TOL = 1.0 / KAPPA_LIMIT
+#: The one decoupling tolerance, relative to the layout's scale (see
+#: :func:`coupling_tolerance`): an entry of C counts as zero when it is at most
+#: this large in the angular rows (dimensionless) and at most this times the
+#: layout's scale in the linear rows (which carry a length).  Every numeric
+#: decoupling decision in gfopt goes through :func:`coupling_tolerance`.
 COUPLING_TOL = 1e-9
 
+#: How each unobservable unknown reads in an error message.
+_UNKNOWN_WORDS = {
+    "wdot_x": "angular acceleration about x",
+    "wdot_y": "angular acceleration about y",
+    "wdot_z": "angular acceleration about z",
+    "a_x": "specific force along x",
+    "a_y": "specific force along y",
+    "a_z": "specific force along z",
+}
 
-def _namespace(*arrays):
-    """NumPy for NumPy inputs (no compilation), jax.numpy for anything else.
 
-    The geometry functions are written once against the array API that both
-    share, so that they are differentiable and jittable when given JAX arrays
-    or tracers, and cheap when given plain arrays (reports, the CLI).
+# -- the decoupling decision ------------------------------------------------------
+def layout_scale(positions) -> float:
+    """The layout's scale: its largest absolute position coordinate (1 if all are zero)."""
+    size = float(np.max(np.abs(np.asarray(positions)))) if np.size(positions) else 0.0
+    return size if size > 0 else 1.0
+
+
+def coupling_tolerance(positions) -> tuple[float, float]:
+    """(angular, linear) absolute tolerances on the entries of C for these positions.
+
+    Rows 0-2 of C map ``q(w)`` (1/s^2) to angular acceleration (1/s^2): they
+    are dimensionless.  Rows 3-5 map it to specific force and carry a length,
+    so they scale with the layout.  Hence ``(COUPLING_TOL, COUPLING_TOL *
+    layout_scale(positions))``: the same decision for a layout in any unit.
     """
+    return COUPLING_TOL, COUPLING_TOL * layout_scale(positions)
+
+
+def coupling_residual(C) -> tuple[float, float]:
+    """(angular, linear): the largest |entry| of rows 0-2 and of rows 3-5 of C."""
+    C = np.asarray(C)
+    return float(np.max(np.abs(C[:3]))), float(np.max(np.abs(C[3:])))
+
+
+def decoupled_parts(C, positions) -> tuple[bool, bool]:
+    """(angular decoupled, linear decoupled), decided on floats at :func:`coupling_tolerance`."""
+    residual = coupling_residual(C)
+    tol = coupling_tolerance(positions)
+    return residual[0] <= tol[0], residual[1] <= tol[1]
+
+
+def coupling_label(decoupled_angular: bool, decoupled_linear: bool) -> str:
+    """'none', 'angular', 'linear' or 'both': which parts of the estimator hold w terms."""
+    return {(True, True): "none", (False, True): "angular", (True, False): "linear"}.get(
+        (bool(decoupled_angular), bool(decoupled_linear)), "both"
+    )
+
+
+#: The kinds of decoupling decision, from strongest to weakest.
+DECOUPLING_KINDS = ("exact", "snapped", "numeric")
+
+
+@dataclasses.dataclass(frozen=True)
+class DecouplingCheck:
+    """How the decoupling of a layout was decided, and what was decided.
+
+    Attributes:
+        kind: ``"exact"``: decided exactly, and the stored coordinates are the
+            exact numbers (each is the float nearest its exact value).
+            ``"snapped"``: decided exactly for the nearby exact layout that the
+            coordinates snap to; the stored layout is off it by up to
+            `max_snap_distance`, and its own float C is `residual`.
+            ``"numeric"``: the coordinates are not all short exact numbers;
+            decided on the float C of the stored layout at
+            :func:`coupling_tolerance`.
+        angular: True when the angular part (rows 0-2 of C) is free of w terms.
+        linear: True when the linear part (rows 3-5 of C) is free of w terms.
+        residual: ``(angular, linear)`` largest |C| entry of the stored
+            layout, in floats (layout units).
+        max_snap_distance: the largest change snapping made to a coordinate
+            (positions in units of the half-edge on a cube, else of the
+            layout's length unit; directions as unit vectors); 0.0 for
+            ``exact``, None for ``numeric``.
+    """
+
+    kind: str
+    angular: bool
+    linear: bool
+    residual: tuple[float, float]
+    max_snap_distance: float | None
+
+    def __post_init__(self) -> None:
+        if self.kind not in DECOUPLING_KINDS:
+            raise ValueError(f"kind must be one of {DECOUPLING_KINDS}, got {self.kind!r}")
+
+    @property
+    def decoupled(self) -> dict[str, bool]:
+        """``{"angular": ..., "linear": ...}`` (True = free of w terms)."""
+        return {"angular": self.angular, "linear": self.linear}
+
+    @property
+    def label(self) -> str:
+        """The coupling label (:func:`coupling_label`)."""
+        return coupling_label(self.angular, self.linear)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: kind, decoupled, residual, max_snap_distance."""
+        return {
+            "kind": self.kind,
+            "decoupled": self.decoupled,
+            "residual": {"angular": self.residual[0], "linear": self.residual[1]},
+            "max_snap_distance": self.max_snap_distance,
+        }
+
+    def describe(self) -> str:
+        """One phrase saying how the decision was made, for a summary line."""
+        worst = max(self.residual)
+        if self.kind == "exact":
+            return "exact: decided exactly on the stored values"
+        if self.kind == "snapped":
+            return (
+                "snapped: decided exactly for the exact layout within "
+                f"{self.max_snap_distance:.1e} of the stored one, whose largest |C| entry is "
+                f"{worst:.1e}"
+            )
+        return (
+            "numeric: decided on floats, the coordinates are not short exact numbers; "
+            f"largest |C| entry {worst:.1e}"
+        )
+
+
+def numeric_check(C, positions) -> DecouplingCheck:
+    """The ``numeric`` :class:`DecouplingCheck` of a float coupling matrix C."""
+    angular, linear = decoupled_parts(C, positions)
+    return DecouplingCheck("numeric", angular, linear, coupling_residual(C), None)
+
+
+# -- J, K, S, C ---------------------------------------------------------------------
+def _namespace(*arrays):
+    """NumPy for NumPy inputs (no compilation), jax.numpy for anything else."""
     if all(isinstance(a, (np.ndarray, np.generic, float, int, list, tuple)) for a in arrays):
         return np
     return jnp
+
+
+def _mT(x):
+    """Transpose of the last two axes (works on stacks of matrices)."""
+    return x.swapaxes(-1, -2)
 
 
 def regression_matrix(
@@ -142,17 +296,25 @@ def specific_force(
     J = regression_matrix(positions, directions)
     K = centripetal_matrix(positions, directions)
     x = xp.concatenate([xp.asarray(w_dot, dtype=xp.float64), xp.asarray(p, dtype=xp.float64)], axis=-1)
-    return x @ J.T + omega_products(w) @ K.T
+    return x @ _mT(J) + omega_products(w) @ _mT(K)
 
 
 def information_matrix(J: Float[Array, "n 6"]) -> Float[Array, "6 6"]:
     """``J^T J`` (the Fisher information for unit white noise)."""
-    return J.T @ J
+    xp = _namespace(J)
+    J = xp.asarray(J, dtype=xp.float64)
+    return _mT(J) @ J
 
 
 def estimator_matrix(J: Float[Array, "n 6"]) -> Float[Array, "6 n"]:
-    """S = (J^T J)^-1 J^T, the least-squares left inverse (eq 22)."""
-    return jnp.linalg.solve(information_matrix(J), J.T)
+    """S = (J^T J)^-1 J^T, the least-squares left inverse (eq 22), as ``R^-1 Q^T`` from ``J = QR``.
+
+    NumPy in, NumPy out; JAX in, JAX out (differentiable for full-rank J).
+    Accepts stacks of matrices ``(..., n, 6)``.
+    """
+    xp = _namespace(J)
+    Q, R = xp.linalg.qr(xp.asarray(J, dtype=xp.float64))
+    return xp.linalg.solve(R, _mT(Q))
 
 
 def coupling_matrix(
@@ -165,14 +327,21 @@ def coupling_matrix(
 
 def condition_number(J: Float[Array, "n 6"]) -> Float[Array, ""]:
     """kappa(J) = sigma_max / sigma_min (eq 23)."""
-    s = jnp.linalg.svd(J, compute_uv=False)
-    return s[0] / s[-1]
+    xp = _namespace(J)
+    s = xp.linalg.svd(xp.asarray(J, dtype=xp.float64), compute_uv=False)
+    return s[..., 0] / s[..., -1]
 
 
 def gdop_parts(J: Float[Array, "n 6"]) -> tuple[Array, Array, Array]:
-    """(GDOP, angular GDOP, linear GDOP) from the diagonal of (J^T J)^-1."""
-    diag = jnp.diag(jnp.linalg.inv(information_matrix(J)))
-    return jnp.sqrt(jnp.sum(diag)), jnp.sqrt(jnp.sum(diag[:3])), jnp.sqrt(jnp.sum(diag[3:]))
+    """(GDOP, angular GDOP, linear GDOP) from the diagonal of ``(J^T J)^-1 = S S^T``."""
+    xp = _namespace(J)
+    S = estimator_matrix(J)
+    diag = xp.sum(S * S, axis=-1)
+    return (
+        xp.sqrt(xp.sum(diag, axis=-1)),
+        xp.sqrt(xp.sum(diag[..., :3], axis=-1)),
+        xp.sqrt(xp.sum(diag[..., 3:], axis=-1)),
+    )
 
 
 def gdop(J: Float[Array, "n 6"]) -> Float[Array, ""]:
@@ -210,6 +379,7 @@ def gdop_lower_bound(n_sensors: int, half_edge: float = 1.0, *, triaxial: bool =
     return math.sqrt(9.0 / n_sensors + 3.0 / (n_sensors * h2))
 
 
+# -- the checked entry point ----------------------------------------------------------
 @dataclasses.dataclass(frozen=True)
 class LayoutMetrics:
     """Numbers that describe a layout (all floats in the layout's units)."""
@@ -234,48 +404,69 @@ class LayoutMetrics:
     @property
     def coupling_label(self) -> str:
         """'none', 'angular', 'linear' or 'both': which parts hold w terms."""
-        a, b = not self.decoupled_angular, not self.decoupled_linear
-        return {(False, False): "none", (True, False): "angular", (False, True): "linear"}.get(
-            (a, b), "both"
-        )
+        return coupling_label(self.decoupled_angular, self.decoupled_linear)
+
+    @property
+    def coupling_residual(self) -> tuple[float, float]:
+        """(angular, linear) largest |C| entry."""
+        return coupling_residual(self.coupling)
+
+
+def _unobservable(null_space: np.ndarray) -> str:
+    """Name what the rows of `null_space` (orthonormal, 6 wide) leave unobserved."""
+    # Unknowns that lie in the null space on their own (projection of e_k ~ 1).
+    alone = [u for k, u in enumerate(UNKNOWNS) if np.sum(null_space[:, k] ** 2) > 1 - 1e-6]
+    if alone:
+        words = ", ".join(_UNKNOWN_WORDS[u] for u in alone)
+        return f"{', '.join(alone)} ({words} {'is' if len(alone) == 1 else 'are'} not observed)"
+    null = null_space[-1]
+    null = null * np.sign(null[int(np.argmax(np.abs(null)))])
+    combo = " + ".join(
+        f"{v:.3g}*{name}" for v, name in zip(null, UNKNOWNS) if abs(v) > 1e-6
+    ).replace("+ -", "- ")
+    return f"{combo} (this combination is not observed)"
+
+
+def check_rank(J: np.ndarray, where: str) -> np.ndarray:
+    """J's singular values, after refusing a J of rank below 6 at :data:`RANK_TOL`.
+
+    Raises:
+        RankDeficientError: naming what is not observed, with `where` in front.
+    """
+    _, s, vt = np.linalg.svd(J)
+    if len(s) == 6 and s[-1] > RANK_TOL * s[0]:
+        return s
+    rank = int(np.sum(s > RANK_TOL * s[0])) if s[0] > 0 else 0
+    kappa = s[0] / s[-1] if len(s) == 6 and s[-1] > 0 else math.inf
+    raise RankDeficientError(
+        f"regression matrix J has rank {rank} < 6 (kappa {kappa:.3g}; the limit is "
+        f"{KAPPA_LIMIT:.0e}); unobservable: {_unobservable(vt[rank:])}",
+        where=where,
+    )
 
 
 def analyse(layout: Layout) -> LayoutMetrics:
     """Compute κ, GDOP (whole, angular, linear), the bound and the coupling.
 
     Raises:
-        RankDeficientError: J has rank below 6; the message names an
-            unobservable combination of the unknowns.
+        RankDeficientError: J has rank below 6, counting singular values below
+            ``RANK_TOL * sigma_max`` as zero (i.e. κ above :data:`KAPPA_LIMIT`);
+            the message names what is not observed.
     """
     positions = np.asarray(layout.positions)
     directions = np.asarray(layout.directions)
     J = regression_matrix(positions, directions)  # NumPy in, NumPy out: no compilation
-    _, s, vt = np.linalg.svd(J)
-    if s[-1] <= RANK_TOL * s[0]:
-        rank = int(np.sum(s > RANK_TOL * s[0]))
-        null = vt[-1]
-        k = int(np.argmax(np.abs(null)))
-        null = null * np.sign(null[k])
-        combo = " + ".join(
-            f"{v:.3g}*{name}" for v, name in zip(null, UNKNOWNS) if abs(v) > 1e-6
-        ).replace("+ -", "- ")
-        raise RankDeficientError(
-            f"regression matrix J has rank {rank} < 6; unobservable: {combo}",
-            where=f"layout {layout.name}",
-        )
-    kappa = float(s[0] / s[-1])
-    diag = np.diag(np.linalg.inv(J.T @ J))
-    C = np.linalg.solve(J.T @ J, J.T) @ centripetal_matrix(positions, directions)
-    total, ang, lin = (float(np.sqrt(v)) for v in (diag.sum(), diag[:3].sum(), diag[3:].sum()))
-    size = max(1.0, float(np.max(np.abs(positions))))
-    tol = COUPLING_TOL * size
+    s = check_rank(J, f"layout {layout.name}")
+    total, ang, lin = (float(v) for v in gdop_parts(J))
+    C = coupling_matrix(positions, directions)
+    decoupled_angular, decoupled_linear = decoupled_parts(C, positions)
     bound = gap = None
     if layout.half_edge is not None:
         bound = gdop_lower_bound(layout.n_sensors, layout.half_edge, triaxial=layout.is_triaxial)
         gap = total - bound
     return LayoutMetrics(
         n_sensors=layout.n_sensors,
-        kappa=kappa,
+        kappa=float(s[0] / s[-1]),
         gdop=total,
         gdop_angular=ang,
         gdop_linear=lin,
@@ -283,6 +474,6 @@ def analyse(layout: Layout) -> LayoutMetrics:
         gdop_gap=gap,
         singular_values=tuple(float(v) for v in s),
         coupling=C,
-        decoupled_angular=bool(np.all(np.abs(C[:3]) <= tol)),
-        decoupled_linear=bool(np.all(np.abs(C[3:]) <= tol)),
+        decoupled_angular=decoupled_angular,
+        decoupled_linear=decoupled_linear,
     )

@@ -1,12 +1,29 @@
 """Symbolic layer: exact J, K, S, C and the closed-form estimator equations.
 
 The numeric layer (:mod:`gfopt.geometry`) answers in floating point; this
-module answers exactly, with sympy.  Each coordinate of a layout is first
-*snapped* to a short exact number where one lies within a tolerance (a
-rational with a small denominator, or such a rational times ``sqrt(2)``,
-``sqrt(3)`` or ``sqrt(6)``); values that do not snap are taken as the exact
-rational the float encodes, so the exact result is still the exact answer for
-the layout as stored.
+module answers exactly, with sympy, where the layout allows it.  Each
+coordinate of a layout is first *snapped* to a short exact number where one
+lies within :data:`SNAP_TOL` (a rational with a small denominator, or such a
+rational times ``sqrt(2)``, ``sqrt(3)`` or ``sqrt(6)``; a direction snaps when
+its three components do and the result has exact length 1).  Three cases,
+reported as a :class:`gfopt.geometry.DecouplingCheck`:
+
+``exact``
+    Every coordinate snaps, and every stored float is its exact value (to
+    rounding): the matrices, equations and decoupling are exact for the
+    stored layout.
+``snapped``
+    Every coordinate snaps, but some stored value is off its exact value by
+    more than rounding: the answer is exact for the nearby exact layout, and
+    the check gives the largest distance moved and the float residual of the
+    stored layout.
+``numeric``
+    Some coordinate does not snap (an optimiser's output, measured data): S
+    and C come from the numeric layer in floats, the equations carry
+    coefficients rounded to 10 significant digits and the decoupling is
+    decided on the float C at :func:`gfopt.geometry.coupling_tolerance`.
+    No exact arithmetic runs on long rationals, so this answers in a time
+    that grows only with N.
 
 When the layout lives on a cube, positions are written as multiples of
 ``L/2`` with the symbol ``L`` for the cube edge.  Because ``J = [L/2 M, D]``
@@ -20,13 +37,14 @@ The equations are those of the paper's eqs (25)-(26) and its appendix:
     unknown = sum_j S[unknown, j] a_j - sum_k C[unknown, k] q_k(w),
 
 in the sensor ids, ``L`` and ``w_x, w_y, w_z``.  A part (angular: rows 0-2,
-linear: rows 3-5) is *non-recursive* exactly when its rows of ``C`` are
-identically zero; the terms that remain are listed as offending terms.
+linear: rows 3-5) is *non-recursive* when its rows of ``C`` are zero; the
+terms that remain are listed as offending terms.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 from collections.abc import Mapping
 
@@ -34,16 +52,29 @@ import numpy as np
 import sympy as sp
 from sympy.polys.matrices import DomainMatrix
 
-from gfopt.geometry import UNKNOWNS
+from gfopt.geometry import (
+    UNKNOWNS,
+    DecouplingCheck,
+    LayoutMetrics,
+    centripetal_matrix,
+    coupling_residual,
+    coupling_tolerance,
+    estimator_matrix,
+    numeric_check,
+    regression_matrix,
+)
 from gfopt.layout import Layout
 
 __all__ = [
     "L",
     "Q",
+    "SNAP_TOL",
+    "DecouplingCheck",
     "SymbolicAnalysis",
     "W",
     "analyse",
     "decoupling",
+    "decoupling_check",
     "equations_json",
     "equations_latex",
     "equations_text",
@@ -62,9 +93,12 @@ Q = (W[0] ** 2, W[1] ** 2, W[2] ** 2, W[0] * W[1], W[0] * W[2], W[1] * W[2])
 
 _SURDS = (sp.Integer(1), sp.sqrt(2), sp.sqrt(3), sp.sqrt(6))
 _MAX_DENOMINATOR = 1000
+#: Largest change snapping may make to a coordinate: positions in units of the
+#: half-edge on a cube (else of the length unit), directions as unit vectors.
+SNAP_TOL = 1e-9
 
 
-def snap_value(value: float, tolerance: float = 1e-9) -> tuple[sp.Expr, bool]:
+def snap_value(value: float, tolerance: float = SNAP_TOL) -> tuple[sp.Expr, bool]:
     """The shortest exact number within `tolerance` of `value`, if there is one.
 
     Tries ``p/q * s`` for ``s`` in 1, sqrt(2), sqrt(3), sqrt(6) with
@@ -84,15 +118,36 @@ def snap_value(value: float, tolerance: float = 1e-9) -> tuple[sp.Expr, bool]:
 
 @dataclasses.dataclass(frozen=True)
 class ExactGeometry:
-    """Exact positions (dimensionless, in units of ``scale``) and directions."""
+    """Exact positions (dimensionless, in units of ``scale``) and directions.
+
+    ``snapped``: every coordinate snapped (and every direction to an exact
+    unit vector).  ``max_distance``: the largest change snapping made to a
+    coordinate that snapped (0.0 without snapping).  ``stored_exact``: every
+    coordinate snapped and each stored float is its exact value to rounding.
+    """
 
     positions: sp.Matrix  # N x 3, dimensionless when on a cube (units of L/2)
     directions: sp.Matrix  # N x 3
     scale: sp.Expr  # L/2 on a cube, else 1 (positions already in the layout's unit)
     snapped: bool
+    max_distance: float = 0.0
+    stored_exact: bool = False
 
 
-def exact_geometry(layout: Layout, *, snap: bool = True, tolerance: float = 1e-9) -> ExactGeometry:
+def _snap_row(values: np.ndarray, tolerance: float, unit: bool):
+    """Snap one row; returns (exprs, all snapped, largest move, all within rounding)."""
+    exprs, ok = zip(*(snap_value(v, tolerance) for v in values))
+    exprs, snapped = list(exprs), all(ok)
+    if unit and snapped and sp.expand(sum(x * x for x in exprs)) != 1:
+        snapped = False  # not an exact unit vector: no exact direction nearby
+    moves = [abs(float(e) - float(v)) for e, v, k in zip(exprs, values, ok) if k]
+    rounding = all(m <= 2 * np.spacing(abs(float(v))) for m, v in zip(moves, values))
+    return exprs, snapped, max(moves, default=0.0), snapped and rounding
+
+
+def exact_geometry(
+    layout: Layout, *, snap: bool = True, tolerance: float = SNAP_TOL
+) -> ExactGeometry:
     """Exact positions and directions of `layout`.
 
     Args:
@@ -100,37 +155,30 @@ def exact_geometry(layout: Layout, *, snap: bool = True, tolerance: float = 1e-9
             otherwise use the exact rational value of each float.
         tolerance: largest change snapping may make to a coordinate.
 
-    Directions that snap to vectors of exact unit length are kept; a snapped
-    direction whose exact length is not 1 is divided by its exact length.
+    Values that do not snap are kept as the exact rationals of the floats
+    (and then ``snapped`` is False).
     """
     half = layout.half_edge
     positions = np.asarray(layout.positions) / (half if half else 1.0)
-    all_snapped = True
-
-    def exact(v: float) -> sp.Expr:
-        nonlocal all_snapped
-        if not snap:
-            return sp.Rational(float(v))
-        e, ok = snap_value(v, tolerance)
-        all_snapped &= ok
-        return e
-
-    pos = sp.Matrix([[exact(v) for v in row] for row in positions])
-    dirs = []
-    for row in np.asarray(layout.directions):
-        d = sp.Matrix([[exact(v) for v in row]])
-        if snap:
-            norm2 = sp.nsimplify(sum(x * x for x in d))
-            if norm2 != 1:
-                d = d / sp.sqrt(norm2)
-        dirs.append(d)
-    directions = sp.Matrix.vstack(*dirs)
     scale = L / 2 if half else sp.Integer(1)
-    return ExactGeometry(pos, directions, scale, all_snapped if snap else False)
+    if not snap:
+        exact = lambda rows: sp.Matrix([[sp.Rational(float(v)) for v in row] for row in rows])
+        return ExactGeometry(exact(positions), exact(layout.directions), scale, False)
+    rows = [_snap_row(row, tolerance, unit=False) for row in positions]
+    rows += [_snap_row(row, tolerance, unit=True) for row in np.asarray(layout.directions)]
+    n = layout.n_sensors
+    return ExactGeometry(
+        positions=sp.Matrix([r[0] for r in rows[:n]]),
+        directions=sp.Matrix([r[0] for r in rows[n:]]),
+        scale=scale,
+        snapped=all(r[1] for r in rows),
+        max_distance=max(r[2] for r in rows),
+        stored_exact=all(r[3] for r in rows),
+    )
 
 
-def snap_layout(layout: Layout, tolerance: float = 1e-9) -> Layout:
-    """`layout` with every coordinate replaced by the float of its snapped value."""
+def snap_layout(layout: Layout, tolerance: float = SNAP_TOL) -> Layout:
+    """`layout` with every coordinate that snaps replaced by the float of its snapped value."""
     geom = exact_geometry(layout, snap=True, tolerance=tolerance)
     half = layout.half_edge or 1.0
     pos = np.array(geom.positions.evalf(20).tolist(), dtype=np.float64) * half
@@ -172,22 +220,54 @@ def _solve_exact(G: sp.Matrix, B: sp.Matrix) -> sp.Matrix:
     return _simplify((dG.inv() * dB).to_Matrix())
 
 
+def _hat_matrices(geom: ExactGeometry) -> tuple[sp.Matrix, sp.Matrix]:
+    """Dimensionless (J_hat, K_hat) of exact geometry (positions in units of the scale)."""
+    rows_j, rows_k = [], []
+    for i in range(geom.positions.rows):
+        r, t = geom.positions.row(i), geom.directions.row(i)
+        rows_j.append(_cross(r, t) + list(t))
+        rows_k.append(_centripetal_row(r, t))
+    return sp.Matrix(rows_j), sp.Matrix(rows_k)
+
+
+def _scaled(J_hat, K_hat, S_hat, C_hat, s):
+    """(J, K, S, C) with the scale ``s`` (``L/2`` on a cube) attached."""
+    T = sp.diag(s, s, s, 1, 1, 1)
+    T_inv = sp.diag(1 / s, 1 / s, 1 / s, 1, 1, 1)
+    return J_hat * T, K_hat * s, T_inv * S_hat, sp.diag(1, 1, 1, s, s, s) * C_hat
+
+
+def _terms(C: sp.Matrix) -> dict[str, tuple[str, ...]]:
+    """The w terms ``-C[row, k] q_k`` of each unknown whose coefficient is not zero."""
+    return {
+        u: tuple(str(sp.simplify(-C[row, k] * Q[k])) for k in range(6) if C[row, k] != 0)
+        for row, u in enumerate(UNKNOWNS)
+    }
+
+
+def _exact_coupling(geom: ExactGeometry) -> sp.Matrix:
+    """The exact C (with the scale attached) of exact geometry."""
+    J_hat, K_hat = _hat_matrices(geom)
+    S_hat = _solve_exact(_simplify(J_hat.T * J_hat), J_hat.T)
+    return _scaled(J_hat, K_hat, S_hat, _simplify(S_hat * K_hat), geom.scale)[3]
+
+
 @dataclasses.dataclass(frozen=True)
 class SymbolicAnalysis:
-    """Exact matrices and equations of a layout.
+    """Matrices and equations of a layout, exact where :attr:`decoupling` says so.
 
     ``J``, ``K``, ``S``, ``C`` carry the symbol :data:`L` when the layout
     lives on a cube.  ``equations`` maps each unknown (``wdot_x`` ...
     ``a_z``) to its expression in the sensor ids, ``L`` and ``w_x, w_y, w_z``.
 
-    When every coordinate snapped to a short exact number (``snapped``), or
-    snapping was switched off (exact rationals of the floats), the
-    equations and ``offending_terms`` are exact and so is the decoupling
-    decision.  Otherwise the equations carry coefficients rounded to 10
-    significant digits (``rounded``), ``offending_terms`` lists only the w terms above
-    :data:`gfopt.geometry.COUPLING_TOL` (the decision is then numeric, see
-    :attr:`check`), and ``exact_offending_terms`` keeps the exact answer for
-    the stored binary values.
+    ``decoupling`` says how the decoupling was decided (``exact``,
+    ``snapped`` or ``numeric``, see the module docstring).  In the
+    ``numeric`` case (``rounded``) J and K are the exact rationals of the
+    stored floats, S and C are floats, the equations carry coefficients
+    rounded to 10 significant digits and ``offending_terms`` lists the w
+    terms above :func:`gfopt.geometry.coupling_tolerance`;
+    ``exact_offending_terms`` gives the exact answer for the stored binary
+    values (computed on first use, in rational arithmetic).
     """
 
     layout_name: str
@@ -198,15 +278,23 @@ class SymbolicAnalysis:
     C: sp.Matrix
     equations: Mapping[str, sp.Expr]
     offending_terms: Mapping[str, tuple[str, ...]]
-    exact_offending_terms: Mapping[str, tuple[str, ...]]
+    decoupling: DecouplingCheck
     rounded: bool
     snapped: bool
     on_cube: bool
+    _stored: ExactGeometry | None = dataclasses.field(default=None, repr=False, compare=False)
 
     @property
     def check(self) -> str:
-        """``"exact"`` when the decoupling was decided on exact values, else ``"numeric"``."""
-        return "numeric" if self.rounded else "exact"
+        """How the decoupling was decided: ``"exact"``, ``"snapped"`` or ``"numeric"``."""
+        return self.decoupling.kind
+
+    @functools.cached_property
+    def exact_offending_terms(self) -> Mapping[str, tuple[str, ...]]:
+        """The w terms of the exact C of the stored values, even where they did not snap."""
+        if self._stored is None:
+            return self.offending_terms
+        return _terms(_exact_coupling(self._stored))
 
     @property
     def exactly_decoupled(self) -> dict[str, bool]:
@@ -219,17 +307,17 @@ class SymbolicAnalysis:
 
     @property
     def decoupled_angular(self) -> bool:
-        """True when wdot is free of w terms (rows 0-2 of C vanish exactly)."""
-        return all(not self.offending_terms[u] for u in UNKNOWNS[:3])
+        """True when wdot is free of w terms (rows 0-2 of C vanish)."""
+        return self.decoupling.angular
 
     @property
     def decoupled_linear(self) -> bool:
-        """True when p is free of w terms (rows 3-5 of C vanish exactly)."""
-        return all(not self.offending_terms[u] for u in UNKNOWNS[3:])
+        """True when p is free of w terms (rows 3-5 of C vanish)."""
+        return self.decoupling.linear
 
     @property
     def decoupled(self) -> dict[str, bool]:
-        return {"angular": self.decoupled_angular, "linear": self.decoupled_linear}
+        return self.decoupling.decoupled
 
     def numeric(self, name: str, edge: float | None = None) -> np.ndarray:
         """Matrix `name` (J, K, S or C) as floats, with ``L = edge`` (default: the layout's)."""
@@ -238,31 +326,28 @@ class SymbolicAnalysis:
         return np.array(matrix.subs(subs).evalf(30).tolist(), dtype=np.float64)
 
 
-def _exact_equations(S, C, signals, q):
+def _exact_equations(S, C, signals):
     equations: dict[str, sp.Expr] = {}
     for row, unknown in enumerate(UNKNOWNS):
         signal_part = sp.factor_terms(sp.expand((S.row(row) * signals)[0]))
-        omega_terms = [-C[row, k] * q[k] for k in range(6) if C[row, k] != 0]
+        omega_terms = [-C[row, k] * Q[k] for k in range(6) if C[row, k] != 0]
         equations[unknown] = sp.Add(*omega_terms, signal_part)
     return equations
 
 
-def _rounded_equations(S_hat, C_hat, scale, signals, q, digits: int = 10):
-    from gfopt.geometry import COUPLING_TOL
-
-    S_num = np.array(S_hat.evalf(30).tolist(), dtype=np.float64)
-    C_num = np.array(C_hat.evalf(30).tolist(), dtype=np.float64)
+def _rounded_equations(S_hat, C_hat, scale, signals, significant, digits: int = 10):
+    """Equations with coefficients rounded to `digits`; w terms only where `significant`."""
     equations: dict[str, sp.Expr] = {}
     offending: dict[str, tuple[str, ...]] = {}
     for row, unknown in enumerate(UNKNOWNS):
-        coeffs = S_num[row]
+        coeffs = S_hat[row]
         keep = np.abs(coeffs) > 1e-12 * np.max(np.abs(coeffs))
         # Angular rows: S = S_hat / (L/2), C = C_hat; linear rows: S = S_hat, C = (L/2) C_hat.
         s_factor, c_factor = (1 / scale, 1) if row < 3 else (1, scale)
         omega = [
-            -sp.Float(C_num[row, k], digits) * c_factor * q[k]
+            -sp.Float(C_hat[row, k], digits) * c_factor * Q[k]
             for k in range(6)
-            if abs(C_num[row, k]) > COUPLING_TOL
+            if significant[row, k]
         ]
         signal = [
             sp.Float(v, digits) * s_factor * a for v, a, k in zip(coeffs, signals, keep) if k
@@ -273,69 +358,99 @@ def _rounded_equations(S_hat, C_hat, scale, signals, q, digits: int = 10):
     return equations, offending
 
 
-def analyse(layout: Layout, *, snap: bool = True, tolerance: float = 1e-9) -> SymbolicAnalysis:
-    """Exact J, K, S, C, equations and decoupling of `layout`.
+def _exact_analysis(layout: Layout, metrics: LayoutMetrics, geom: ExactGeometry, snap: bool):
+    """The analysis of a layout whose coordinates are all exact numbers."""
+    J_hat, K_hat = _hat_matrices(geom)
+    S_hat = _solve_exact(_simplify(J_hat.T * J_hat), J_hat.T)
+    J, K, S, C = _scaled(J_hat, K_hat, S_hat, _simplify(S_hat * K_hat), geom.scale)
+    terms = _terms(C)
+    exact = geom.stored_exact or not snap
+    check = DecouplingCheck(
+        kind="exact" if exact else "snapped",
+        angular=not any(terms[u] for u in UNKNOWNS[:3]),
+        linear=not any(terms[u] for u in UNKNOWNS[3:]),
+        residual=coupling_residual(metrics.coupling),
+        max_snap_distance=0.0 if exact else geom.max_distance,
+    )
+    signals = sp.Matrix([sp.Symbol(i) for i in layout.ids])
+    return SymbolicAnalysis(
+        layout_name=layout.name,
+        sensor_ids=layout.ids,
+        J=J, K=K, S=S, C=C,
+        equations=_exact_equations(S, C, signals),
+        offending_terms=terms,
+        decoupling=check,
+        rounded=False,
+        snapped=geom.snapped,
+        on_cube=layout.half_edge is not None,
+    )
+
+
+def _numeric_analysis(layout: Layout, metrics: LayoutMetrics):
+    """The analysis of a layout some of whose coordinates are not short exact numbers.
+
+    The exact answer on the floats' binary values carries round-off terms of
+    order 1e-16, which say nothing about the design, and costs rational
+    arithmetic on long numbers: S and C come from floats instead.
+    """
+    stored = exact_geometry(layout, snap=False)
+    J_hat, K_hat = _hat_matrices(stored)
+    half = layout.half_edge or 1.0
+    positions = np.asarray(layout.positions)
+    hat_positions = positions / half
+    J_num = regression_matrix(hat_positions, layout.directions)
+    S_hat = estimator_matrix(J_num)
+    C_hat = S_hat @ centripetal_matrix(hat_positions, layout.directions)
+    tol = np.array(coupling_tolerance(positions))[[0, 0, 0, 1, 1, 1], None]
+    significant = np.abs(metrics.coupling) > tol
+    signals = sp.Matrix([sp.Symbol(i) for i in layout.ids])
+    equations, offending = _rounded_equations(S_hat, C_hat, stored.scale, signals, significant)
+    J, K, S, C = _scaled(J_hat, K_hat, sp.Matrix(S_hat), sp.Matrix(C_hat), stored.scale)
+    return SymbolicAnalysis(
+        layout_name=layout.name,
+        sensor_ids=layout.ids,
+        J=J, K=K, S=S, C=C,
+        equations=equations,
+        offending_terms=offending,
+        decoupling=numeric_check(metrics.coupling, positions),
+        rounded=True,
+        snapped=False,
+        on_cube=layout.half_edge is not None,
+        _stored=stored,
+    )
+
+
+def analyse(layout: Layout, *, snap: bool = True, tolerance: float = SNAP_TOL) -> SymbolicAnalysis:
+    """J, K, S, C, equations and decoupling of `layout`, exact where it can be.
+
+    With `snap`, coordinates are snapped to short exact numbers (see the
+    module docstring for the three outcomes); without, the exact rationals
+    of the stored floats are used throughout (exact, and slower).
 
     Raises:
         RankDeficientError: (via the numeric check first) when rank J < 6.
     """
     from gfopt.geometry import analyse as numeric_analyse
 
-    numeric_analyse(layout)  # rank check with a clear message
+    metrics = numeric_analyse(layout)  # rank check with a clear message
     geom = exact_geometry(layout, snap=snap, tolerance=tolerance)
-    n = layout.n_sensors
-    rows_m, rows_d, rows_k = [], [], []
-    for i in range(n):
-        r = geom.positions.row(i)
-        t = geom.directions.row(i)
-        rows_m.append(_cross(r, t))
-        rows_d.append(list(t))
-        rows_k.append(_centripetal_row(r, t))
-    J_hat = sp.Matrix([m + d for m, d in zip(rows_m, rows_d)])
-    K_hat = sp.Matrix(rows_k)
-    G = _simplify(J_hat.T * J_hat)
-    S_hat = _solve_exact(G, J_hat.T)
-    C_hat = _simplify(S_hat * K_hat)
-    s = geom.scale
-    T = sp.diag(s, s, s, 1, 1, 1)
-    T_inv = sp.diag(1 / s, 1 / s, 1 / s, 1, 1, 1)
-    J = J_hat * T
-    K = K_hat * s
-    S = T_inv * S_hat
-    C = sp.diag(1, 1, 1, s, s, s) * C_hat
-    signals = sp.Matrix([sp.Symbol(i) for i in layout.ids])
-    q = sp.Matrix(Q)
-    exact_terms = {
-        u: tuple(str(sp.simplify(-C[row, k] * q[k])) for k in range(6) if C[row, k] != 0)
-        for row, u in enumerate(UNKNOWNS)
-    }
-    rounded = snap and not geom.snapped
-    if not rounded:
-        equations, offending = _exact_equations(S, C, signals, q), exact_terms
-    else:
-        # Coordinates that are not short exact numbers (an optimiser's output): the exact
-        # answer on the floats' binary values carries round-off terms of order 1e-16, which
-        # say nothing about the design.  Print rounded coefficients and the w terms that
-        # are numerically significant; `exact_offending_terms` keeps the exact answer.
-        equations, offending = _rounded_equations(S_hat, C_hat, s, signals, q)
-    return SymbolicAnalysis(
-        layout_name=layout.name,
-        sensor_ids=layout.ids,
-        J=J,
-        K=K,
-        S=S,
-        C=C,
-        equations=equations,
-        offending_terms=offending,
-        exact_offending_terms=exact_terms,
-        rounded=rounded,
-        snapped=geom.snapped,
-        on_cube=layout.half_edge is not None,
-    )
+    if snap and not geom.snapped:
+        return _numeric_analysis(layout, metrics)
+    return _exact_analysis(layout, metrics, geom, snap)
+
+
+def decoupling_check(layout: Layout, *, tolerance: float = SNAP_TOL) -> DecouplingCheck:
+    """How `layout` is decoupled and how that was decided (``exact``, ``snapped``, ``numeric``).
+
+    The entry point for reports (``gfopt show``, the search summary): a small
+    typed record with the decision per part, the float residual of the
+    stored layout and the largest distance snapping moved it.
+    """
+    return analyse(layout, tolerance=tolerance).decoupling
 
 
 def decoupling(layout: Layout, *, snap: bool = True) -> dict[str, bool]:
-    """Exactly which parts of the estimator are free of w terms."""
+    """Which parts of the estimator are free of w terms (see :func:`decoupling_check`)."""
     return analyse(layout, snap=snap).decoupled
 
 

@@ -88,6 +88,20 @@ def catalogue(
     sys.stdout.write(format_records(records, fmt.value))
 
 
+def _check_phrase(record: dict) -> str:
+    """How the decoupling was decided, from a :func:`gfopt.export.tables.layout_record`."""
+    from gfopt.geometry import DecouplingCheck
+
+    residual = record["coupling_residual"]
+    return DecouplingCheck(
+        kind=record["decoupling_check"],
+        angular=record["decoupled"]["angular"],
+        linear=record["decoupled"]["linear"],
+        residual=(residual["angular"], residual["linear"]),
+        max_snap_distance=record["max_snap_distance"],
+    ).describe()
+
+
 def _show_text(record: dict, equations: str) -> str:
     bound = record["gdop_bound"]
     lines = [
@@ -105,13 +119,7 @@ def _show_text(record: dict, equations: str) -> str:
         f"coupling    {record['coupling']} (angular part "
         f"{'free of' if dec['angular'] else 'has'} w terms, linear part "
         f"{'free of' if dec['linear'] else 'has'} w terms"
-        + (
-            ""
-            if record["decoupling_check"] == "exact"
-            else "; decided numerically, the coordinates are not short exact numbers: "
-            f"largest |C| entry {max(record['coupling_residual'].values()):.1e}"
-        )
-        + ")"
+        + "; " + _check_phrase(record) + ")"
     )
     if record["reported"]:
         rep = ", ".join(f"{k} {v}" for k, v in record["reported"].items() if k != "decoupled")

@@ -13,7 +13,6 @@ import json
 from collections.abc import Sequence
 from typing import Any
 
-import numpy as np
 
 from gfopt.geometry import UNKNOWNS, analyse
 from gfopt.layout import Layout
@@ -22,12 +21,12 @@ __all__ = ["COUPLING_WORDS", "TABLE_FORMATS", "format_records", "layout_record"]
 
 TABLE_FORMATS = ("table", "csv", "markdown", "latex", "json")
 
-#: How the exact coupling reads in a table.
+#: How each coupling label (:func:`gfopt.geometry.coupling_label`) reads in a table.
 COUPLING_WORDS = {
-    (True, True): "non-recursive",
-    (True, False): "linear part recursive",
-    (False, True): "angular part recursive",
-    (False, False): "recursive",
+    "none": "non-recursive",
+    "linear": "linear part recursive",
+    "angular": "angular part recursive",
+    "both": "recursive",
 }
 
 
@@ -37,17 +36,18 @@ def layout_record(layout: Layout, *, equations: bool = False) -> dict[str, Any]:
     Keys: ``name``, ``n_sensors``, ``n_chips``, ``kappa``, ``gdop``,
     ``gdop_angular``, ``gdop_linear``, ``gdop_bound``, ``gdop_gap``,
     ``decoupled`` (``{"angular": bool, "linear": bool}``), ``decoupling_check``
-    (``"exact"``, or ``"numeric"`` for coordinates that are not short exact
-    numbers, see :class:`gfopt.symbolic.SymbolicAnalysis`),
-    ``coupling`` (a word), ``coupling_residual`` (largest numeric |C| entry
-    per part), ``offending_terms``, ``reported``, ``source``; with
+    (``"exact"``, ``"snapped"`` or ``"numeric"``, see
+    :class:`gfopt.geometry.DecouplingCheck`), ``coupling`` (a word),
+    ``coupling_residual`` (largest float |C| entry per part of the stored
+    layout), ``max_snap_distance`` (how far snapping moved it; 0 when exact,
+    null when numeric), ``offending_terms``, ``reported``, ``source``; with
     `equations`, also ``equations`` (sympy-parsable strings).
     """
     from gfopt import symbolic
 
     metrics = analyse(layout)
     exact = symbolic.analyse(layout)
-    C = np.asarray(metrics.coupling)
+    check = exact.decoupling
     record: dict[str, Any] = {
         "name": layout.name,
         "n_sensors": layout.n_sensors,
@@ -60,13 +60,11 @@ def layout_record(layout: Layout, *, equations: bool = False) -> dict[str, Any]:
         "gdop_linear": metrics.gdop_linear,
         "gdop_bound": metrics.gdop_bound,
         "gdop_gap": metrics.gdop_gap,
-        "decoupled": exact.decoupled,
-        "decoupling_check": exact.check,
-        "coupling": COUPLING_WORDS[(exact.decoupled_angular, exact.decoupled_linear)],
-        "coupling_residual": {
-            "angular": float(np.max(np.abs(C[:3]))),
-            "linear": float(np.max(np.abs(C[3:]))),
-        },
+        "decoupled": check.decoupled,
+        "decoupling_check": check.kind,
+        "coupling": COUPLING_WORDS[check.label],
+        "coupling_residual": check.to_dict()["residual"],
+        "max_snap_distance": check.max_snap_distance,
         "offending_terms": {u: list(exact.offending_terms[u]) for u in UNKNOWNS},
         "exact_values": exact.snapped,
         "reported": dict(layout.reported),
