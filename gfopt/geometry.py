@@ -36,18 +36,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import jax
-
-jax.config.update("jax_enable_x64", True)
-
-import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
 
 from gfopt.errors import RankDeficientError
 from gfopt.layout import Layout
+
+if TYPE_CHECKING:
+    from jaxtyping import Array, Float
 
 __all__ = [
     "COUPLING_TOL",
@@ -231,6 +228,8 @@ def _namespace(*arrays):
     """NumPy for NumPy inputs (no compilation), jax.numpy for anything else."""
     if all(isinstance(a, (np.ndarray, np.generic, float, int, list, tuple)) for a in arrays):
         return np
+    import jax.numpy as jnp  # only here: the CLI's NumPy paths start without JAX
+
     return jnp
 
 
