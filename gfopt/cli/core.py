@@ -15,6 +15,7 @@ from typing import Annotated
 
 import typer
 
+from gfopt._atomic import check_writable
 from gfopt.cli._app import app
 from gfopt.errors import GfoptError
 
@@ -42,21 +43,6 @@ class ExportFormat(str, Enum):
     csv = "csv"
     c = "c"
     mat = "mat"
-
-
-def _write(what, path: Path) -> None:
-    """Run the write `what`; an unwritable `path` becomes one line, not a traceback."""
-    if path.is_dir():
-        raise GfoptError("is a directory; give a file name", where=str(path))
-    parent = path.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir():
-        raise GfoptError(f"cannot write: {parent} is not a directory", where=str(path))
-    try:
-        what()
-    except OSError as exc:
-        raise GfoptError(f"cannot write ({exc.strerror or exc})", where=str(path)) from None
 
 
 @contextlib.contextmanager
@@ -89,6 +75,20 @@ def catalogue(
     sys.stdout.write(format_records(records, fmt.value))
 
 
+def _check_phrase(record: dict) -> str:
+    """How the decoupling was decided, from a :func:`gfopt.export.tables.layout_record`."""
+    from gfopt.geometry import DecouplingCheck
+
+    residual = record["coupling_residual"]
+    return DecouplingCheck(
+        kind=record["decoupling_check"],
+        angular=record["decoupled"]["angular"],
+        linear=record["decoupled"]["linear"],
+        residual=(residual["angular"], residual["linear"]),
+        max_snap_distance=record["max_snap_distance"],
+    ).describe()
+
+
 def _show_text(record: dict, equations: str) -> str:
     bound = record["gdop_bound"]
     lines = [
@@ -106,13 +106,7 @@ def _show_text(record: dict, equations: str) -> str:
         f"coupling    {record['coupling']} (angular part "
         f"{'free of' if dec['angular'] else 'has'} w terms, linear part "
         f"{'free of' if dec['linear'] else 'has'} w terms"
-        + (
-            ""
-            if record["decoupling_check"] == "exact"
-            else "; decided numerically, the coordinates are not short exact numbers: "
-            f"largest |C| entry {max(record['coupling_residual'].values()):.1e}"
-        )
-        + ")"
+        + "; " + _check_phrase(record) + ")"
     )
     if record["reported"]:
         rep = ", ".join(f"{k} {v}" for k, v in record["reported"].items() if k != "decoupled")
@@ -195,20 +189,20 @@ def export(
     if fixed_point and kind != "c":
         raise GfoptError("applies to --format c only", where="--fixed-point")
     lay = resolve(layout)
+    check_writable(output)
     if kind == "c":
         from gfopt.export.c_header import write_c_header
 
-        _write(lambda: write_c_header(lay, output, edge_m=edge, sample_rate_hz=rate,
-                                      fixed_point=fixed_point), output)
+        write_c_header(lay, output, edge_m=edge, sample_rate_hz=rate, fixed_point=fixed_point)
     else:
         if edge is not None:
             lay = lay.scaled_to(edge, "m")
         if kind == "mat":
             from gfopt.export.matlab import write_mat
 
-            _write(lambda: write_mat(lay, output), output)
+            write_mat(lay, output)
         else:
-            _write(lambda: write_layout(lay, output, fmt=kind), output)
+            write_layout(lay, output, fmt=kind)
     typer.echo(f"wrote {output}", err=True)
 
 
@@ -222,7 +216,8 @@ def plot(
     from gfopt.export.plot import plot_layout
 
     lay = resolve(layout)
-    _write(lambda: plot_layout(lay, output), output)
+    check_writable(output)
+    plot_layout(lay, output)
     typer.echo(f"wrote {output}", err=True)
 
 
