@@ -3,21 +3,33 @@
 :func:`layout_record` is the one place where a layout's published numbers are
 assembled (numeric metrics, bound, exact coupling, what the source reports);
 the ``catalogue`` and ``show`` commands and the studies print its output.
+
+:func:`format_table` is gfopt's one table writer: records (dicts) and a tuple
+of :class:`Column` in, text out.  The catalogue (:func:`format_records`) and
+the search's kappa-GDOP front use it.
 """
 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
-from collections.abc import Sequence
-from typing import Any
-
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, Literal
 
 from gfopt.geometry import UNKNOWNS, analyse
 from gfopt.layout import Layout
 
-__all__ = ["COUPLING_WORDS", "TABLE_FORMATS", "format_records", "layout_record"]
+__all__ = [
+    "COUPLING_WORDS",
+    "LAYOUT_COLUMNS",
+    "TABLE_FORMATS",
+    "Column",
+    "format_records",
+    "format_table",
+    "layout_record",
+]
 
 TABLE_FORMATS = ("table", "csv", "markdown", "latex", "json")
 
@@ -76,77 +88,131 @@ def layout_record(layout: Layout, *, equations: bool = False) -> dict[str, Any]:
     return record
 
 
-_COLUMNS = (
-    ("name", "layout", "{}"),
-    ("n_sensors", "N", "{}"),
-    ("kappa", "kappa", "{:.4f}"),
-    ("gdop", "GDOP", "{:.4f}"),
-    ("gdop_angular", "GDOP ang", "{:.4f}"),
-    ("gdop_linear", "GDOP lin", "{:.4f}"),
-    ("gdop_bound", "bound", "{:.4f}"),
-    ("gdop_gap", "gap", "{:.4f}"),
-    ("paper_kappa", "paper kappa", "{}"),
-    ("paper_gdop", "paper GDOP", "{}"),
-    ("coupling", "coupling", "{}"),
+@dataclasses.dataclass(frozen=True)
+class Column:
+    """One column of a table: the field it shows, its heading, how a value reads.
+
+    Args:
+        key: the record's field; also the column's heading in CSV.
+        header: the heading in plain text, Markdown and LaTeX.
+        text: how a value reads in plain text, Markdown and LaTeX (and in CSV
+            when the table asks for values as shown).
+        align: ``"right"`` (numbers) or ``"left"``.
+        get: the value from a record, where it is not ``record[key]``.
+    """
+
+    key: str
+    header: str
+    text: Callable[[Any], str] = str
+    align: Literal["left", "right"] = "right"
+    get: Callable[[Mapping[str, Any]], Any] | None = None
+
+    def value(self, record: Mapping[str, Any]) -> Any:
+        return self.get(record) if self.get is not None else record.get(self.key)
+
+    def cell(self, record: Mapping[str, Any]) -> str:
+        """The value as shown; an empty cell for a missing value."""
+        value = self.value(record)
+        return "" if value is None or (isinstance(value, str) and not value) else self.text(value)
+
+
+def _left(key: str, header: str, **kw: Any) -> Column:
+    return Column(key, header, align="left", **kw)
+
+
+#: The catalogue's columns (records from :func:`layout_record`).
+LAYOUT_COLUMNS = (
+    _left("name", "layout"),
+    Column("n_sensors", "N"),
+    Column("kappa", "kappa", "{:.4f}".format),
+    Column("gdop", "GDOP", "{:.4f}".format),
+    Column("gdop_angular", "GDOP ang", "{:.4f}".format),
+    Column("gdop_linear", "GDOP lin", "{:.4f}".format),
+    Column("gdop_bound", "bound", "{:.4f}".format),
+    Column("gdop_gap", "gap", "{:.4f}".format),
+    Column("paper_kappa", "paper kappa", get=lambda r: r["reported"].get("kappa")),
+    Column("paper_gdop", "paper GDOP", get=lambda r: r["reported"].get("gdop")),
+    _left("coupling", "coupling"),
 )
 
 
-def _cells(record: dict[str, Any]) -> list[str]:
-    flat = dict(record)
-    flat["paper_kappa"] = record["reported"].get("kappa", "")
-    flat["paper_gdop"] = record["reported"].get("gdop", "")
-    out = []
-    for key, _, fmt in _COLUMNS:
-        value = flat.get(key)
-        out.append("" if value is None or value == "" else fmt.format(value))
-    return out
+def format_table(
+    records: Sequence[Mapping[str, Any]],
+    columns: Sequence[Column],
+    fmt: str,
+    *,
+    csv_values: Literal["full", "shown"] = "full",
+    markdown_alignment: bool = True,
+) -> str:
+    """Render `records` in `columns` as `fmt` (one of :data:`TABLE_FORMATS`).
+
+    Args:
+        csv_values: ``"full"`` writes each value at full precision (``repr``
+            of floats), ``"shown"`` writes the cells as the other formats show them.
+        markdown_alignment: mark right-aligned columns in the Markdown rule
+            (``---:``); without it every column's rule is ``---``.
+
+    ``json`` writes the records themselves, every field at full precision.
+    """
+    if fmt == "json":
+        return json.dumps(list(records), indent=2) + "\n"
+    align = [c.align for c in columns]
+    if fmt == "csv":
+        buf = io.StringIO()
+        writer = csv.writer(buf, lineterminator="\n")
+        writer.writerow([c.key for c in columns])
+        for r in records:
+            writer.writerow([c.value(r) if csv_values == "full" else c.cell(r) for c in columns])
+        return buf.getvalue()
+    headers = [c.header for c in columns]
+    rows = [[c.cell(r) for c in columns] for r in records]
+    if fmt == "markdown":
+        return _markdown(headers, rows, align if markdown_alignment else None)
+    if fmt == "latex":
+        return _latex(headers, rows, align)
+    if fmt == "table":
+        return _plain(headers, rows, align)
+    raise ValueError(f"unknown table format {fmt!r}; use one of {', '.join(TABLE_FORMATS)}")
+
+
+def _markdown(headers: list[str], rows: list[list[str]], align: list[str] | None) -> str:
+    rules = ["---:" if align and a == "right" else "---" for a in (align or headers)]
+    lines = ["| " + " | ".join(headers) + " |", "|" + "|".join(rules) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
 
 
 def _latex_escape(text: str) -> str:
     return text.replace("_", r"\_").replace("%", r"\%").replace("&", r"\&")
 
 
+def _latex(headers: list[str], rows: list[list[str]], align: list[str]) -> str:
+    spec = "".join("r" if a == "right" else "l" for a in align)
+    lines = [
+        rf"\begin{{tabular}}{{{spec}}}",
+        r"\hline",
+        " & ".join(_latex_escape(h).replace("kappa", r"$\kappa$") for h in headers) + r" \\",
+        r"\hline",
+    ]
+    lines += [" & ".join(_latex_escape(c) for c in r) + r" \\" for r in rows]
+    lines += [r"\hline", r"\end{tabular}"]
+    return "\n".join(lines) + "\n"
+
+
+def _plain(headers: list[str], rows: list[list[str]], align: list[str]) -> str:
+    widths = [max(len(h), *(len(r[i]) for r in rows), 0) for i, h in enumerate(headers)]
+
+    def line(cells: list[str]) -> str:
+        return "  ".join(
+            c.rjust(w) if a == "right" else c.ljust(w) for c, w, a in zip(cells, widths, align)
+        )
+
+    out = [line(headers), line(["-" * w for w in widths]), *(line(r) for r in rows)]
+    return "\n".join(s.rstrip() for s in out) + "\n"
+
+
 def format_records(records: Sequence[dict[str, Any]], fmt: str) -> str:
     """Render records from :func:`layout_record` as `fmt` (one of :data:`TABLE_FORMATS`)."""
-    headers = [h for _, h, _ in _COLUMNS]
-    rows = [_cells(r) for r in records]
-    if fmt == "json":
-        return json.dumps(list(records), indent=2) + "\n"
-    if fmt == "csv":
-        buf = io.StringIO()
-        writer = csv.writer(buf, lineterminator="\n")
-        writer.writerow([k for k, _, _ in _COLUMNS])
-        writer.writerows(rows)
-        return buf.getvalue()
-    if fmt == "markdown":
-        lines = ["| " + " | ".join(headers) + " |", "|" + "|".join("---" for _ in headers) + "|"]
-        lines += ["| " + " | ".join(r) + " |" for r in rows]
-        return "\n".join(lines) + "\n"
-    if fmt == "latex":
-        spec = "l" + "r" * (len(headers) - 2) + "l"
-        lines = [
-            rf"\begin{{tabular}}{{{spec}}}",
-            r"\hline",
-            " & ".join(
-                _latex_escape(h).replace("kappa", r"$\kappa$") for h in headers
-            ) + r" \\",
-            r"\hline",
-        ]
-        lines += [" & ".join(_latex_escape(c) for c in r) + r" \\" for r in rows]
-        lines += [r"\hline", r"\end{tabular}"]
-        return "\n".join(lines) + "\n"
-    if fmt == "table":
-        widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(headers)]
-
-        def line(cells: list[str]) -> str:
-            # Numbers right-aligned; the first (name) and last (coupling) columns left-aligned.
-            last = len(cells) - 1
-            return "  ".join(
-                c.rjust(w) if 0 < i < last else c.ljust(w)
-                for i, (c, w) in enumerate(zip(cells, widths))
-            )
-
-        out = [line(headers), line(["-" * w for w in widths])]
-        out += [line(r) for r in rows]
-        return "\n".join(s.rstrip() for s in out) + "\n"
-    raise ValueError(f"unknown table format {fmt!r}")
+    # The catalogue's CSV holds the numbers as shown, and its Markdown rules carry no
+    # alignment marks, as they always have (the README's table is this output).
+    return format_table(records, LAYOUT_COLUMNS, fmt, csv_values="shown", markdown_alignment=False)
