@@ -9,6 +9,7 @@ import numpy as np
 
 from gfopt._atomic import write_text_atomic
 from gfopt.export.plot import save_figure
+from gfopt.export.tables import Column, format_table
 from gfopt.search._problem import SearchProblem
 from gfopt.search._search import SearchResult, search
 
@@ -77,26 +78,15 @@ def front_rows(results: list[SearchResult]) -> list[dict]:
     return sorted(rows, key=lambda row: (row["kappa"], row["gdop"]))
 
 
-def _csv(rows: list[dict]) -> str:
-    head = "weight,kappa,gdop,coupling,feasible,dominated"
-    lines = [head] + [
-        f"{r['weight']!r},{r['kappa']!r},{r['gdop']!r},{r['coupling']},{r['feasible']},{r['dominated']}"
-        for r in rows
-    ]
-    return "\n".join(lines) + "\n"
-
-
-def _markdown(rows: list[dict]) -> str:
-    lines = [
-        "| weight t | kappa | GDOP | coupling | decoupled as asked | on the front |",
-        "|---:|---:|---:|---|---|---|",
-    ]
-    for r in rows:
-        lines.append(
-            f"| {r['weight']:g} | {r['kappa']:.6f} | {r['gdop']:.6f} | {r['coupling']} | "
-            f"{'yes' if r['feasible'] else 'no'} | {'no' if r['dominated'] else 'yes'} |"
-        )
-    return "\n".join(lines) + "\n"
+#: Columns of the front's table (rows from :func:`front_rows`).
+FRONT_COLUMNS = (
+    Column("weight", "weight t", "{:g}".format),
+    Column("kappa", "kappa", "{:.6f}".format),
+    Column("gdop", "GDOP", "{:.6f}".format),
+    Column("coupling", "coupling", align="left"),
+    Column("feasible", "decoupled as asked", lambda ok: "yes" if ok else "no", align="left"),
+    Column("dominated", "on the front", lambda dom: "no" if dom else "yes", align="left"),
+)
 
 
 def write_front(rows: list[dict], prefix: str | Path, *, title: str = "") -> list[Path]:
@@ -108,8 +98,8 @@ def write_front(rows: list[dict], prefix: str | Path, *, title: str = "") -> lis
 
     prefix = Path(prefix)
     paths = [prefix.with_suffix(".csv"), prefix.with_suffix(".md"), prefix.with_suffix(".png")]
-    write_text_atomic(paths[0], _csv(rows))
-    write_text_atomic(paths[1], _markdown(rows))
+    write_text_atomic(paths[0], format_table(rows, FRONT_COLUMNS, "csv"))
+    write_text_atomic(paths[1], format_table(rows, FRONT_COLUMNS, "markdown"))
     fig, ax = plt.subplots(figsize=(5, 4))
     k = np.array([r["kappa"] for r in rows])
     g = np.array([r["gdop"] for r in rows])
