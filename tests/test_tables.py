@@ -42,9 +42,9 @@ def test_markdown_marks_right_aligned_columns_unless_asked_not_to():
 
 def test_latex_escapes_and_sets_the_column_spec():
     text = format_table(RECORDS, COLUMNS, "latex")
-    assert text.startswith("\\begin{tabular}{lrl}\n\\hline\nlayout & $\\kappa$ & decoupled \\\\\n")
+    assert text.startswith("\\begin{tabular}{lrl}\n\\toprule\nlayout & $\\kappa$ & decoupled \\\\\n")
     assert "a\\_1 & 1.414 & yes \\\\" in text
-    assert text.endswith("\\hline\n\\end{tabular}\n")
+    assert text.endswith("\\bottomrule\n\\end{tabular}\n")
 
 
 @given(st.lists(st.floats(allow_nan=False, allow_infinity=False), min_size=1, max_size=8))
@@ -60,8 +60,8 @@ def test_csv_carries_full_precision_or_the_shown_cells(values):
 
 def test_json_is_the_records_and_an_unknown_format_is_refused():
     assert json.loads(format_table(RECORDS, COLUMNS, "json")) == RECORDS
-    with pytest.raises(ValueError, match="unknown table format 'html'"):
-        format_table(RECORDS, COLUMNS, "html")
+    with pytest.raises(ValueError, match="unknown table format 'rtf'"):
+        format_table(RECORDS, COLUMNS, "rtf")
 
 
 @pytest.mark.parametrize("fmt", TABLE_FORMATS)
@@ -69,6 +69,9 @@ def test_a_table_without_rows_has_its_header(fmt):
     assert format_table([], COLUMNS, fmt).strip() in (
         "[]", "name,kappa,ok", "layout  kappa  decoupled\n------  -----  ---------",
         "| layout | kappa | decoupled |\n|---|---:|---|",
-        "\\begin{tabular}{lrl}\n\\hline\nlayout & $\\kappa$ & decoupled \\\\\n\\hline\n\\hline\n"
-        "\\end{tabular}",
+        "\\begin{tabular}{lrl}\n\\toprule\nlayout & $\\kappa$ & decoupled \\\\\n\\midrule\n"
+        "\\bottomrule\n\\end{tabular}",
+        "<table>\n<thead><tr><th style=\"text-align: left\">layout</th><th style=\"text-align: right\">"
+        "kappa</th><th style=\"text-align: left\">decoupled</th></tr></thead>\n<tbody>\n</tbody>\n"
+        "</table>",
     )

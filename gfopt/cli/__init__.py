@@ -21,6 +21,7 @@ from gfopt.cli import simulate as _simulate  # noqa: F401
 from gfopt.cli import firmware as _firmware  # noqa: F401
 from gfopt.cli import calibrate as _calibrate  # noqa: F401
 from gfopt.cli import study as _study  # noqa: F401
+from gfopt.cli import table as _table  # noqa: F401
 
 # isort: on
 from gfopt.errors import GfoptError

@@ -31,7 +31,7 @@ __all__ = [
     "layout_record",
 ]
 
-TABLE_FORMATS = ("table", "csv", "markdown", "latex", "json")
+TABLE_FORMATS = ("table", "csv", "markdown", "latex", "json", "html")
 
 #: How each coupling label (:func:`gfopt.geometry.coupling_label`) reads in a table.
 COUPLING_WORDS = {
@@ -99,6 +99,9 @@ class Column:
             when the table asks for values as shown).
         align: ``"right"`` (numbers) or ``"left"``.
         get: the value from a record, where it is not ``record[key]``.
+        latex: the heading in LaTeX (math and units allowed, not escaped);
+            default: `header` escaped, with ``kappa`` as ``$\\kappa$``.
+        best: ``"min"`` or ``"max"``: which value is best (for ``bold_best``).
     """
 
     key: str
@@ -106,6 +109,8 @@ class Column:
     text: Callable[[Any], str] = str
     align: Literal["left", "right"] = "right"
     get: Callable[[Mapping[str, Any]], Any] | None = None
+    latex: str | None = None
+    best: Literal["min", "max"] | None = None
 
     def value(self, record: Mapping[str, Any]) -> Any:
         return self.get(record) if self.get is not None else record.get(self.key)
@@ -143,6 +148,9 @@ def format_table(
     *,
     csv_values: Literal["full", "shown"] = "full",
     markdown_alignment: bool = True,
+    caption: str | None = None,
+    label: str | None = None,
+    bold_best: bool = False,
 ) -> str:
     """Render `records` in `columns` as `fmt` (one of :data:`TABLE_FORMATS`).
 
@@ -152,7 +160,13 @@ def format_table(
         markdown_alignment: mark right-aligned columns in the Markdown rule
             (``---:``); without it every column's rule is ``---``.
 
+        caption, label: LaTeX puts the tabular in a ``table`` float with this
+            caption and ``\\label``; HTML gives the table this caption.
+        bold_best: in LaTeX, Markdown and HTML, set the best value of each
+            column that has a :attr:`Column.best` in bold.
+
     ``json`` writes the records themselves, every field at full precision.
+    LaTeX is booktabs (``\\usepackage{booktabs}``), every cell escaped.
     """
     if fmt == "json":
         return json.dumps(list(records), indent=2) + "\n"
@@ -166,10 +180,17 @@ def format_table(
         return buf.getvalue()
     headers = [c.header for c in columns]
     rows = [[c.cell(r) for c in columns] for r in records]
+    best = _best_cells(records, columns) if bold_best else set()
     if fmt == "markdown":
+        rows = [[f"**{c}**" if (i, j) in best else c for j, c in enumerate(r)]
+                for i, r in enumerate(rows)]
         return _markdown(headers, rows, align if markdown_alignment else None)
     if fmt == "latex":
-        return _latex(headers, rows, align)
+        latex_headers = [c.latex if c.latex is not None else
+                         latex_escape(c.header).replace("kappa", r"$\kappa$") for c in columns]
+        return _latex(latex_headers, rows, align, best, caption, label)
+    if fmt == "html":
+        return _html(headers, rows, align, best, caption)
     if fmt == "table":
         return _plain(headers, rows, align)
     raise ValueError(f"unknown table format {fmt!r}; use one of {', '.join(TABLE_FORMATS)}")
@@ -182,20 +203,79 @@ def _markdown(headers: list[str], rows: list[list[str]], align: list[str] | None
     return "\n".join(lines) + "\n"
 
 
-def _latex_escape(text: str) -> str:
-    return text.replace("_", r"\_").replace("%", r"\%").replace("&", r"\&")
+def _best_cells(records: Sequence[Mapping[str, Any]], columns: Sequence[Column]) -> set:
+    """(row, column) of the best value of each column that has one (ties: all of them)."""
+    out = set()
+    for j, col in enumerate(columns):
+        if col.best is None:
+            continue
+        values = [(i, col.value(r)) for i, r in enumerate(records)]
+        values = [(i, v) for i, v in values
+                  if isinstance(v, (int, float)) and not isinstance(v, bool) and v == v]
+        if not values:
+            continue
+        pick = min if col.best == "min" else max
+        target = pick(v for _, v in values)
+        shown = {col.text(target)}
+        out |= {(i, j) for i, v in values if col.text(v) in shown}
+    return out
 
 
-def _latex(headers: list[str], rows: list[list[str]], align: list[str]) -> str:
+_LATEX_SPECIAL = {
+    "\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_",
+    "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}",
+}
+
+
+def latex_escape(text: str) -> str:
+    """`text` with LaTeX's special characters escaped."""
+    return "".join(_LATEX_SPECIAL.get(ch, ch) for ch in text)
+
+
+def _latex(headers: list[str], rows: list[list[str]], align: list[str], best: set,
+           caption: str | None, label: str | None) -> str:
     spec = "".join("r" if a == "right" else "l" for a in align)
-    lines = [
+    body = [
         rf"\begin{{tabular}}{{{spec}}}",
-        r"\hline",
-        " & ".join(_latex_escape(h).replace("kappa", r"$\kappa$") for h in headers) + r" \\",
-        r"\hline",
+        r"\toprule",
+        " & ".join(headers) + r" \\",
+        r"\midrule",
     ]
-    lines += [" & ".join(_latex_escape(c) for c in r) + r" \\" for r in rows]
-    lines += [r"\hline", r"\end{tabular}"]
+    body += [
+        " & ".join(rf"\textbf{{{latex_escape(c)}}}" if (i, j) in best else latex_escape(c)
+                   for j, c in enumerate(r)) + r" \\"
+        for i, r in enumerate(rows)
+    ]
+    body += [r"\bottomrule", r"\end{tabular}"]
+    if caption is None and label is None:
+        return "\n".join(body) + "\n"
+    lines = [r"\begin{table}", r"\centering"]
+    if caption is not None:
+        lines.append(rf"\caption{{{latex_escape(caption)}}}")
+    if label is not None:
+        lines.append(rf"\label{{{label}}}")
+    return "\n".join([*lines, *body, r"\end{table}"]) + "\n"
+
+
+def _html(headers: list[str], rows: list[list[str]], align: list[str], best: set,
+          caption: str | None) -> str:
+    from html import escape
+
+    def cell(tag: str, text: str, a: str, bold: bool = False) -> str:
+        text = escape(text)
+        return f'<{tag} style="text-align: {a}">' + (f"<strong>{text}</strong>" if bold else text) \
+            + f"</{tag}>"
+
+    lines = ["<table>"]
+    if caption is not None:
+        lines.append(f"<caption>{escape(caption)}</caption>")
+    lines.append("<thead><tr>" + "".join(cell("th", h, a) for h, a in zip(headers, align))
+                 + "</tr></thead>")
+    lines.append("<tbody>")
+    lines += ["<tr>" + "".join(cell("td", c, a, (i, j) in best)
+                               for j, (c, a) in enumerate(zip(r, align))) + "</tr>"
+              for i, r in enumerate(rows)]
+    lines += ["</tbody>", "</table>"]
     return "\n".join(lines) + "\n"
 
 
