@@ -213,15 +213,3 @@ def plot(
     check_writable(output)
     plot_layout(lay, output)
     typer.echo(f"wrote {output}", err=True)
-
-
-@app.callback(invoke_without_command=True)
-def _root(
-    version: Annotated[bool, typer.Option("--version", help="Print the version and exit.")] = False,
-) -> None:
-    """Design, analyse and export gyro-free IMU layouts built from MEMS accelerometers."""
-    if version:
-        from gfopt import __version__
-
-        typer.echo(f"gfopt {__version__}")
-        raise typer.Exit(0)
