@@ -20,7 +20,7 @@ from gfopt.cli._app import app
 from gfopt.errors import GfoptError
 
 LayoutArg = Annotated[
-    str, typer.Argument(metavar="LAYOUT", help="A catalogue name or a .json/.csv layout file.")
+    str, typer.Argument(metavar="LAYOUT", help="A catalogue name or a .json/.csv/.mat layout file.")
 ]
 
 
@@ -42,6 +42,7 @@ class ExportFormat(str, Enum):
     json = "json"
     csv = "csv"
     c = "c"
+    mat = "mat"
 
 
 @contextlib.contextmanager
@@ -50,7 +51,7 @@ def _naming_file(spec: str):
     try:
         yield
     except GfoptError as exc:
-        if Path(spec).suffix.lower() in (".json", ".csv") and not str(exc).startswith(spec):
+        if Path(spec).suffix.lower() in (".json", ".csv", ".mat") and not str(exc).startswith(spec):
             raise exc.located(spec) from None
         raise
 
@@ -161,7 +162,7 @@ def export(
     output: Annotated[Path, typer.Option("--output", "-o", help="File to write.")],
     fmt: Annotated[
         ExportFormat | None,
-        typer.Option("--format", "-f", help="json, csv or c (default: from the file suffix)."),
+        typer.Option("--format", "-f", help="json, csv, c or mat (default: from the file suffix)."),
     ] = None,
     edge: Annotated[
         float | None,
@@ -180,7 +181,7 @@ def export(
 
     _positive(edge, "--edge")
     _positive(rate, "--rate")
-    kind = fmt.value if fmt else {".json": "json", ".csv": "csv", ".h": "c"}.get(
+    kind = fmt.value if fmt else {".json": "json", ".csv": "csv", ".h": "c", ".mat": "mat"}.get(
         output.suffix.lower()
     )
     if kind is None:
@@ -196,7 +197,12 @@ def export(
     else:
         if edge is not None:
             lay = lay.scaled_to(edge, "m")
-        write_layout(lay, output, fmt=kind)
+        if kind == "mat":
+            from gfopt.export.matlab import write_mat
+
+            write_mat(lay, output)
+        else:
+            write_layout(lay, output, fmt=kind)
     typer.echo(f"wrote {output}", err=True)
 
 
