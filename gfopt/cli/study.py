@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from typing import Annotated
 
 import typer
@@ -60,5 +59,4 @@ def study(
         failing |= status.failing
     if failing:
         typer.echo("stale or missing results: rerun them with 'gfopt study NAME'", err=True)
-        sys.stdout.flush()
-        sys.exit(1)  # (a typer.Exit would come back from the app as a return value)
+        raise typer.Exit(1)
