@@ -27,6 +27,11 @@ def save_figure(fig, path: str | os.PathLike[str], *, dpi: int = 120) -> None:
     plt.close(fig)
 
 
+#: Chip colours, dark to light (Okabe-Ito), and markers: chips stay apart in greyscale.
+_CHIP_COLOURS = ("#000000", "#0072B2", "#CC79A7", "#E69F00", "#D55E00", "#009E73", "#56B4E9")
+_CHIP_MARKERS = ("o", "s", "^", "D", "v", "P", "X")
+
+
 def _cube_edges(half: float):
     corners = np.array(list(itertools.product((-half, half), repeat=3)))
     for a, b in itertools.combinations(range(8), 2):
@@ -37,8 +42,11 @@ def _cube_edges(half: float):
 def plot_layout(layout: Layout, path: str | os.PathLike[str], *, title: str | None = None) -> None:
     """Draw `layout` in 3-D and save it (atomically) as PNG, PDF or SVG.
 
-    Each element is a dot at its position with an arrow along its sensing
-    direction, labelled with its id; chips are labelled once at their centre.
+    Each element is a marker at its position with an arrow along its sensing
+    direction, labelled with its id; chips are labelled once at their centre
+    and told apart by marker shape and lightness as well as hue, so that the
+    drawing reads in greyscale print.  Drawn in gfopt's print style
+    (:mod:`gfopt.export.style`), one column wide.
     """
     target = Path(path)
     suffix = target.suffix.lower()
@@ -52,35 +60,48 @@ def plot_layout(layout: Layout, path: str | os.PathLike[str], *, title: str | No
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from gfopt.export.style import COLUMN_WIDTH_IN, print_style
+
     pos = np.asarray(layout.positions)
     dirs = np.asarray(layout.directions)
     half = layout.half_edge or float(np.max(np.abs(pos))) or 1.0
     arrow = 0.35 * half
-    fig = plt.figure(figsize=(6.4, 6.0))
-    ax = fig.add_subplot(projection="3d")
-    for a, b in _cube_edges(half):
-        ax.plot(*zip(a, b), color="0.6", linewidth=0.8)
-    colours = plt.get_cmap("tab10")
     chip_index = {c: k for k, c in enumerate(layout.chip_ids)}
-    for i, sensor in enumerate(layout.ids):
-        chip = layout.chips[i]
-        colour = colours(chip_index[chip] % 10) if chip is not None else colours(i % 10)
-        ax.scatter(*pos[i], color=colour, s=18)
-        ax.quiver(*pos[i], *(dirs[i] * arrow), color=colour, arrow_length_ratio=0.25, linewidth=1.2)
-        tip = pos[i] + dirs[i] * arrow * 1.15
-        ax.text(*tip, sensor, fontsize=7, color=colour)
-    for chip, k in chip_index.items():
-        centre = pos[layout.chip_members(chip)[0]]
-        ax.text(*(centre * 1.12), chip, fontsize=8, weight="bold", color=colours(k % 10))
-    lim = 1.35 * half
-    ax.set_xlim(-lim, lim)
-    ax.set_ylim(-lim, lim)
-    ax.set_zlim(-lim, lim)
-    ax.set_box_aspect((1, 1, 1))
-    unit = "L/2" if layout.length_unit == "normalised" else layout.length_unit
-    ax.set_xlabel(f"x [{unit}]")
-    ax.set_ylabel(f"y [{unit}]")
-    ax.set_zlabel(f"z [{unit}]")
-    ax.set_title(title or f"{layout.name}: {layout.n_sensors} elements")
-    fig.tight_layout()
-    save_figure(fig, target, dpi=150)
+    with print_style():
+        fig = plt.figure(figsize=(COLUMN_WIDTH_IN, COLUMN_WIDTH_IN))
+        ax = fig.add_subplot(projection="3d")
+        for a, b in _cube_edges(half):
+            ax.plot(*zip(a, b), color="0.7", linewidth=0.6, linestyle="-", marker="")
+        for i, sensor in enumerate(layout.ids):
+            chip = layout.chips[i]
+            # Chips differ in marker shape and lightness (greyscale print), then in hue.
+            k = chip_index[chip] if chip is not None else None
+            colour = _CHIP_COLOURS[k % len(_CHIP_COLOURS)] if k is not None else "black"
+            marker = _CHIP_MARKERS[k % len(_CHIP_MARKERS)] if k is not None else "o"
+            ax.scatter(*pos[i], color=colour, marker=marker, s=22, edgecolors="black",
+                       linewidths=0.4, depthshade=False)
+            ax.quiver(*pos[i], *(dirs[i] * arrow), color=colour, arrow_length_ratio=0.25,
+                      linewidth=1.0)
+            tip = pos[i] + dirs[i] * arrow * 1.18
+            ax.text(*tip, sensor, fontsize=6, color="black")
+        for chip, k in chip_index.items():
+            centre = pos[layout.chip_members(chip)[0]]
+            ax.text(*(centre * 1.14), chip, fontsize=7, color="black",
+                    bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.7, "pad": 0.5})
+            ax.scatter([], [], [], color=_CHIP_COLOURS[k % len(_CHIP_COLOURS)],
+                       marker=_CHIP_MARKERS[k % len(_CHIP_MARKERS)], edgecolors="black",
+                       linewidths=0.4, label=f"chip {chip}")
+        if chip_index:
+            ax.legend(loc="upper left", ncol=min(4, len(chip_index)), fontsize=6,
+                      handletextpad=0.2, columnspacing=0.8, borderaxespad=0.0)
+        lim = 1.35 * half
+        ax.set_xlim(-lim, lim)
+        ax.set_ylim(-lim, lim)
+        ax.set_zlim(-lim, lim)
+        ax.set_box_aspect((1, 1, 1), zoom=0.86)
+        unit = "L/2" if layout.length_unit == "normalised" else layout.length_unit
+        ax.set_xlabel(f"x [{unit}]")
+        ax.set_ylabel(f"y [{unit}]")
+        ax.set_zlabel(f"z [{unit}]")
+        ax.set_title(title or f"{layout.name}: {layout.n_sensors} elements")
+        save_figure(fig, target, dpi=300)
