@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Annotated
 
@@ -14,10 +15,25 @@ from gfopt.cli._app import app
 def simulate(
     layout: Annotated[str, typer.Argument(help="Catalogue name or layout file (.json/.csv).")],
     scenario: Annotated[
-        str, typer.Option("--scenario", help="static, rotating-table, tumble or csv.")
+        str,
+        typer.Option("--scenario", help="static, rotating-table, tumble, csv or calibration."),
     ] = "rotating-table",
-    duration: Annotated[float, typer.Option("--duration", help="Seconds (> 0).")] = 30.0,
+    duration: Annotated[
+        float | None,
+        typer.Option("--duration", help="Seconds (> 0; default 30, calibration: its schedule)."),
+    ] = None,
     seed: Annotated[int, typer.Option("--seed", help="Seed of every random term.")] = 0,
+    unit_seed: Annotated[
+        int | None,
+        typer.Option("--unit-seed", help="Seed of the unit's constant errors alone (--seed: noise)."),
+    ] = None,
+    calibration: Annotated[
+        str,
+        typer.Option("--calibration", help="CAL.json, exact (the true unit) or none (nominal)."),
+    ] = "none",
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print the error summary as JSON (SI units).")
+    ] = False,
     ideal: Annotated[bool, typer.Option("--ideal", help="Switch every sensor error off.")] = False,
     estimator: Annotated[
         str, typer.Option("--estimator", help="auto, linear, recursive or augmented.")
@@ -77,7 +93,13 @@ def simulate(
     from gfopt.errors import GfoptError
     from gfopt.simulate import SensorModel, error_summary, estimate, layout_in_metres
     from gfopt.simulate import simulate as run_simulation
-    from gfopt.simulate._output import check_plot_path, format_summary, plot_run, write_run_csv
+    from gfopt.simulate._output import (
+        check_plot_path,
+        format_summary,
+        plot_run,
+        summary_record,
+        write_run_csv,
+    )
 
     if plot is not None:
         check_plot_path(plot)  # before any work, so a bad name leaves no output behind
@@ -124,6 +146,13 @@ def simulate(
                 raise GfoptError("applies to --scenario rotating-table only", where=flag)
             options[key] = value
     nominal = layout_in_metres(resolve(layout), edge)
+    cal = None
+    if calibration not in ("none", "exact"):
+        from gfopt.calibrate import read_calibration
+
+        cal = read_calibration(calibration, nominal)
+    if duration is None and scenario != "calibration":
+        duration = 30.0
     run = run_simulation(
         nominal,
         scenario=scenario,
@@ -131,11 +160,24 @@ def simulate(
         rate_hz=rate,
         seed=seed,
         sensor_model=model,
+        unit_seed=unit_seed,
         **options,
     )
-    est = estimate(nominal, run.readings, rate, estimator=estimator)
+    if calibration == "exact":
+        from gfopt.calibrate import Calibration
+
+        cal = Calibration.exact(run)
+    est = estimate(nominal, run.readings, rate, estimator=estimator, calibration=cal)
     if plot is not None:
         plot_run(run, est, plot)
-    if output is not None:
+    if output is not None and scenario == "calibration":
+        from gfopt.calibrate import write_recording
+
+        write_recording(run, output)  # the columns a board and a rate table give
+    elif output is not None:
         write_run_csv(run, est, output)
-    print(format_summary(run, est, error_summary(run, est)))
+    summary = error_summary(run, est)
+    if as_json:
+        print(json.dumps(summary_record(run, est, summary, calibration), indent=2))
+    else:
+        print(format_summary(run, est, summary))

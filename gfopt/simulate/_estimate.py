@@ -332,6 +332,7 @@ def estimate(
     noise_std=None,
     ignore_coupling: bool = False,
     iterations: int = 3,
+    calibration=None,
 ) -> Estimate:
     """Estimate ``wdot``, ``w`` and ``p`` from readings ``(T, N)`` in m/s^2.
 
@@ -348,6 +349,9 @@ def estimate(
         ignore_coupling: let ``linear`` run on a coupled layout (it then
             drops ``C q(w)``; used to show what that costs).
         iterations: Gauss-Newton iterations per sample (augmented).
+        calibration: a :class:`gfopt.calibrate.Calibration` of the unit: the
+            readings are corrected and the estimators use the as-built layout
+            (``None``: the nominal layout, uncorrected readings).
 
     Raises:
         GfoptError: unknown estimator, bad rate or readings, a coupled layout
@@ -355,6 +359,10 @@ def estimate(
             ``augmented``.
     """
     _check_layout_in_metres(layout)
+    if calibration is not None:
+        if noise_std is None:  # the datasheet noise follows the nominal chip axes
+            noise_std = _default_noise_std(layout, rate_hz)
+        layout, readings = calibration.apply(layout, readings)
     if estimator not in ESTIMATORS:
         raise GfoptError(
             f"unknown estimator {estimator!r} (known: {', '.join(ESTIMATORS)})", where="estimator"

@@ -13,7 +13,14 @@ from gfopt.export.plot import save_figure
 from gfopt.simulate._estimate import Estimate
 from gfopt.simulate._run import Run
 
-__all__ = ["check_plot_path", "format_summary", "plot_run", "run_columns", "write_run_csv"]
+__all__ = [
+    "check_plot_path",
+    "format_summary",
+    "plot_run",
+    "run_columns",
+    "summary_record",
+    "write_run_csv",
+]
 
 PLOT_FORMATS = ("png", "pdf", "svg")
 
@@ -90,6 +97,35 @@ def format_summary(run: Run, est: Estimate, summary: dict[str, dict[str, float]]
             "(the recursion's error dynamics are unstable for this layout and motion)"
         )
     return "\n".join(lines)
+
+
+def summary_record(
+    run: Run, est: Estimate, summary: dict[str, dict[str, float]], calibration: str = "none"
+) -> dict:
+    """The error summary as one JSON-ready object, SI units.
+
+    ``{"rms": {"wdot": [x, y, z], "w": [...], "p": [...]}, "max": {...}, "units": {...},
+    "layout", "scenario", "estimator", "seed", "unit_seed", "calibration", "duration_s",
+    "rate_hz", "diverged"}``.
+    """
+    record: dict = {"rms": {}, "max": {}}
+    for stat in ("rms", "max"):
+        for name in ("wdot", "w", "p"):
+            record[stat][name] = [summary[f"{name}_{axis}"][stat] for axis in "xyz"]
+    bad = ~np.all(np.isfinite(est.w), axis=1) | (np.max(np.abs(est.w), axis=1) > 1e6)
+    record.update(
+        units={"wdot": "rad/s^2", "w": "rad/s", "p": "m/s^2"},
+        layout=run.layout.name,
+        scenario=run.scenario,
+        estimator=est.estimator,
+        seed=run.seed,
+        unit_seed=run.unit_seed,
+        calibration=calibration,
+        duration_s=float(run.t[-1]),
+        rate_hz=run.rate_hz,
+        diverged=bool(bad.any()),
+    )
+    return record
 
 
 def plot_run(run: Run, est: Estimate, path: str | Path) -> None:

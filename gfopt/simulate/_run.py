@@ -13,7 +13,7 @@ from gfopt.geometry import specific_force
 from gfopt.layout import Layout
 from gfopt.simulate._estimate import Estimate, _check_layout_in_metres
 from gfopt.simulate._sensor import SensorModel
-from gfopt.simulate._truth import SCENARIOS, Trajectory, make_trajectory
+from gfopt.simulate._truth import SCENARIOS, Trajectory, calibration_duration, make_trajectory
 from gfopt.units import metres_per
 
 __all__ = ["DEFAULT_EDGE_M", "Run", "error_summary", "layout_in_metres", "sample_times", "simulate"]
@@ -70,6 +70,8 @@ class Run:
         true_positions, true_directions: the geometry as built (mounting errors).
         bias, scale_factor: ``(N,)`` the constant errors drawn for this run.
         noise_std: ``(N,)`` white-noise std of each element (m/s^2).
+        unit_seed: the seed of the unit's constant errors, or ``None`` when
+            `seed` drew them too.
     """
 
     layout: Layout
@@ -93,6 +95,7 @@ class Run:
     bias: np.ndarray
     scale_factor: np.ndarray
     noise_std: np.ndarray
+    unit_seed: int | None = None
 
 
 def sample_times(duration: float, rate_hz: float) -> np.ndarray:
@@ -112,10 +115,12 @@ def sample_times(duration: float, rate_hz: float) -> np.ndarray:
 def simulate(
     layout: Layout,
     scenario: str = "rotating-table",
-    duration: float = 30.0,
+    duration: float | None = 30.0,
     rate_hz: float = 100.0,
     seed: int = 0,
     sensor_model: SensorModel | None = None,
+    *,
+    unit_seed: int | None = None,
     **scenario_options,
 ) -> Run:
     """Simulate `layout` (in metres) through `scenario` with `sensor_model`.
@@ -124,8 +129,14 @@ def simulate(
         layout: the nominal layout, ``length_unit == "m"``
             (``layout.scaled_to(edge_m, "m")`` for a catalogue entry).
         scenario: one of ``static``, ``rotating-table``, ``tumble``, ``csv``.
-        duration: seconds (> 0).  rate_hz: host sampling rate (> 0).
+        duration: seconds (> 0); ``None`` for the calibration scenario's
+            whole schedule (:func:`calibration_duration` of its options).
+        rate_hz: host sampling rate (> 0).
         seed: seeds every random term (same seed, same run).
+        unit_seed: when given, the unit's constant errors (mounting, misalignment,
+            bias, scale factor) come from this seed alone and `seed` draws the
+            noise only: the same `unit_seed` is the same physical unit in every
+            scenario and run.
         sensor_model: :class:`SensorModel`; default ``SensorModel.adxl345()``.
         scenario_options: passed to the scenario (e.g. ``tilt_deg``, ``path``).
 
@@ -138,16 +149,24 @@ def simulate(
         raise GfoptError(
             f"unknown scenario {scenario!r} (known: {', '.join(SCENARIOS)})", where="scenario"
         )
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise GfoptError(f"must be a non-negative integer, got {seed!r}", where="seed")
+    seeds = [("seed", seed)] + ([] if unit_seed is None else [("unit seed", unit_seed)])
+    for name, value in seeds:
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+            raise GfoptError(f"must be a non-negative integer, got {value!r}", where=name)
     model = SensorModel.adxl345() if sensor_model is None else sensor_model
+    if duration is None and scenario == "calibration":
+        try:
+            duration = calibration_duration(**scenario_options)
+        except TypeError as exc:
+            raise GfoptError(f"bad option: {exc}", where="scenario calibration") from None
     t = sample_times(duration, rate_hz)
-    if scenario == "rotating-table":
+    if scenario in ("rotating-table", "calibration"):
         scenario_options.setdefault("seed", seed)
     truth = make_trajectory(scenario, t, **scenario_options)
     rng = np.random.default_rng(seed)
-    positions, directions = model.true_geometry(layout, rng)
-    bias, scale = model.errors(layout, rng)
+    unit_rng = rng if unit_seed is None else np.random.default_rng(unit_seed)
+    positions, directions = model.true_geometry(layout, unit_rng)
+    bias, scale = model.errors(layout, unit_rng)
     hold, tick = model.hold_times(t)
     sampled: Trajectory = truth
     if not np.array_equal(hold, t):
@@ -182,6 +201,7 @@ def simulate(
         bias=bias,
         scale_factor=scale,
         noise_std=noise_std,
+        unit_seed=unit_seed,
     )
 
 

@@ -31,10 +31,15 @@ from gfopt.rotations import matrix_to_quaternion, quaternion_to_matrix
 from gfopt.units import G0
 
 __all__ = [
+    "CALIBRATION_AXES",
     "GRAVITY",
     "SCENARIOS",
     "TRAJECTORY_COLUMNS",
     "Trajectory",
+    "calibration",
+    "calibration_duration",
+    "calibration_schedule",
+    "calibration_up_directions",
     "from_csv",
     "make_trajectory",
     "read_trajectory_csv",
@@ -410,12 +415,173 @@ def from_csv(t: np.ndarray, *, path: str | Path) -> Trajectory:
     return dataclasses.replace(traj, p=p_s(t))
 
 
+# -- the calibration recording --------------------------------------------------
+#: Body axes the calibration recording spins about: the three axes and three face
+#: diagonals (their w w^T span the symmetric matrices, so every element's whole
+#: position is observed, whatever its sensing direction).
+CALIBRATION_AXES = ((1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 0), (1, 0, 1), (0, 1, 1))
+
+
+def _rodrigues(axis: np.ndarray, angle) -> np.ndarray:
+    """``exp(angle [axis x])`` for one unit axis and an angle or a batch of angles."""
+    k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    a = np.asarray(angle, dtype=np.float64)[..., None, None]
+    return np.eye(3) + np.sin(a) * k + (1 - np.cos(a)) * (k @ k)
+
+
+def _axis_angle(R: np.ndarray) -> tuple[np.ndarray, float]:
+    """(unit axis, angle in [0, pi]) of a rotation matrix."""
+    q = matrix_to_quaternion(R)
+    v = np.linalg.norm(q[1:])
+    if v < 1e-15:
+        return np.array([0.0, 0.0, 1.0]), 0.0
+    return q[1:] / v * np.sign(q[0] or 1.0), 2 * math.atan2(v, abs(q[0]))
+
+
+def _aligning(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The smallest rotation taking unit vector `u` to unit vector `v`."""
+    axis = np.cross(u, v)
+    s, c = float(np.linalg.norm(axis)), float(np.dot(u, v))
+    if s < 1e-12 and c < 0:
+        axis, s = np.cross(u, [1.0, 0, 0] if abs(u[0]) < 0.9 else [0, 1.0, 0]), 0.0
+    if float(np.linalg.norm(axis)) < 1e-15:
+        return np.eye(3)
+    return _rodrigues(axis / np.linalg.norm(axis), math.atan2(s, c))
+
+
+def calibration_up_directions(poses: int = 24, wedge_deg: float = 30.0) -> np.ndarray:
+    """Body-frame 'up' directions of the static poses, ``(poses, 3)``.
+
+    A cube jig rests on each of its 6 faces in 4 turns 90 degrees apart on a
+    wedge of `wedge_deg`, so 24 poses see gravity from 24 directions, each
+    `wedge_deg` from a face normal.  Fewer poses take the first of that list
+    (all six faces at one turn, then the next turn).
+    """
+    if isinstance(poses, bool) or not isinstance(poses, int) or not 1 <= poses <= 24:
+        raise GfoptError(f"must be an integer from 1 to 24, got {poses!r}", where="poses")
+    w = math.radians(wedge_deg)
+    out = []
+    for turn in range(4):
+        phi = 0.5 * np.pi * turn + 0.25 * np.pi
+        for face in np.vstack([np.eye(3), -np.eye(3)]):
+            e1 = np.roll(np.abs(face), 1)
+            e2 = np.cross(face, e1)
+            out.append(math.cos(w) * face + math.sin(w) * (math.cos(phi) * e1 + math.sin(phi) * e2))
+    return np.array(out[:poses])
+
+
+def calibration_schedule(
+    *,
+    poses: int = 24,
+    hold_s: float = 4.0,
+    move_s: float = 2.0,
+    rates_dps: tuple[float, ...] = (180.0, 360.0),
+    spin_s: float = 8.0,
+    ramp_s: float = 1.0,
+    wedge_deg: float = 30.0,
+    tilt_deg: float = 0.5,
+    placement_deg: float = 1.0,
+    seed: int = 0,
+) -> list[tuple]:
+    """The calibration recording as pieces ``(kind, R0, axis, angle, duration, rate)``.
+
+    ``kind`` is ``hold`` (a static pose), ``move`` (a turn by `angle` about the
+    body axis between two attitudes, cosine velocity profile) or ``spin`` (the
+    rate table at `rate` rad/s about the body axis, cosine ramps of `ramp_s`
+    around `spin_s` at constant rate).  ``R0`` is the attitude at the start.
+    """
+    for name, value in (("hold_s", hold_s), ("move_s", move_s), ("spin_s", spin_s), ("ramp_s", ramp_s)):
+        if not (math.isfinite(value) and value > 0):
+            raise GfoptError(f"must be positive, got {value}", where=name)
+    rng = np.random.default_rng(seed)
+    up = np.array([0.0, 0.0, 1.0])
+    table = tilt_matrix(math.radians(tilt_deg)) @ up
+    targets = []
+    for u in calibration_up_directions(poses, wedge_deg):
+        turn = rng.normal(0.0, math.radians(placement_deg), 3)  # the hand's placement error
+        angle = float(np.linalg.norm(turn))
+        placed = _rodrigues(turn / angle, angle) if angle > 0 else np.eye(3)
+        targets.append(("hold", placed @ _aligning(u, up), up, 0.0))
+    for rate in rates_dps:
+        for axis in CALIBRATION_AXES:
+            n = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
+            targets.append(("spin", _aligning(n, table), n, math.radians(rate)))
+    pieces = []
+    current = targets[0][1]
+    for kind, R, n, rate in targets:
+        axis, angle = _axis_angle(current.T @ R)
+        if angle > 1e-12:
+            pieces.append(("move", current, axis, angle, move_s, 0.0))
+        if kind == "hold":
+            pieces.append(("hold", R, n, 0.0, hold_s, 0.0))
+            current = R
+        else:
+            pieces.append(("spin", R, n, rate * (ramp_s + spin_s), 2 * ramp_s + spin_s, rate))
+            current = R @ _rodrigues(n, rate * (ramp_s + spin_s))
+    return pieces
+
+
+def calibration_duration(**options) -> float:
+    """Length (s) of the calibration recording with these options (:func:`calibration_schedule`)."""
+    return float(sum(piece[4] for piece in calibration_schedule(**options)))
+
+
+def calibration(t: np.ndarray, *, ramp_s: float = 1.0, **options) -> Trajectory:
+    """A calibration recording: static poses on a cube jig, then rate-table spins.
+
+    See :func:`calibration_schedule` for the options.  ``reference`` holds
+    ``segment`` (the number of the static pose or spin a sample belongs to,
+    counting poses first; ``-1`` while the block is moved or the table ramps)
+    and ``command`` (the table's commanded rate, rad/s; 0 when it is off).  The
+    body origin stays on the table axis; after the last piece the block rests.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    pieces = calibration_schedule(ramp_s=ramp_s, **options)
+    T = len(t)
+    w, wdot = np.zeros((T, 3)), np.zeros((T, 3))
+    R = np.broadcast_to(np.eye(3), (T, 3, 3)).copy()
+    segment = np.full(T, -1.0)
+    command = np.zeros(T)
+    start, label = float(t[0]), 0
+    for kind, R0, n, angle, length, rate in pieces:
+        inside = (t >= start) & (t < start + length)
+        tau = t[inside] - start
+        if kind == "move":
+            c = 2 * np.pi / length
+            theta = angle * (tau / length - np.sin(c * tau) / (2 * np.pi))
+            rate_t = angle / length * (1 - np.cos(c * tau))
+            accel = angle / length * c * np.sin(c * tau)
+        elif kind == "hold":
+            theta = rate_t = accel = np.zeros_like(tau)
+            segment[inside] = label
+            label += 1
+        else:
+            up, dup, iup = _smooth_step(tau, 0.0, ramp_s)
+            down, ddown, idown = _smooth_step(tau, length - ramp_s, ramp_s)
+            theta, rate_t, accel = rate * (iup - idown), rate * (up - down), rate * (dup - ddown)
+            steady = (tau >= ramp_s) & (tau <= length - ramp_s)
+            segment[np.flatnonzero(inside)[steady]] = label
+            command[inside] = rate
+            label += 1
+        w[inside] = rate_t[:, None] * n
+        wdot[inside] = accel[:, None] * n
+        R[inside] = R0 @ _rodrigues(n, theta)
+        start += length
+    after = t >= start
+    if after.any():
+        kind, R0, n, angle, _, _ = pieces[-1]
+        R[after] = R0 @ _rodrigues(n, angle)
+    zeros = np.zeros((T, 3))
+    return _finish(t, w, wdot, R, zeros, zeros, zeros, {"segment": segment, "command": command})
+
+
 #: Scenario name -> truth generator ``fn(t, **options)``.
 SCENARIOS: dict[str, Callable[..., Trajectory]] = {
     "static": static,
     "rotating-table": rotating_table,
     "tumble": tumble,
     "csv": from_csv,
+    "calibration": calibration,
 }
 
 
