@@ -39,6 +39,7 @@ from gfopt.search import SearchProblem, search
 from gfopt.search._cache import CACHE_ENV
 from gfopt.search._continuous import random_starts
 from gfopt.search._model import DesignSpace
+from gfopt.study import provenance
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "results" / "search"
@@ -126,8 +127,7 @@ def chips4():
         "error": abs(r.gdop - SQRT_9_8),
         "kappa": r.kappa,
         "check": r.check.kind,
-        "exact_decoupled": bool(r.check.kind == "exact" and r.check.decoupled_angular
-                                and r.check.decoupled_linear),
+        "exact_decoupled": bool(r.check.kind == "exact" and r.check.angular and r.check.linear),
         "seconds": r.seconds,
     }
 
@@ -320,6 +320,7 @@ def main(argv=None):
     ap.add_argument("--only-baseline", action="store_true", help="section 5 alone (no files written)")
     args = ap.parse_args(argv)
     quick = args.quick
+    record = provenance.start(argv)
     t_all = time.perf_counter()
     if args.only_baseline:
         print(baseline([0] if quick else [0, 1, 2], 64, 1.035, 60 if quick else 120))
@@ -345,22 +346,10 @@ def main(argv=None):
                                        else str(r[k]) for k in keys) for r in rows]
     write_text_atomic(OUT / "bench_search.csv", "\n".join(csv) + "\n")
     write_text_atomic(OUT / "bench_search.json", json.dumps(
-        {"command": f"benchmarks/bench_search.py{' --quick' if quick else ''}",
-         "commit": _commit(), "versions": _versions(),
-         "chips4": c4, "default_runs": runs, "interior": inner,
+        {"chips4": c4, "default_runs": runs, "interior": inner,
          "best12": {"gdop": b.gdop, "kappa": b.kappa, "bounds": b.bounds.as_dict()},
          "table": rows, "baselines": base}, indent=2))
-
-
-def _commit() -> str:
-    proc = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=ROOT)
-    return proc.stdout.strip()
-
-
-def _versions() -> dict:
-    from importlib.metadata import version
-
-    return {name: version(name) for name in ("jax", "optimistix", "cvxpy", "scipy", "cyipopt-wheels")}
+    record.write(OUT, seeds=sorted({0, 1, 99, *(r["seed"] for r in base)}))
 
 
 if __name__ == "__main__":

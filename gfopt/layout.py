@@ -23,22 +23,16 @@ import re
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-import jax
 import numpy as np
 
 from gfopt.errors import LayoutError
+from gfopt.units import METRES_PER_UNIT
 
 __all__ = ["LENGTH_UNITS", "MIN_SENSORS", "RESERVED_NAMES", "Layout"]
 
 #: Length units a layout may be written in.  ``"normalised"`` means the
 #: paper's convention: the cube has half-edge 1 (``L/2 = 1``).
-LENGTH_UNITS: dict[str, float | None] = {
-    "normalised": None,
-    "m": 1.0,
-    "cm": 1e-2,
-    "mm": 1e-3,
-    "in": 0.0254,
-}
+LENGTH_UNITS: dict[str, float | None] = {"normalised": None, **METRES_PER_UNIT}
 
 #: Symbols used in equations, which sensor ids may not shadow.
 RESERVED_NAMES = frozenset({"L", "w_x", "w_y", "w_z", "t", "I", "E", "S", "N", "O", "Q"})
@@ -403,4 +397,6 @@ def _unflatten(aux, leaves) -> Layout:
     return layout
 
 
-jax.tree_util.register_pytree_node(Layout, _flatten, _unflatten)
+def _register_pytree(tree_util) -> None:
+    """Register Layout with ``jax.tree_util``; :mod:`gfopt._jax` calls this when JAX is imported."""
+    tree_util.register_pytree_node(Layout, _flatten, _unflatten)

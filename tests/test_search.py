@@ -200,7 +200,9 @@ def test_search_marks_recursive_layout_when_nothing_decouples(tmp_path):
     assert r.metrics.coupling_label != "none"
     # No decoupled design exists: no exact optimum, no optimality gap.
     assert r.bounds.exact is None and r.gap is None
-    assert r.check.kind == "numeric" and r.check.residual > 0.1
+    # decided exactly (the points and axes are exact numbers): coupled
+    assert r.check.kind == "exact" and not (r.check.angular and r.check.linear)
+    assert max(r.check.residual) > 0.1
     assert r.summary()["gap"] is None
 
 
@@ -217,8 +219,8 @@ def test_four_triaxial_chips_reach_the_optimum_decoupled(chips4):
     assert chips4.gdop >= chips4.bounds.best - 1e-9
     assert chips4.bounds.analytic == pytest.approx(SQRT_9_8)
     # the exact layer proves the decoupling of the output, whose values are exact
-    assert chips4.check.kind == "exact" and chips4.check.moved == 0.0
-    assert chips4.check.decoupled_angular and chips4.check.decoupled_linear
+    assert chips4.check.kind == "exact" and chips4.check.max_snap_distance == 0.0
+    assert chips4.check.angular and chips4.check.linear
     assert chips4.gap == pytest.approx(0.0, abs=1e-9)
     from gfopt import symbolic
 
@@ -323,23 +325,6 @@ def test_interior_certificate_needs_no_grid():
     assert bound == pytest.approx(_certificate(SearchProblem(12, decouple="none"), Minv @ Minv))
 
 
-def test_snapped_check_reports_distance_moved_and_stored_residual():
-    """hm2017-proposed moved by 5e-10: decided for the exact layout, labelled snapped, not exact."""
-    from gfopt.search._search import _exact_check
-
-    paper = catalogue.load("hm2017-proposed")
-    half = paper.half_edge or 1.0
-    pos = np.asarray(paper.positions, float).copy()
-    pos[0, :] += 5e-10 * half
-    moved = paper.replace(positions=pos)
-    check = _exact_check(SearchProblem(12, aligned=True), moved)
-    assert check.kind == "snapped"
-    assert check.moved == pytest.approx(5e-10 * half, rel=1e-3)
-    assert 0 < check.residual < 1e-8
-    exact = _exact_check(SearchProblem(12, aligned=True), paper)
-    assert exact.kind == "exact" and exact.moved == 0.0 and exact.residual < 1e-12
-
-
 # -- the 12-element result ----------------------------------------------------------------
 @pytest.mark.slow
 def test_twelve_elements_decoupled_below_1_035():
@@ -350,5 +335,5 @@ def test_twelve_elements_decoupled_below_1_035():
     assert r.gdop == pytest.approx(_gdop(r.layout.positions, r.layout.directions), rel=1e-12)
     C = np.asarray(gfopt.coupling_matrix(r.layout.positions, r.layout.directions))
     assert np.max(np.abs(C)) < 1e-9
-    assert r.check.kind == "numeric" and r.check.residual < 1e-9
+    assert r.check.kind == "numeric" and max(r.check.residual) < 1e-9
     assert r.gap == pytest.approx(r.gdop - 1.0)  # the analytic bound is 1 at N = 12

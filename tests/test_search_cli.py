@@ -100,5 +100,6 @@ def test_search_json_reports_no_gap_without_a_decoupled_layout(tmp_path):
     summary = json.loads(res.stdout)
     assert summary["decoupled"] is False and summary["gap"] is None
     assert summary["bounds"]["exact"] is None
-    assert summary["decoupling_check"]["kind"] == "numeric"
+    assert summary["decoupling_check"]["kind"] == "exact"  # decided exactly: coupled
+    assert summary["decoupling_check"]["decoupled"] != {"angular": True, "linear": True}
     assert summary["layout"] is None

@@ -10,6 +10,7 @@ from typing import Annotated
 
 import typer
 
+from gfopt._atomic import check_writable
 from gfopt.cli._app import app
 from gfopt.errors import GfoptError
 from gfopt.search._mounts import MOUNTS
@@ -43,27 +44,9 @@ def _check_options(sensors, chips, triaxial, edge, output, plot, pareto, objecti
         raise GfoptError("--pareto sweeps GDOP against kappa itself; drop --objective",
                          where="--pareto")
     if output is not None:
-        _check_writable(output, "-o")
+        check_writable(output, where=f"-o {output}")
     if plot is not None:
-        _check_writable(plot, "--plot")
-
-
-def _check_writable(path: Path, option: str) -> None:
-    """Fail before the search if `path` can never be written (a directory, or under a file)."""
-    if path.is_dir():
-        raise GfoptError("is a directory; give a file name", where=f"{option} {path}")
-    parent = path.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir():
-        raise GfoptError(f"cannot write: {parent} is not a directory", where=f"{option} {path}")
-
-
-def _write(what, path: Path, option: str) -> None:
-    try:
-        what()
-    except OSError as exc:
-        raise GfoptError(f"cannot write ({exc.strerror or exc})", where=f"{option} {path}") from None
+        check_writable(plot, where=f"--plot {plot}")
 
 
 @app.command()
@@ -90,7 +73,8 @@ def search(
     """Search for the layout with the best GDOP (or kappa) on the cube, with bounds."""
     _check_options(sensors, chips, triaxial, edge, output, plot, pareto, objective)
     if pareto:
-        _check_writable(front.with_name(front.name + ".csv"), "--front")
+        csv = front.with_name(front.name + ".csv")
+        check_writable(csv, where=f"--front {csv}")
     from gfopt.search import SearchProblem, check_budget, enable_compilation_cache
 
     check_budget(starts, seed, time_limit)
@@ -162,17 +146,12 @@ def _run(problem, *, pareto: bool, starts: int, seed: int, time_limit: float, qu
         return [search(problem, starts=starts, seed=seed, time_limit=time_limit, progress=progress)]
 
 
+
 def _write_front(problem, results, front: Path) -> tuple[list[dict], list[Path]]:
     from gfopt.search import front_rows, write_front
 
     rows = front_rows(results)
-    paths: list[Path] = []
-
-    def write():
-        paths.extend(write_front(rows, front, title=f"{problem.n_sensors} elements, {problem.mount}"))
-
-    _write(write, front, "--front")
-    return rows, paths
+    return rows, write_front(rows, front, title=f"{problem.n_sensors} elements, {problem.mount}")
 
 
 def _write_layout(result, *, edge, output, plot) -> list[Path]:
@@ -184,13 +163,12 @@ def _write_layout(result, *, edge, output, plot) -> list[Path]:
     if output is not None:
         from gfopt.interchange import write_layout
 
-        _write(lambda: write_layout(layout, output), output, "-o")
+        write_layout(layout, output)
         written.append(output)
     if plot is not None:
         from gfopt.export.plot import plot_layout
 
-        _write(lambda: plot_layout(layout, plot, title=f"{layout.name}: GDOP {result.gdop:.4f}"),
-               plot, "--plot")
+        plot_layout(layout, plot, title=f"{layout.name}: GDOP {result.gdop:.4f}")
         written.append(plot)
     return written
 

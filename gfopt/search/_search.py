@@ -21,12 +21,12 @@ import dataclasses
 import math
 import time
 from collections.abc import Callable
-from typing import Any, Literal, NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from gfopt.errors import GfoptError
-from gfopt.geometry import COUPLING_TOL, LayoutMetrics, analyse, coupling_matrix
+from gfopt.geometry import COUPLING_TOL, DecouplingCheck, LayoutMetrics, analyse, coupling_matrix
 from gfopt.layout import Layout
 from gfopt.search._continuous import EXPLORE, MU0, POLISH, Settings, batch_solver, random_starts
 from gfopt.search._discrete import exact_search, n_designs
@@ -38,7 +38,6 @@ from gfopt.search._relax import Relaxation, certified_bound, relax
 
 __all__ = [
     "Bounds",
-    "DecouplingCheck",
     "Designs",
     "Exploration",
     "Relaxed",
@@ -131,41 +130,6 @@ class Bounds:
 
 
 @dataclasses.dataclass(frozen=True)
-class DecouplingCheck:
-    """How the decoupling of the reported layout was decided.
-
-    ``kind`` is ``exact`` (the stored values are exact numbers and the exact
-    layer decided), ``snapped`` (the exact layer decided for the nearby exact
-    layout; ``moved`` is the largest coordinate change, ``residual`` the
-    stored layout's numeric coupling) or ``numeric`` (only the residual).
-    """
-
-    kind: Literal["exact", "snapped", "numeric"]
-    residual: float
-    decoupled_angular: bool
-    decoupled_linear: bool
-    moved: float | None = None
-    offending_terms: tuple[str, ...] = ()
-    note: str = ""
-
-    def as_dict(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
-        d["offending_terms"] = list(self.offending_terms)
-        return d
-
-    def describe(self) -> str:
-        """One line: how it was decided, which parts are free of w terms, the residual."""
-        free = {(True, True): "both", (True, False): "angular", (False, True): "linear"}.get(
-            (self.decoupled_angular, self.decoupled_linear), "neither")
-        if self.kind == "exact":
-            return f"exact: the stored values are exact; parts proved free of w terms: {free}"
-        if self.kind == "snapped":
-            return (f"snapped: proved for the exact layout within {self.moved:.1e} of the stored "
-                    f"one (parts free of w terms: {free}); stored residual {self.residual:.1e}")
-        return f"numeric: {self.note}; residual {self.residual:.1e} (parts below tolerance: {free})"
-
-
-@dataclasses.dataclass(frozen=True)
 class SearchResult:
     """What a search found and how far from optimal it may be."""
 
@@ -209,7 +173,7 @@ class SearchResult:
             "decoupled": self.feasible,
             "coupling": m.coupling_label,
             "violation": self.violation,
-            "decoupling_check": self.check.as_dict(),
+            "decoupling_check": self.check.to_dict(),
             "bound": b.best,
             "bound_source": b.best_source,
             "bounds": b.as_dict(),
@@ -634,21 +598,12 @@ def _build_layout(problem: SearchProblem, positions, directions, *, name, source
     )
 
 
-def _residual(problem: SearchProblem, metrics: LayoutMetrics) -> float:
-    """The stored layout's largest coupling entry in the rows asked to vanish (all rows if none)."""
-    lo, hi = problem.coupling_rows
-    C = np.asarray(metrics.coupling)
-    return float(np.max(np.abs(C[lo:hi] if hi > lo else C)))
-
-
-def _numeric_check(problem: SearchProblem, layout: Layout, note: str) -> DecouplingCheck:
-    m = analyse(layout)
-    return DecouplingCheck("numeric", _residual(problem, m), m.decoupled_angular,
-                           m.decoupled_linear, note=note)
-
-
 def _snap(layout: Layout) -> Layout:
-    """The layout snapped to short exact values, if that keeps its GDOP and decoupling."""
+    """The layout snapped to short exact values, if that keeps its GDOP and decoupling.
+
+    The stored coordinates are then the floats nearest the exact values, so
+    the exact layer's decision is about the stored layout itself (``exact``).
+    """
     from gfopt import symbolic
 
     try:
@@ -662,32 +617,6 @@ def _snap(layout: Layout) -> Layout:
     return layout
 
 
-def _exact_check(problem: SearchProblem, layout: Layout) -> DecouplingCheck:
-    """Decide the decoupling of `layout` exactly, when its coordinates snap to short exact values."""
-    import sympy as sp
-
-    from gfopt import symbolic
-
-    geom = symbolic.exact_geometry(layout, snap=True)
-    if not geom.snapped:
-        # Some coordinate has no short exact form: the exact layer would only
-        # restate the float residual (at a high price), so report that instead.
-        return _numeric_check(problem, layout, "coordinates do not snap to short exact values; "
-                              "decoupling holds to a numeric residual")
-    report = symbolic.analyse(layout, snap=True)
-    stored = np.vstack([np.asarray(layout.positions) / (layout.half_edge or 1.0),
-                        np.asarray(layout.directions)])
-    exact = sp.Matrix.vstack(geom.positions, geom.directions)
-    diffs = [exact[i, j] - sp.Rational(float(stored[i, j]))
-             for i in range(stored.shape[0]) for j in range(3)]
-    moved = max(float(abs(d).evalf(30)) for d in diffs) * (layout.half_edge or 1.0)
-    terms = tuple(f"{u}: {t}" for u, ts in dict(report.offending_terms).items() for t in ts)
-    kind = "exact" if all(d == 0 for d in diffs) else "snapped"
-    return DecouplingCheck(kind, _residual(problem, analyse(layout)),
-                           bool(report.decoupled_angular), bool(report.decoupled_linear),
-                           moved=moved, offending_terms=terms)
-
-
 def verify_stage(problem: SearchProblem, outcome: Outcome, *, name: str, source: dict) -> Verified:
     """Build the layout; snap it and decide its decoupling exactly where it snaps."""
     notes = "" if outcome.feasible else (
@@ -695,12 +624,13 @@ def verify_stage(problem: SearchProblem, outcome: Outcome, *, name: str, source:
         f"this is the best found (largest residual {outcome.violation:.3g})")
     if not outcome.feasible:
         source = {**source, "recursive": True}
+    from gfopt import symbolic
+
     layout = _build_layout(problem, outcome.positions, outcome.directions, name=name,
                            source=source, notes=notes)
-    if not outcome.feasible:
-        return Verified(layout, _numeric_check(problem, layout, "no decoupled layout was found"))
-    layout = _snap(layout)
-    return Verified(layout, _exact_check(problem, layout))
+    if outcome.feasible:
+        layout = _snap(layout)
+    return Verified(layout, symbolic.decoupling_check(layout))
 
 
 # -- the driver ---------------------------------------------------------------------
