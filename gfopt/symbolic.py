@@ -47,11 +47,13 @@ import dataclasses
 import functools
 import json
 from collections.abc import Mapping
+from fractions import Fraction
 
 import numpy as np
 import sympy as sp
-from sympy.polys.matrices import DomainMatrix
 
+from gfopt import _surds
+from gfopt._surds import Surd
 from gfopt.geometry import (
     UNKNOWNS,
     DecouplingCheck,
@@ -92,6 +94,7 @@ W = sp.symbols("w_x w_y w_z", real=True)
 Q = (W[0] ** 2, W[1] ** 2, W[2] ** 2, W[0] * W[1], W[0] * W[2], W[1] * W[2])
 
 _SURDS = (sp.Integer(1), sp.sqrt(2), sp.sqrt(3), sp.sqrt(6))
+_ROOTS = tuple(float(s) for s in _SURDS)
 _MAX_DENOMINATOR = 1000
 #: Largest change snapping may make to a coordinate: positions in units of the
 #: half-edge on a cube (else of the length unit), directions as unit vectors.
@@ -108,11 +111,12 @@ def snap_value(value: float, tolerance: float = SNAP_TOL) -> tuple[sp.Expr, bool
     v = float(value)
     if v == 0.0:
         return sp.Integer(0), True
-    for surd in _SURDS:
-        ratio = sp.Rational(v / float(surd)).limit_denominator(_MAX_DENOMINATOR)
-        candidate = ratio * surd
-        if abs(float(candidate) - v) <= tolerance and abs(ratio.p) <= 10**6:
-            return candidate, True
+    for surd, root in zip(_SURDS, _ROOTS):
+        ratio = Fraction(v / root).limit_denominator(_MAX_DENOMINATOR)
+        if abs(ratio.numerator) <= 10**6:
+            candidate = sp.Rational(ratio.numerator, ratio.denominator) * surd
+            if abs(float(candidate) - v) <= tolerance:
+                return candidate, True
     return sp.Rational(v), False
 
 
@@ -191,7 +195,7 @@ def _cross(r: sp.Matrix, t: sp.Matrix) -> list[sp.Expr]:
 
 
 def _centripetal_row(r: sp.Matrix, t: sp.Matrix) -> list[sp.Expr]:
-    dot = sum(r[k] * t[k] for k in range(3))
+    dot = r[0] * t[0] + r[1] * t[1] + r[2] * t[2]
     return [
         t[0] * r[0] - dot,
         t[1] * r[1] - dot,
@@ -202,54 +206,55 @@ def _centripetal_row(r: sp.Matrix, t: sp.Matrix) -> list[sp.Expr]:
     ]
 
 
-def _simplify(m: sp.Matrix) -> sp.Matrix:
-    if all(e.is_Rational for e in m):
-        return m
-    return m.applyfunc(lambda e: sp.nsimplify(sp.radsimp(sp.expand(e))))
+def _exact_matrices(geom: ExactGeometry) -> tuple[sp.Matrix, sp.Matrix, sp.Matrix, sp.Matrix]:
+    """Dimensionless (J_hat, K_hat, S_hat, C_hat) of exact geometry, in exact arithmetic.
 
-
-def _solve_exact(G: sp.Matrix, B: sp.Matrix) -> sp.Matrix:
-    """G^-1 B exactly, over the smallest domain sympy finds (QQ, QQ<sqrt2>, ...)."""
-    dG = DomainMatrix.from_Matrix(G)
-    dB = DomainMatrix.from_Matrix(B)
-    dG, dB = dG.unify(dB)
-    dom = dG.domain
-    if dom.is_Field is False:
-        dom = dom.get_field()
-        dG, dB = dG.convert_to(dom), dB.convert_to(dom)
-    return _simplify((dG.inv() * dB).to_Matrix())
-
-
-def _hat_matrices(geom: ExactGeometry) -> tuple[sp.Matrix, sp.Matrix]:
-    """Dimensionless (J_hat, K_hat) of exact geometry (positions in units of the scale)."""
+    ``S_hat = (J_hat^T J_hat)^-1 J_hat^T`` and ``C_hat = S_hat K_hat``, computed
+    in Q(sqrt 2, sqrt 3) (:mod:`gfopt._surds`).
+    """
+    to_field = lambda m: [[Surd.from_expr(e) for e in m.row(i)] for i in range(m.rows)]
     rows_j, rows_k = [], []
-    for i in range(geom.positions.rows):
-        r, t = geom.positions.row(i), geom.directions.row(i)
-        rows_j.append(_cross(r, t) + list(t))
+    for r, t in zip(to_field(geom.positions), to_field(geom.directions)):
+        rows_j.append(_cross(r, t) + t)
         rows_k.append(_centripetal_row(r, t))
-    return sp.Matrix(rows_j), sp.Matrix(rows_k)
+    s_hat, c_hat = _surds.least_squares(rows_j, rows_k)
+    return tuple(_surds.to_matrix(m) for m in (rows_j, rows_k, s_hat, c_hat))
 
 
 def _scaled(J_hat, K_hat, S_hat, C_hat, s):
-    """(J, K, S, C) with the scale ``s`` (``L/2`` on a cube) attached."""
-    T = sp.diag(s, s, s, 1, 1, 1)
-    T_inv = sp.diag(1 / s, 1 / s, 1 / s, 1, 1, 1)
-    return J_hat * T, K_hat * s, T_inv * S_hat, sp.diag(1, 1, 1, s, s, s) * C_hat
+    """(J, K, S, C) with the scale ``s`` (``L/2`` on a cube) attached.
+
+    ``J = J_hat diag(s I, I)``, ``K = s K_hat``, ``S = diag(I/s, I) S_hat``,
+    ``C = diag(I, s I) C_hat``, entry by entry.
+    """
+    if s == 1:
+        return J_hat, K_hat, S_hat, C_hat
+    J = sp.Matrix(J_hat.rows, 6, lambda i, k: J_hat[i, k] * s if k < 3 else J_hat[i, k])
+    S = sp.Matrix(6, S_hat.cols, lambda r, j: S_hat[r, j] / s if r < 3 else S_hat[r, j])
+    C = sp.Matrix(6, 6, lambda r, k: C_hat[r, k] * s if r >= 3 else C_hat[r, k])
+    return J, K_hat.applyfunc(lambda e: e * s), S, C
 
 
 def _terms(C: sp.Matrix) -> dict[str, tuple[str, ...]]:
     """The w terms ``-C[row, k] q_k`` of each unknown whose coefficient is not zero."""
     return {
-        u: tuple(str(sp.simplify(-C[row, k] * Q[k])) for k in range(6) if C[row, k] != 0)
+        u: tuple(str(-C[row, k] * Q[k]) for k in range(6) if C[row, k] != 0)
         for row, u in enumerate(UNKNOWNS)
     }
 
 
 def _exact_coupling(geom: ExactGeometry) -> sp.Matrix:
     """The exact C (with the scale attached) of exact geometry."""
-    J_hat, K_hat = _hat_matrices(geom)
-    S_hat = _solve_exact(_simplify(J_hat.T * J_hat), J_hat.T)
-    return _scaled(J_hat, K_hat, S_hat, _simplify(S_hat * K_hat), geom.scale)[3]
+    return _scaled(*_exact_matrices(geom), geom.scale)[3]
+
+
+def _exact_jk(geom: ExactGeometry) -> tuple[sp.Matrix, sp.Matrix]:
+    """Dimensionless (J_hat, K_hat) of exact geometry (no solve)."""
+    rows = [(geom.positions.row(i), geom.directions.row(i)) for i in range(geom.positions.rows)]
+    return (
+        sp.Matrix([_cross(r, t) + list(t) for r, t in rows]),
+        sp.Matrix([_centripetal_row(r, t) for r, t in rows]),
+    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -329,7 +334,11 @@ class SymbolicAnalysis:
 def _exact_equations(S, C, signals):
     equations: dict[str, sp.Expr] = {}
     for row, unknown in enumerate(UNKNOWNS):
-        signal_part = sp.factor_terms(sp.expand((S.row(row) * signals)[0]))
+        # factor_terms of the unexpanded sum: the same expression as of the expanded
+        # one, in a fraction of the time on long rows.
+        signal_part = sp.factor_terms(
+            sp.Add(*(S[row, j] * a for j, a in enumerate(signals) if S[row, j] != 0))
+        )
         omega_terms = [-C[row, k] * Q[k] for k in range(6) if C[row, k] != 0]
         equations[unknown] = sp.Add(*omega_terms, signal_part)
     return equations
@@ -360,9 +369,7 @@ def _rounded_equations(S_hat, C_hat, scale, signals, significant, digits: int = 
 
 def _exact_analysis(layout: Layout, metrics: LayoutMetrics, geom: ExactGeometry, snap: bool):
     """The analysis of a layout whose coordinates are all exact numbers."""
-    J_hat, K_hat = _hat_matrices(geom)
-    S_hat = _solve_exact(_simplify(J_hat.T * J_hat), J_hat.T)
-    J, K, S, C = _scaled(J_hat, K_hat, S_hat, _simplify(S_hat * K_hat), geom.scale)
+    J, K, S, C = _scaled(*_exact_matrices(geom), geom.scale)
     terms = _terms(C)
     exact = geom.stored_exact or not snap
     check = DecouplingCheck(
@@ -394,7 +401,7 @@ def _numeric_analysis(layout: Layout, metrics: LayoutMetrics):
     arithmetic on long numbers: S and C come from floats instead.
     """
     stored = exact_geometry(layout, snap=False)
-    J_hat, K_hat = _hat_matrices(stored)
+    J_hat, K_hat = _exact_jk(stored)
     half = layout.half_edge or 1.0
     positions = np.asarray(layout.positions)
     hat_positions = positions / half

@@ -107,7 +107,20 @@ BAD_JSON = {
         _layout_json([dict(s, position=[0, 0, 0]) for s in _sensors()]),
         "regression matrix J has rank 3 < 6",
     ),
+    "ill_conditioned.json": (  # kappa 7e6 > KAPPA_LIMIT: refused, not silently analysed
+        "TINY",
+        "rank 3 < 6 (kappa 7.07e+06; the limit is 1e+06); unobservable: wdot_x, wdot_y, wdot_z",
+    ),
 }
+
+
+def _tiny_layout():
+    """hm2017-proposed on a cube of edge 2e-7 (full rank, but kappa 7e6)."""
+    doc = layout_to_dict(load("hm2017-proposed"))
+    doc["cube"]["edge"] = 2e-7
+    for sensor in doc["sensors"]:
+        sensor["position"] = [1e-7 * v for v in sensor["position"]]
+    return doc
 
 
 def _chip_layout(non_orthogonal: bool):
@@ -128,6 +141,8 @@ def test_bad_layout_files_give_one_line_and_exit_2(tmp_path, filename):
         text = json.dumps(_with(1, position=[0, 1, 0])).replace("[0, 1, 0], \"direction\": [0, 0, 1]", "[NaN, 1, 0], \"direction\": [0, 0, 1]", 1)
     elif doc == "INF":
         text = json.dumps(_with(1, direction=[0, 0, 1])).replace("[0, 0, 1]", "[Infinity, 0, 1]", 1)
+    elif doc == "TINY":
+        text = json.dumps(_tiny_layout())
     else:
         text = json.dumps(doc)
     path.write_text(text)
@@ -193,3 +208,19 @@ def test_written_files_follow_the_umask(tmp_path):
     finally:
         os.umask(old)
     assert (tmp_path / "a.json").stat().st_mode & 0o777 == 0o644
+
+
+def test_show_says_snapped_for_a_layout_off_its_exact_values(tmp_path):
+    doc = layout_to_dict(load("hm2017-proposed"))
+    for k, axis in ((0, 0), (4, 1), (8, 2)):
+        doc["sensors"][k]["position"][axis] += 5e-10
+    path = tmp_path / "moved.json"
+    path.write_text(json.dumps(doc))
+    shown = json.loads(run_cli("show", path, "--json").stdout)
+    assert shown["decoupling_check"] == "snapped"
+    assert shown["max_snap_distance"] == pytest.approx(5e-10, rel=1e-3)
+    assert 1e-11 < max(shown["coupling_residual"].values()) < 1e-9
+    text = run_cli("show", path).stdout
+    assert "snapped: decided exactly for the exact layout within 5.0e-10" in text
+    exact = json.loads(run_cli("show", "hm2017-proposed", "--json").stdout)
+    assert exact["decoupling_check"] == "exact" and exact["max_snap_distance"] == 0.0

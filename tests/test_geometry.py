@@ -126,3 +126,50 @@ def test_chip_rotation_leaves_metrics_and_coupling_unchanged(rng):
     a, b = analyse(base), analyse(rotated)
     assert a.gdop == pytest.approx(b.gdop) and a.kappa == pytest.approx(b.kappa)
     assert np.allclose(b.coupling, 0.0, atol=1e-12)
+
+
+def test_estimator_matrix_answers_in_the_array_type_it_is_given():
+    import jax.numpy as jnp
+
+    layout = load("hm2017-a3")
+    J = regression_matrix(layout.positions, layout.directions)
+    assert type(J) is np.ndarray
+    S = estimator_matrix(J)
+    assert isinstance(S, np.ndarray)
+    S_jax = estimator_matrix(jnp.asarray(J))
+    assert isinstance(S_jax, jnp.ndarray) and not isinstance(S_jax, np.ndarray)
+    # Independent: the Moore-Penrose inverse from NumPy's SVD.
+    assert np.allclose(S, np.linalg.pinv(J), atol=1e-13)
+    assert np.allclose(np.asarray(S_jax), S, atol=1e-13)
+
+
+def test_ill_conditioned_layout_is_refused_naming_what_is_not_observed():
+    # The proposed layout shrunk to a cube of half-edge 1e-7: kappa ~ 7e6 > KAPPA_LIMIT.
+    base = load("hm2017-proposed")
+    tiny = base.replace(positions=base.positions * 1e-7, cube_edge=2e-7)
+    with pytest.raises(RankDeficientError) as info:
+        analyse(tiny)
+    message = str(info.value)
+    assert "rank 3 < 6" in message and "kappa 7.07e+06" in message
+    assert "angular acceleration about x" in message and "\n" not in message
+    # Just inside the limit it is analysed, with kappa recomputed independently.
+    small = base.replace(positions=base.positions * 2e-6, cube_edge=4e-6)
+    J = np.hstack([np.cross(small.positions, small.directions), small.directions])
+    assert analyse(small).kappa == pytest.approx(np.linalg.cond(J), rel=1e-9)
+    assert analyse(small).kappa < gfopt.geometry.KAPPA_LIMIT
+
+
+def test_decoupling_decision_does_not_depend_on_the_length_unit():
+    from gfopt.geometry import coupling_tolerance, decoupled_parts
+
+    for name in ("hm2017-proposed", "hm2017-a1", "hm2017-a2", "hm2017-a3"):
+        layout = load(name)
+        for factor in (1e-3, 1.0, 1e3):
+            scaled = layout.replace(positions=layout.positions * factor, cube_edge=2 * factor)
+            C = coupling_matrix(scaled.positions, scaled.directions)
+            assert decoupled_parts(C, scaled.positions) == tuple(
+                layout.reported["decoupled"][p] for p in ("angular", "linear")
+            ), (name, factor)
+            ang, lin = coupling_tolerance(scaled.positions)
+            assert ang == gfopt.geometry.COUPLING_TOL
+            assert lin == pytest.approx(gfopt.geometry.COUPLING_TOL * factor)

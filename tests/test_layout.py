@@ -110,6 +110,28 @@ def test_layout_is_a_pytree_usable_under_jit_and_grad():
     grads = jax.grad(objective)(layout)
     assert isinstance(grads, Layout)
     assert grads.positions.shape == (12, 3)
-    # Pulling the corners outward cannot help: the layout already attains the bound
-    # among chips at the corners; the gradient is finite.
-    assert jnp.all(jnp.isfinite(grads.positions))
+    # Against central differences of GDOP written out with NumPy (an independent
+    # formula: sqrt(tr (J^T J)^-1) from cross products), on the proposed layout and
+    # on a random one whose gradient is far from zero.
+    def gdop_numpy(positions, directions):
+        J = np.hstack([np.cross(positions, directions), directions])
+        return np.sqrt(np.trace(np.linalg.inv(J.T @ J)))
+
+    rng = np.random.default_rng(7)
+    other = Layout(ids=layout.ids, positions=rng.uniform(-1, 1, size=(12, 3)),
+                   directions=layout.directions, cube_edge=2.0)
+    for lay in (layout, other):
+        grads = jax.grad(objective)(lay)
+        h = 1e-6
+        for leaf, name in ((lay.positions, "positions"), (lay.directions, "directions")):
+            fd = np.zeros_like(leaf)
+            for idx in np.ndindex(leaf.shape):
+                step = np.zeros_like(leaf)
+                step[idx] = h
+                args = {"positions": lay.positions, "directions": lay.directions}
+                plus, minus = dict(args), dict(args)
+                plus[name], minus[name] = leaf + step, leaf - step
+                fd[idx] = (gdop_numpy(**plus) - gdop_numpy(**minus)) / (2 * h)
+            got = np.asarray(getattr(grads, name))
+            assert np.allclose(got, fd, atol=1e-7), (name, np.max(np.abs(got - fd)))
+    assert np.max(np.abs(np.asarray(jax.grad(objective)(other).positions))) > 1e-2
