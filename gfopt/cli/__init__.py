@@ -19,6 +19,7 @@ from gfopt.cli import core as _core  # noqa: F401
 from gfopt.cli import search as _search  # noqa: F401
 from gfopt.cli import simulate as _simulate  # noqa: F401
 from gfopt.cli import firmware as _firmware  # noqa: F401
+from gfopt.cli import sweep as _sweep  # noqa: F401
 
 # isort: on
 from gfopt.errors import GfoptError

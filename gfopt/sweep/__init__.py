@@ -1,0 +1,42 @@
+"""Sweeps: many searches, simulations or tables at once, on Dask's distributed scheduler.
+
+* :func:`load_spec` reads a TOML spec (a task kind and a grid whose Cartesian
+  product gives the tasks) into a :class:`SweepSpec`; :data:`KINDS` are the
+  task kinds (``search``, ``simulate``, ``table``) with their parameters.
+* :func:`run_sweep` runs the tasks that the output folder has no row for, on an
+  embedded cluster of local processes or on an existing ``dask scheduler``,
+  and streams one row per task into ``results.parquet`` (or ``.csv``) with
+  ``provenance.json`` beside it; :func:`read_results` reads the table back.
+* :func:`map_tasks` maps a function over many inputs on the same engine (the
+  studies' Monte Carlo runs through it).
+
+Dask is imported only when a sweep runs.  See ``docs/sweep.md``.
+"""
+
+from gfopt.sweep._cluster import DEFAULT_MEMORY_LIMIT, available_cores
+from gfopt.sweep._engine import SweepReport, map_tasks, run_sweep
+from gfopt.sweep._kinds import KINDS, Column, Parameter, TaskKind
+from gfopt.sweep._spec import SweepSpec, Task, load_spec, parse_spec
+from gfopt.sweep._store import FORMATS, read_results
+from gfopt.sweep._version import code_version
+from gfopt.sweep._worker import run_task
+
+__all__ = [
+    "DEFAULT_MEMORY_LIMIT",
+    "FORMATS",
+    "KINDS",
+    "Column",
+    "Parameter",
+    "SweepReport",
+    "SweepSpec",
+    "Task",
+    "TaskKind",
+    "available_cores",
+    "code_version",
+    "load_spec",
+    "map_tasks",
+    "parse_spec",
+    "read_results",
+    "run_sweep",
+    "run_task",
+]

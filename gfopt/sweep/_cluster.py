@@ -1,0 +1,126 @@
+"""Getting a Dask client: an embedded cluster of local processes, or an existing scheduler."""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import re
+import socket
+from collections.abc import Iterator
+
+from gfopt.errors import GfoptError
+
+__all__ = ["DEFAULT_MEMORY_LIMIT", "available_cores", "connect", "default_memory_limit"]
+
+#: Memory limit of each embedded worker unless told otherwise (at most the machine's
+#: memory shared out between the workers).  docs/sweep.md gives the measured need.
+DEFAULT_MEMORY_LIMIT = 4 * 2**30
+_ADDRESS = re.compile(r"^(tcp|tls)://(\[[0-9a-fA-F:]+\]|[^:/\s]+):(\d{1,5})$")
+
+
+def available_cores() -> int:
+    """Cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def default_memory_limit(workers: int) -> int:
+    """Bytes per worker: :data:`DEFAULT_MEMORY_LIMIT`, or less where the machine has less."""
+    import psutil
+
+    return int(min(DEFAULT_MEMORY_LIMIT, psutil.virtual_memory().total / max(1, workers)))
+
+
+def _parse_address(address: str) -> tuple[str, int]:
+    match = _ADDRESS.match(address)
+    if match is None:
+        raise GfoptError("not a scheduler address; give tcp://HOST:PORT",
+                         where=f"scheduler {address}")
+    host, port = match.group(2).strip("[]"), int(match.group(3))
+    if not 0 < port < 65536:
+        raise GfoptError(f"port {port} is out of range", where=f"scheduler {address}")
+    return host, port
+
+
+@contextlib.contextmanager
+def connect(
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    memory_limit: int | str | None = None,
+    allowed_failures: int = 2,
+    connect_timeout: float = 10.0,
+) -> Iterator[object]:
+    """A :class:`distributed.Client` for the sweep, closed (with its cluster) on exit.
+
+    Args:
+        scheduler: ``tcp://HOST:PORT`` of a running ``dask scheduler``; ``None``
+            starts an embedded :class:`distributed.LocalCluster`.
+        workers: embedded worker processes (one thread each; default: the cores).
+        memory_limit: per embedded worker, bytes or a Dask size string
+            (default :func:`default_memory_limit`).
+        allowed_failures: how often a task may take its worker down before it
+            is given up (``distributed.scheduler.allowed-failures`` of the
+            embedded scheduler; an external scheduler keeps its own setting).
+        connect_timeout: seconds to wait for an external scheduler.
+
+    Raises:
+        GfoptError: a malformed or unreachable scheduler address (named), or
+            ``workers < 1``.
+    """
+    import dask
+    import distributed
+
+    if scheduler is not None:
+        if workers is not None:
+            raise GfoptError("an external scheduler brings its own workers; give one of the two",
+                             where="workers")
+        host, port = _parse_address(scheduler)
+        try:
+            socket.create_connection((host, port), timeout=connect_timeout).close()
+        except OSError as exc:
+            reason = exc.strerror or type(exc).__name__.replace("Error", "").lower() or str(exc)
+            raise GfoptError(f"cannot reach the scheduler ({reason})",
+                             where=f"scheduler {scheduler}") from None
+        try:
+            client = distributed.Client(scheduler, timeout=connect_timeout)
+        except (OSError, TimeoutError) as exc:
+            raise GfoptError(f"cannot reach the scheduler ({' '.join(str(exc).split())})",
+                             where=f"scheduler {scheduler}") from None
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    n = available_cores() if workers is None else workers
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise GfoptError(f"must be at least 1, got {n}", where="workers")
+    limit = default_memory_limit(n) if memory_limit is None else memory_limit
+    # Saturation 1.0: a worker holds only the task it runs, so when a task takes
+    # its worker down no queued neighbour is counted as a suspect with it.
+    with dask.config.set({"distributed.scheduler.allowed-failures": allowed_failures,
+                          "distributed.scheduler.worker-saturation": 1.0}):
+        cluster = distributed.LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            # The scheduler serves HTTP (health, metrics) even without a dashboard;
+            # a random port on loopback, so nothing listens beyond this machine.
+            dashboard_address="127.0.0.1:0",
+            memory_limit=limit,
+            silence_logs=logging.ERROR,
+        )
+        try:
+            client = distributed.Client(cluster)
+        except BaseException:
+            cluster.close()
+            raise
+    try:
+        yield client
+    finally:
+        client.close()
+        cluster.close()

@@ -1,0 +1,251 @@
+"""The engine: tasks onto Dask workers, rows into the result table, provenance beside it."""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import sys
+import time
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+from gfopt.errors import GfoptError
+from gfopt.sweep._cluster import connect
+from gfopt.sweep._spec import SweepSpec
+from gfopt.sweep._store import ResultTable, write_provenance
+from gfopt.sweep._version import code_version, git_state, package_versions
+from gfopt.sweep._worker import error_message, run_task, setup_process
+
+__all__ = ["SweepReport", "map_tasks", "run_sweep"]
+
+Progress = Callable[[int, int], None]
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepReport:
+    """What a sweep did.
+
+    Attributes:
+        directory, table: the output folder and its result table.
+        total: tasks in the grid.  skipped: tasks that already had a row.
+        ok, errors: rows written by this run, by status.
+        wall_seconds: this run's wall time.  scheduler: the scheduler's address.
+        workers: workers that were connected when the tasks were submitted.
+    """
+
+    directory: Path
+    table: Path
+    total: int
+    skipped: int
+    ok: int
+    errors: int
+    wall_seconds: float
+    scheduler: str | None
+    workers: int
+
+
+def _now() -> str:
+    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+
+
+def _dask_outcomes(client, futures: list) -> Iterator[tuple[int, bool, Any]]:
+    """``(position, ok, value or one-line message)`` for `futures`, as they finish."""
+    import distributed
+
+    position = {f.key: i for i, f in enumerate(futures)}
+    for future in distributed.as_completed(futures):
+        i = position[future.key]
+        if future.status == "finished":
+            yield i, True, future.result()
+        else:
+            exc = future.exception()
+            if isinstance(exc, distributed.KilledWorker):
+                message = (f"the worker running this task died {exc.allowed_failures + 1} times "
+                           f"(last: {exc.last_worker.address if exc.last_worker else 'unknown'}); "
+                           "given up")
+            else:
+                message = error_message(exc)
+            yield i, False, message
+        future.release()
+
+
+def run_sweep(
+    spec: SweepSpec,
+    directory: str | Path,
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    retries: int = 2,
+    memory_limit: int | str | None = None,
+    table_format: str | None = None,
+    progress: Progress | None = None,
+    command: Sequence[str] | None = None,
+    connect_timeout: float = 10.0,
+    flush_seconds: float = 1.0,
+) -> SweepReport:
+    """Run every task of `spec` that `directory` has no row for, on Dask workers.
+
+    Rows go to ``directory/results.parquet`` (or ``.csv``) as tasks finish,
+    rewritten atomically at most every `flush_seconds`; ``provenance.json``
+    records the command, commit, seeds, versions and wall time of each run.
+
+    Args:
+        spec: the checked spec (:func:`gfopt.sweep.load_spec`).
+        directory: the output folder; rows already there (same key: same
+            parameters, same files, same code version) are kept and skipped.
+        scheduler: ``tcp://HOST:PORT`` of a running ``dask scheduler``, or
+            ``None`` for an embedded cluster of `workers` local processes.
+        workers: embedded worker processes (default: one per core).
+        retries: how often a task whose worker dies is run again (embedded
+            cluster).  A task that raises is not retried: it gets an error
+            row with the one-line message, and a rerun of the sweep tries it again.
+        memory_limit: per embedded worker (default 4 GiB or the machine's
+            memory shared out); a worker past it is restarted by its nanny.
+        table_format: ``parquet`` or ``csv`` (default: the existing table's, else Parquet).
+        progress: ``callback(done, total)`` after each row.
+        command: recorded in provenance (default ``sys.argv``).
+
+    Raises:
+        GfoptError: an unreachable scheduler, an output folder of another
+            sweep kind, an unwritable folder.
+        KeyboardInterrupt: after writing every finished row and the provenance.
+    """
+    if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
+        raise GfoptError(f"must be zero or more, got {retries}", where="retries")
+    t0 = time.perf_counter()
+    directory = Path(directory)
+    version = code_version()
+    tasks = spec.tasks(version)
+    table = ResultTable(directory, spec.task_kind, table_format)
+    done = table.done_keys()
+    todo = [t for t in tasks if t.key not in done]
+    report = progress or (lambda *_: None)
+    run: dict[str, Any] = {
+        "started": _now(),
+        "command": list(sys.argv if command is None else command),
+        **git_state(),
+        "code_version": version,
+        "seeds": spec.seeds(),
+        "packages": package_versions(),
+        "python": sys.version.split()[0],
+        "scheduler": scheduler or "embedded LocalCluster (127.0.0.1)",
+        "workers": workers,
+        "retries": retries,
+        "memory_limit": memory_limit,
+        "tasks": len(tasks),
+        "skipped": len(tasks) - len(todo),
+        "ok": 0,
+        "errors": 0,
+        "status": "running",
+    }
+    record = {"sweep": spec.name, "kind": spec.kind, "spec_file": spec.source,
+              "spec": spec.as_dict(), "table": table.path.name, "run": run}
+    write_provenance(directory, record)
+    counts = {"ok": 0, "error": 0}
+    n_workers = 0
+    address = scheduler
+    status = "interrupted"
+    try:
+        report(0, len(todo))
+        if todo:
+            with connect(scheduler=scheduler, workers=workers, memory_limit=memory_limit,
+                         allowed_failures=retries, connect_timeout=connect_timeout) as client:
+                address = client.scheduler.address
+                n_workers = len(client.scheduler_info()["workers"])
+                run["scheduler"], run["workers"] = address, n_workers
+                futures = [
+                    client.submit(run_task, task, version, key=f"gfopt-{spec.kind}-{task.key}",
+                                  pure=False)
+                    for task in todo
+                ]
+                last = time.perf_counter()
+                try:
+                    for n, (i, ok, value) in enumerate(_dask_outcomes(client, futures), 1):
+                        row = value if ok else _failed_row(todo[i], value, version)
+                        counts[row["status"]] += 1
+                        table.add(row)
+                        if time.perf_counter() - last >= flush_seconds:
+                            table.flush()
+                            last = time.perf_counter()
+                        report(n, len(todo))
+                finally:
+                    client.cancel(futures)
+        status = "complete"
+    finally:
+        table.flush()
+        run.update(ok=counts["ok"], errors=counts["error"], status=status, finished=_now(),
+                   wall_seconds=round(time.perf_counter() - t0, 3))
+        write_provenance(directory, record)
+    return SweepReport(directory=directory, table=table.path, total=len(tasks),
+                       skipped=len(tasks) - len(todo), ok=counts["ok"], errors=counts["error"],
+                       wall_seconds=time.perf_counter() - t0, scheduler=address,
+                       workers=n_workers)
+
+
+def _failed_row(task, message: str, version: str) -> dict[str, Any]:
+    """The error row of a task that did not return (its worker died, or it was lost)."""
+    return {"index": task.index, "key": task.key, "status": "error", "error": message,
+            **task.params, "seconds": None, "worker": None, "jax_compiles": None,
+            "jax_cache_hits": None, "code_version": version}
+
+
+def _ship_by_value(fn: Callable) -> None:
+    """Let workers unpickle `fn` when its module is a script, not an installed package."""
+    import cloudpickle
+
+    module = sys.modules.get(getattr(fn, "__module__", "") or "")
+    if module is None or module.__name__ == "__main__":
+        return  # cloudpickle already sends __main__'s functions by value
+    if module.__name__.split(".")[0] == "gfopt":
+        return
+    path = getattr(module, "__file__", "") or ""
+    if "site-packages" in path or "dist-packages" in path:
+        return
+    cloudpickle.register_pickle_by_value(module)
+
+
+def map_tasks(
+    fn: Callable,
+    calls: Sequence[tuple],
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    retries: int = 2,
+    memory_limit: int | str | None = None,
+    connect_timeout: float = 10.0,
+) -> list:
+    """``[fn(*args) for args in calls]``, on Dask workers when asked.
+
+    The engine of :func:`run_sweep` for code that maps a function over many
+    inputs (the studies' Monte Carlo): with neither `scheduler` nor `workers`
+    the calls run here, one after another; with ``workers=N`` on an embedded
+    cluster of N processes; with ``scheduler`` on an existing cluster.  The
+    results come back in the order of `calls`, so the caller's numbers do not
+    depend on where or in what order the calls ran.
+
+    Raises:
+        GfoptError: a call failed (its one-line message and its position), or
+            the scheduler cannot be reached.
+    """
+    if scheduler is None and workers is None:
+        return [fn(*args) for args in calls]
+    _ship_by_value(fn)
+    results: list = [None] * len(calls)
+    with connect(scheduler=scheduler, workers=workers, memory_limit=memory_limit,
+                 allowed_failures=retries, connect_timeout=connect_timeout) as client:
+        futures = [client.submit(_call, fn, args, pure=False) for args in calls]
+        try:
+            for i, ok, value in _dask_outcomes(client, futures):
+                if not ok:
+                    raise GfoptError(value, where=f"{getattr(fn, '__name__', 'task')} call {i}")
+                results[i] = value
+        finally:
+            client.cancel(futures)
+    return results
+
+
+def _call(fn: Callable, args: tuple):
+    setup_process()
+    return fn(*args)
+

@@ -1,0 +1,162 @@
+"""The result table of a sweep (Parquet or CSV) and its provenance, kept consistent on disk.
+
+The table is one file, ``results.parquet`` or ``results.csv``, rewritten
+atomically (a temporary file renamed over it) as rows arrive, at most once
+per `flush_seconds` and at the end.  Whatever stops the sweep (Ctrl-C, a
+killed client, a crash), the file on disk is a complete table of the rows
+finished up to its last write.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+from typing import Any
+
+from gfopt._atomic import write_bytes_atomic, write_text_atomic
+from gfopt.errors import GfoptError
+from gfopt.sweep._kinds import TaskKind
+
+__all__ = ["FORMATS", "META_COLUMNS", "RUN_COLUMNS", "ResultTable", "read_results",
+           "write_provenance"]
+
+FORMATS = ("parquet", "csv")
+#: Columns before a kind's parameters.
+META_COLUMNS = (("index", int), ("key", str), ("status", str), ("error", str))
+#: Columns after its results: how and where the row was computed (they vary between runs).
+RUN_COLUMNS = (("seconds", float), ("worker", str), ("jax_compiles", int),
+               ("jax_cache_hits", int), ("code_version", str))
+TABLE_NAME = "results"
+PROVENANCE = "provenance.json"
+
+
+def schema(kind: TaskKind):
+    """The Arrow schema of `kind`'s rows."""
+    import pyarrow as pa
+
+    types = {int: pa.int64(), float: pa.float64(), str: pa.string(), bool: pa.bool_()}
+    fields = [*META_COLUMNS, *((p.name, p.type) for p in kind.parameters),
+              *((c.name, c.type) for c in kind.results), *RUN_COLUMNS]
+    return pa.schema([(name, types[t]) for name, t in fields])
+
+
+def table_path(directory: Path, fmt: str) -> Path:
+    return Path(directory) / f"{TABLE_NAME}.{fmt}"
+
+
+def existing_format(directory: Path) -> str | None:
+    found = [fmt for fmt in FORMATS if table_path(directory, fmt).exists()]
+    if len(found) > 1:
+        raise GfoptError("holds both results.parquet and results.csv; keep one",
+                         where=str(directory))
+    return found[0] if found else None
+
+
+def _read(path: Path, fmt: str, kind: TaskKind):
+    import pyarrow as pa
+    import pyarrow.csv as pcsv
+    import pyarrow.parquet as pq
+
+    expected = schema(kind)
+    try:
+        if fmt == "parquet":
+            table = pq.read_table(path)
+        else:
+            table = pcsv.read_csv(path, convert_options=pcsv.ConvertOptions(
+                column_types=expected, strings_can_be_null=True))
+    except (OSError, pa.ArrowException) as exc:
+        raise GfoptError(f"cannot read the result table ({' '.join(str(exc).split())})",
+                         where=str(path)) from None
+    if table.schema.names != expected.names:
+        raise GfoptError(f"holds rows of another kind of sweep (columns "
+                         f"{', '.join(table.schema.names[4:7])}, ...); use another output folder",
+                         where=str(path))
+    return table.cast(expected)
+
+
+def read_results(directory: str | Path):
+    """The result table in `directory` as a pandas DataFrame, in task order."""
+    import pyarrow.csv as pcsv
+    import pyarrow.parquet as pq
+
+    directory = Path(directory)
+    fmt = existing_format(directory)
+    if fmt is None:
+        raise GfoptError("no results.parquet or results.csv here", where=str(directory))
+    path = table_path(directory, fmt)
+    if fmt == "parquet":
+        table = pq.read_table(path)
+    else:
+        table = pcsv.read_csv(path, convert_options=pcsv.ConvertOptions(strings_can_be_null=True))
+    return table.to_pandas().sort_values("index", kind="stable").reset_index(drop=True)
+
+
+class ResultTable:
+    """The rows of a sweep's output folder, old and new, keyed by task key.
+
+    Args:
+        directory: the output folder (created when the first rows are written).
+        kind: the sweep's task kind (fixes the columns).
+        fmt: ``parquet`` or ``csv``; ``None`` takes the existing table's format, else Parquet.
+    """
+
+    def __init__(self, directory: str | Path, kind: TaskKind, fmt: str | None = None) -> None:
+        self.directory = Path(directory)
+        if self.directory.exists() and not self.directory.is_dir():
+            raise GfoptError("is not a directory", where=str(self.directory))
+        found = existing_format(self.directory) if self.directory.is_dir() else None
+        if fmt is not None and fmt not in FORMATS:
+            raise GfoptError(f"unknown table format {fmt!r} (use parquet or csv)", where="format")
+        if fmt is not None and found is not None and fmt != found:
+            raise GfoptError(f"holds results.{found}; resume it as {found} or use another folder",
+                             where=str(self.directory))
+        self.fmt = fmt or found or "parquet"
+        self.kind = kind
+        self.path = table_path(self.directory, self.fmt)
+        self.rows: dict[str, dict[str, Any]] = {}
+        if found is not None:
+            for row in _read(self.path, self.fmt, kind).to_pylist():
+                self.rows[row["key"]] = row
+        self.dirty = False
+
+    def done_keys(self) -> set[str]:
+        """Keys of the tasks that have an ``ok`` row (a rerun retries the error rows)."""
+        return {k for k, r in self.rows.items() if r["status"] == "ok"}
+
+    def add(self, row: dict[str, Any]) -> None:
+        self.rows[row["key"]] = row
+        self.dirty = True
+
+    def flush(self) -> None:
+        """Write every row, in task order, atomically (nothing when nothing changed)."""
+        if not self.dirty:
+            return
+        import pyarrow as pa
+        import pyarrow.csv as pcsv
+        import pyarrow.parquet as pq
+
+        ordered = sorted(self.rows.values(), key=lambda r: r["index"])
+        table = pa.Table.from_pylist(ordered, schema=schema(self.kind))
+        buf = io.BytesIO()
+        if self.fmt == "parquet":
+            pq.write_table(table, buf)
+        else:
+            pcsv.write_csv(table, buf)
+        write_bytes_atomic(self.path, buf.getvalue())
+        self.dirty = False
+
+
+def write_provenance(directory: Path, record: dict[str, Any]) -> None:
+    """Write ``provenance.json``: the sweep, then one entry per run (the latest last)."""
+    path = Path(directory) / PROVENANCE
+    runs: list = []
+    if path.exists():
+        try:
+            runs = json.loads(path.read_text(encoding="utf-8")).get("runs", [])
+        except (OSError, ValueError, AttributeError):
+            runs = []
+    runs = [r for r in runs if r.get("started") != record["run"]["started"]] + [record["run"]]
+    out = {k: v for k, v in record.items() if k != "run"}
+    out["runs"] = runs
+    write_text_atomic(path, json.dumps(out, indent=2, default=str) + "\n")
