@@ -191,7 +191,7 @@ def test_rows_provenance_and_error_rows(embedded):
     assert run["status"] == "complete" and run["seeds"] == [3, 4] and run["ok"] == 6
     assert run["command"][1:3] == ["sweep", str(embedded["spec"])]
     assert run["packages"]["distributed"] and run["packages"]["jax"]
-    assert len(run["commit"]) == 40 and isinstance(run["dirty"], bool)
+    assert len(run["git"]["commit"]) == 40 and isinstance(run["git"]["dirty"], bool)
     assert run["wall_seconds"] > 0 and run["workers"] == 1
     assert not list(embedded["out"].glob(".*.tmp"))
 
@@ -340,7 +340,7 @@ def test_a_task_whose_worker_dies_is_retried_then_given_up(tmp_path):
 def test_ctrl_c_leaves_a_consistent_table(tmp_path, env):
     import psutil
 
-    spec = write(tmp_path / "slow.toml", SIMULATE_SPEC.replace("[1.0]", "[4.0]"))
+    spec = write(tmp_path / "slow.toml", SIMULATE_SPEC.replace("[1.0]", "[3.0]"))
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "gfopt", "sweep", str(spec), "--workers", "1",
                              "-o", str(out)], env=env, stdout=subprocess.PIPE,

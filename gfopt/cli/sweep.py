@@ -66,7 +66,7 @@ def sweep(
             bar.stop()
             print(f"gfopt: interrupted; the finished rows are in {directory} "
                   "(run the same command again to resume)", file=sys.stderr)
-            raise SystemExit(130) from None
+            raise typer.Exit(130) from None
     print(f"{loaded.name}: {report.total} tasks: {report.skipped} already done, "
           f"{report.ok} ok, {report.errors} failed (error rows), "
           f"{report.wall_seconds:.1f} s on {report.workers} workers")

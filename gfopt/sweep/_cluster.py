@@ -29,9 +29,9 @@ def available_cores() -> int:
 
 def default_memory_limit(workers: int) -> int:
     """Bytes per worker: :data:`DEFAULT_MEMORY_LIMIT`, or less where the machine has less."""
-    import psutil
+    from distributed.system import MEMORY_LIMIT  # the machine's memory, or its cgroup limit
 
-    return int(min(DEFAULT_MEMORY_LIMIT, psutil.virtual_memory().total / max(1, workers)))
+    return int(min(DEFAULT_MEMORY_LIMIT, MEMORY_LIMIT / max(1, workers)))
 
 
 def _parse_address(address: str) -> tuple[str, int]:

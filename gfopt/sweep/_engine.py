@@ -14,7 +14,8 @@ from gfopt.errors import GfoptError
 from gfopt.sweep._cluster import connect
 from gfopt.sweep._spec import SweepSpec
 from gfopt.sweep._store import ResultTable, write_provenance
-from gfopt.sweep._version import code_version, git_state, package_versions
+from gfopt.study.provenance import find_root, git_state
+from gfopt.sweep._version import code_version, package_versions
 from gfopt.sweep._worker import error_message, run_task, setup_process
 
 __all__ = ["SweepReport", "map_tasks", "run_sweep"]
@@ -124,7 +125,7 @@ def run_sweep(
     run: dict[str, Any] = {
         "started": _now(),
         "command": list(sys.argv if command is None else command),
-        **git_state(),
+        "git": git_state(find_root(Path(__file__).parent)),
         "code_version": version,
         "seeds": spec.seeds(),
         "packages": package_versions(),
@@ -139,7 +140,7 @@ def run_sweep(
         "errors": 0,
         "status": "running",
     }
-    record = {"sweep": spec.name, "kind": spec.kind, "spec_file": spec.source,
+    record = {"format": "gfopt-sweep-provenance", "version": 1, "sweep": spec.name, "kind": spec.kind, "spec_file": spec.source,
               "spec": spec.as_dict(), "table": table.path.name, "run": run}
     write_provenance(directory, record)
     counts = {"ok": 0, "error": 0}
