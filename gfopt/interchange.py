@@ -22,6 +22,7 @@ message names the file and the sensor.
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import json
 import math
@@ -34,12 +35,13 @@ import numpy as np
 
 from gfopt._atomic import write_text_atomic
 from gfopt.errors import FormatError, GfoptError, LayoutError
-from gfopt.layout import Layout
+from gfopt.layout import LENGTH_UNITS, MIN_SENSORS, Layout
 
 __all__ = [
     "CSV_COLUMNS",
     "FORMAT_NAME",
     "FORMAT_VERSION",
+    "check_structure",
     "layout_from_csv",
     "layout_from_dict",
     "layout_schema",
@@ -98,100 +100,153 @@ def layout_to_json(layout: Layout) -> str:
     return json.dumps(layout_to_dict(layout), indent=2) + "\n"
 
 
-def _number(value: Any, where: str, what: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise FormatError(f"{what} must be a number, got {value!r}", where=where)
-    number = float(value)
-    if not math.isfinite(number):
-        raise LayoutError(f"{what} is not finite ({value!r})", where=where)
-    return number
+@functools.cache
+def _validator():
+    import jsonschema  # here: reading a catalogue entry needs no schema machinery
+
+    return jsonschema.Draft202012Validator(layout_schema())
 
 
-def _vector(value: Any, where: str, what: str) -> list[float]:
-    if not isinstance(value, list):
-        raise FormatError(f"{what} must be a list of 3 numbers, got {value!r}", where=where)
-    if len(value) != 3:
-        raise FormatError(f"{what} has {len(value)} components, expected 3", where=where)
-    return [_number(v, where, what) for v in value]
+def _field(error) -> str | None:
+    """The top-level field an error is about (for a missing field: its name)."""
+    path = list(error.absolute_path)
+    if path:
+        return str(path[0])
+    return _missing(error) if error.validator == "required" else None
 
 
-def layout_from_dict(data: Any, *, name: str | None = None) -> Layout:
-    """Build a layout from a parsed JSON object, checking every field.
+def _priority(error) -> tuple:
+    """Report problems in reading order: format, version, fields, sensors by index, the count."""
+    path = list(error.absolute_path)
+    field = _field(error)
+    if field in ("format", "version"):
+        return (0 if field == "format" else 1, 0)
+    if field == "sensors" and len(path) == 1 and error.validator == "minItems":
+        return (5, 0)
+    if field == "sensors" and len(path) > 1:
+        return (3, path[1])
+    return (2 if not path or field == "sensors" else 4, 0)
+
+
+def _where(error, data: dict) -> str:
+    """``sensor ID`` (or ``sensors[k]``) for errors inside a sensor, ``cube`` inside the cube."""
+    path = list(error.absolute_path)
+    if error.validator == "pattern":  # a malformed id names itself
+        return f"sensor {error.instance!r}"
+    if len(path) >= 2 and path[0] == "sensors":
+        entry = data["sensors"][path[1]]
+        if isinstance(entry, dict) and isinstance(entry.get("id"), str) and entry["id"]:
+            return f"sensor {entry['id']}"
+        return f"sensors[{path[1]}]"
+    return "cube" if len(path) >= 2 and path[0] == "cube" else ""
+
+
+#: How a wrong type reads, by the last named step of the path (None: a vector component).
+_TYPE_WORDS = {
+    "sensors": '"sensors" must be a list',
+    "id": '"id" must be a non-empty string, got {x!r}',
+    "chip": '"chip" must be a string or null, got {x!r}',
+    "position": "position must be a list of 3 numbers, got {x!r}",
+    "direction": "direction must be a list of 3 numbers, got {x!r}",
+    "cube": '"cube" must be an object with an "edge"',
+    "edge": "edge must be a number, got {x!r}",
+    "length_unit": '"length_unit" must be a string, got {x!r}',
+    "name": '"name" must be a string',
+    "notes": '"notes" must be a string',
+    "source": '"source" must be an object',
+    "reported": '"reported" must be an object',
+}
+
+
+def _message(error) -> tuple[type[GfoptError], str]:
+    """The error class and one-line message for one jsonschema error."""
+    path = [str(p) for p in error.absolute_path]
+    x, kind = error.instance, error.validator
+    last = next((p for p in reversed(path) if not p.isdigit()), None)
+    if kind == "const" or (kind == "required" and _field(error) in ("format", "version")):
+        got = x if kind == "const" else None
+        if _field(error) == "format":
+            return FormatError, f'"format" must be "{FORMAT_NAME}", got {got!r}'
+        return FormatError, f'unsupported "version" {got!r} (this gfopt reads {FORMAT_VERSION})'
+    if kind == "required":
+        if path == ["cube"]:
+            return FormatError, _TYPE_WORDS["cube"]
+        return FormatError, f'missing field "{_missing(error)}"'
+    if kind == "additionalProperties":
+        extra = sorted(set(x) - set(error.schema.get("properties", {})))
+        return FormatError, f"unknown field(s) {', '.join(map(repr, extra))}"
+    if kind == "type" and path and path[-1].isdigit() and last in ("position", "direction"):
+        return FormatError, f"{last} must be a number, got {x!r}"
+    if kind == "type" and path and path[-1].isdigit():
+        return FormatError, "must be an object"
+    if kind == "type" and last in _TYPE_WORDS:
+        return FormatError, _TYPE_WORDS[last].format(x=x)
+    if kind in ("minItems", "maxItems") and last in ("position", "direction"):
+        return FormatError, f"{last} has {len(x)} components, expected 3"
+    if kind == "minItems" and last == "sensors":
+        return LayoutError, (f"{len(x)} sensors given; at least {MIN_SENSORS} are needed for the six "
+                             "unknowns")
+    if kind == "pattern" and last == "id":
+        if not x:
+            return FormatError, _TYPE_WORDS["id"].format(x=x)
+        return LayoutError, ("id must be a letter or underscore followed by letters, digits or "
+                             "underscores")
+    if kind == "enum" and last == "length_unit":
+        return LayoutError, (f"unknown length unit {x!r} (expected one of "
+                             f"{', '.join(LENGTH_UNITS)})")
+    if kind == "exclusiveMinimum" and last == "edge":
+        return LayoutError, f"cube edge must be a positive number, got {x}"
+    return FormatError, f"{'/'.join(path) or 'document'}: {error.message}"
+
+
+def _missing(error) -> str:
+    return next(p for p in error.validator_value if p not in error.instance)
+
+
+def check_structure(data: Any) -> None:
+    """Check a parsed layout document against the shipped JSON Schema.
+
+    Raises:
+        FormatError / LayoutError: one line for the first problem in reading
+            order, naming the sensor (``sensor a3: ...``) where there is one.
+    """
+    if not isinstance(data, dict):
+        raise FormatError("top level must be a JSON object")
+    errors = list(_validator().iter_errors(data))
+    if errors:
+        error = min(errors, key=_priority)
+        cls, message = _message(error)
+        raise cls(message, where=_where(error, data))
+
+
+def layout_from_dict(data: Any, *, name: str | None = None, validate: bool = True) -> Layout:
+    """Build a layout from a parsed JSON object.
+
+    The structure is checked against the shipped JSON Schema
+    (:func:`check_structure`; `validate` False skips that for documents known
+    to be valid, such as the shipped catalogue, which the tests check); what
+    a schema cannot say (finite numbers, unit directions, distinct and
+    unreserved ids, chips co-located, orthogonal and right-handed, elements
+    inside the cube) is checked by :class:`gfopt.layout.Layout`.
 
     Raises:
         FormatError: wrong format tag or version, missing or mistyped fields.
         LayoutError: the values do not make a valid layout.
     """
-    if not isinstance(data, dict):
-        raise FormatError("top level must be a JSON object")
-    if data.get("format") != FORMAT_NAME:
-        raise FormatError(f'"format" must be "{FORMAT_NAME}", got {data.get("format")!r}')
-    if data.get("version") != FORMAT_VERSION:
-        raise FormatError(
-            f'unsupported "version" {data.get("version")!r} (this gfopt reads {FORMAT_VERSION})'
-        )
-    for key in ("sensors",):
-        if key not in data:
-            raise FormatError(f'missing field "{key}"')
-    known = {"format", "version", "name", "length_unit", "cube", "sensors", "source",
-             "reported", "notes"}
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise FormatError(f"unknown field(s) {', '.join(map(repr, unknown))}")
+    if validate:
+        check_structure(data)
     sensors = data["sensors"]
-    if not isinstance(sensors, list):
-        raise FormatError('"sensors" must be a list')
-    ids, chips, positions, directions = [], [], [], []
-    for k, entry in enumerate(sensors):
-        label = f"sensors[{k}]"
-        if not isinstance(entry, dict):
-            raise FormatError("must be an object", where=label)
-        if "id" in entry and isinstance(entry["id"], str):
-            label = f"sensor {entry['id']}"
-        for key in ("id", "position", "direction"):
-            if key not in entry:
-                raise FormatError(f'missing field "{key}"', where=label)
-        extra = sorted(set(entry) - {"id", "chip", "position", "direction"})
-        if extra:
-            raise FormatError(f"unknown field(s) {', '.join(map(repr, extra))}", where=label)
-        if not isinstance(entry["id"], str) or not entry["id"]:
-            raise FormatError(f'"id" must be a non-empty string, got {entry["id"]!r}', where=label)
-        chip = entry.get("chip")
-        if chip is not None and not isinstance(chip, str):
-            raise FormatError(f'"chip" must be a string or null, got {chip!r}', where=label)
-        ids.append(entry["id"])
-        chips.append(chip)
-        positions.append(_vector(entry["position"], label, "position"))
-        directions.append(_vector(entry["direction"], label, "direction"))
-    cube = data.get("cube")
-    edge = None
-    if cube is not None:
-        if not isinstance(cube, dict) or "edge" not in cube:
-            raise FormatError('"cube" must be an object with an "edge"')
-        edge = _number(cube["edge"], "cube", "edge")
-    unit = data.get("length_unit", "normalised")
-    if not isinstance(unit, str):
-        raise FormatError(f'"length_unit" must be a string, got {unit!r}')
-    for key in ("source", "reported"):
-        if key in data and not isinstance(data[key], dict):
-            raise FormatError(f'"{key}" must be an object')
-    notes = data.get("notes", "")
-    if not isinstance(notes, str):
-        raise FormatError('"notes" must be a string')
-    layout_name = data.get("name", name or "layout")
-    if not isinstance(layout_name, str):
-        raise FormatError('"name" must be a string')
     return Layout(
-        ids=tuple(ids),
-        chips=tuple(chips),
-        positions=np.array(positions, dtype=np.float64).reshape(-1, 3),
-        directions=np.array(directions, dtype=np.float64).reshape(-1, 3),
-        name=layout_name,
-        length_unit=unit,
-        cube_edge=edge,
+        ids=tuple(s["id"] for s in sensors),
+        chips=tuple(s.get("chip") for s in sensors),
+        positions=np.array([s["position"] for s in sensors], dtype=np.float64).reshape(-1, 3),
+        directions=np.array([s["direction"] for s in sensors], dtype=np.float64).reshape(-1, 3),
+        name=data.get("name", name or "layout"),
+        length_unit=data.get("length_unit", "normalised"),
+        cube_edge=data["cube"]["edge"] if "cube" in data else None,
         source=data.get("source", {}),
         reported=data.get("reported", {}),
-        notes=notes,
+        notes=data.get("notes", ""),
     )
 
 
@@ -212,22 +267,38 @@ def layout_to_csv(layout: Layout) -> str:
     return buf.getvalue()
 
 
-def layout_from_csv(text: str, *, name: str = "layout") -> Layout:
-    """Parse CSV text written by :func:`layout_to_csv` (or by hand / pandas)."""
+def _csv_metadata(lines: list[str]) -> tuple[dict[str, str], int]:
+    """The ``# key: value`` lines before the header, and the index of the header line."""
     meta: dict[str, str] = {}
-    lines = text.splitlines()
-    body_start = 0
     for body_start, line in enumerate(lines):
         stripped = line.strip()
-        if not stripped:
-            continue
         if stripped.startswith("#"):
             key, _, value = stripped[1:].partition(":")
             meta[key.strip()] = value.strip()
-            continue
-        break
-    else:
-        body_start = len(lines)
+        elif stripped:
+            return meta, body_start
+    return meta, len(lines)
+
+
+def _csv_numbers(row: list[str], col: dict[str, int], label: str) -> list[float]:
+    """x, y, z, dx, dy, dz of one row, each a finite number."""
+    values = []
+    for c in CSV_COLUMNS[2:]:
+        cell = row[col[c]].strip()
+        try:
+            value = float(cell)
+        except ValueError:
+            raise FormatError(f"{c} is not a number ({cell!r})", where=label) from None
+        if not math.isfinite(value):
+            raise LayoutError(f"{c} is not finite ({cell})", where=label)
+        values.append(value)
+    return values
+
+
+def layout_from_csv(text: str, *, name: str = "layout") -> Layout:
+    """Parse CSV text written by :func:`layout_to_csv` (or by hand / pandas)."""
+    lines = text.splitlines()
+    meta, body_start = _csv_metadata(lines)
     reader = csv.reader(lines[body_start:])
     header = next(reader, None)
     if header is None:
@@ -237,41 +308,28 @@ def layout_from_csv(text: str, *, name: str = "layout") -> Layout:
     if missing:
         raise FormatError(f"missing column(s) {', '.join(missing)} in header")
     col = {c: header.index(c) for c in CSV_COLUMNS}
-    ids, chips, positions, directions = [], [], [], []
+    ids, chips, numbers = [], [], []
     for row_no, row in enumerate(reader, start=body_start + 2):
         if not row or all(not cell.strip() for cell in row):
             continue
-        label = f"line {row_no}"
         if len(row) != len(header):
-            raise FormatError(f"has {len(row)} fields, expected {len(header)}", where=label)
+            raise FormatError(f"has {len(row)} fields, expected {len(header)}", where=f"line {row_no}")
         sensor = row[col["id"]].strip()
-        if sensor:
-            label = f"sensor {sensor}"
-        values = []
-        for c in CSV_COLUMNS[2:]:
-            cell = row[col[c]].strip()
-            try:
-                value = float(cell)
-            except ValueError:
-                raise FormatError(f"{c} is not a number ({cell!r})", where=label) from None
-            if not math.isfinite(value):
-                raise LayoutError(f"{c} is not finite ({cell})", where=label)
-            values.append(value)
+        numbers.append(_csv_numbers(row, col, f"sensor {sensor}" if sensor else f"line {row_no}"))
         ids.append(sensor)
         chips.append(row[col["chip"]].strip() or None)
-        positions.append(values[:3])
-        directions.append(values[3:])
     edge = None
     if "cube_edge" in meta and meta["cube_edge"] not in ("", "None"):
         try:
             edge = float(meta["cube_edge"])
         except ValueError:
             raise FormatError(f"cube_edge is not a number ({meta['cube_edge']!r})") from None
+    numbers = np.array(numbers, dtype=np.float64).reshape(-1, 6)
     return Layout(
         ids=tuple(ids),
         chips=tuple(chips),
-        positions=np.array(positions, dtype=np.float64).reshape(-1, 3),
-        directions=np.array(directions, dtype=np.float64).reshape(-1, 3),
+        positions=numbers[:, :3],
+        directions=numbers[:, 3:],
         name=meta.get("name", name),
         length_unit=meta.get("length_unit", "normalised"),
         cube_edge=edge,

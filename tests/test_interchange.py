@@ -88,12 +88,47 @@ def _doc(sensors):
         (_doc([_entry(1, position=[0, 0])]), "sensor a1: position has 2 components, expected 3"),
         (_doc([_entry(1, direction=["x", 0, 0])]), "sensor a1: direction must be a number"),
         (_doc([_entry(1, extra=1)]), "sensor a1: unknown field(s) 'extra'"),
+        # The same checks, now from the shipped schema, translated to one line each.
+        ([1, 2], "top level must be a JSON object"),
+        ({**_doc([_entry(i) for i in range(6)]), "colour": 1}, "unknown field(s) 'colour'"),
+        ({**_doc([]), "sensors": {}}, '"sensors" must be a list'),
+        (_doc([_entry(1), 5]), "sensors[1]: must be an object"),
+        (_doc([_entry(1, id=7)]), 'sensors[0]: "id" must be a non-empty string, got 7'),
+        (_doc([_entry(1, id="")]), "\"id\" must be a non-empty string, got ''"),
+        (_doc([_entry(1, id="a-1")]), "sensor 'a-1': id must be a letter or underscore"),
+        (_doc([_entry(1, chip=3)]), 'sensor a1: "chip" must be a string or null, got 3'),
+        (_doc([_entry(1, position="up")]), "sensor a1: position must be a list of 3 numbers"),
+        (_doc([_entry(1, direction=[True, 0, 0])]), "sensor a1: direction must be a number"),
+        (_doc([_entry(1, position=[0, 0, 0, 0])]), "position has 4 components, expected 3"),
+        (_doc([_entry(i) for i in range(3)]), "3 sensors given; at least 6 are needed"),
+        ({**_doc([_entry(i) for i in range(6)]), "cube": {}}, '"cube" must be an object with an "edge"'),
+        ({**_doc([_entry(i) for i in range(6)]), "cube": {"edge": "2"}}, "cube: edge must be a number"),
+        ({**_doc([_entry(i) for i in range(6)]), "cube": {"edge": 0}}, "cube edge must be a positive"),
+        ({**_doc([_entry(i) for i in range(6)]), "length_unit": "ft"}, "unknown length unit 'ft'"),
+        ({**_doc([_entry(i) for i in range(6)]), "notes": 3}, '"notes" must be a string'),
+        ({**_doc([_entry(i) for i in range(6)]), "source": []}, '"source" must be an object'),
+        ({"version": 1, "sensors": []}, '"format" must be "gfopt-layout", got None'),
     ],
 )
 def test_bad_documents(doc, message):
     with pytest.raises(GfoptError) as info:
         layout_from_dict(doc)
-    assert message in str(info.value)
+    assert message in str(info.value) and "\n" not in str(info.value)
+
+
+def test_shipped_catalogue_files_satisfy_the_schema():
+    """The catalogue is read without the schema check at start-up; here is that check."""
+    from importlib import resources
+
+    from gfopt.interchange import check_structure
+
+    files = [f for f in resources.files("gfopt").joinpath("catalogue/data").iterdir()
+             if f.name.endswith(".json")]
+    assert len(files) >= 4
+    for item in files:
+        data = json.loads(item.read_text())
+        jsonschema.validate(data, layout_schema())
+        check_structure(data)
 
 
 def test_read_errors_name_the_file(tmp_path):

@@ -39,7 +39,8 @@ def names() -> tuple[str, ...]:
 def _load_cached(name: str) -> Layout:
     item = _data_dir().joinpath(f"{name}.json")
     try:
-        return layout_from_dict(json.loads(item.read_text()), name=name)
+        # Shipped data, checked against the schema by the tests: no schema machinery at start-up.
+        return layout_from_dict(json.loads(item.read_text()), name=name, validate=False)
     except GfoptError as exc:  # a broken shipped file is a bug, but say which
         raise exc.located(f"catalogue entry {name}") from None
 
