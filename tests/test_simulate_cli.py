@@ -90,9 +90,13 @@ def test_adxl345_run_has_counts_and_tachometer(tmp_path):
         (["--seed", "-3"], "seed: must be a non-negative integer"),
         (["--plot", "fig.jpg"], "fig.jpg: plot file must end in .png, .pdf or .svg"),
         (["--edge", "0"], "--edge: must be positive"),
+        (["--odr", "0"], "--odr: must be positive"),
+        (["--bias-mg", "-1"], "--bias-mg: must be zero or positive, got -1.0"),
+        (["--scenario", "csv"], "--trajectory: scenario csv needs a trajectory file"),
+        (["--estimator", "kalman"], "--estimator: unknown estimator 'kalman' (known: auto,"),
         (
             ["--scenario", "tumble", "--tilt-deg", "2"],
-            "--tilt-deg: applies to --scenario rotating-table only",
+            "--tilt-deg: applies to scenario rotating-table only",
         ),
     ],
 )

@@ -2,25 +2,29 @@
 
 from __future__ import annotations
 
+import contextlib
+import inspect
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
 from gfopt.cli._app import app
+from gfopt.errors import GfoptError
+from gfopt.simulate._options import ESTIMATORS, SCENARIO_NAMES
 
 
 @app.command()
 def simulate(
     layout: Annotated[str, typer.Argument(help="Catalogue name or layout file (.json/.csv).")],
     scenario: Annotated[
-        str, typer.Option("--scenario", help="static, rotating-table, tumble or csv.")
+        str, typer.Option("--scenario", help=f"One of: {', '.join(SCENARIO_NAMES)}.")
     ] = "rotating-table",
     duration: Annotated[float, typer.Option("--duration", help="Seconds (> 0).")] = 30.0,
     seed: Annotated[int, typer.Option("--seed", help="Seed of every random term.")] = 0,
     ideal: Annotated[bool, typer.Option("--ideal", help="Switch every sensor error off.")] = False,
     estimator: Annotated[
-        str, typer.Option("--estimator", help="auto, linear, recursive or augmented.")
+        str, typer.Option("--estimator", help=f"One of: {', '.join(ESTIMATORS)}.")
     ] = "auto",
     rate: Annotated[
         float, typer.Option("--rate", help="Sampling rate, Hz (the paper: 100).")
@@ -72,70 +76,44 @@ def simulate(
 
     Prints the RMS and maximum error of each estimated quantity.
     """
-    from gfopt import units
     from gfopt.catalogue import resolve
-    from gfopt.errors import GfoptError
     from gfopt.simulate import SensorModel, error_summary, estimate, layout_in_metres
+    from gfopt.simulate import scenario_options
     from gfopt.simulate import simulate as run_simulation
     from gfopt.simulate._output import check_plot_path, format_summary, plot_run, write_run_csv
 
-    if plot is not None:
-        check_plot_path(plot)  # before any work, so a bad name leaves no output behind
-    if edge is not None and not edge > 0:
-        raise GfoptError(f"must be positive, got {edge}", where="--edge")
-    if not odr > 0:
-        raise GfoptError(f"must be positive, got {odr}", where="--odr")
-    for name, value in (
-        ("--bias-mg", bias_mg),
-        ("--scale-ppm", scale_ppm),
-        ("--misalign-mrad", misalign_mrad),
-        ("--mount-mm", mount_mm),
-        ("--mount-mrad", mount_mrad),
-    ):
-        if not value >= 0:
-            raise GfoptError(f"must be zero or positive, got {value}", where=name)
-    if ideal:
-        model = SensorModel.ideal()
-    else:
-        model = SensorModel.adxl345(
-            noise=noise,
-            quantise=quantise,
-            saturate=quantise,
-            odr_hz=odr,
-            bias_std=units.mg_to_mps2(bias_mg),
-            scale_factor_std=units.ppm_to_fraction(scale_ppm),
-            misalignment_std_rad=units.mrad_to_rad(misalign_mrad),
-            mount_position_std_m=units.mm_to_m(mount_mm),
-            mount_angle_std_rad=units.mrad_to_rad(mount_mrad),
+    with _named_as_flags():
+        if plot is not None:
+            check_plot_path(plot)  # before any work, so a bad name leaves no output behind
+        model = SensorModel.from_options(
+            ideal=ideal, noise=noise, quantise=quantise, odr=odr, bias_mg=bias_mg,
+            scale_ppm=scale_ppm, misalign_mrad=misalign_mrad, mount_mm=mount_mm,
+            mount_mrad=mount_mrad,
+        )  # fmt: skip
+        options = scenario_options(
+            scenario, trajectory=trajectory, tilt_deg=tilt_deg, table_rate_dps=table_rate_dps
         )
-    options: dict = {}
-    if scenario == "csv":
-        if trajectory is None:
-            raise GfoptError("--scenario csv needs --trajectory FILE", where="--trajectory")
-        options["path"] = trajectory
-    elif trajectory is not None:
-        raise GfoptError("only --scenario csv reads a trajectory file", where="--trajectory")
-    for flag, key, value in (
-        ("--tilt-deg", "tilt_deg", tilt_deg),
-        ("--table-rate-dps", "rate_dps", table_rate_dps),
-    ):
-        if value is not None:
-            if scenario != "rotating-table":
-                raise GfoptError("applies to --scenario rotating-table only", where=flag)
-            options[key] = value
-    nominal = layout_in_metres(resolve(layout), edge)
-    run = run_simulation(
-        nominal,
-        scenario=scenario,
-        duration=duration,
-        rate_hz=rate,
-        seed=seed,
-        sensor_model=model,
-        **options,
-    )
-    est = estimate(nominal, run.readings, rate, estimator=estimator)
+        nominal = layout_in_metres(resolve(layout), edge)
+        run = run_simulation(
+            nominal, scenario, duration, rate, seed, sensor_model=model, **options
+        )
+        est = estimate(nominal, run.readings, rate, estimator=estimator)
     if plot is not None:
         plot_run(run, est, plot)
     if output is not None:
         write_run_csv(run, est, output)
     print(format_summary(run, est, error_summary(run, est)))
+
+
+@contextlib.contextmanager
+def _named_as_flags():
+    """Show an error about a library keyword (``tilt_deg``) as about its flag (``--tilt-deg``).
+
+    Every option of the command has the name of the library keyword it feeds.
+    """
+    try:
+        yield
+    except GfoptError as exc:
+        if exc.where in inspect.signature(simulate).parameters:
+            raise GfoptError(exc.message, where="--" + exc.where.replace("_", "-")) from None
+        raise

@@ -1,6 +1,7 @@
 """Estimators: from accelerometer readings to angular acceleration, angular rate and p.
 
-With ``S = (J^T J)^-1 J^T`` and ``C = S K`` (see :mod:`gfopt.geometry`), least
+With ``S = (J^T J)^-1 J^T`` and ``C = S K`` (both from :mod:`gfopt.geometry`,
+which is their one home: this module never forms them itself), least
 squares gives ``[wdot; p] = S a - C q(w)`` (eq 22).  ``S_w, C_w`` are rows
 0-2 (angular), ``S_p, C_p`` rows 3-5 (linear).
 
@@ -43,12 +44,15 @@ import numpy as np
 
 from gfopt.errors import GfoptError
 from gfopt.geometry import (
-    COUPLING_TOL,
+    LayoutMetrics,
+    analyse,
     centripetal_matrix,
+    estimator_matrix,
     omega_products,
     regression_matrix,
 )
 from gfopt.layout import Layout
+from gfopt.simulate._options import ESTIMATORS, check_estimator
 
 __all__ = [
     "ESTIMATORS",
@@ -67,8 +71,6 @@ __all__ = [
 #: Samples per iteration of the compiled sequential loops (measured: unrolling slows them down).
 UNROLL = 1
 
-#: Estimator names accepted by :func:`estimate` (``auto`` picks one).
-ESTIMATORS = ("auto", "linear", "recursive", "augmented")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,6 +81,8 @@ class Estimate:
         t: ``(T,)`` s.  wdot: ``(T, 3)`` rad/s^2.  w: ``(T, 3)`` rad/s.
         p: ``(T, 3)`` m/s^2, specific force at the body origin, body frame.
         estimator: the estimator that produced it (``auto`` resolved).
+        w_cov: ``(T, 3, 3)`` the augmented filter's own covariance of ``w``
+            (rad^2/s^2) after each update; ``None`` for the other estimators.
     """
 
     t: np.ndarray
@@ -86,24 +90,31 @@ class Estimate:
     w: np.ndarray
     p: np.ndarray
     estimator: str
+    w_cov: np.ndarray | None = None
 
 
-@jax.jit
-def _jk(positions, directions):
-    return regression_matrix(positions, directions), centripetal_matrix(positions, directions)
+def _matrices(layout: Layout) -> tuple[np.ndarray, np.ndarray, np.ndarray, LayoutMetrics]:
+    """(J, K, S, metrics) from :mod:`gfopt.geometry`; `metrics` holds C and the coupling.
+
+    :func:`gfopt.analyse` refuses a rank-deficient J (a one-line error naming
+    what is not observed) before S is formed.
+    """
+    metrics = analyse(layout)
+    positions = np.asarray(layout.positions, dtype=np.float64)
+    directions = np.asarray(layout.directions, dtype=np.float64)
+    J = regression_matrix(positions, directions)  # NumPy in, NumPy out: no compilation
+    K = centripetal_matrix(positions, directions)
+    return J, K, np.asarray(estimator_matrix(J)), metrics
 
 
 def layout_matrices(layout: Layout) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(J, K, S, C) of `layout` as float64 NumPy arrays.
+    """(J, K, S, C) of `layout` as float64 NumPy arrays, from :mod:`gfopt.geometry`.
 
-    J and K come from :mod:`gfopt.geometry` (one compiled call); S and C are
-    the same formulas as :func:`gfopt.estimator_matrix` and
-    :func:`gfopt.coupling_matrix`, in NumPy, which spares a command-line run
-    the compilation of a linear solve.
+    Raises:
+        RankDeficientError: J has rank below 6.
     """
-    J, K = (np.asarray(m) for m in _jk(layout.positions, layout.directions))
-    S = np.linalg.solve(J.T @ J, J.T)
-    return J, K, S, S @ K
+    J, K, S, metrics = _matrices(layout)
+    return J, K, S, np.asarray(metrics.coupling)
 
 
 def estimator_matrices(layout: Layout) -> tuple[np.ndarray, np.ndarray]:
@@ -115,11 +126,10 @@ def estimator_matrices(layout: Layout) -> tuple[np.ndarray, np.ndarray]:
 def coupled_parts(layout: Layout) -> tuple[bool, bool]:
     """(angular coupled, linear coupled): whether rows 0-2 / 3-5 of C hold w terms.
 
-    Uses the tolerance of :func:`gfopt.analyse`.
+    The decision of :func:`gfopt.analyse` (its tolerance, its label).
     """
-    _, _, _, C = layout_matrices(layout)
-    tol = COUPLING_TOL * max(1.0, float(np.max(np.abs(layout.positions))))
-    return bool(np.any(np.abs(C[:3]) > tol)), bool(np.any(np.abs(C[3:]) > tol))
+    metrics = analyse(layout)
+    return not metrics.decoupled_angular, not metrics.decoupled_linear
 
 
 def _rk4_step(Sw_a0, Sw_am, Sw_a1, Cw, w, h):
@@ -201,8 +211,8 @@ def _inv3(A):
     return adj / det
 
 
-@partial(jax.jit, static_argnames=("iterations",))
-def augmented_filter(S, C, UK, U, R_inv, Q, a, h, w0, P0, iterations=3):
+@partial(jax.jit, static_argnames=("iterations", "return_covariance"))
+def augmented_filter(S, C, UK, U, R_inv, Q, a, h, w0, P0, iterations=3, return_covariance=False):
     """The augmented estimator (module docstring, ``augmented``).
 
     Args:
@@ -211,9 +221,12 @@ def augmented_filter(S, C, UK, U, R_inv, Q, a, h, w0, P0, iterations=3):
         R_inv: ``(N-6, N-6)`` inverse noise covariance of ``U^T a``.
         Q: ``(3, 3)`` variance added to ``w`` per step by the noise of ``S_w a``.
         a: ``(T, N)`` readings.  h: period.  w0, P0: initial rate and its variance.
+        return_covariance: also return the filter's covariance of ``w``.
 
     Returns:
-        ``(wdot, w, p)``, each ``(T, 3)``.
+        ``(wdot, w, p)``, each ``(T, 3)``, and with `return_covariance`
+        ``P`` ``(T, 3, 3)``: ``P0`` at sample 0, then the covariance after each
+        update (the inverse of the Gauss-Newton normal matrix at the estimate).
     """
     a = jnp.asarray(a)
     u = a @ S.T
@@ -244,12 +257,16 @@ def augmented_filter(S, C, UK, U, R_inv, Q, a, h, w0, P0, iterations=3):
         H = mm(UKw, _dq_dw(wi))
         P_new = _inv3(mm(H.T, H) + P_inv)
         P_new = 0.5 * (P_new + P_new.T)
-        return (wi, P_new), wi
+        return (wi, P_new), (wi, P_new) if return_covariance else wi
 
     w0 = jnp.asarray(w0, dtype=u.dtype)
-    _, ws = jax.lax.scan(step, (w0, jnp.asarray(P0)), jnp.arange(1, a.shape[0]), unroll=UNROLL)
+    P0 = jnp.asarray(P0)
+    _, out = jax.lax.scan(step, (w0, P0), jnp.arange(1, a.shape[0]), unroll=UNROLL)
+    ws = out[0] if return_covariance else out
     w = jnp.concatenate([w0[None], ws], axis=0)
     x = u - omega_products(w) @ C.T
+    if return_covariance:
+        return x[:, :3], w, x[:, 3:], jnp.concatenate([P0[None], out[1]], axis=0)
     return x[:, :3], w, x[:, 3:]
 
 
@@ -322,6 +339,51 @@ def _check_layout_in_metres(layout: Layout) -> None:
         )
 
 
+def _checked_readings(layout: Layout, readings, rate_hz: float) -> np.ndarray:
+    """`readings` as a ``(T, N)`` float64 array, after checking the rate and the shape."""
+    if not (np.isfinite(rate_hz) and rate_hz > 0):
+        raise GfoptError(f"must be positive, got {rate_hz}", where="rate")
+    a = np.asarray(readings, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != layout.n_sensors or a.shape[0] < 1:
+        raise GfoptError(
+            f"readings have shape {a.shape}, expected (T, {layout.n_sensors})", where="readings"
+        )
+    if not np.all(np.isfinite(a)):
+        raise GfoptError("readings contain non-finite values", where="readings")
+    return a
+
+
+def _augmented_inputs(layout: Layout, J, K, S, rate_hz: float, noise_std) -> dict:
+    """The matrices :func:`augmented_filter` takes, for `layout` and the noise it weights by.
+
+    Raises:
+        GfoptError: the layout's centripetal terms cannot observe w.
+    """
+    ok, why = augmented_observability(layout)
+    if not ok:
+        raise GfoptError(
+            f"cannot observe w from the centripetal terms: {why}",
+            where=f"estimator augmented, layout {layout.name}",
+        )
+    h = 1.0 / rate_hz
+    U = _left_null(J)
+    sigma = (
+        _default_noise_std(layout, rate_hz)
+        if noise_std is None
+        else np.broadcast_to(np.asarray(noise_std, dtype=np.float64), (layout.n_sensors,))
+    )
+    sigma = np.maximum(sigma, 1e-6)
+    Sigma = np.diag(sigma**2)
+    Q = h * h * (S[:3] @ Sigma @ S[:3].T)
+    return {
+        "UK": jnp.asarray(U.T @ K),
+        "U": jnp.asarray(U),
+        "R_inv": jnp.asarray(np.linalg.inv(U.T @ Sigma @ U)),
+        "Q": jnp.asarray(Q),
+        "P0": jnp.asarray(Q.copy()),
+    }
+
+
 def estimate(
     layout: Layout,
     readings,
@@ -349,35 +411,25 @@ def estimate(
             drops ``C q(w)``; used to show what that costs).
         iterations: Gauss-Newton iterations per sample (augmented).
 
+    Returns:
+        An :class:`Estimate`; for ``augmented`` its ``w_cov`` is the filter's
+        own covariance of ``w`` at each sample.
+
     Raises:
-        GfoptError: unknown estimator, bad rate or readings, a coupled layout
-            for ``linear``, or a layout that cannot observe ``w`` for
-            ``augmented``.
+        GfoptError: unknown estimator, bad rate or readings, a rank-deficient
+            layout, a coupled layout for ``linear``, or a layout that cannot
+            observe ``w`` for ``augmented``.
     """
     _check_layout_in_metres(layout)
-    if estimator not in ESTIMATORS:
-        raise GfoptError(
-            f"unknown estimator {estimator!r} (known: {', '.join(ESTIMATORS)})", where="estimator"
-        )
-    if not (np.isfinite(rate_hz) and rate_hz > 0):
-        raise GfoptError(f"must be positive, got {rate_hz}", where="rate")
-    a = np.asarray(readings, dtype=np.float64)
-    if a.ndim != 2 or a.shape[1] != layout.n_sensors or a.shape[0] < 1:
-        raise GfoptError(
-            f"readings have shape {a.shape}, expected (T, {layout.n_sensors})", where="readings"
-        )
-    if not np.all(np.isfinite(a)):
-        raise GfoptError("readings contain non-finite values", where="readings")
+    check_estimator(estimator)
+    a = _checked_readings(layout, readings, rate_hz)
     h = 1.0 / rate_hz
     w0 = jnp.asarray(np.broadcast_to(np.asarray(w0, dtype=np.float64), (3,)))
-    coupled = coupled_parts(layout)
-    label = {(False, False): "none", (True, False): "angular", (False, True): "linear"}.get(
-        coupled, "both"
-    )
+    J, K, S, metrics = _matrices(layout)
+    C, label = np.asarray(metrics.coupling), metrics.coupling_label
     if estimator == "auto":
         estimator = "linear" if label == "none" else "recursive"
-    J, K, S, C = layout_matrices(layout)
-    t = np.arange(a.shape[0]) * h
+    t, w_cov = np.arange(a.shape[0]) * h, None
     if estimator == "linear":
         if label != "none" and not ignore_coupling:
             raise GfoptError(
@@ -386,41 +438,15 @@ def estimate(
                 where="estimator linear",
             )
         x = a @ S.T
-        wdot, p = x[:, :3], x[:, 3:]
-        w = trapezoid_rate(wdot, h, np.asarray(w0))
+        wdot, w, p = x[:, :3], trapezoid_rate(x[:, :3], h, np.asarray(w0)), x[:, 3:]
     elif estimator == "recursive":
         wdot, w, p = recursive_rk4(jnp.asarray(S), jnp.asarray(C), a, h, w0)
     else:
-        ok, why = augmented_observability(layout)
-        if not ok:
-            raise GfoptError(
-                f"cannot observe w from the centripetal terms: {why}",
-                where=f"estimator augmented, layout {layout.name}",
-            )
-        U = _left_null(J)
-        sigma = (
-            _default_noise_std(layout, rate_hz)
-            if noise_std is None
-            else np.broadcast_to(np.asarray(noise_std, dtype=np.float64), (layout.n_sensors,))
-        )
-        sigma = np.maximum(sigma, 1e-6)
-        Sigma = np.diag(sigma**2)
-        R_inv = np.linalg.inv(U.T @ Sigma @ U)
-        Q = h * h * (S[:3] @ Sigma @ S[:3].T)
-        P0 = Q.copy()
-        wdot, w, p = augmented_filter(
-            jnp.asarray(S),
-            jnp.asarray(C),
-            jnp.asarray(U.T @ K),
-            jnp.asarray(U),
-            jnp.asarray(R_inv),
-            jnp.asarray(Q),
-            a,
-            h,
-            w0,
-            jnp.asarray(P0),
-            iterations=iterations,
-        )
-    return Estimate(
-        t=t, wdot=np.asarray(wdot), w=np.asarray(w), p=np.asarray(p), estimator=estimator
-    )
+        inputs = _augmented_inputs(layout, J, K, S, rate_hz, noise_std)
+        wdot, w, p, w_cov = augmented_filter(
+            jnp.asarray(S), jnp.asarray(C), inputs["UK"], inputs["U"], inputs["R_inv"],
+            inputs["Q"], a, h, w0, inputs["P0"], iterations=iterations, return_covariance=True,
+        )  # fmt: skip
+        w_cov = np.asarray(w_cov)
+    wdot, w, p = (np.asarray(v) for v in (wdot, w, p))
+    return Estimate(t=t, wdot=wdot, w=w, p=p, estimator=estimator, w_cov=w_cov)

@@ -13,7 +13,8 @@ from gfopt.geometry import specific_force
 from gfopt.layout import Layout
 from gfopt.simulate._estimate import Estimate, _check_layout_in_metres
 from gfopt.simulate._sensor import SensorModel
-from gfopt.simulate._truth import SCENARIOS, Trajectory, make_trajectory
+from gfopt.simulate._options import check_positive, check_scenario
+from gfopt.simulate._truth import Trajectory, make_trajectory
 from gfopt.units import metres_per
 
 __all__ = ["DEFAULT_EDGE_M", "Run", "error_summary", "layout_in_metres", "sample_times", "simulate"]
@@ -34,8 +35,8 @@ def layout_in_metres(layout: Layout, edge_m: float | None = None) -> Layout:
     :data:`DEFAULT_EDGE_M`); a layout in physical units is converted to metres,
     and rescaled to `edge_m` when that is given.
     """
-    if edge_m is not None and not (math.isfinite(edge_m) and edge_m > 0):
-        raise GfoptError(f"must be positive, got {edge_m}", where="edge")
+    if edge_m is not None:
+        edge_m = check_positive(edge_m, "edge")
     if layout.length_unit == "normalised":
         return layout.scaled_to(DEFAULT_EDGE_M if edge_m is None else edge_m, "m")
     factor = metres_per(layout.length_unit)
@@ -97,10 +98,8 @@ class Run:
 
 def sample_times(duration: float, rate_hz: float) -> np.ndarray:
     """``k / rate_hz`` for ``k = 0 .. floor(duration * rate_hz)`` (both ends included)."""
-    if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
-        raise GfoptError(f"must be positive, got {duration}", where="duration")
-    if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
-        raise GfoptError(f"must be positive, got {rate_hz}", where="rate")
+    check_positive(duration, "duration")
+    check_positive(rate_hz, "rate")
     n = math.floor(duration * rate_hz + 1e-9) + 1
     if n < 2:
         raise GfoptError(
@@ -134,10 +133,7 @@ def simulate(
             a normalised layout, a malformed trajectory file.
     """
     _check_layout_in_metres(layout)
-    if scenario not in SCENARIOS:
-        raise GfoptError(
-            f"unknown scenario {scenario!r} (known: {', '.join(SCENARIOS)})", where="scenario"
-        )
+    check_scenario(scenario)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise GfoptError(f"must be a non-negative integer, got {seed!r}", where="seed")
     model = SensorModel.adxl345() if sensor_model is None else sensor_model
@@ -148,41 +144,34 @@ def simulate(
     rng = np.random.default_rng(seed)
     positions, directions = model.true_geometry(layout, rng)
     bias, scale = model.errors(layout, rng)
-    hold, tick = model.hold_times(t)
-    sampled: Trajectory = truth
-    if not np.array_equal(hold, t):
-        ticks, first = np.unique(tick, return_index=True)
-        held = make_trajectory(scenario, hold[first], **scenario_options)
-        index = np.searchsorted(ticks, tick)
-        sampled = dataclasses.replace(
-            truth, w=held.w[index], wdot=held.wdot[index], p=held.p[index]
-        )
+    sampled, tick = _held(truth, t, model, scenario, scenario_options)
     exact = np.asarray(_exact_readings(positions, directions, sampled.w, sampled.wdot, sampled.p))
     noise_std = model.noise_std(layout, rate_hz)
     readings, counts = model.finish(exact, bias, scale, noise_std, tick, rng)
     return Run(
-        layout=layout,
-        scenario=scenario,
-        seed=seed,
-        rate_hz=float(rate_hz),
-        sensor_model=model,
-        t=t,
-        w_true=truth.w,
-        wdot_true=truth.wdot,
-        p_true=truth.p,
-        attitude_true=truth.attitude,
-        position_true=truth.position,
-        velocity_true=truth.velocity,
-        exact=exact,
-        readings=readings,
-        counts=counts,
-        reference=truth.reference,
-        true_positions=positions,
-        true_directions=directions,
-        bias=bias,
-        scale_factor=scale,
-        noise_std=noise_std,
-    )
+        layout=layout, scenario=scenario, seed=seed, rate_hz=float(rate_hz), sensor_model=model,
+        t=t, w_true=truth.w, wdot_true=truth.wdot, p_true=truth.p, attitude_true=truth.attitude,
+        position_true=truth.position, velocity_true=truth.velocity, exact=exact,
+        readings=readings, counts=counts, reference=truth.reference, true_positions=positions,
+        true_directions=directions, bias=bias, scale_factor=scale, noise_std=noise_std,
+    )  # fmt: skip
+
+
+def _held(
+    truth: Trajectory, t: np.ndarray, model: SensorModel, scenario: str, scenario_options: dict
+) -> tuple[Trajectory, np.ndarray]:
+    """(the motion the chip samples, output-sample index of each host sample).
+
+    With an output data rate the host reads the latest chip output (sample and
+    hold): w, wdot and p at the chip's own sample times.
+    """
+    hold, tick = model.hold_times(t)
+    if np.array_equal(hold, t):
+        return truth, tick
+    ticks, first = np.unique(tick, return_index=True)
+    held = make_trajectory(scenario, hold[first], **scenario_options)
+    index = np.searchsorted(ticks, tick)
+    return dataclasses.replace(truth, w=held.w[index], wdot=held.wdot[index], p=held.p[index]), tick
 
 
 def error_summary(run: Run, est: Estimate) -> dict[str, dict[str, float]]:

@@ -31,7 +31,8 @@ import math
 import numpy as np
 
 from gfopt.layout import Layout
-from gfopt.units import g_to_mps2, mg_to_mps2, ug_to_mps2
+from gfopt.simulate._options import check_nonnegative, check_positive
+from gfopt.units import g_to_mps2, mg_to_mps2, mm_to_m, mrad_to_rad, ppm_to_fraction, ug_to_mps2
 
 __all__ = ["ADXL345_LSB", "SensorModel", "chip_axis_index"]
 
@@ -109,6 +110,60 @@ class SensorModel:
         given (they depend on calibration and machining, not on the chip).
         """
         return cls(**changes)
+
+    @classmethod
+    def from_options(
+        cls,
+        *,
+        ideal: bool = False,
+        noise: bool = True,
+        quantise: bool = True,
+        odr: float = 100.0,
+        bias_mg: float = 0.0,
+        scale_ppm: float = 0.0,
+        misalign_mrad: float = 0.0,
+        mount_mm: float = 0.0,
+        mount_mrad: float = 0.0,
+    ) -> SensorModel:
+        """The model from options in datasheet units, checked (what ``gfopt simulate`` takes).
+
+        Args:
+            ideal: no error of any kind (:meth:`ideal`); the others are still checked.
+            noise: white noise.  quantise: 3.9 mg/LSB counts and +/-16 g saturation.
+            odr: the chip's output data rate, Hz (> 0).
+            bias_mg, scale_ppm, misalign_mrad: std of each element's random bias
+                (mg), scale-factor error (ppm) and axis misalignment (mrad).
+            mount_mm, mount_mrad: std of each chip's position (mm) and
+                orientation (mrad) error.
+
+        Raises:
+            GfoptError: a non-positive `odr` or a negative or non-finite std,
+                naming the keyword.
+        """
+        odr = check_positive(odr, "odr")
+        stds = {
+            name: check_nonnegative(value, name)
+            for name, value in (
+                ("bias_mg", bias_mg),
+                ("scale_ppm", scale_ppm),
+                ("misalign_mrad", misalign_mrad),
+                ("mount_mm", mount_mm),
+                ("mount_mrad", mount_mrad),
+            )
+        }
+        if ideal:
+            return cls.ideal()
+        return cls.adxl345(
+            noise=noise,
+            quantise=quantise,
+            saturate=quantise,
+            odr_hz=odr,
+            bias_std=mg_to_mps2(stds["bias_mg"]),
+            scale_factor_std=ppm_to_fraction(stds["scale_ppm"]),
+            misalignment_std_rad=mrad_to_rad(stds["misalign_mrad"]),
+            mount_position_std_m=mm_to_m(stds["mount_mm"]),
+            mount_angle_std_rad=mrad_to_rad(stds["mount_mrad"]),
+        )
 
     @classmethod
     def ideal(cls) -> SensorModel:

@@ -28,6 +28,7 @@ import numpy as np
 
 from gfopt.errors import FormatError, GfoptError
 from gfopt.rotations import matrix_to_quaternion, quaternion_to_matrix
+from gfopt.simulate._options import SCENARIO_NAMES, check_scenario
 from gfopt.units import G0
 
 __all__ = [
@@ -411,20 +412,15 @@ def from_csv(t: np.ndarray, *, path: str | Path) -> Trajectory:
 
 
 #: Scenario name -> truth generator ``fn(t, **options)``.
-SCENARIOS: dict[str, Callable[..., Trajectory]] = {
-    "static": static,
-    "rotating-table": rotating_table,
-    "tumble": tumble,
-    "csv": from_csv,
-}
+#: Scenario name (:data:`gfopt.simulate.SCENARIO_NAMES`) -> the function that makes its truth.
+SCENARIOS: dict[str, Callable[..., Trajectory]] = dict(
+    zip(SCENARIO_NAMES, (static, rotating_table, tumble, from_csv), strict=True)
+)
 
 
 def make_trajectory(scenario: str, t: np.ndarray, **options) -> Trajectory:
     """Truth for `scenario` at the times `t` (see :data:`SCENARIOS`)."""
-    if scenario not in SCENARIOS:
-        raise GfoptError(
-            f"unknown scenario {scenario!r} (known: {', '.join(SCENARIOS)})", where="scenario"
-        )
+    check_scenario(scenario)
     if scenario == "csv" and "path" not in options:
         raise GfoptError(
             "the csv scenario needs a trajectory file (path=...)", where="scenario csv"
