@@ -24,7 +24,7 @@ G = 9.80665  # standard gravity, written out here on purpose (not gfopt.units.G0
 
 
 def test_choices_are_the_library_tables():
-    assert SCENARIO_NAMES == ("static", "rotating-table", "tumble", "csv")
+    assert SCENARIO_NAMES == ("static", "rotating-table", "tumble", "csv", "calibration")
     assert tuple(SCENARIOS) == SCENARIO_NAMES
     assert ESTIMATORS == ("auto", "linear", "recursive", "augmented")
 

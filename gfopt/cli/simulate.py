@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import inspect
+import json
 from pathlib import Path
 from typing import Annotated
 
@@ -20,8 +21,22 @@ def simulate(
     scenario: Annotated[
         str, typer.Option("--scenario", help=f"One of: {', '.join(SCENARIO_NAMES)}.")
     ] = "rotating-table",
-    duration: Annotated[float, typer.Option("--duration", help="Seconds (> 0).")] = 30.0,
+    duration: Annotated[
+        float | None,
+        typer.Option("--duration", help="Seconds (> 0; default 30, calibration: its schedule)."),
+    ] = None,
     seed: Annotated[int, typer.Option("--seed", help="Seed of every random term.")] = 0,
+    unit_seed: Annotated[
+        int | None,
+        typer.Option("--unit-seed", help="Seed of the unit's constant errors alone (--seed: noise)."),
+    ] = None,
+    calibration: Annotated[
+        str,
+        typer.Option("--calibration", help="CAL.json, exact (the true unit) or none (nominal)."),
+    ] = "none",
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print the error summary as JSON (SI units).")
+    ] = False,
     ideal: Annotated[bool, typer.Option("--ideal", help="Switch every sensor error off.")] = False,
     estimator: Annotated[
         str, typer.Option("--estimator", help=f"One of: {', '.join(ESTIMATORS)}.")
@@ -80,7 +95,13 @@ def simulate(
     from gfopt.simulate import SensorModel, error_summary, estimate, layout_in_metres
     from gfopt.simulate import scenario_options
     from gfopt.simulate import simulate as run_simulation
-    from gfopt.simulate._output import check_plot_path, format_summary, plot_run, write_run_csv
+    from gfopt.simulate._output import (
+        check_plot_path,
+        format_summary,
+        plot_run,
+        summary_record,
+        write_run_csv,
+    )
 
     with _named_as_flags():
         if plot is not None:
@@ -94,15 +115,33 @@ def simulate(
             scenario, trajectory=trajectory, tilt_deg=tilt_deg, table_rate_dps=table_rate_dps
         )
         nominal = layout_in_metres(resolve(layout), edge)
+        cal = None
+        if calibration not in ("none", "exact"):
+            from gfopt.calibrate import read_calibration
+
+            cal = read_calibration(calibration, nominal)
         run = run_simulation(
-            nominal, scenario, duration, rate, seed, sensor_model=model, **options
-        )
-        est = estimate(nominal, run.readings, rate, estimator=estimator)
+            nominal, scenario, duration, rate, seed, sensor_model=model, unit_seed=unit_seed,
+            **options,
+        )  # fmt: skip
+        if calibration == "exact":
+            from gfopt.calibrate import Calibration
+
+            cal = Calibration.exact(run)
+        est = estimate(nominal, run.readings, rate, estimator=estimator, calibration=cal)
     if plot is not None:
         plot_run(run, est, plot)
-    if output is not None:
+    if output is not None and scenario == "calibration":
+        from gfopt.calibrate import write_recording
+
+        write_recording(run, output)  # the columns a board and a rate table give
+    elif output is not None:
         write_run_csv(run, est, output)
-    print(format_summary(run, est, error_summary(run, est)))
+    summary = error_summary(run, est)
+    if as_json:
+        print(json.dumps(summary_record(run, est, summary, calibration), indent=2))
+    else:
+        print(format_summary(run, est, summary))
 
 
 @contextlib.contextmanager

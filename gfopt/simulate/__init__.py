@@ -47,7 +47,7 @@ _EXPORTS = {
         "gfopt.simulate._options",
     ),
     **dict.fromkeys(
-        ("DEFAULT_EDGE_M", "Run", "error_summary", "layout_in_metres", "sample_times", "simulate"),
+        ("DEFAULT_DURATION_S", "DEFAULT_EDGE_M", "Run", "error_summary", "layout_in_metres", "sample_times", "simulate"),
         "gfopt.simulate._run",
     ),
     **dict.fromkeys(("ADXL345_LSB", "SensorModel", "chip_axis_index"), "gfopt.simulate._sensor"),

@@ -52,7 +52,7 @@ from gfopt.geometry import (
     regression_matrix,
 )
 from gfopt.layout import Layout
-from gfopt.simulate._options import ESTIMATORS, check_estimator
+from gfopt.simulate._options import ESTIMATORS, check_estimator, check_positive
 
 __all__ = [
     "ESTIMATORS",
@@ -339,10 +339,8 @@ def _check_layout_in_metres(layout: Layout) -> None:
         )
 
 
-def _checked_readings(layout: Layout, readings, rate_hz: float) -> np.ndarray:
-    """`readings` as a ``(T, N)`` float64 array, after checking the rate and the shape."""
-    if not (np.isfinite(rate_hz) and rate_hz > 0):
-        raise GfoptError(f"must be positive, got {rate_hz}", where="rate")
+def _checked_readings(layout: Layout, readings) -> np.ndarray:
+    """`readings` as a ``(T, N)`` finite float64 array, after checking its shape."""
     a = np.asarray(readings, dtype=np.float64)
     if a.ndim != 2 or a.shape[1] != layout.n_sensors or a.shape[0] < 1:
         raise GfoptError(
@@ -394,6 +392,7 @@ def estimate(
     noise_std=None,
     ignore_coupling: bool = False,
     iterations: int = 3,
+    calibration=None,
 ) -> Estimate:
     """Estimate ``wdot``, ``w`` and ``p`` from readings ``(T, N)`` in m/s^2.
 
@@ -410,6 +409,9 @@ def estimate(
         ignore_coupling: let ``linear`` run on a coupled layout (it then
             drops ``C q(w)``; used to show what that costs).
         iterations: Gauss-Newton iterations per sample (augmented).
+        calibration: a :class:`gfopt.calibrate.Calibration` of the unit: the
+            readings are corrected and the estimators use the as-built layout
+            (``None``: the nominal layout, uncorrected readings).
 
     Returns:
         An :class:`Estimate`; for ``augmented`` its ``w_cov`` is the filter's
@@ -422,7 +424,12 @@ def estimate(
     """
     _check_layout_in_metres(layout)
     check_estimator(estimator)
-    a = _checked_readings(layout, readings, rate_hz)
+    check_positive(rate_hz, "rate")
+    if calibration is not None:
+        if noise_std is None:  # the datasheet noise follows the nominal chip axes
+            noise_std = _default_noise_std(layout, rate_hz)
+        layout, readings = calibration.apply(layout, readings)
+    a = _checked_readings(layout, readings)
     h = 1.0 / rate_hz
     w0 = jnp.asarray(np.broadcast_to(np.asarray(w0, dtype=np.float64), (3,)))
     J, K, S, metrics = _matrices(layout)

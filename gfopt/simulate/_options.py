@@ -28,7 +28,7 @@ __all__ = [
 ]
 
 #: A motion scenario (see docs/simulate.md, "Scenarios").
-Scenario = Literal["static", "rotating-table", "tumble", "csv"]
+Scenario = Literal["static", "rotating-table", "tumble", "csv", "calibration"]
 #: The scenario names, in the order the documentation lists them.
 SCENARIO_NAMES: tuple[str, ...] = get_args(Scenario)
 

@@ -14,14 +14,16 @@ from gfopt.layout import Layout
 from gfopt.simulate._estimate import Estimate, _check_layout_in_metres
 from gfopt.simulate._sensor import SensorModel
 from gfopt.simulate._options import check_positive, check_scenario
-from gfopt.simulate._truth import Trajectory, make_trajectory
+from gfopt.simulate._truth import Trajectory, calibration_duration, make_trajectory
 from gfopt.units import metres_per
 
-__all__ = ["DEFAULT_EDGE_M", "Run", "error_summary", "layout_in_metres", "sample_times", "simulate"]
+__all__ = ["DEFAULT_DURATION_S", "DEFAULT_EDGE_M", "Run", "error_summary", "layout_in_metres", "sample_times", "simulate"]
 
 #: Physical cube edge (m) used when a normalised catalogue layout is simulated
 #: and no edge is given: 5 cm, the size of a small machined block.
 DEFAULT_EDGE_M = 0.05
+#: Run length (s) when none is given: the paper's 30-s table run.
+DEFAULT_DURATION_S = 30.0
 
 
 #: The paper's eq (20) for every element and sample, compiled once.
@@ -71,6 +73,8 @@ class Run:
         true_positions, true_directions: the geometry as built (mounting errors).
         bias, scale_factor: ``(N,)`` the constant errors drawn for this run.
         noise_std: ``(N,)`` white-noise std of each element (m/s^2).
+        unit_seed: the seed of the unit's constant errors, or ``None`` when
+            `seed` drew them too.
     """
 
     layout: Layout
@@ -94,6 +98,7 @@ class Run:
     bias: np.ndarray
     scale_factor: np.ndarray
     noise_std: np.ndarray
+    unit_seed: int | None = None
 
 
 def sample_times(duration: float, rate_hz: float) -> np.ndarray:
@@ -111,10 +116,12 @@ def sample_times(duration: float, rate_hz: float) -> np.ndarray:
 def simulate(
     layout: Layout,
     scenario: str = "rotating-table",
-    duration: float = 30.0,
+    duration: float | None = 30.0,
     rate_hz: float = 100.0,
     seed: int = 0,
     sensor_model: SensorModel | None = None,
+    *,
+    unit_seed: int | None = None,
     **scenario_options,
 ) -> Run:
     """Simulate `layout` (in metres) through `scenario` with `sensor_model`.
@@ -123,8 +130,15 @@ def simulate(
         layout: the nominal layout, ``length_unit == "m"``
             (``layout.scaled_to(edge_m, "m")`` for a catalogue entry).
         scenario: one of ``static``, ``rotating-table``, ``tumble``, ``csv``.
-        duration: seconds (> 0).  rate_hz: host sampling rate (> 0).
+        duration: seconds (> 0); ``None``: the calibration scenario's whole
+            schedule (:func:`calibration_duration` of its options), else
+            :data:`DEFAULT_DURATION_S`.
+        rate_hz: host sampling rate (> 0).
         seed: seeds every random term (same seed, same run).
+        unit_seed: when given, the unit's constant errors (mounting, misalignment,
+            bias, scale factor) come from this seed alone and `seed` draws the
+            noise only: the same `unit_seed` is the same physical unit in every
+            scenario and run.
         sensor_model: :class:`SensorModel`; default ``SensorModel.adxl345()``.
         scenario_options: passed to the scenario (e.g. ``tilt_deg``, ``path``).
 
@@ -134,16 +148,25 @@ def simulate(
     """
     _check_layout_in_metres(layout)
     check_scenario(scenario)
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise GfoptError(f"must be a non-negative integer, got {seed!r}", where="seed")
+    for name, value in [("seed", seed)] + ([] if unit_seed is None else [("unit_seed", unit_seed)]):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+            raise GfoptError(f"must be a non-negative integer, got {value!r}", where=name)
     model = SensorModel.adxl345() if sensor_model is None else sensor_model
+    if duration is None and scenario == "calibration":
+        try:
+            duration = calibration_duration(**scenario_options)
+        except TypeError as exc:
+            raise GfoptError(f"bad option: {exc}", where="scenario calibration") from None
+    elif duration is None:
+        duration = DEFAULT_DURATION_S
     t = sample_times(duration, rate_hz)
-    if scenario == "rotating-table":
+    if scenario in ("rotating-table", "calibration"):
         scenario_options.setdefault("seed", seed)
     truth = make_trajectory(scenario, t, **scenario_options)
     rng = np.random.default_rng(seed)
-    positions, directions = model.true_geometry(layout, rng)
-    bias, scale = model.errors(layout, rng)
+    unit_rng = rng if unit_seed is None else np.random.default_rng(unit_seed)
+    positions, directions = model.true_geometry(layout, unit_rng)
+    bias, scale = model.errors(layout, unit_rng)
     sampled, tick = _held(truth, t, model, scenario, scenario_options)
     exact = np.asarray(_exact_readings(positions, directions, sampled.w, sampled.wdot, sampled.p))
     noise_std = model.noise_std(layout, rate_hz)
@@ -154,6 +177,7 @@ def simulate(
         position_true=truth.position, velocity_true=truth.velocity, exact=exact,
         readings=readings, counts=counts, reference=truth.reference, true_positions=positions,
         true_directions=directions, bias=bias, scale_factor=scale, noise_std=noise_std,
+        unit_seed=unit_seed,
     )  # fmt: skip
 
 
