@@ -26,10 +26,11 @@ def _check_clean(report, frames):
     assert report.passed, "\n".join(report.lines())
     s, b = report.stream, report.board_stats
     # Nothing corrupted, lost or out of order.  A loaded machine can still stall
-    # the emulator past the retry timeout: such resends are timeout probes only.
-    assert s.bad_at_host == 0 and b.bad == 0 and b.out_of_order == 0 and s.naks == 0
-    assert b.samples == frames and s.sent == frames + s.resent
-    assert s.resent <= s.timeouts * 16 and b.resent <= s.resent
+    # the emulator past the probe timeout: a probe is an empty estimate request,
+    # and the link keeps order, so it never makes anything be sent twice.
+    assert s.bad_at_host == 0 and b.bad == 0 and b.out_of_order == 0 and s.sacks == s.timeouts
+    assert b.samples == frames and s.sent == frames and s.resent == 0
+    assert b.resent == 0 and b.duplicates == 0 and s.requests == s.timeouts
     assert np.all(np.isfinite(s.estimates))
     # Far inside the limits: the C core and Python agree to float32 rounding.
     for q in ("wdot", "w", "p"):
@@ -44,13 +45,16 @@ def _check_faulty(report, frames):
     assert s.resent > 0 and b.bad > 0  # the board rejected corrupt frames by CRC
     assert b.samples == frames  # every sample processed exactly once
     assert s.sent == frames + s.resent
+    # Selective repeat: nothing that reached the board is sent to it again.
+    assert b.duplicates == 0
 
 
 def test_host_board_clean_and_coupled_with_faults():
     report = run_fil(load("hm2017-proposed"), board="host", frames=300, seed=1)
     _check_clean(report, 300)
     text = "\n".join(report.lines())
-    for phrase in ("max", "rms", "resent", "round trip", "frames/s", "115200-baud", "PASS"):
+    for phrase in ("max", "rms", "resent", "round trip", "samples/s", "115200-baud", "PASS",
+                   "per sample", "no sensors wired", "last reset: power-on", "protocol v2"):
         assert phrase in text
     faulty = run_fil(load("hm2017-a3"), board="host", scenario="tumble", frames=300, seed=2,
                      faults=parse_faults(FAULTS))
@@ -127,3 +131,99 @@ def test_board_running_another_layout_is_refused():
             run_fil(load("hm2017-a3"), port=dev.device, frames=10)
         with pytest.raises(GfoptError, match="runs geometry"):
             run_fil(load("hm2017-proposed"), port=dev.device, frames=10, edge_m=0.06)
+
+
+def test_selective_repeat_under_one_percent_drops_and_flips():
+    """20 consecutive seeded runs at 1 % byte drops and 1 % bit flips: every run
+    passes, at most 3 frames sent per sample delivered, nothing resent that
+    arrived (the figures for 2000-frame runs on QEMU are in bench_firmware.py)."""
+    layout = load("hm2017-proposed")
+    faults = parse_faults("drop=0.01,flip=0.01")
+    per_sample = []
+    for seed in range(20):
+        report = run_fil(layout, board="host", frames=200, seed=seed, faults=faults)
+        assert report.passed, "\n".join(report.lines())
+        s, b = report.stream, report.board_stats
+        assert b.samples == 200 and b.duplicates == 0 and s.sent == 200 + s.resent
+        per_sample.append(s.frames_per_sample)
+    assert max(per_sample) <= 3.0, per_sample
+
+
+def test_dead_board_mid_stream_is_reported(monkeypatch):
+    """A board that answers the hello and then stops is still reported as dead."""
+    import signal
+    import threading
+
+    import gfopt.fil.harness as harness
+
+    stream = harness.stream
+    with open_board("host", load("hm2017-proposed"), edge_m=0.05, sample_rate_hz=100.0) as dev:
+        timer = threading.Timer(0.3, dev.process.send_signal, args=(signal.SIGSTOP,))
+
+        def stream_then_stop(*args, **kwargs):
+            timer.start()  # the board freezes 0.3 s into the stream
+            return stream(*args, **kwargs)
+
+        monkeypatch.setattr(harness, "stream", stream_then_stop)
+        start = time.monotonic()
+        try:
+            with pytest.raises(GfoptError, match="board stopped answering after"):
+                run_fil(load("hm2017-proposed"), port=dev.device, frames=20_000,
+                        dead_timeout_s=1.0)
+        finally:
+            timer.cancel()
+            dev.process.send_signal(signal.SIGCONT)
+        assert time.monotonic() - start < 30
+
+
+def test_hello_negotiates_the_version_and_reset_refuses_missing_sensors():
+    from gfopt.fil.harness import _Link, _request, reset
+    from gfopt.fil.protocol import (MODE_FIL, MODE_SENSORS, MSG, hello_payload, parse_hello)
+
+    with open_board("host", load("hm2017-proposed"), edge_m=0.05, sample_rate_hz=100.0) as dev:
+        link = _Link(dev, None)
+
+        def hello(payload: bytes):
+            frame = _request(link, MSG.HELLO, 7, MSG.HELLO_REPLY, attempts=20, wait=0.25,
+                             payload=payload, what="hello")
+            return parse_hello(frame.payload)
+
+        ok = hello(hello_payload(1, 9))
+        assert (ok.version, ok.version_min, ok.version_max) == (2, 2, 2)
+        assert ok.n_chips == 0 and ok.chips_present == 0 and ok.reset_text() == "power-on"
+        # A version-1 host (hello without payload) or one that speaks only
+        # versions the board does not: byte 0 names the board's own version.
+        assert hello(b"").version == 2 and hello(hello_payload(3, 4)).version == 2
+        assert hello(hello_payload(1, 1)).version == 2
+        # No sensors on this board: sensor mode is refused and FIL mode kept.
+        assert reset(link, MODE_SENSORS) == 1
+        assert hello(hello_payload()).mode == MODE_FIL
+        assert reset(link, MODE_FIL) == 0
+
+
+def test_missing_samples_span_the_gap_with_the_true_step():
+    """Samples marked missing advance the sequence; the estimator spans the gap
+    (one step of h per period, counts linear across it), as the Python policy."""
+    from gfopt.export.c_header import metric_layout
+    from gfopt.fil.harness import missing_policy_counts, reference_estimates, reference_frames
+
+    layout = load("hm2017-a3")  # coupled: the RK4 stages see the gap
+    missing = np.zeros(300, dtype=bool)
+    missing[[0, 1, 40, 41, 42, 100, 200, 201, 202, 203, 204, 205, 206, 299]] = True
+    report = run_fil(layout, board="host", scenario="tumble", frames=300, seed=5,
+                     missing=missing)
+    assert report.passed, "\n".join(report.lines())
+    b, s = report.board_stats, report.stream
+    assert b.missing == missing.sum() and b.samples == 300 and b.restarts == 0
+    assert np.all(np.isnan(s.estimates[missing])) and np.all(s.flags[missing] & 1)
+    assert np.all(np.isfinite(s.estimates[~missing]))
+    # Dropping the missing steps (the wrong policy) would not pass.
+    counts = np.arange(12)[None, :] * np.ones((4, 1), dtype=np.int64)
+    counts[3] = counts[0] + 7
+    (start, rows), = missing_policy_counts(counts, np.array([True, False, False, True]))
+    assert start == 0 and np.array_equal(rows[:, 0], [0, 2, 4, 7])  # trunc(7 j / 3)
+    layout_m = metric_layout(layout, 0.05)
+    counts, _ = reference_frames(layout_m, "tumble", 300, 100.0, 5)
+    dropped = reference_estimates(layout_m, counts[~missing], 100.0)
+    last = np.flatnonzero(~missing)[-1]
+    assert np.abs(dropped[-1, 3:6] - s.estimates[last, 3:6]).max() > 100 * report.errors["w"]["max"]

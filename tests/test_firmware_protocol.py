@@ -8,6 +8,7 @@ import subprocess
 
 import numpy as np
 import pytest
+from cobs import cobs as cobs_reference
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -52,9 +53,12 @@ def _c_encode(lib, data: bytes) -> bytes:
     return out.raw[:n]
 
 
-def _c_decode(lib, data: bytes) -> bytes | None:
-    out = ctypes.create_string_buffer(max(len(data), 1))
-    n = lib.gfopt_cobs_decode(data, ctypes.c_size_t(len(data)), out)
+def _c_decode(lib, data: bytes, room: int | None = None) -> bytes | None:
+    """Decode into an output of `room` bytes (default: len(data)) followed by a canary."""
+    room = max(len(data), 1) if room is None else room
+    out = ctypes.create_string_buffer(b"\xA5" * (room + 16), room + 16)
+    n = lib.gfopt_cobs_decode(data, ctypes.c_size_t(len(data)), out, ctypes.c_size_t(room))
+    assert out.raw[room:] == b"\xA5" * 16, "wrote past the output size"
     return None if n < 0 else out.raw[:n]
 
 
@@ -89,6 +93,35 @@ def test_cobs_c_and_python_agree(lib, data):
 def test_cobs_decoders_agree_on_any_block(lib, block):
     block = block.replace(b"\x00", b"\x01")
     assert _c_decode(lib, block) == cobs_decode(block)
+
+
+@given(st.binary(max_size=600))
+def test_cobs_against_an_independent_implementation(lib, data):
+    """The PyPI `cobs` package (not gfopt's code) encodes and decodes the same."""
+    encoded = cobs_reference.encode(data)
+    assert cobs_encode(data) == encoded
+    assert _c_encode(lib, data) == encoded
+    assert _c_decode(lib, encoded) == data == cobs_reference.decode(encoded)
+
+
+@given(st.binary(max_size=300))
+def test_cobs_malformed_blocks_rejected_like_the_reference(lib, block):
+    """Any zero-free block: both decoders accept exactly what the reference accepts."""
+    block = block.replace(b"\x00", b"\x01")
+    try:
+        want = cobs_reference.decode(block)
+    except cobs_reference.DecodeError:
+        want = None
+    assert cobs_decode(block) == want
+    assert _c_decode(lib, block) == want
+
+
+@given(data=st.binary(min_size=1, max_size=200), room=st.integers(0, 220))
+def test_cobs_decode_respects_the_output_size(lib, data, room):
+    """gfopt_cobs_decode never writes past out_size and fails when the data do not fit."""
+    encoded = cobs_encode(data)
+    got = _c_decode(lib, encoded, room)
+    assert got == (data if len(data) <= room else None)
 
 
 @given(msg=st.integers(0, 255), seq=st.integers(0, 0xFFFF), payload=st.binary(max_size=150))

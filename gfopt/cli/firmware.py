@@ -64,7 +64,8 @@ def fil(
     edge: Annotated[Optional[float], typer.Option(
         "--edge", help="Cube edge in metres (default 0.05 for a normalised layout).")] = None,
     rate: Annotated[float, typer.Option("--rate", help="Sample rate in Hz.")] = 100.0,
-    window: Annotated[int, typer.Option("--window", help="Samples in flight (1-64).")] = 16,
+    window: Annotated[int, typer.Option(
+        "--window", help="Samples in flight (1-64; at most what the board keeps).")] = 32,
     timeout: Annotated[float, typer.Option(
         "--timeout", help="Seconds of silence after which the board counts as dead.")] = 3.0,
 ) -> None:

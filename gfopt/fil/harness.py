@@ -7,14 +7,17 @@ compares them with ``gfopt.simulate.estimate(..., estimator="recursive")`` run
 on the same counts (``readings = counts * LSB``), the definition the C core
 implements.
 
-Delivery is reliable.  Up to `window` samples are in flight.  The board
-processes samples strictly in sequence order and answers each with an
-estimate of the same sequence number; a sample is sent again when the board
-NAKs it (it expected that one), when a later estimate arrives first (this one
-was processed but its estimate was lost), or when nothing has arrived for a
-retry timeout (adapted to the measured round trips, and backed off
-exponentially while nothing arrives, so a stalled link is never flooded).  A board that stays
-silent for `dead_timeout` seconds is an error, not a hang.
+Delivery is reliable: a windowed selective-repeat ARQ (protocol version 2,
+docs/firmware.md section 4).  Up to `window` samples are in flight.  The board
+keeps samples that arrive ahead of the expected one and says so in a SACK
+(the expected sequence number and a bitmap of what it keeps); its estimates,
+which it sends strictly in order, acknowledge every sample before them.  The
+host resends a sample only when it knows that its last copy was lost (a
+sample sent after that copy has arrived: the link keeps order), and asks for
+lost estimates with an EST_REQ naming exactly those; when nothing has arrived
+for a retransmission timeout (adapted to the measured round trips, backed off
+exponentially) it sends one EST_REQ as a probe.  A board that stays silent
+for `dead_timeout` seconds is an error, not a hang.
 """
 
 from __future__ import annotations
@@ -29,20 +32,28 @@ from gfopt.errors import GfoptError
 from gfopt.fil.boards import Board
 from gfopt.fil.inject import Faults, Injector
 from gfopt.fil.protocol import (
+    ACK_STATUS,
+    MODE_FIL,
+    MODE_NAMES,
     MSG,
     PROTOCOL_VERSION,
+    PROTOCOL_VERSION_MIN,
+    SACK_AHEAD,
     FrameDecoder,
     Hello,
     Stats,
     encode_frame,
+    estimate_request_payload,
+    hello_payload,
     parse_estimate,
     parse_hello,
+    parse_sack,
     parse_stats,
     sample_payload,
 )
 
 __all__ = ["FilReport", "Tolerance", "handshake", "stream", "run_fil", "reference_frames",
-           "compare", "LINK_8N1_BYTES_PER_S"]
+           "missing_policy_counts", "compare", "LINK_8N1_BYTES_PER_S", "board_lines"]
 
 QUANTITIES = ("wdot", "w", "p")
 UNITS = {"wdot": "rad/s^2", "w": "rad/s", "p": "m/s^2"}
@@ -73,14 +84,25 @@ class Tolerance:
 
 @dataclasses.dataclass
 class StreamResult:
-    estimates: np.ndarray  # (T, 9)
+    estimates: np.ndarray  # (T, 9), NaN where the board marked the sample missing
+    flags: np.ndarray  # (T,) ESTIMATE flags
     seconds: float
-    sent: int
-    resent: int
+    sent: int  # SAMPLE frames sent (first copies and resends)
+    resent: int  # SAMPLE frames sent again
+    requests: int  # EST_REQ frames sent (lost estimates named, and timeout probes)
     timeouts: int
-    naks: int
+    sacks: int  # SACK frames received
     bad_at_host: int
-    latencies: np.ndarray  # seconds, samples answered at the first try
+    latencies: np.ndarray  # seconds: samples answered at the first try, requests answered
+
+    @property
+    def frames_sent(self) -> int:
+        """Every frame the host sent while streaming."""
+        return self.sent + self.requests
+
+    @property
+    def frames_per_sample(self) -> float:
+        return self.frames_sent / max(len(self.estimates), 1)
 
 
 @dataclasses.dataclass
@@ -118,7 +140,8 @@ class FilReport:
         lat = s.latencies * 1e3
         out = [
             f"FIL {self.layout} on {self.board} ({self.device}), board {self.hello.board}, "
-            f"protocol v{self.hello.version}",
+            f"protocol v{self.hello.version} (board speaks v{self.hello.version_min}-"
+            f"v{self.hello.version_max})",
             f"scenario {self.scenario}, {self.frames} frames at {self.hello.sample_rate_hz:g} Hz, "
             f"seed {self.seed}, faults {self.faults}",
             "error vs Python reference (gfopt.simulate.estimate, recursive):",
@@ -128,24 +151,42 @@ class FilReport:
             out.append(f"  {q:<5} max {e['max']:.3e}  rms {e['rms']:.3e}  limit {self.limits[q]:.3e}"
                        f" {UNITS[q]}")
         out += [
-            f"frames: sent {s.sent}, resent {s.resent}, bad at host {s.bad_at_host}, "
-            f"NAKs {s.naks}, timeouts {s.timeouts}",
+            f"frames: sent {s.frames_sent} ({s.frames_per_sample:.2f} per sample: samples "
+            f"{s.sent}, resent {s.resent}, estimate requests {s.requests}), bad at host "
+            f"{s.bad_at_host}, SACKs {s.sacks}, timeouts {s.timeouts}",
         ]
-        if b is not None:
-            out.append(f"board:  good {b.good}, bad {b.bad}, estimates resent {b.resent}, "
-                       f"out of order {b.out_of_order}, samples {b.samples}")
+        out += board_lines(self.hello, b)
         if self.faults.any:
             out.append("injected: " + ", ".join(f"{k} {v}" for k, v in self.injected.items()))
         p50 = float(np.median(lat)) if lat.size else math.nan
         p99 = float(np.percentile(lat, 99)) if lat.size else math.nan
         out += [
-            f"round trip: hello {self.rtt_s * 1e3:.3f} ms (median); sample->estimate "
-            f"{p50:.3f} ms median, {p99:.3f} ms p99",
-            f"throughput: {self.frames_per_s:.0f} frames/s over the link "
+            f"round trip: hello {self.rtt_s * 1e3:.3f} ms (median); sample->estimate and "
+            f"request->SACK {p50:.3f} ms median, {p99:.3f} ms p99",
+            f"throughput: {self.frames_per_s:.0f} samples/s delivered over the link "
             f"(a real {self.baud}-baud 8N1 link: {self.link_limit_frames_per_s:.0f} frames/s)",
             "result: " + ("PASS" if self.passed else "FAIL (error out of tolerance)"),
         ]
         return out
+
+
+def board_lines(hello: Hello, stats: Stats | None) -> list[str]:
+    """What the board says about itself: chips, reset cause, link and per-chip counters."""
+    present = [k for k in range(hello.n_chips) if hello.chips_present >> k & 1]
+    chips = (f"{len(present)} of {hello.n_chips} chips answered (DEVID 0xE5): "
+             + (", ".join(f"chip {k}" for k in present) or "none")) if hello.n_chips else \
+        "no sensors wired"
+    out = [f"board:  {chips}; mode {MODE_NAMES.get(hello.mode, hello.mode)}; "
+           f"last reset: {hello.reset_text()}"]
+    if stats is None:
+        return out
+    out.append(f"board:  good {stats.good}, bad {stats.bad}, estimates resent {stats.resent}, "
+               f"kept ahead {stats.out_of_order}, duplicates {stats.duplicates}, samples "
+               f"{stats.samples}, missing {stats.missing}, restarts {stats.restarts}")
+    for k, c in enumerate(stats.chips):
+        out.append(f"chip {k}: errors {c.errors} (last code {c.last_error}), duplicates "
+                   f"{c.duplicates}, skips {c.skips}, bus recoveries {c.recoveries}")
+    return out
 
 
 class _Link:
@@ -155,7 +196,7 @@ class _Link:
         self.board = board
         self.injector = injector
         self.decoder = FrameDecoder()
-        self.last_rx = time.monotonic()
+        self.last_rx = self.last_tx = time.monotonic()
 
     def send(self, frame: bytes) -> None:
         if self.injector is not None:
@@ -163,6 +204,7 @@ class _Link:
             if stall:
                 time.sleep(stall)
         self.board.write(frame)
+        self.last_tx = time.monotonic()
 
     def receive(self, timeout: float):
         data = self.board.read(timeout)
@@ -190,48 +232,98 @@ def _request(link: _Link, msg: int, seq: int, want: int, *, attempts: int, wait:
                      f"{attempts * wait:g} s)", where=link.board.device)
 
 
+def reset(link: _Link, mode: int, seq: int = 0) -> int:
+    """RESET into `mode`; returns the board's ACK status (0 done, 1 refused: no sensors)."""
+    frame = _request(link, MSG.RESET, seq, MSG.ACK, attempts=20, wait=0.25, payload=bytes([mode]),
+                     what="reset")
+    status = frame.payload[0] if frame.payload else 0
+    if mode == MODE_FIL and status != 0:
+        raise GfoptError(f"board refused FIL mode ({ACK_STATUS.get(status, status)})",
+                         where=link.board.device)
+    return status
+
+
 def handshake(link: _Link, *, timeout: float = 5.0, probes: int = 20) -> tuple[Hello, float]:
-    """HELLO until the board answers; then `probes` more to time the round trip."""
+    """HELLO until the board answers; then `probes` more to time the round trip.
+
+    The hello names the versions the harness speaks; the board answers with the
+    one it chose (or its own, when there is none in common: refused here).
+    """
     attempts = max(1, int(timeout / 0.25))
+    offer = hello_payload()
     frame = _request(link, MSG.HELLO, 0, MSG.HELLO_REPLY, attempts=attempts, wait=0.25,
-                     what="hello")
+                     payload=offer, what="hello")
     hello = parse_hello(frame.payload)
     if hello is None:
         raise GfoptError("malformed hello reply", where=link.board.device)
+    if not PROTOCOL_VERSION_MIN <= hello.version <= PROTOCOL_VERSION:
+        raise GfoptError(f"board speaks protocol v{hello.version}, harness "
+                         f"v{PROTOCOL_VERSION_MIN}-v{PROTOCOL_VERSION}", where=link.board.device)
     times = []
     for k in range(1, probes + 1):
         t0 = time.perf_counter()
-        _request(link, MSG.HELLO, k, MSG.HELLO_REPLY, attempts=10, wait=0.25, what="hello")
+        _request(link, MSG.HELLO, k, MSG.HELLO_REPLY, attempts=10, wait=0.25, payload=offer,
+                 what="hello")
         times.append(time.perf_counter() - t0)
     return hello, float(np.median(times)) if times else math.nan
 
 
+#: Lost estimates are asked for in batches: at once when the oldest one blocks a
+#: full window or the stream is at its end, otherwise when this many are known lost
+#: or the oldest has waited half a round trip.
+_REQUEST_BATCH = 8
+
+
 def stream(link: _Link, counts: np.ndarray, *, window: int, retry_s: float,
-           dead_timeout_s: float) -> StreamResult:
-    """Deliver every row of `counts` and return the board's estimates, in order."""
+           dead_timeout_s: float, chips: np.ndarray | None = None) -> StreamResult:
+    """Deliver every row of `counts` (chip bitmaps `chips`) and return the board's estimates.
+
+    Selective repeat: a sample is sent again only when its last copy is known to
+    be lost, because the board has since received a sample sent after it (the
+    link keeps order; the board's SACK and its in-order estimates say so), or in
+    answer to a timeout probe.  Lost estimates are named in EST_REQ frames.
+    """
     total = counts.shape[0]
-    frames = [encode_frame(MSG.SAMPLE, k, sample_payload(counts[k])) for k in range(total)]
+    chips = np.full(total, 0xFF, dtype=np.uint8) if chips is None else np.asarray(chips)
+    frames = [encode_frame(MSG.SAMPLE, k, sample_payload(counts[k], int(chips[k])))
+              for k in range(total)]
     est = np.full((total, 9), np.nan)
-    got = np.zeros(total, dtype=bool)
-    first_sent = np.zeros(total)
+    flags = np.zeros(total, dtype=np.uint8)
+    got = np.zeros(total, dtype=bool)  # the estimate arrived
+    held = np.zeros(total, dtype=bool)  # the board has the sample
+    first_sent = np.full(total, np.inf)
     last_sent = np.full(total, -np.inf)
+    asked = np.full(total, -np.inf)  # when the host last asked for the estimate
     sends = np.zeros(total, dtype=np.int64)
+    lost: dict[int, float] = {}  # estimates known lost -> when that became known
+    request_times: dict[int, float] = {}
     latencies: list[float] = []
     base = nxt = 0
-    resent = timeouts = naks = backoff = 0
+    resent = timeouts = sacks = requests = backoff = 0
     # Retransmission timeout from the measured sample->estimate times
     # (Jacobson/Karels, as TCP): queueing in a full window must not look like loss.
-    # Until a first sample has been timed, wait at least 0.25 s (TCP starts at 1 s).
-    srtt, rttvar, rto = None, 0.0, max(retry_s, 0.25)
-    nak_k, nak_time = -1, -math.inf
+    # Until a first sample has been timed, wait at least 0.1 s (TCP starts at 1 s).
+    srtt, rttvar, rto = None, 0.0, max(retry_s, 0.1)
+    last_resend = -math.inf
     t_start = last_progress = time.monotonic()
     last_probe = -math.inf
 
+    def rtt_sample(sample: float) -> None:
+        nonlocal srtt, rttvar, rto
+        latencies.append(sample)
+        if srtt is None:
+            srtt, rttvar = sample, sample / 2
+        else:
+            rttvar = 0.75 * rttvar + 0.25 * abs(srtt - sample)
+            srtt = 0.875 * srtt + 0.125 * sample
+        rto = max(retry_s, srtt + 4 * rttvar)
+
     def send(k: int) -> None:
-        nonlocal resent
+        nonlocal resent, last_resend
         now = time.monotonic()
         if sends[k]:
             resent += 1
+            last_resend = now
         else:
             first_sent[k] = now
         sends[k] += 1
@@ -241,6 +333,42 @@ def stream(link: _Link, counts: np.ndarray, *, window: int, retry_s: float,
     def index(seq: int) -> int:
         return base + ((seq - base) & 0xFFFF)
 
+    def request(wanted: list[int]) -> None:
+        """One EST_REQ naming `wanted` (sorted, within 33 of the first)."""
+        nonlocal requests
+        now = time.monotonic()
+        first = wanted[0]
+        skip = 0xFFFFFFFF
+        for j in wanted[1:]:
+            skip &= ~(1 << (j - first - 1))
+        rid = requests & 0xFFFF
+        request_times[rid] = now
+        requests += 1
+        asked[wanted] = now
+        for j in wanted:
+            lost.pop(j, None)
+        link.send(encode_frame(MSG.EST_REQ, rid, estimate_request_payload(first, skip)))
+
+    def probe() -> None:
+        """An EST_REQ naming nothing: the board answers with its SACK alone."""
+        nonlocal requests
+        rid = requests & 0xFFFF
+        request_times[rid] = time.monotonic()
+        requests += 1
+        link.send(encode_frame(MSG.EST_REQ, rid, estimate_request_payload(nxt, 0xFFFFFFFF)))
+
+    def estimates_lost_before(upto: int, sent_before: float) -> None:
+        """Estimates before `upto` that every copy of precedes what just arrived are lost."""
+        now = time.monotonic()
+        for j in range(base, min(upto, nxt)):
+            if not got[j] and asked[j] <= sent_before and j not in lost:
+                lost[j] = now
+
+    def samples_lost_before(upto: int, sent_before: float) -> None:
+        for j in range(base, upto):
+            if not held[j] and last_sent[j] < sent_before:
+                send(j)
+
     while base < total:
         while nxt < total and nxt - base < window:
             send(nxt)
@@ -248,61 +376,83 @@ def stream(link: _Link, counts: np.ndarray, *, window: int, retry_s: float,
         for frame in link.receive(min(retry_s, 0.01)):
             if frame.type == MSG.ESTIMATE:
                 k = index(frame.seq)
-                values = parse_estimate(frame.payload)
-                if k >= nxt or values is None or got[k]:
+                parsed = parse_estimate(frame.payload)
+                if k >= nxt or parsed is None or got[k]:
                     continue
-                est[k], got[k] = values, True
-                if sends[k] == 1:
-                    sample = time.monotonic() - first_sent[k]
-                    latencies.append(sample)
-                    if srtt is None:
-                        srtt, rttvar = sample, sample / 2
-                    else:
-                        rttvar = 0.75 * rttvar + 0.25 * abs(srtt - sample)
-                        srtt = 0.875 * srtt + 0.125 * sample
-                    rto = max(retry_s, srtt + 4 * rttvar)
+                flags[k], est[k] = parsed
+                got[k] = held[k] = True
+                held[base:k] = True  # the board works in order
+                lost.pop(k, None)
+                # Timed only if nothing was resent since: a sample kept by the board
+                # while a gap before it filled would look like a slow link.
+                if sends[k] == 1 and asked[k] == -np.inf and last_resend < first_sent[k]:
+                    rtt_sample(time.monotonic() - first_sent[k])
                 last_progress = time.monotonic()
                 backoff = 0
-                # The board works in order: a sample sent before k's last send
-                # was processed, so its missing estimate was lost on the way.
-                for j in range(base, k):
-                    if not got[j] and last_sent[j] <= last_sent[k]:
-                        send(j)
+                estimates_lost_before(k, first_sent[k])
                 while base < total and got[base]:
                     base += 1
-            elif frame.type == MSG.NAK:
-                naks += 1
-                k = index(frame.seq)
-                now = time.monotonic()
-                # Go back to k, once per round trip for the same k (the board
-                # repeats a NAK while the resent frames are still on the way).
-                if base <= k < nxt and not (k == nak_k and now - nak_time < rto):
-                    nak_k, nak_time = k, now
-                    for j in range(k, nxt):
-                        if not got[j]:
-                            send(j)
+            elif frame.type == MSG.SACK:
+                sack = parse_sack(frame.payload, frame.seq)
+                if sack is None:
+                    continue
+                sacks += 1
+                nxt_board = min(index(sack.next_seq), nxt)
+                if sack.kind == SACK_AHEAD:
+                    trigger = index(sack.trigger)
+                    if not base <= trigger < nxt:
+                        continue
+                    sent_before = first_sent[trigger]
+                else:
+                    sent_before = request_times.pop(sack.trigger, -math.inf)
+                    if sent_before > -math.inf:
+                        rtt_sample(time.monotonic() - sent_before)
+                held[base:nxt_board] = True
+                for i in range(32):
+                    if sack.held >> i & 1 and nxt_board + 1 + i < nxt:
+                        held[nxt_board + 1 + i] = True
+                estimates_lost_before(nxt_board, sent_before)
+                samples_lost_before(nxt, sent_before)
         now = time.monotonic()
-        # Nothing for a while: send every missing sample in the window again,
-        # backing off exponentially so that a stalled link is not flooded.
-        wait = min(rto * 2.0 ** min(backoff, 8), max(rto, 1.0))
-        if base < total and now - max(last_progress, last_probe) > wait:
+        if lost:
+            oldest = min(lost.values())
+            blocked = base in lost and nxt - base >= window
+            if (blocked or nxt == total or len(lost) >= _REQUEST_BATCH
+                    or now - oldest > 0.5 * (srtt if srtt is not None else rto)):
+                wanted = sorted(lost)
+                while wanted:
+                    batch = [j for j in wanted if j - wanted[0] <= 32]
+                    request(batch)
+                    wanted = wanted[len(batch):]
+        # Nothing for a while: probe with an empty EST_REQ.  The board's SACK says
+        # which samples it lacks and, arriving after every estimate it sent before,
+        # which estimates were lost.
+        # At least ten probes before a board counts as dead: at 1 % drops and flips
+        # a probe or its answer is lost about half the time.
+        # A probe is one small frame that a live board answers at once, so it
+        # follows the smoothed round trip (not the conservative RTO, whose variance
+        # term is large while a queue fills and empties), once the line has been
+        # quiet both ways for twice the shortest round trip seen.
+        quiet = now - max(link.last_rx, link.last_tx)
+        probe_after = rto if srtt is None else max(retry_s, srtt)
+        wait = min(probe_after * 2.0 ** min(backoff, 2), dead_timeout_s / 10)
+        if (base < total and now - max(last_progress, last_probe) > wait
+                and quiet > min(wait, 2 * min(latencies, default=retry_s))):
             timeouts += 1
             backoff += 1
             last_probe = now
-            for j in range(base, nxt):
-                if not got[j]:
-                    send(j)
+            probe()
         if now - max(last_progress, link.last_rx) > dead_timeout_s:
             raise GfoptError(f"board stopped answering after {int(got.sum())} of {total} frames "
                              f"({dead_timeout_s:g} s without a frame)", where=link.board.device)
     seconds = time.monotonic() - t_start
-    return StreamResult(est, seconds, int(sends.sum()), resent, timeouts, naks,
+    return StreamResult(est, flags, seconds, int(sends.sum()), resent, requests, timeouts, sacks,
                         link.decoder.bad, np.asarray(latencies))
 
 
 def reference_frames(layout_m, scenario: str, frames: int, rate_hz: float, seed: int):
     """(counts (T, N) int16, reference (T, 9)) from the simulator and its estimator."""
-    from gfopt.simulate import SensorModel, estimate, simulate
+    from gfopt.simulate import SensorModel, simulate
 
     if frames < 2:
         raise GfoptError(f"need at least 2 frames, got {frames}", where="--frames")
@@ -313,16 +463,72 @@ def reference_frames(layout_m, scenario: str, frames: int, rate_hz: float, seed:
     if counts.shape[0] != frames:
         raise GfoptError(f"simulator gave {counts.shape[0]} samples, expected {frames}",
                          where="--frames")
-    ref = estimate(layout_m, counts * model.lsb, rate_hz, estimator="recursive")
-    return counts.astype(np.int16), np.hstack([ref.wdot, ref.w, ref.p])
+    counts = counts.astype(np.int16)
+    return counts, reference_estimates(layout_m, counts, rate_hz)
+
+
+#: The board spans at most this many missing samples (GFOPT_APP_MAX_GAP in gfopt_app.h).
+MAX_GAP = 64
+
+
+def missing_policy_counts(counts: np.ndarray, whole: np.ndarray) -> list[tuple[int, np.ndarray]]:
+    """The firmware's missing-sample policy on the host: segments the estimator runs over.
+
+    Missing samples (``whole`` False) are filled with counts linear between the
+    neighbouring whole samples, rounded toward zero as the C integer division
+    does: ``last + trunc((next - last) * j / (gap + 1))``.  Samples before the
+    first whole one are not estimated; a gap longer than :data:`MAX_GAP` starts
+    a new segment (the board restarts its estimator there).  Returns
+    ``[(first index, counts of the segment), ...]``.
+    """
+    counts = np.asarray(counts, dtype=np.int64)
+    good = np.flatnonzero(np.asarray(whole, dtype=bool))
+    segments: list[tuple[int, np.ndarray]] = []
+    if good.size == 0:
+        return segments
+    start, rows = good[0], [counts[good[0]]]
+    for prev, cur in zip(good[:-1], good[1:]):
+        gap = cur - prev - 1
+        if gap > MAX_GAP:
+            segments.append((int(start), np.array(rows)))
+            start, rows = cur, [counts[cur]]
+            continue
+        d = counts[cur] - counts[prev]
+        for j in range(1, gap + 1):
+            num = d * j
+            rows.append(counts[prev] + np.sign(num) * (np.abs(num) // (gap + 1)))
+        rows.append(counts[cur])
+    segments.append((int(start), np.array(rows)))
+    return segments
+
+
+def reference_estimates(layout_m, counts: np.ndarray, rate_hz: float,
+                        whole: np.ndarray | None = None) -> np.ndarray:
+    """(T, 9) reference estimates under the missing-sample policy (NaN where missing)."""
+    from gfopt.simulate import SensorModel, estimate
+
+    lsb = SensorModel.adxl345().lsb
+    whole = np.ones(len(counts), dtype=bool) if whole is None else np.asarray(whole, dtype=bool)
+    out = np.full((len(counts), 9), np.nan)
+    w0 = np.zeros(3)
+    for start, rows in missing_policy_counts(counts, whole):
+        ref = estimate(layout_m, rows * lsb, rate_hz, estimator="recursive", w0=w0)
+        block = np.hstack([ref.wdot, ref.w, ref.p])
+        out[start:start + len(rows)] = block
+        w0 = block[-1, 3:6]
+    out[~whole] = np.nan
+    return out
 
 
 def compare(board: np.ndarray, reference: np.ndarray, tol: Tolerance):
     """(errors {q: {max, rms}}, limits {q: limit}, passed)."""
     errors, limits, passed = {}, {}, True
+    # Rows the reference leaves out (missing samples) must be missing on the board too.
+    rows = ~np.isnan(reference[:, 0])
+    passed &= bool(np.all(np.isnan(board[~rows])))
     for i, q in enumerate(QUANTITIES):
-        ref = reference[:, 3 * i:3 * i + 3]
-        err = np.abs(board[:, 3 * i:3 * i + 3] - ref)
+        ref = reference[rows, 3 * i:3 * i + 3]
+        err = np.abs(board[rows, 3 * i:3 * i + 3] - ref)
         errors[q] = {"max": float(np.max(err)), "rms": float(np.sqrt(np.mean(err**2)))}
         limits[q] = tol.limit(q, ref)
         passed &= bool(np.all(np.isfinite(err))) and errors[q]["max"] <= limits[q]
@@ -341,9 +547,10 @@ def run_fil(
     edge_m: float | None = None,
     faults: Faults | None = None,
     seed: int = 0,
-    window: int = 16,
+    window: int = 32,
     tolerance: Tolerance | None = None,
     dead_timeout_s: float = 3.0,
+    missing=None,
 ) -> FilReport:
     """Run the firmware in the loop and compare it with the Python reference.
 
@@ -360,6 +567,9 @@ def run_fil(
         window: samples in flight (at most the board's ring size).
         tolerance: pass/fail limits (default :class:`Tolerance`).
         dead_timeout_s: silence after which the board counts as dead.
+        missing: optional (frames,) bools: samples sent with chip 0 marked
+            not read, to check the board's missing-sample policy against
+            :func:`reference_estimates`.
 
     Raises:
         GfoptError: bad options, a board that cannot be started or opened,
@@ -388,9 +598,6 @@ def run_fil(
         link = _Link(dev, None)
         hello, rtt = handshake(link)
         expected = layout_m.content_hash()[:16]
-        if hello.version != PROTOCOL_VERSION:
-            raise GfoptError(f"board speaks protocol v{hello.version}, harness v{PROTOCOL_VERSION}",
-                             where=dev.device)
         if hello.layout_hash != expected or hello.n_sensors != layout.n_sensors:
             raise GfoptError(f"board runs geometry {hello.layout_hash} ({hello.n_sensors} signals), "
                              f"not {layout.name} at this edge ({expected})", where=dev.device)
@@ -398,17 +605,22 @@ def run_fil(
             raise GfoptError(f"board samples at {hello.sample_rate_hz:g} Hz, not {rate_hz:g} Hz",
                              where=dev.device)
         window = min(window, hello.window)
-        _request(link, MSG.RESET, 0, MSG.ACK, attempts=20, wait=0.25, what="reset")
+        reset(link, MODE_FIL)
         link.injector = injector
         wire_bytes = len(encode_frame(MSG.SAMPLE, 0, sample_payload(counts[0])))
-        est_bytes = len(encode_frame(MSG.ESTIMATE, 0, bytes(36)))
+        est_bytes = len(encode_frame(MSG.ESTIMATE, 0, bytes(37)))
         # Timers scale with the time a real link needs to carry the window (a
         # pseudo-terminal is not held to the baud rate).
         link_time = 0.0 if port is None else (
             window * (wire_bytes + est_bytes) / LINK_8N1_BYTES_PER_S(baud))
-        retry = max(0.02, 4 * rtt + link_time)
+        retry = max(0.002, 4 * rtt + link_time)
+        chips = None
+        if missing is not None:
+            whole = ~np.asarray(missing, dtype=bool)
+            chips = np.where(whole, 0xFF, 0xFE).astype(np.uint8)  # chip 0 not read
+            reference = reference_estimates(layout_m, counts, rate_hz, whole)
         result = stream(link, counts, window=window, retry_s=retry,
-                        dead_timeout_s=dead_timeout_s)
+                        dead_timeout_s=dead_timeout_s, chips=chips)
         link.injector = None
         link.decoder.bad = 0
         stats_frame = _request(link, MSG.STATS_REQ, 0xFFFF, MSG.STATS, attempts=20, wait=0.25,

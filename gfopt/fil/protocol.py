@@ -1,4 +1,4 @@
-"""The gfopt serial protocol, version 1, in Python (the firmware's is gfopt_protocol.c).
+"""The gfopt serial protocol, version 2, in Python (the firmware's is gfopt_protocol.c).
 
 A frame on the wire is ``b"\\x00" + COBS(body + crc) + b"\\x00"``, where
 ``body = type (u8) | seq (u16 LE) | payload`` and ``crc`` is CRC-16/CCITT-FALSE
@@ -18,8 +18,17 @@ import numpy as np
 
 __all__ = [
     "PROTOCOL_VERSION",
+    "PROTOCOL_VERSION_MIN",
     "MSG",
-    "NAK_REASONS",
+    "EST_MISSING",
+    "EST_RESTART",
+    "ACK_STATUS",
+    "SACK_AHEAD",
+    "SACK_REQUEST",
+    "RESET_CAUSES",
+    "FAULTS",
+    "ChipStats",
+    "Sack",
     "BOARD_NAMES",
     "crc16",
     "cobs_encode",
@@ -33,9 +42,14 @@ __all__ = [
     "parse_hello",
     "parse_estimate",
     "parse_stats",
+    "parse_sack",
+    "hello_payload",
+    "estimate_request_payload",
 ]
 
-PROTOCOL_VERSION = 1
+#: The versions the harness speaks; the hello negotiates one (docs/firmware.md, section 4).
+PROTOCOL_VERSION = 2
+PROTOCOL_VERSION_MIN = 2
 
 
 class MSG:
@@ -45,17 +59,30 @@ class MSG:
     SAMPLE = 0x02
     RESET = 0x03
     STATS_REQ = 0x04
+    EST_REQ = 0x05
     HELLO_REPLY = 0x81
     ESTIMATE = 0x82
     ACK = 0x83
-    NAK = 0x84
+    SACK = 0x84
     STATS = 0x85
     MEASURED = 0x86
 
 
-NAK_REASONS = {1: "corrupt", 2: "sequence", 3: "malformed"}
+#: ESTIMATE flags.
+EST_MISSING, EST_RESTART = 0x01, 0x02
+#: ACK status byte.
+ACK_STATUS = {0: "done", 1: "refused: not every sensor answered"}
+#: SACK kinds: a sample arrived ahead of the expected one; the answer to an EST_REQ.
+SACK_AHEAD, SACK_REQUEST = 1, 2
 BOARD_NAMES = {1: "host", 2: "qemu", 3: "lpc1768"}
 MODE_SENSORS, MODE_FIL = 0, 1
+MODE_NAMES = {MODE_SENSORS: "sensors", MODE_FIL: "FIL"}
+#: Reset-cause bits of the hello reply (LPC17xx RSID, plus a fault handler's reset).
+RESET_CAUSES = {0x01: "power-on", 0x02: "reset pin", 0x04: "watchdog", 0x08: "brown-out",
+                0x10: "fault handler"}
+#: Fault codes the fault handlers record before they reset the core.
+FAULTS = {0: "none", 1: "NMI", 2: "hard fault", 3: "memory management fault", 4: "bus fault",
+          5: "usage fault", 6: "unexpected interrupt"}
 
 
 def crc16(data: bytes) -> int:
@@ -148,13 +175,36 @@ class FrameDecoder:
 
 @dataclasses.dataclass(frozen=True)
 class Hello:
-    version: int
+    version: int  # the negotiated version (the board's own when there is none in common)
     n_sensors: int
     mode: int
     board: str
     sample_rate_hz: float
     layout_hash: str  # 16 hex digits: the first 8 bytes of Layout.content_hash()
-    window: int
+    window: int  # samples the board keeps ahead of the expected one
+    version_min: int = 1
+    version_max: int = 1
+    n_chips: int = 0  # chips the board wires
+    chips_present: int = 0  # bitmap: chips that answered (DEVID 0xE5)
+    reset_cause: int = 0  # RESET_CAUSES bits
+    fault: int = 0  # FAULTS code recorded before the last reset
+    fault_pc: int = 0
+
+    def reset_text(self) -> str:
+        causes = [name for bit, name in RESET_CAUSES.items() if self.reset_cause & bit]
+        text = ", ".join(causes) or "unknown"
+        if self.fault:
+            text += f" (fault: {FAULTS.get(self.fault, self.fault)} at pc 0x{self.fault_pc:08x})"
+        return text
+
+
+@dataclasses.dataclass(frozen=True)
+class ChipStats:
+    errors: int  # failed reads
+    duplicates: int  # reads without new data (DATA_READY clear)
+    skips: int  # samples overwritten unread (OVERRUN)
+    recoveries: int  # bus clears and re-initialisations
+    last_error: int  # driver error code of the last failure (0 none)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -164,11 +214,33 @@ class Stats:
     resent: int
     out_of_order: int
     samples: int
+    duplicates: int = 0
+    missing: int = 0
+    restarts: int = 0
+    chips: tuple[ChipStats, ...] = ()
 
 
-def sample_payload(counts: np.ndarray) -> bytes:
-    """N raw counts as little-endian int16."""
-    return np.asarray(counts, dtype="<i2").tobytes()
+@dataclasses.dataclass(frozen=True)
+class Sack:
+    next_seq: int  # the next sample the board expects
+    held: int  # bit i: the board keeps sample next_seq + 1 + i
+    kind: int  # SACK_AHEAD or SACK_REQUEST
+    trigger: int  # seq of the sample (or the request id) that made the board send it
+
+
+def hello_payload(lowest: int = PROTOCOL_VERSION_MIN, highest: int = PROTOCOL_VERSION) -> bytes:
+    """The host's hello: the range of versions it speaks."""
+    return bytes([lowest, highest])
+
+
+def sample_payload(counts: np.ndarray, chips: int = 0xFF) -> bytes:
+    """Chip bitmap (bit k: chip k was read) and N raw counts as little-endian int16."""
+    return bytes([chips & 0xFF]) + np.asarray(counts, dtype="<i2").tobytes()
+
+
+def estimate_request_payload(first: int, held: int) -> bytes:
+    """EST_REQ: `first` is an estimate the host lacks; bit i of `held`: it has first + 1 + i."""
+    return struct.pack("<HI", first & 0xFFFF, held & 0xFFFFFFFF)
 
 
 def parse_hello(payload: bytes) -> Hello | None:
@@ -176,18 +248,36 @@ def parse_hello(payload: bytes) -> Hello | None:
         return None
     version, n, mode, board = payload[:4]
     rate, = struct.unpack_from("<f", payload, 4)
+    extra = {}
+    if len(payload) >= 27:
+        lo, hi, chips, present, cause, fault = payload[17:23]
+        pc, = struct.unpack_from("<I", payload, 23)
+        extra = dict(version_min=lo, version_max=hi, n_chips=chips, chips_present=present,
+                     reset_cause=cause, fault=fault, fault_pc=pc)
     return Hello(version, n, mode, BOARD_NAMES.get(board, f"board {board}"), rate,
-                 payload[8:16].hex(), payload[16])
+                 payload[8:16].hex(), payload[16], **extra)
 
 
-def parse_estimate(payload: bytes) -> np.ndarray | None:
-    """(9,) float64: wdot xyz, w xyz, p xyz; None for a wrong length."""
-    if len(payload) != 36:
+def parse_estimate(payload: bytes) -> tuple[int, np.ndarray] | None:
+    """(flags, (9,) float64: wdot xyz, w xyz, p xyz); None for a wrong length."""
+    if len(payload) != 37:
         return None
-    return np.frombuffer(payload, dtype="<f4").astype(np.float64)
+    return payload[0], np.frombuffer(payload, dtype="<f4", offset=1).astype(np.float64)
+
+
+def parse_sack(payload: bytes, seq: int) -> Sack | None:
+    if len(payload) != 7:
+        return None
+    held, kind, trigger = struct.unpack("<IBH", payload)
+    return Sack(seq, held, kind, trigger)
 
 
 def parse_stats(payload: bytes) -> Stats | None:
-    if len(payload) != 20:
+    if len(payload) < 33:
         return None
-    return Stats(*struct.unpack("<5I", payload))
+    link = struct.unpack_from("<8I", payload)
+    n = payload[32]
+    if len(payload) != 33 + 17 * n:
+        return None
+    chips = tuple(ChipStats(*struct.unpack_from("<4IB", payload, 33 + 17 * k)) for k in range(n))
+    return Stats(*link, chips=chips)

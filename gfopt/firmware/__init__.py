@@ -73,7 +73,9 @@ def build_firmware(
             raise GfoptError(
                 f"layout needs {n_chips} ADXL345 chips; the board wires at most "
                 f"{MAX_CHIPS_LPC1768} (two I2C buses x addresses 0x53, 0x1D)", where=layout.name)
-    result = build(target, header, defines={"GFOPT_UART_BAUD": f"{baud}u"})
+    # The receive buffer of the main loop holds this layout's signals only.
+    defines = {"GFOPT_UART_BAUD": f"{baud}u", "GFOPT_APP_MAX_SENSORS": str(layout.n_sensors)}
+    result = build(target, header, defines=defines)
     if out_dir is None:
         return result
     out = Path(out_dir)

@@ -42,7 +42,6 @@ static void check_roundtrip(const gfopt_frame_t *frame)
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
-    static uint8_t out[4096];
     gfopt_decoder_t dec;
     gfopt_frame_t frame;
     size_t i;
@@ -52,9 +51,16 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             check_roundtrip(&frame);
         }
     }
-    if (size <= sizeof out) {
-        int n = gfopt_cobs_decode(data, size, out);
-        if (n > (int)size) abort();
+    if (size > 0) {
+        /* An output of any size, allocated exactly, so that AddressSanitizer
+         * catches a write past out_size. */
+        size_t room = ((size_t)data[0] * 3u) % (size + 2u);
+        uint8_t *out = malloc(room > 0 ? room : 1u);
+        int n;
+        if (out == NULL) abort();
+        n = gfopt_cobs_decode(data + 1, size - 1u, out, room);
+        if (n > (int)room || n > (int)size) abort();
+        free(out);
     }
     return 0;
 }

@@ -4,18 +4,31 @@
 
 #include <stdint.h>
 
+#include "gfopt_board.h"
 #include "gfopt_estimator.h"
 #include "gfopt_protocol.h"
 
-/* Estimates kept for answering re-sent samples (a power of two). */
+/* Estimates kept for answering the host's requests (a power of two). */
 #define GFOPT_APP_RING 64u
+/* Samples ahead of the expected one the board keeps (selective repeat; a power
+ * of two, at most 32: the SACK bitmap). The host's window is at most this. */
+#define GFOPT_APP_RX_WINDOW 32u
+/* Longest gap of missing samples the estimator spans; a longer one restarts it. */
+#define GFOPT_APP_MAX_GAP 64u
+/* Signals per sample the receive buffer holds. */
+#ifndef GFOPT_APP_MAX_SENSORS
+#define GFOPT_APP_MAX_SENSORS GFOPT_MAX_SENSORS
+#endif
 
 typedef struct {
     uint32_t good;         /* frames with a good CRC */
-    uint32_t bad;          /* delimited blocks rejected (COBS, length, CRC) */
-    uint32_t resent;       /* estimates sent again for a re-sent sample */
-    uint32_t out_of_order; /* samples ahead of the expected sequence number */
-    uint32_t samples;      /* samples processed */
+    uint32_t bad;          /* delimited blocks rejected (COBS, length, CRC) or malformed */
+    uint32_t resent;       /* estimates sent again on the host's request */
+    uint32_t out_of_order; /* samples that arrived ahead of the expected one (kept) */
+    uint32_t samples;      /* samples processed (missing ones included) */
+    uint32_t duplicates;   /* samples received again after they were processed or kept */
+    uint32_t missing;      /* samples marked missing (a chip not read) */
+    uint32_t restarts;     /* estimator restarts after a gap longer than GFOPT_APP_MAX_GAP */
 } gfopt_stats_t;
 
 typedef struct {
@@ -23,21 +36,40 @@ typedef struct {
     gfopt_decoder_t dec;
     gfopt_frame_t frame;
     gfopt_stats_t stats;
+    /* Estimates of the last GFOPT_APP_RING samples, for resends. */
     gfopt_output_t ring[GFOPT_APP_RING];
     uint16_t ring_seq[GFOPT_APP_RING];
+    uint8_t ring_flags[GFOPT_APP_RING];
     uint8_t ring_valid[GFOPT_APP_RING];
+    /* Samples received ahead of next_seq, waiting for the gap to fill. */
+    int16_t rx_counts[GFOPT_APP_RX_WINDOW][GFOPT_APP_MAX_SENSORS];
+    uint16_t rx_seq[GFOPT_APP_RX_WINDOW];
+    uint8_t rx_chips[GFOPT_APP_RX_WINDOW];
+    uint8_t rx_valid[GFOPT_APP_RX_WINDOW];
+    /* Missing-sample policy: the last whole sample and the gap since it. */
+    int16_t last_counts[GFOPT_APP_MAX_SENSORS];
+    uint16_t gap;
+    uint8_t have_last;
+    uint8_t all_chips;          /* bitmap of every wired chip (1 << chips) - 1 */
+    uint8_t n_chips;
     const uint8_t *layout_hash; /* 8 bytes */
     uint16_t next_seq;          /* next sample expected in FIL mode */
     uint16_t sensor_seq;        /* sequence of samples in sensor mode */
-    uint16_t blocks_since_nak;
-    uint8_t nak_sent;           /* a NAK for next_seq is outstanding */
     uint8_t mode;
 } gfopt_app_t;
 
-int gfopt_app_init(gfopt_app_t *app, const gfopt_config_t *config, const uint8_t *layout_hash);
+/* n_chips: chips the layout uses (bits of the SAMPLE chip bitmap). */
+int gfopt_app_init(gfopt_app_t *app, const gfopt_config_t *config, const uint8_t *layout_hash,
+                   uint8_t n_chips);
 /* Handle one received byte. */
 void gfopt_app_byte(gfopt_app_t *app, uint8_t byte);
-/* Poll the board once: received bytes, then (sensor mode) a due sample. */
+/* Poll the board once: received bytes, then (sensor mode) a due sample, then
+ * the watchdog; idle when there was nothing to do. */
 void gfopt_app_poll(gfopt_app_t *app);
+/* One sample with chip bitmap `chips` through the missing-sample policy:
+ * a whole sample (every chip's bit set) is processed, spanning any gap before
+ * it; otherwise the sample is marked missing. Returns the ESTIMATE flags. */
+uint8_t gfopt_app_process(gfopt_app_t *app, const int16_t *counts, uint8_t chips,
+                          gfopt_output_t *out);
 
 #endif /* GFOPT_APP_H */

@@ -21,3 +21,5 @@ const gfopt_config_t gfopt_layout_config = {
 };
 
 const uint8_t gfopt_layout_hash[8] = GFOPT_GEOMETRY_HASH_BYTES;
+
+const uint8_t gfopt_layout_chips = GFOPT_NUM_CHIPS;

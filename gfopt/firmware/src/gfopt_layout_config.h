@@ -9,5 +9,7 @@
 extern const gfopt_config_t gfopt_layout_config;
 /* First 8 bytes of the geometry hash, sent in the hello reply. */
 extern const uint8_t gfopt_layout_hash[8];
+/* ADXL345 chips the layout uses (GFOPT_NUM_CHIPS). */
+extern const uint8_t gfopt_layout_chips;
 
 #endif

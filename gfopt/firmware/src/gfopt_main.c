@@ -9,8 +9,9 @@ static gfopt_app_t app;
 int main(void)
 {
     board_init();
-    if (gfopt_app_init(&app, &gfopt_layout_config, gfopt_layout_hash) != 0) {
+    if (gfopt_app_init(&app, &gfopt_layout_config, gfopt_layout_hash, gfopt_layout_chips) != 0) {
         for (;;) {
+            board_watchdog_feed();
             board_idle();
         }
     }

@@ -40,7 +40,7 @@ size_t gfopt_cobs_encode(const uint8_t *in, size_t len, uint8_t *out)
     return write;
 }
 
-int gfopt_cobs_decode(const uint8_t *in, size_t len, uint8_t *out)
+int gfopt_cobs_decode(const uint8_t *in, size_t len, uint8_t *out, size_t out_size)
 {
     size_t read = 0, write = 0;
     while (read < len) {
@@ -51,12 +51,15 @@ int gfopt_cobs_decode(const uint8_t *in, size_t len, uint8_t *out)
         }
         ++read;
         for (i = 1; i < code; ++i) {
-            if (in[read] == 0) {
+            if (in[read] == 0 || write >= out_size) {
                 return -1;
             }
             out[write++] = in[read++];
         }
         if (code != 0xFF && read < len) {
+            if (write >= out_size) {
+                return -1;
+            }
             out[write++] = 0;
         }
     }
@@ -104,7 +107,7 @@ static int finish_block(gfopt_decoder_t *dec, gfopt_frame_t *frame)
     if (dec->len == 0) {
         return GFOPT_DECODE_NONE; /* back-to-back delimiters: idle line, not an error */
     }
-    n = gfopt_cobs_decode(dec->buf, dec->len, body);
+    n = gfopt_cobs_decode(dec->buf, dec->len, body, sizeof body);
     if (n < 5 || (size_t)n - 2u > GFOPT_MAX_BODY) {
         return GFOPT_DECODE_CORRUPT;
     }
@@ -155,6 +158,17 @@ void gfopt_put_f32(uint8_t *p, float v)
     uint32_t bits;
     memcpy(&bits, &v, sizeof bits);
     gfopt_put_u32(p, bits);
+}
+
+void gfopt_put_f32_nan(uint8_t *p)
+{
+    gfopt_put_u32(p, 0x7FC00000u);
+}
+
+uint32_t gfopt_get_u32(const uint8_t *p)
+{
+    return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) |
+           ((uint32_t)p[3] << 24);
 }
 
 uint16_t gfopt_get_u16(const uint8_t *p)

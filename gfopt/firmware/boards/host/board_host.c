@@ -92,17 +92,35 @@ void board_write(const uint8_t *data, size_t len)
 void board_idle(void)
 {
     struct pollfd p;
+    if (rx_pos < rx_len) {
+        return;
+    }
     p.fd = master_fd;
     p.events = POLLIN;
     p.revents = 0;
     (void)poll(&p, 1, 100);
 }
 
+static const gfopt_chip_stats_t no_chip;
+
 uint8_t board_id(void) { return GFOPT_BOARD_HOST; }
-int board_has_sensors(void) { return 0; }
+uint8_t board_chip_count(void) { return 0; }
+uint8_t board_chips_present(void) { return 0; }
 int board_sample_due(void) { return 0; }
-int board_read_sensors(int16_t *counts)
+uint8_t board_read_sensors(int16_t *counts)
 {
     (void)counts;
-    return -1;
+    return 0;
 }
+const gfopt_chip_stats_t *board_chip_stats(unsigned chip)
+{
+    (void)chip;
+    return &no_chip;
+}
+void board_reset_info(gfopt_reset_info_t *info)
+{
+    info->cause = GFOPT_RESET_POWER_ON; /* a process always starts afresh */
+    info->fault = GFOPT_FAULT_NONE;
+    info->fault_pc = 0;
+}
+void board_watchdog_feed(void) {}

@@ -47,7 +47,8 @@
 static volatile uint8_t rx_ring[RX_RING];
 static volatile uint32_t rx_head, rx_tail;
 static volatile uint8_t sample_due;
-static uint8_t chips_ok;
+static uint8_t chips_present;
+static gfopt_chip_stats_t chip_stats[GFOPT_NUM_CHIPS];
 
 void UART0_IRQHandler(void)
 {
@@ -108,10 +109,10 @@ void board_init(void)
     uart_init();
     lpc_i2c_init(0);
     lpc_i2c_init(1);
-    chips_ok = 1u;
+    chips_present = 0u;
     for (chip = 0; chip < GFOPT_NUM_CHIPS; ++chip) {
-        if (adxl345_init(chip / 2u, chip_address(chip), rate_code) != 0) {
-            chips_ok = 0u;
+        if (adxl345_init(chip / 2u, chip_address(chip), rate_code) == 0) {
+            chips_present |= (uint8_t)(1u << chip);
         }
     }
     timer_init(GFOPT_SAMPLE_RATE_HZ);
@@ -144,9 +145,8 @@ void board_idle(void)
 }
 
 uint8_t board_id(void) { return GFOPT_BOARD_LPC1768; }
-
-/* Sensor mode only with every chip answering; otherwise the board waits for FIL. */
-int board_has_sensors(void) { return chips_ok; }
+uint8_t board_chip_count(void) { return GFOPT_NUM_CHIPS; }
+uint8_t board_chips_present(void) { return chips_present; }
 
 int board_sample_due(void)
 {
@@ -157,18 +157,34 @@ int board_sample_due(void)
     return 0;
 }
 
-int board_read_sensors(int16_t *counts)
+uint8_t board_read_sensors(int16_t *counts)
 {
     int16_t raw[GFOPT_NUM_CHIPS][3];
     unsigned chip, i;
+    uint8_t read = 0;
     for (chip = 0; chip < GFOPT_NUM_CHIPS; ++chip) {
-        if (adxl345_read(chip / 2u, chip_address(chip), raw[chip]) != 0) {
-            return -1;
+        if (adxl345_read(chip / 2u, chip_address(chip), raw[chip]) == 0) {
+            read |= (uint8_t)(1u << chip);
+        } else {
+            chip_stats[chip].errors++;
         }
     }
     for (i = 0; i < GFOPT_NUM_SENSORS; ++i) {
         const gfopt_channel_t *ch = &gfopt_chip_map[i];
-        counts[i] = (int16_t)(ch->sign * raw[ch->chip][ch->axis]);
+        if (read & (1u << ch->chip)) {
+            counts[i] = (int16_t)(ch->sign * raw[ch->chip][ch->axis]);
+        }
     }
-    return 0;
+    return read;
 }
+
+const gfopt_chip_stats_t *board_chip_stats(unsigned chip) { return &chip_stats[chip]; }
+
+void board_reset_info(gfopt_reset_info_t *info)
+{
+    info->cause = 0;
+    info->fault = GFOPT_FAULT_NONE;
+    info->fault_pc = 0;
+}
+
+void board_watchdog_feed(void) {}

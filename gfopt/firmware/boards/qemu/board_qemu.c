@@ -44,12 +44,29 @@ void board_write(const uint8_t *data, size_t len)
     }
 }
 
+/* The UART is polled (no interrupt would end a wait for interrupt). */
 void board_idle(void) {}
+
+static const gfopt_chip_stats_t no_chip;
+
 uint8_t board_id(void) { return GFOPT_BOARD_QEMU; }
-int board_has_sensors(void) { return 0; }
+uint8_t board_chip_count(void) { return 0; }
+uint8_t board_chips_present(void) { return 0; }
 int board_sample_due(void) { return 0; }
-int board_read_sensors(int16_t *counts)
+uint8_t board_read_sensors(int16_t *counts)
 {
     (void)counts;
-    return -1;
+    return 0;
 }
+const gfopt_chip_stats_t *board_chip_stats(unsigned chip)
+{
+    (void)chip;
+    return &no_chip;
+}
+void board_reset_info(gfopt_reset_info_t *info)
+{
+    info->cause = 0; /* the AN385 has no reset-source register */
+    info->fault = GFOPT_FAULT_NONE;
+    info->fault_pc = 0;
+}
+void board_watchdog_feed(void) {}
