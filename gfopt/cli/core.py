@@ -15,11 +15,12 @@ from typing import Annotated
 
 import typer
 
+from gfopt._atomic import check_writable
 from gfopt.cli._app import app
 from gfopt.errors import GfoptError
 
 LayoutArg = Annotated[
-    str, typer.Argument(metavar="LAYOUT", help="A catalogue name or a .json/.csv layout file.")
+    str, typer.Argument(metavar="LAYOUT", help="A catalogue name or a .json/.csv/.mat layout file.")
 ]
 
 
@@ -41,21 +42,7 @@ class ExportFormat(str, Enum):
     json = "json"
     csv = "csv"
     c = "c"
-
-
-def _write(what, path: Path) -> None:
-    """Run the write `what`; an unwritable `path` becomes one line, not a traceback."""
-    if path.is_dir():
-        raise GfoptError("is a directory; give a file name", where=str(path))
-    parent = path.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir():
-        raise GfoptError(f"cannot write: {parent} is not a directory", where=str(path))
-    try:
-        what()
-    except OSError as exc:
-        raise GfoptError(f"cannot write ({exc.strerror or exc})", where=str(path)) from None
+    mat = "mat"
 
 
 @contextlib.contextmanager
@@ -64,7 +51,7 @@ def _naming_file(spec: str):
     try:
         yield
     except GfoptError as exc:
-        if Path(spec).suffix.lower() in (".json", ".csv") and not str(exc).startswith(spec):
+        if Path(spec).suffix.lower() in (".json", ".csv", ".mat") and not str(exc).startswith(spec):
             raise exc.located(spec) from None
         raise
 
@@ -88,6 +75,20 @@ def catalogue(
     sys.stdout.write(format_records(records, fmt.value))
 
 
+def _check_phrase(record: dict) -> str:
+    """How the decoupling was decided, from a :func:`gfopt.export.tables.layout_record`."""
+    from gfopt.geometry import DecouplingCheck
+
+    residual = record["coupling_residual"]
+    return DecouplingCheck(
+        kind=record["decoupling_check"],
+        angular=record["decoupled"]["angular"],
+        linear=record["decoupled"]["linear"],
+        residual=(residual["angular"], residual["linear"]),
+        max_snap_distance=record["max_snap_distance"],
+    ).describe()
+
+
 def _show_text(record: dict, equations: str) -> str:
     bound = record["gdop_bound"]
     lines = [
@@ -105,13 +106,7 @@ def _show_text(record: dict, equations: str) -> str:
         f"coupling    {record['coupling']} (angular part "
         f"{'free of' if dec['angular'] else 'has'} w terms, linear part "
         f"{'free of' if dec['linear'] else 'has'} w terms"
-        + (
-            ""
-            if record["decoupling_check"] == "exact"
-            else "; decided numerically, the coordinates are not short exact numbers: "
-            f"largest |C| entry {max(record['coupling_residual'].values()):.1e}"
-        )
-        + ")"
+        + "; " + _check_phrase(record) + ")"
     )
     if record["reported"]:
         rep = ", ".join(f"{k} {v}" for k, v in record["reported"].items() if k != "decoupled")
@@ -167,7 +162,7 @@ def export(
     output: Annotated[Path, typer.Option("--output", "-o", help="File to write.")],
     fmt: Annotated[
         ExportFormat | None,
-        typer.Option("--format", "-f", help="json, csv or c (default: from the file suffix)."),
+        typer.Option("--format", "-f", help="json, csv, c or mat (default: from the file suffix)."),
     ] = None,
     edge: Annotated[
         float | None,
@@ -186,7 +181,7 @@ def export(
 
     _positive(edge, "--edge")
     _positive(rate, "--rate")
-    kind = fmt.value if fmt else {".json": "json", ".csv": "csv", ".h": "c"}.get(
+    kind = fmt.value if fmt else {".json": "json", ".csv": "csv", ".h": "c", ".mat": "mat"}.get(
         output.suffix.lower()
     )
     if kind is None:
@@ -194,15 +189,20 @@ def export(
     if fixed_point and kind != "c":
         raise GfoptError("applies to --format c only", where="--fixed-point")
     lay = resolve(layout)
+    check_writable(output)
     if kind == "c":
         from gfopt.export.c_header import write_c_header
 
-        _write(lambda: write_c_header(lay, output, edge_m=edge, sample_rate_hz=rate,
-                                      fixed_point=fixed_point), output)
+        write_c_header(lay, output, edge_m=edge, sample_rate_hz=rate, fixed_point=fixed_point)
     else:
         if edge is not None:
             lay = lay.scaled_to(edge, "m")
-        _write(lambda: write_layout(lay, output, fmt=kind), output)
+        if kind == "mat":
+            from gfopt.export.matlab import write_mat
+
+            write_mat(lay, output)
+        else:
+            write_layout(lay, output, fmt=kind)
     typer.echo(f"wrote {output}", err=True)
 
 
@@ -216,17 +216,6 @@ def plot(
     from gfopt.export.plot import plot_layout
 
     lay = resolve(layout)
-    _write(lambda: plot_layout(lay, output), output)
+    check_writable(output)
+    plot_layout(lay, output)
     typer.echo(f"wrote {output}", err=True)
-
-
-@app.callback(invoke_without_command=True)
-def _root(
-    version: Annotated[bool, typer.Option("--version", help="Print the version and exit.")] = False,
-) -> None:
-    """Design, analyse and export gyro-free IMU layouts built from MEMS accelerometers."""
-    if version:
-        from gfopt import __version__
-
-        typer.echo(f"gfopt {__version__}")
-        raise typer.Exit(0)
