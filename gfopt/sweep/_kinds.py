@@ -143,18 +143,7 @@ def _run_search(p: dict[str, Any]) -> dict[str, Any]:
         decouple=p["decouple"],
     )
     result = search(problem, starts=p["starts"], seed=p["seed"], time_limit=p["time_limit"])
-    m, sym = result.metrics, result.symbolic
-    if sym is None:
-        exact = "not run"
-    elif "error" in sym:
-        exact = sym["error"]
-    elif not sym["snapped"]:
-        exact = "numeric"
-    else:
-        exact = "snapped; proved free of w terms: " + (
-            "both" if sym["decoupled_angular"] and sym["decoupled_linear"]
-            else "angular" if sym["decoupled_angular"]
-            else "linear" if sym["decoupled_linear"] else "neither")
+    m, exact = result.metrics, result.check.describe()
     return {
         "kappa": m.kappa,
         "gdop": m.gdop,
