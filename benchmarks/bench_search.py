@@ -323,7 +323,7 @@ def main(argv=None):
     record = provenance.start(argv)
     t_all = time.perf_counter()
     if args.only_baseline:
-        print(baseline([0] if quick else [0, 1, 2], 64, 1.035, 60 if quick else 120))
+        print(baseline([0] if quick else [0, 1, 2], 64, 1.035, 60 if quick else 90))
         return
     print("1. four triaxial chips", flush=True)
     c4 = chips4()
@@ -336,7 +336,7 @@ def main(argv=None):
     print("3. table", flush=True)
     rows = table([6, 12] if quick else [6, 9, 12, 15, 18, 24], 64 if quick else 128)
     print("4. baselines", flush=True)
-    base = baseline([0] if quick else [0, 1, 2], 64, 1.035, 60 if quick else 120)
+    base = baseline([0] if quick else [0, 1, 2], 64, 1.035, 60 if quick else 90)
     text = report(quick, c4, runs, inner, b, rows, base, time.perf_counter() - t_all)
     print(text)
     OUT.mkdir(parents=True, exist_ok=True)
