@@ -26,8 +26,8 @@ from gfopt.units import G0
 from helpers import run_cli
 
 PROPOSED = layout_in_metres(catalogue.load("hm2017-proposed"))
-#: A short recording (53.5 s at 50 Hz): the default schedule with brief holds and spins.
-SHORT = {"hold_s": 1.0, "move_s": 0.5, "spin_s": 1.5, "ramp_s": 0.5, "rates_dps": (360.0,)}
+#: A short recording (69.5 s at 50 Hz): the default schedule with brief holds and spins.
+SHORT = {"hold_s": 1.0, "move_s": 0.5, "spin_s": 1.5, "ramp_s": 0.5}
 UNIT = {  # a typical hand-assembled unit
     "bias_std": 0.05 * G0,
     "scale_factor_std": 0.01,
@@ -74,7 +74,8 @@ def test_recording_truth_is_consistent_and_labelled():
     assert np.all(run.w_true[static] == 0) and len(np.unique(seg[static])) == 24
     spin = (seg >= 0) & (cmd != 0)
     # In a spin the rate is constant at the commanded value, about a fixed body axis.
-    np.testing.assert_allclose(np.linalg.norm(run.w_true[spin], axis=1), np.radians(360.0), rtol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(run.w_true[spin], axis=1), np.abs(cmd[spin]), rtol=1e-12)
+    assert set(np.round(np.degrees(cmd[spin]))) == {360.0, 240.0} and len(np.unique(seg[spin])) == 10
     np.testing.assert_allclose(np.linalg.norm(run.p_true, axis=1), G0, rtol=1e-12)  # origin on the axis
 
 
@@ -196,7 +197,7 @@ def test_cli_calibrate_then_simulate(tmp_path, noisy_fit):
     out = run_cli("calibrate", "hm2017-proposed", rec, "-o", tmp_path / "cal.json")
     assert out.returncode == 0, out.stderr
     assert "converged" in out.stdout and "± " in out.stdout and "gauge:" in out.stdout
-    assert read_calibration(tmp_path / "cal.json", PROPOSED).record["fit"]["spins"] == 6
+    assert read_calibration(tmp_path / "cal.json", PROPOSED).record["fit"]["spins"] == 10
     sim = run_cli(
         "simulate", "hm2017-proposed", "--duration", "3", "--unit-seed", "5", "--bias-mg", "50",
         "--calibration", tmp_path / "cal.json", "--json",

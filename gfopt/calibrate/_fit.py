@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -73,8 +74,10 @@ __all__ = ["MIN_POSES", "CalibrationFit", "SegmentMeans", "calibrate", "gauge_fi
 #: poses determine; six poses put gravity near each face of the cube).
 MIN_POSES = 6
 
-#: Eigenvalues of the Gauss-Newton matrix below this (relative) count as zero.
-RANK_TOL = 1e-10
+#: Eigenvalues of the Gauss-Newton matrix below this (relative) count as zero:
+#: directions the data do not fix at all, within rounding (e.g. the axis of a
+#: spin whose centripetal pattern a change of the mean specific force absorbs).
+RANK_TOL = 1e-13
 
 
 @dataclasses.dataclass(frozen=True)
@@ -194,6 +197,19 @@ class _Problem:
         self.theta0 = np.asarray(layout.directions)
         self.r0 = np.asarray(layout.positions)
         self.U, self.V = tilt_basis(self.theta0)
+        self.key = (n, self.K, self.S, self.G)
+
+    # Hashable by its shapes alone, so that the compiled residual is reused for
+    # every recording of the same shape; the geometry travels in `arrays`.
+    def __hash__(self):
+        return hash(self.key)
+
+    def __eq__(self, other):
+        return isinstance(other, _Problem) and self.key == other.key
+
+    def arrays(self) -> dict:
+        """The nominal geometry the residuals need (inputs of the compiled function)."""
+        return {"theta0": self.theta0, "U": self.U, "V": self.V, "r0": self.r0, "group": self.group}
 
     def unpack(self, x):
         s = self.slices
@@ -218,18 +234,25 @@ class _Problem:
                 row[self.slices["dr"]] = dr.ravel()
                 rows.append(row)
         C = np.array(rows)
-        _, _, vt = np.linalg.svd(C, full_matrices=True)
-        return vt[len(rows):].T
+        # The identity on the coordinates the conditions leave alone (so that each
+        # keeps its own column scale), a null-space basis on the tilts and shifts.
+        touched = np.flatnonzero(np.any(C != 0, axis=0))
+        free = np.setdiff1d(np.arange(self.size), touched)
+        _, _, vt = np.linalg.svd(C[:, touched], full_matrices=True)
+        Z = np.zeros((self.size, self.size - len(rows)))
+        Z[free, np.arange(len(free))] = 1.0
+        Z[np.ix_(touched, np.arange(len(free), Z.shape[1]))] = vt[len(rows):].T
+        return Z
 
     def residuals(self, x, data):
         b, s, tilt, dr, pose, axis, pbar = self.unpack(x)
-        theta = _normalise(self.theta0 + tilt[:, :1] * self.U + tilt[:, 1:] * self.V)
+        theta = _normalise(data["theta0"] + tilt[:, :1] * data["U"] + tilt[:, 1:] * data["V"])
         g = (1.0 + s)[:, None] * theta
         up = _normalise(data["u0"] + pose[:, :1] * data["e1"] + pose[:, 1:] * data["e2"])
         pred = (G0 * up) @ g.T + b
         out = [((data["static"] - pred) * data["w_static"]).ravel()]
         if self.S:
-            r = self.r0 + dr[self.group]
+            r = data["r0"] + dr[data["group"]]
             n = _normalise(data["n0"] + axis[:, :1] * data["f1"] + axis[:, 1:] * data["f2"])
             w = data["rate"][:, None] * n
             # [w x]^2 r = w (w . r) - |w|^2 r, for each spin and element.
@@ -244,7 +267,9 @@ def _levenberg_marquardt(residual_and_jacobian, y0: np.ndarray, max_steps: int):
 
     Converged when an accepted step changes no coordinate by more than 1e-7
     (the columns have unit norm at the start, so a unit of ``y`` is about one
-    standard deviation).  Returns ``(y, residual, jacobian, converged, steps)``.
+    standard deviation) or lowers the cost by less than 1e-12 of itself (a
+    direction the data do not fix lets the step wander without gain).
+    Returns ``(y, residual, jacobian, converged, steps)``.
     """
     y = np.asarray(y0, dtype=np.float64)
     r, J = (np.asarray(v) for v in residual_and_jacobian(y))
@@ -255,14 +280,21 @@ def _levenberg_marquardt(residual_and_jacobian, y0: np.ndarray, max_steps: int):
         r_new, J_new = (np.asarray(v) for v in residual_and_jacobian(y + delta))
         cost_new = float(r_new @ r_new)
         if np.isfinite(cost_new) and cost_new <= cost:
+            gain = cost - cost_new
             y, r, J, cost, lam = y + delta, r_new, J_new, cost_new, max(lam / 3.0, 1e-12)
-            if np.max(np.abs(delta)) < 1e-7:
+            if np.max(np.abs(delta)) < 1e-7 or gain <= 1e-12 * cost:
                 return y, r, J, True, step
         else:
             lam *= 4.0
             if lam > 1e12:
                 break
     return y, r, J, False, max_steps
+
+
+@partial(jax.jit, static_argnums=0)
+def _residual_and_jacobian(problem: _Problem, data: dict, x0, M, y):
+    fn = lambda y: problem.residuals(x0 + M @ y, data)
+    return fn(y), jax.jacfwd(fn)(y)
 
 
 def _solve(problem: _Problem, x0: np.ndarray, data: dict, max_steps: int):
@@ -273,18 +305,14 @@ def _solve(problem: _Problem, x0: np.ndarray, data: dict, max_steps: int):
     normal equations (a few hundred unknowns) are solved in NumPy.
     """
     Z = problem.gauge_basis()
-    data = {k: jnp.asarray(v) for k, v in data.items()}
-
-    @jax.jit
-    def residual_and_jacobian(x0, M, y):
-        fn = lambda y: problem.residuals(x0 + M @ y, data)
-        return fn(y), jax.jacfwd(fn)(y)
-
-    _, J0 = residual_and_jacobian(x0, Z, np.zeros(Z.shape[1]))
+    data = {k: jnp.asarray(v) for k, v in {**data, **problem.arrays()}.items()}
+    _, J0 = _residual_and_jacobian(problem, data, x0, Z, np.zeros(Z.shape[1]))
     norms = np.linalg.norm(np.asarray(J0), axis=0)
-    M = Z / np.where(norms > 0, norms, 1.0)[None, :]
+    # Unit columns, but a column the data hardly see (a spin axis that the mean
+    # specific force can absorb) is not blown up: its steps would then wander.
+    M = Z / np.maximum(norms, 1e-3 * np.median(norms))[None, :]
     y, r, J, converged, steps = _levenberg_marquardt(
-        lambda y: residual_and_jacobian(x0, M, y), np.zeros(Z.shape[1]), max_steps
+        lambda y: _residual_and_jacobian(problem, data, x0, M, y), np.zeros(Z.shape[1]), max_steps
     )
     return x0 + M @ y, J, M, r, converged, steps
 

@@ -121,13 +121,29 @@ def _show_text(record: dict, equations: str) -> str:
 def show(
     layout: LayoutArg,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of text.")] = False,
+    calibration: Annotated[
+        Path | None,
+        typer.Option("--calibration", help="Show the unit as built, from a gfopt calibrate file."),
+    ] = None,
+    edge: Annotated[
+        float | None, typer.Option("--edge", help="With --calibration: cube edge in metres.")
+    ] = None,
 ) -> None:
     """Metrics, bound, coupling and equations of one layout."""
     from gfopt.catalogue import resolve
     from gfopt.export.tables import layout_record
 
     with _naming_file(layout):
-        record = layout_record(resolve(layout), equations=True)
+        target = resolve(layout)
+        if calibration is not None:
+            from gfopt.calibrate import read_calibration
+            from gfopt.simulate import layout_in_metres
+
+            nominal = layout_in_metres(target, edge)
+            target = read_calibration(calibration, nominal).as_built(nominal)
+        elif edge is not None:
+            raise GfoptError("applies with --calibration only", where="--edge")
+        record = layout_record(target, equations=True)
     if as_json:
         sys.stdout.write(json.dumps(record, indent=2) + "\n")
         return

@@ -416,10 +416,15 @@ def from_csv(t: np.ndarray, *, path: str | Path) -> Trajectory:
 
 
 # -- the calibration recording --------------------------------------------------
-#: Body axes the calibration recording spins about: the three axes and three face
+#: Body axes the calibration recording spins about: the three axes, three face
 #: diagonals (their w w^T span the symmetric matrices, so every element's whole
-#: position is observed, whatever its sensing direction).
-CALIBRATION_AXES = ((1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 0), (1, 0, 1), (0, 1, 1))
+#: position is observed, whatever its sensing direction) and the four cube
+#: diagonals (without them a layout of lone corner elements such as the search's
+#: best-n12 leaves some spin axes and positions nearly confounded).
+CALIBRATION_AXES = (
+    (1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 0), (1, 0, 1), (0, 1, 1),
+    (1, 1, 1), (1, -1, 1), (1, 1, -1), (-1, 1, 1),
+)
 
 
 def _rodrigues(axis: np.ndarray, angle) -> np.ndarray:
@@ -473,10 +478,10 @@ def calibration_up_directions(poses: int = 24, wedge_deg: float = 30.0) -> np.nd
 def calibration_schedule(
     *,
     poses: int = 24,
-    hold_s: float = 4.0,
+    hold_s: float = 8.0,
     move_s: float = 2.0,
-    rates_dps: tuple[float, ...] = (180.0, 360.0),
-    spin_s: float = 8.0,
+    rates_dps: tuple[float, ...] = (360.0, 240.0),
+    spin_s: float = 10.0,
     ramp_s: float = 1.0,
     wedge_deg: float = 30.0,
     tilt_deg: float = 0.5,
@@ -485,10 +490,13 @@ def calibration_schedule(
 ) -> list[tuple]:
     """The calibration recording as pieces ``(kind, R0, axis, angle, duration, rate)``.
 
-    ``kind`` is ``hold`` (a static pose), ``move`` (a turn by `angle` about the
-    body axis between two attitudes, cosine velocity profile) or ``spin`` (the
-    rate table at `rate` rad/s about the body axis, cosine ramps of `ramp_s`
-    around `spin_s` at constant rate).  ``R0`` is the attitude at the start.
+    ``kind`` is ``hold`` (a static pose of `hold_s`), ``move`` (a turn by
+    `angle` about the body axis between two attitudes in `move_s`, cosine
+    velocity profile) or ``spin`` (the rate table at `rate` rad/s about the body
+    axis, cosine ramps of `ramp_s` around `spin_s` at constant rate).  ``R0`` is
+    the attitude at the start.  There is one spin about each of
+    :data:`CALIBRATION_AXES`, at the rates of `rates_dps` in turn (none when
+    `rates_dps` is empty); the table axis is `tilt_deg` off the vertical.
     """
     for name, value in (("hold_s", hold_s), ("move_s", move_s), ("spin_s", spin_s), ("ramp_s", ramp_s)):
         if not (math.isfinite(value) and value > 0):
@@ -502,10 +510,10 @@ def calibration_schedule(
         angle = float(np.linalg.norm(turn))
         placed = _rodrigues(turn / angle, angle) if angle > 0 else np.eye(3)
         targets.append(("hold", placed @ _aligning(u, up), up, 0.0))
-    for rate in rates_dps:
-        for axis in CALIBRATION_AXES:
-            n = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
-            targets.append(("spin", _aligning(n, table), n, math.radians(rate)))
+    for k, axis in enumerate(CALIBRATION_AXES if len(rates_dps) else ()):
+        n = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
+        rate = math.radians(rates_dps[k % len(rates_dps)])
+        targets.append(("spin", _aligning(n, table), n, rate))
     pieces = []
     current = targets[0][1]
     for kind, R, n, rate in targets:
