@@ -40,8 +40,8 @@ position scale error ``2d``.
 Solver.  Levenberg-Marquardt (the residual and its Jacobian one compiled
 JAX function, the damped normal equations in NumPy) in two stages: the static poses
 alone (bias, scale factor, directions, pose directions), then everything,
-with each spin's axis and mean specific force started from a linear fit of
-the corrected means.  Covariance: the inverse Gauss-Newton matrix in ``y``,
+with each spin's axis started from the best of 600 axes tried on the
+corrected means (and its mean specific force from linear least squares).  Covariance: the inverse Gauss-Newton matrix in ``y``,
 mapped to the parameters, inflated by the reduced chi-square when it exceeds 1.
 A parameter whose row of the map has a component along a null direction of
 the Gauss-Newton matrix is reported as undetermined.
@@ -436,27 +436,34 @@ def _initial_up(layout: Layout, means: np.ndarray) -> np.ndarray:
     return p / np.linalg.norm(p, axis=1, keepdims=True)
 
 
-def _initial_spins(layout, theta, bias, scale, r, means, rates):
-    """Spin axes and mean specific force from a linear fit of the corrected means."""
-    from gfopt.geometry import centripetal_matrix
+def _initial_spins(theta, bias, scale, r, means, rates, noise, candidates: int = 600):
+    """Spin axes and mean specific forces to start the fit from.
 
-    corrected = (means - bias) / (1 + scale)
-    A = np.hstack([theta, centripetal_matrix(r, theta)])  # [p; q(w)] -> reading
-    sol = np.linalg.lstsq(A, corrected.T, rcond=None)[0].T
-    axes = []
-    for q, rate in zip(sol[:, 3:], rates):
-        m = np.array([[q[0], q[3], q[4]], [q[3], q[1], q[5]], [q[4], q[5], q[2]]])
-        vals, vecs = np.linalg.eigh(m)
-        axes.append(vecs[:, -1] * np.sign(vecs[np.argmax(np.abs(vecs[:, -1])), -1]))
-    axes = np.array(axes).reshape(-1, 3)
-    # p from the fit with the axis fixed: mean - centripetal at the rate given by the table.
-    w = rates[:, None] * axes
-    cen = w[:, None, :] * (w @ r.T)[:, :, None] - np.sum(w * w, -1)[:, None, None] * r[None]
-    pbar = np.array([
-        np.linalg.lstsq(theta, c - np.sum(theta * k, -1), rcond=None)[0]
-        for c, k in zip(corrected, cen)
-    ]).reshape(-1, 3)
-    return axes, pbar
+    For each spin, every axis of a near-uniform set on the half sphere (the sign
+    of an axis does not matter: q(w) = q(-w)) is tried: given the axis, the mean
+    specific force follows by weighted linear least squares, and the axis with
+    the smallest residual wins.  A search rather than a linear fit of q(w),
+    because some layouts (lone corner elements) leave part of q(w) in the range
+    of the sensing directions, and a wrong start then ends in a wrong minimum.
+    """
+    k = np.arange(candidates) + 0.5
+    z = k / candidates  # z in (0, 1): the upper half sphere, Fibonacci spiral
+    phi = np.pi * (1 + 5**0.5) * k
+    axes = np.stack([np.sqrt(1 - z * z) * np.cos(phi), np.sqrt(1 - z * z) * np.sin(phi), z], -1)
+    g = (1 + scale)[:, None] * theta  # (N, 3)
+    corrected = (means - bias) / noise  # (S, N), whitened
+    gw = g / noise[:, None]
+    # Centripetal reading per unit |w|^2: g . (n (n . r) - r) for each candidate n and element.
+    cen = np.einsum("ik,ck,cj,ij->ci", g, axes, axes, r) - np.sum(g * r, -1)[None]  # (C, N)
+    Q, _ = np.linalg.qr(gw)  # projector onto the readings the mean specific force explains
+    best_axes, pbar = [], []
+    for mean, rate in zip(corrected, rates):
+        resid = mean[None] - rate**2 * cen / noise[None]  # (C, N)
+        resid = resid - (resid @ Q) @ Q.T
+        c = int(np.argmin(np.sum(resid**2, -1)))
+        best_axes.append(axes[c])
+        pbar.append(np.linalg.lstsq(gw, mean - rate**2 * cen[c] / noise, rcond=None)[0])
+    return np.array(best_axes).reshape(-1, 3), np.array(pbar).reshape(-1, 3)
 
 
 def calibrate(layout: Layout, recording: Recording, *, trim_s: float = 0.1, max_steps: int = 200) -> CalibrationFit:
@@ -496,7 +503,10 @@ def calibrate(layout: Layout, recording: Recording, *, trim_s: float = 0.1, max_
         problem = _Problem(layout, means, with_spins=True)
         b, s, tilt, _, pose, _, _ = first.unpack(x)
         theta = np.asarray(_normalise(first.theta0 + tilt[:, :1] * first.U + tilt[:, 1:] * first.V))
-        n0, pbar0 = _initial_spins(layout, theta, b, s, np.asarray(layout.positions), means.spin, means.spin_rate)
+        n0, pbar0 = _initial_spins(
+            theta, np.asarray(b), np.asarray(s), np.asarray(layout.positions), means.spin,
+            means.spin_rate, means.noise_std,
+        )
         f1, f2 = _perpendicular(n0)
         x2 = np.zeros(problem.size)
         for name in ("bias", "scale", "tilt", "pose"):
@@ -521,7 +531,6 @@ def _result(layout, problem, means, x, J, M, r, converged, steps) -> Calibration
     dof = int(len(r) - np.sum(keep))
     inflate = max(1.0, chi2 / max(dof, 1))
     # Reported parameters: everything but the nuisances (poses, spin axes, pbar).
-    n = problem.n
     b, s, tilt, dr, _, _, _ = problem.unpack(x)
     names = [f"bias[{i}]" for i in layout.ids] + [f"scale_factor[{i}]" for i in layout.ids]
     names += [f"tilt_{c}[{i}]" for i in layout.ids for c in "uv"]
