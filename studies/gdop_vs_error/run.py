@@ -64,79 +64,74 @@ def spearman(x, y) -> float:
     return float(np.corrcoef(rx, ry)[0, 1]) if len(x) > 2 else float("nan")
 
 
-def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=20)
-    parser.add_argument("--duration", type=float, default=10.0)
-    parser.add_argument("--edge", type=float, default=0.05)
-    parser.add_argument("--search", type=Path, default=Path("results/search"))
-    parser.add_argument("--out", type=Path, default=Path("results/gdop_vs_error"))
-    args = parser.parse_args(argv)
-    record = provenance.start(argv)
-    model = SensorModel.adxl345()
-    rows = []
-    for label, layout in candidate_layouts(args.search):
-        try:
-            m = layout_in_metres(layout, args.edge)
-            metrics = analyse(layout)  # normalised GDOP, as the paper compares
-        except GfoptError as exc:
-            print(f"skip {label}: {exc}")
-            continue
-        _, _, S, _ = layout_matrices(m)
-        var = model.noise_std(m, RATE) ** 2 + model.lsb**2 / 12
-        pred_wdot = math.sqrt(np.sum((S[:3] ** 2) @ var))
-        pred_p = math.sqrt(np.sum((S[3:] ** 2) @ var))
-        errs = {"wdot": [], "w": [], "p": [], "w_aug": []}
-        augmented = augmented_observability(m)[0]
-        diverged = 0
-        growth = []
-        with np.errstate(all="ignore"):
-            for seed in range(args.seeds):
-                run = simulate(m, "tumble", args.duration, RATE, seed, model)
-                est = estimate(m, run.readings, RATE, estimator="recursive")
-                if seed == 0:
-                    growth = recursion_growth_rate(m, run.w_true)
-                if augmented:
-                    aug = estimate(m, run.readings, RATE, estimator="augmented")
-                    errs["w_aug"].append(np.mean(np.sum((aug.w - run.w_true) ** 2, axis=1)))
-                if not np.all(np.isfinite(est.w)) or np.abs(est.w - run.w_true).max() > DIVERGED:
-                    diverged += 1
-                    continue
-                for key, truth, value in (
-                    ("wdot", run.wdot_true, est.wdot),
-                    ("w", run.w_true, est.w),
-                    ("p", run.p_true, est.p),
-                ):
-                    errs[key].append(np.mean(np.sum((value - truth) ** 2, axis=1)))
-        rms = {k: math.sqrt(np.mean(v)) if v else float("nan") for k, v in errs.items()}
-        rows.append(
-            {
-                "layout": label,
-                "content_hash": layout.content_hash(),
-                "n": layout.n_sensors,
-                "kappa": metrics.kappa,
-                "gdop": metrics.gdop,
-                "gdop_angular": metrics.gdop_angular,
-                "gdop_linear": metrics.gdop_linear,
-                "coupling": metrics.coupling_label,
-                "growth_median": float(np.median(growth)),
-                "diverged": diverged,
-                "rms_wdot": rms["wdot"],
-                "pred_wdot": pred_wdot,
-                "rms_w": rms["w"],
-                "rms_w_augmented": rms["w_aug"],
-                "rms_p": rms["p"],
-                "pred_p": pred_p,
-            }
-        )
-        print(rows[-1])
-    if not rows:
-        raise SystemExit("no layouts")
+def monte_carlo_errors(m, seeds: int, duration: float, model) -> dict:
+    """Recursive (and, where it applies, augmented) errors on the tumble over `seeds` seeds.
+
+    Returns the mean squared error norms per seed (``wdot``, ``w``, ``p`` over the
+    seeds that did not diverge, ``w_aug`` over all), the divergence count and the
+    recursion's growth rate along the seed-0 truth.
+    """
+    errs = {"wdot": [], "w": [], "p": [], "w_aug": []}
+    augmented = augmented_observability(m)[0]
+    diverged = 0
+    growth = []
+    with np.errstate(all="ignore"):
+        for seed in range(seeds):
+            run = simulate(m, "tumble", duration, RATE, seed, model)
+            est = estimate(m, run.readings, RATE, estimator="recursive")
+            if seed == 0:
+                growth = recursion_growth_rate(m, run.w_true)
+            if augmented:
+                aug = estimate(m, run.readings, RATE, estimator="augmented")
+                errs["w_aug"].append(np.mean(np.sum((aug.w - run.w_true) ** 2, axis=1)))
+            if not np.all(np.isfinite(est.w)) or np.abs(est.w - run.w_true).max() > DIVERGED:
+                diverged += 1
+                continue
+            for key, truth, value in (
+                ("wdot", run.wdot_true, est.wdot),
+                ("w", run.w_true, est.w),
+                ("p", run.p_true, est.p),
+            ):
+                errs[key].append(np.mean(np.sum((value - truth) ** 2, axis=1)))
+    return {"errs": errs, "diverged": diverged, "growth": growth}
+
+
+def layout_row(label: str, layout, m, metrics, args, model) -> dict:
+    """One row of the table: the layout's metrics, its predicted and simulated errors.
+
+    `m` is `layout` in metres; `metrics` its :func:`gfopt.analyse` (normalised).
+    """
+    _, _, S, _ = layout_matrices(m)
+    var = model.noise_std(m, RATE) ** 2 + model.lsb**2 / 12
+    mc = monte_carlo_errors(m, args.seeds, args.duration, model)
+    rms = {k: math.sqrt(np.mean(v)) if v else float("nan") for k, v in mc["errs"].items()}
+    return {
+        "layout": label,
+        "content_hash": layout.content_hash(),
+        "n": layout.n_sensors,
+        "kappa": metrics.kappa,
+        "gdop": metrics.gdop,
+        "gdop_angular": metrics.gdop_angular,
+        "gdop_linear": metrics.gdop_linear,
+        "coupling": metrics.coupling_label,
+        "growth_median": float(np.median(mc["growth"])),
+        "diverged": mc["diverged"],
+        "rms_wdot": rms["wdot"],
+        "pred_wdot": math.sqrt(np.sum((S[:3] ** 2) @ var)),
+        "rms_w": rms["w"],
+        "rms_w_augmented": rms["w_aug"],
+        "rms_p": rms["p"],
+        "pred_p": math.sqrt(np.sum((S[3:] ** 2) @ var)),
+    }
+
+
+def rank_statistics(rows: list[dict], seeds: int) -> dict:
+    """Spearman correlation of each error with GDOP and with its part, over the layouts that ran."""
     g = np.array([r["gdop"] for r in rows])
     ga = np.array([r["gdop_angular"] for r in rows])
     gl = np.array([r["gdop_linear"] for r in rows])
     stats = {}
-    ok = np.array([r["diverged"] < args.seeds for r in rows])
+    ok = np.array([r["diverged"] < seeds for r in rows])
     for key, ref in (("rms_wdot", ga), ("rms_w", ga), ("rms_p", gl)):
         y = np.array([r[key] for r in rows])
         stats[key] = {
@@ -145,35 +140,17 @@ def main(argv=None) -> None:
             "ratio_to_part_min_max": [float((y / ref)[ok].min()), float((y / ref)[ok].max())],
             "layouts": int(ok.sum()),
         }
-    summary = {
-        "edge_m": args.edge,
-        "duration_s": args.duration,
-        "seeds": args.seeds,
-        "scenario": "tumble",
-        "estimator": "recursive",
-        "rows": rows,
-        "stats": stats,
-    }
-    write_text_atomic(args.out / "summary.json", json.dumps(summary, indent=2) + "\n")
-    head = [
-        "layout",
-        "n",
-        "kappa",
-        "gdop",
-        "gdop_angular",
-        "gdop_linear",
-        "coupling",
-        "growth_median",
-        "diverged",
-        "rms_wdot",
-        "pred_wdot",
-        "rms_w",
-        "rms_w_augmented",
-        "rms_p",
-        "pred_p",
-    ]
-    csv = [",".join(head)] + [",".join(str(r[h]) for h in head) for r in rows]
-    write_text_atomic(args.out / "table.csv", "\n".join(csv) + "\n")
+    return stats
+
+
+TABLE_COLUMNS = (
+    "layout", "n", "kappa", "gdop", "gdop_angular", "gdop_linear", "coupling", "growth_median",
+    "diverged", "rms_wdot", "pred_wdot", "rms_w", "rms_w_augmented", "rms_p", "pred_p",
+)  # fmt: skip
+
+
+def markdown_table(rows: list[dict], stats: dict, args) -> list[str]:
+    """The Markdown table of the layouts and of the rank correlations."""
     md = [
         (
             f"Tumble, {args.duration:g} s at {RATE:g} Hz, edge {args.edge} m, ADXL345 noise and "
@@ -208,9 +185,14 @@ def main(argv=None) -> None:
             f"| {key} | {s['spearman_vs_gdop']:.2f} | {s['spearman_vs_part']:.2f} ({part}) | "
             f"{s['ratio_to_part_min_max'][0]:.3f}, {s['ratio_to_part_min_max'][1]:.3f} | {s['layouts']} |"
         )
-    write_text_atomic(args.out / "table.md", "\n".join(md) + "\n")
-    print("\n".join(md))
+    return md
 
+
+def plot_errors(rows: list[dict], path: Path) -> None:
+    """Each RMS error against GDOP (top row) and against its part (bottom row)."""
+    g = np.array([r["gdop"] for r in rows])
+    ga = np.array([r["gdop_angular"] for r in rows])
+    gl = np.array([r["gdop_linear"] for r in rows])
     fig, axes = plt.subplots(2, 3, figsize=(12, 6.5))
     for col, (key, unit) in enumerate(
         (("rms_wdot", "rad/s$^2$"), ("rms_w", "rad/s"), ("rms_p", "m/s$^2$"))
@@ -232,7 +214,48 @@ def main(argv=None) -> None:
             ax.set_ylabel(f"{key} ({unit})")
     fig.suptitle("RMS estimation error against GDOP and its parts (tumble, ADXL345)")
     fig.tight_layout()
-    save_figure(fig, args.out / "gdop_vs_error.png")
+    save_figure(fig, path)
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=20)
+    parser.add_argument("--duration", type=float, default=10.0)
+    parser.add_argument("--edge", type=float, default=0.05)
+    parser.add_argument("--search", type=Path, default=Path("results/search"))
+    parser.add_argument("--out", type=Path, default=Path("results/gdop_vs_error"))
+    args = parser.parse_args(argv)
+    record = provenance.start(argv)
+    model = SensorModel.adxl345()
+    rows = []
+    for label, layout in candidate_layouts(args.search):
+        try:
+            m = layout_in_metres(layout, args.edge)
+            metrics = analyse(layout)  # normalised GDOP, as the paper compares
+        except GfoptError as exc:
+            print(f"skip {label}: {exc}")
+            continue
+        rows.append(layout_row(label, layout, m, metrics, args, model))
+        print(rows[-1])
+    if not rows:
+        raise SystemExit("no layouts")
+    stats = rank_statistics(rows, args.seeds)
+    summary = {
+        "edge_m": args.edge,
+        "duration_s": args.duration,
+        "seeds": args.seeds,
+        "scenario": "tumble",
+        "estimator": "recursive",
+        "rows": rows,
+        "stats": stats,
+    }
+    write_text_atomic(args.out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    csv = [",".join(TABLE_COLUMNS)] + [",".join(str(r[h]) for h in TABLE_COLUMNS) for r in rows]
+    write_text_atomic(args.out / "table.csv", "\n".join(csv) + "\n")
+    md = markdown_table(rows, stats, args)
+    write_text_atomic(args.out / "table.md", "\n".join(md) + "\n")
+    print("\n".join(md))
+    plot_errors(rows, args.out / "gdop_vs_error.png")
     record.write(args.out, seeds=range(args.seeds))
 
 

@@ -31,8 +31,16 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from gfopt import catalogue, centripetal_matrix, regression_matrix
+from gfopt import (
+    catalogue,
+    centripetal_matrix,
+    condition_number,
+    coupling_matrix,
+    gdop,
+    regression_matrix,
+)
 from gfopt._atomic import write_text_atomic
+from gfopt.units import mm_to_m, mrad_to_rad
 from gfopt.export.plot import save_figure
 from gfopt.study import provenance
 from gfopt.simulate import (
@@ -51,11 +59,8 @@ HORIZON_S = 30.0
 
 def metrics(layout, positions, directions, S_nom) -> dict[str, float]:
     h = layout.half_edge
-    J = np.asarray(regression_matrix(positions / h, directions))
-    K = np.asarray(centripetal_matrix(positions / h, directions))
-    s = np.linalg.svd(J, compute_uv=False)
-    info_inv = np.linalg.inv(J.T @ J)
-    C = np.linalg.solve(J.T @ J, J.T @ K)
+    J = regression_matrix(positions / h, directions)  # NumPy in, NumPy out
+    C = coupling_matrix(positions / h, directions)
     # Nominal estimator on as-built readings at rest, level: a = J_true [0; (0, 0, g)].
     J_m = np.asarray(regression_matrix(positions, directions))
     leak = S_nom[:3] @ (J_m[:, 3:] @ np.array([0.0, 0.0, GRAVITY]))
@@ -64,8 +69,8 @@ def metrics(layout, positions, directions, S_nom) -> dict[str, float]:
     K_m = np.asarray(centripetal_matrix(positions, directions))
     turning = S_nom[:3] @ (K_m @ np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0]))
     return {
-        "kappa": float(s[0] / s[-1]),
-        "gdop": float(math.sqrt(np.trace(info_inv))),
+        "kappa": float(condition_number(J)),
+        "gdop": float(gdop(J)),
         "coupling_w": float(np.abs(C[:3]).max()),
         "coupling_p": float(np.abs(C[3:]).max()),
         "leak": float(np.linalg.norm(leak)),
@@ -74,38 +79,33 @@ def metrics(layout, positions, directions, S_nom) -> dict[str, float]:
     }
 
 
-def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--draws", type=int, default=200)
-    parser.add_argument("--edge", type=float, default=0.05)
-    parser.add_argument("--layout", default="hm2017-proposed")
-    parser.add_argument("--out", type=Path, default=Path("results/mounting_tolerance"))
-    args = parser.parse_args(argv)
-    record = provenance.start(argv)
-    layout = layout_in_metres(catalogue.load(args.layout), args.edge)
-    _, _, S_nom, _ = layout_matrices(layout)
+def sweep_levels(layout, S_nom, draws: int) -> list[dict]:
+    """Median and 90th percentile of each metric, per kind of mounting error and level."""
     rows = []
     for kind, levels in (("position", POSITION_MM), ("angle", ANGLE_MRAD), ("axis", ANGLE_MRAD)):
         for level in levels:
             if kind == "position":
-                model = SensorModel.ideal().replace(mount_position_std_m=level * 1e-3)
+                model = SensorModel.ideal().replace(mount_position_std_m=mm_to_m(level))
             elif kind == "angle":
-                model = SensorModel.ideal().replace(mount_angle_std_rad=level * 1e-3)
+                model = SensorModel.ideal().replace(mount_angle_std_rad=mrad_to_rad(level))
             else:
-                model = SensorModel.ideal().replace(misalignment_std_rad=level * 1e-3)
-            draws = []
-            for seed in range(args.draws):
+                model = SensorModel.ideal().replace(misalignment_std_rad=mrad_to_rad(level))
+            found = []
+            for seed in range(draws):
                 pos, dirs = model.true_geometry(layout, np.random.default_rng(seed))
-                draws.append(metrics(layout, pos, dirs, S_nom))
+                found.append(metrics(layout, pos, dirs, S_nom))
             row = {"kind": kind, "level": level, "unit": "mm" if kind == "position" else "mrad"}
-            for key in draws[0]:
-                values = np.array([d[key] for d in draws])
+            for key in found[0]:
+                values = np.array([d[key] for d in found])
                 row[key] = float(np.median(values))
                 row[key + "_p90"] = float(np.percentile(values, 90))
             rows.append(row)
             print(row)
+    return rows
 
-    # Check: the simulator, static and level, ideal sensors but the same mounting draws.
+
+def simulation_check(layout, S_nom) -> list[dict]:
+    """The simulator, static and level, ideal sensors but the same mounting draws, against the leak."""
     checks = []
     for seed in range(3):
         model = SensorModel.ideal().replace(mount_angle_std_rad=2e-3, mount_position_std_m=0.2e-3)
@@ -120,23 +120,11 @@ def main(argv=None) -> None:
                 "predicted_dps": pred,
             }
         )
-    summary = {
-        "layout": layout.name,
-        "edge_m": args.edge,
-        "draws": args.draws,
-        "horizon_s": HORIZON_S,
-        "rows": rows,
-        "simulation_check": checks,
-    }
-    write_text_atomic(args.out / "summary.json", json.dumps(summary, indent=2) + "\n")
-    keys = ["kappa", "gdop", "coupling_w", "coupling_p", "leak", "rate_error_30s_dps", "turning"]
-    csv = ["kind,level,unit," + ",".join(k + s for k in keys for s in ("", "_p90"))]
-    csv += [
-        f"{r['kind']},{r['level']},{r['unit']},"
-        + ",".join(str(r[k + s]) for k in keys for s in ("", "_p90"))
-        for r in rows
-    ]
-    write_text_atomic(args.out / "table.csv", "\n".join(csv) + "\n")
+    return checks
+
+
+def markdown_table(layout, rows: list[dict], checks: list[dict], args) -> list[str]:
+    """The Markdown table of the levels and of the simulation check."""
     md = [
         (
             f"{layout.name} on a {args.edge * 1000:g} mm cube, {args.draws} seeded draws per level; "
@@ -165,9 +153,11 @@ def main(argv=None) -> None:
         "|---|---|---|",
     ]
     md += [f"| {c['seed']} | {c['simulated_dps']:.4f} | {c['predicted_dps']:.4f} |" for c in checks]
-    write_text_atomic(args.out / "table.md", "\n".join(md) + "\n")
-    print("\n".join(md))
+    return md
 
+
+def plot_levels(layout, rows: list[dict], args) -> None:
+    """Median and 90th percentile of kappa, GDOP, |C_w| and the rate error against each level."""
     fig, axes = plt.subplots(3, 4, figsize=(14, 8.5))
     for row_i, kind in enumerate(("position", "angle", "axis")):
         sel = [r for r in rows if r["kind"] == kind]
@@ -198,6 +188,41 @@ def main(argv=None) -> None:
     )
     fig.tight_layout()
     save_figure(fig, args.out / "mounting_tolerance.png")
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--draws", type=int, default=200)
+    parser.add_argument("--edge", type=float, default=0.05)
+    parser.add_argument("--layout", default="hm2017-proposed")
+    parser.add_argument("--out", type=Path, default=Path("results/mounting_tolerance"))
+    args = parser.parse_args(argv)
+    record = provenance.start(argv)
+    layout = layout_in_metres(catalogue.load(args.layout), args.edge)
+    _, _, S_nom, _ = layout_matrices(layout)
+    rows = sweep_levels(layout, S_nom, args.draws)
+    checks = simulation_check(layout, S_nom)
+    summary = {
+        "layout": layout.name,
+        "edge_m": args.edge,
+        "draws": args.draws,
+        "horizon_s": HORIZON_S,
+        "rows": rows,
+        "simulation_check": checks,
+    }
+    write_text_atomic(args.out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    keys = ["kappa", "gdop", "coupling_w", "coupling_p", "leak", "rate_error_30s_dps", "turning"]
+    csv = ["kind,level,unit," + ",".join(k + s for k in keys for s in ("", "_p90"))]
+    csv += [
+        f"{r['kind']},{r['level']},{r['unit']},"
+        + ",".join(str(r[k + s]) for k in keys for s in ("", "_p90"))
+        for r in rows
+    ]
+    write_text_atomic(args.out / "table.csv", "\n".join(csv) + "\n")
+    md = markdown_table(layout, rows, checks, args)
+    write_text_atomic(args.out / "table.md", "\n".join(md) + "\n")
+    print("\n".join(md))
+    plot_levels(layout, rows, args)
     record.write(args.out, seeds=range(max(args.draws, 3)))
 
 
