@@ -21,16 +21,20 @@ Run:  .venv/bin/python benchmarks/bench_firmware.py [--frames 100000] [--boards 
 from __future__ import annotations
 
 import argparse
+import json
 import re
 import shutil
 import statistics
 import subprocess
 import sys
+from pathlib import Path
 
 from gfopt.catalogue import load
 from gfopt.export.c_header import render_c_header
 from gfopt.firmware import build, build_firmware
+from gfopt._atomic import write_text_atomic
 from gfopt.fil import run_fil
+from gfopt.study import provenance
 
 EDGE = 0.05
 TARGET_INSTRUCTIONS = 2000
@@ -67,6 +71,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--boards", default="host,qemu")
     parser.add_argument("--window", type=int, default=32)
     args = parser.parse_args(argv)
+    record = provenance.start(argv)
+    report: dict = {"instructions": {}, "fil": {}, "frames": args.frames}
     ok = True
 
     print("1. Instructions per estimator update (QEMU mps2-an385 Cortex-M3, -icount shift=0)")
@@ -74,6 +80,7 @@ def main(argv: list[str] | None = None) -> int:
           f" {'ratio':>6} {'target':>7}")
     for name in ("hm2017-proposed", "hm2017-a1", "hm2017-a2", "hm2017-a3"):
         r = instructions_per_update(name)
+        report["instructions"][name] = r
         label = {0: "none", 1: "linear", 2: "angular", 3: "both"}[int(r["coupled"])]
         meets = "-"
         if int(r["n"]) == 12:
@@ -98,6 +105,9 @@ def main(argv: list[str] | None = None) -> int:
         lost = b.out_of_order + (args.frames - b.samples)
         corrupt = b.bad + s.bad_at_host
         lossless = lost == 0 and corrupt == 0 and rep.passed
+        report["fil"][board] = {"frames_per_s": rep.frames_per_s, "lost": lost, "corrupt": corrupt,
+                                "link_limit_frames_per_s": rep.link_limit_frames_per_s,
+                                "max_error_w": rep.errors["w"]["max"], "zero_loss": lossless}
         ok &= lossless
         print(f"{board:<6} {rep.frames_per_s:>9.0f} {rep.link_limit_frames_per_s:>17.1f}"
               f" {rep.frames_per_s / rep.link_limit_frames_per_s:>7.1f} {lost:>5} {corrupt:>8}"
@@ -109,6 +119,10 @@ def main(argv: list[str] | None = None) -> int:
     image = build_firmware(load("hm2017-proposed"), "lpc1768", edge_m=EDGE)
     print(f"flash {image.flash_bytes} B of 524288 ({100 * image.flash_bytes / 524288:.2f} %), "
           f"RAM {image.ram_bytes} B of 32768 ({100 * image.ram_bytes / 32768:.2f} %)")
+    report["image"] = {"flash_bytes": image.flash_bytes, "ram_bytes": image.ram_bytes}
+    out = Path(__file__).resolve().parents[1] / "results" / "firmware"
+    write_text_atomic(out / "bench_firmware.json", json.dumps(report, indent=2) + "\n")
+    record.write(out, seeds=[0])
     return 0 if ok else 1
 
 

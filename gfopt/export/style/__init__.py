@@ -44,7 +44,16 @@ def figure_size(width: str | float = "column", aspect: float = 0.7) -> tuple[flo
 @contextlib.contextmanager
 def print_style() -> Iterator[None]:
     """Apply gfopt's print style inside a ``with`` block (matplotlib's settings return after)."""
+    import logging
+
     import matplotlib.style
 
-    with matplotlib.style.context(str(STYLE_PATH)):
-        yield
+    # fontTools, embedding matplotlib's cmr10, warns about the font's 1970s timestamps.
+    fonttools = logging.getLogger("fontTools")
+    level = fonttools.level
+    fonttools.setLevel(logging.ERROR)
+    try:
+        with matplotlib.style.context(str(STYLE_PATH)):
+            yield
+    finally:
+        fonttools.setLevel(level)

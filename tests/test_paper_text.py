@@ -1,0 +1,71 @@
+"""The manuscript types no result by hand: its numbers are macros, its tables and figures files
+generated under results/paper/, its citations entries of refs.bib."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "paper"
+GENERATED = ROOT / "results" / "paper"
+SOURCES = sorted(PAPER.glob("*.tex"))
+
+
+def _body(path: Path) -> str:
+    """The text after \\begin{document}, comments removed."""
+    text = path.read_text(encoding="utf-8")
+    text = re.sub(r"(?<!\\)%.*", "", text)
+    return text.split(r"\begin{document}", 1)[-1]
+
+
+def _numbers() -> dict[str, str]:
+    text = (GENERATED / "numbers.tex").read_text(encoding="utf-8")
+    return dict(re.findall(r"\\newcommand\{\\([A-Za-z]+)\}\{(.*)\}", text))
+
+
+def test_there_is_a_manuscript():
+    assert (PAPER / "gfopt.tex") in SOURCES
+    assert (PAPER / "Makefile").is_file() and (PAPER / "install-deps.sh").is_file()
+
+
+@pytest.mark.parametrize("path", SOURCES, ids=lambda p: p.name)
+def test_no_hand_typed_decimals(path):
+    # Lengths (0.48\linewidth) are layout, not results; anything else with a decimal point is.
+    body = re.sub(r"\d*\.\d+\s*\\(linewidth|textwidth|columnwidth)", "", _body(path))
+    found = re.findall(r"\d+\.\d+|\d+,\d{3}", body)
+    assert not found, f"{path.name} types numbers by hand: {found}; use a macro of numbers.tex"
+
+
+@pytest.mark.parametrize("path", SOURCES, ids=lambda p: p.name)
+def test_no_generated_value_typed_by_hand(path):
+    body = _body(path)
+    body = re.sub(r"\\(label|ref|cite|input|includegraphics)(\[[^]]*\])?\{[^}]*\}", "", body)
+    words = set(re.findall(r"(?<![\\\w])\d+(?![\w])", body))
+    values = {v for v in _numbers().values() if re.fullmatch(r"\d{2,}", v)}
+    assert not words & values, f"{path.name} types generated values by hand: {words & values}"
+
+
+def test_every_macro_and_file_the_paper_uses_is_generated():
+    numbers = _numbers()
+    for path in SOURCES:
+        body = _body(path)
+        defined_here = set(re.findall(r"\\newcommand\{\\([A-Za-z]+)\}", path.read_text()))
+        used = set(re.findall(r"\\([A-Z][A-Za-z]+)", body)) - defined_here
+        assert used <= set(numbers), f"undefined in numbers.tex: {sorted(used - set(numbers))}"
+        for name in re.findall(r"\\input\{\.\./results/paper/([^}]+)\}", body):
+            assert (GENERATED / name).is_file(), name
+        for name in re.findall(r"\\includegraphics(?:\[[^]]*\])?\{([^}]+)\}", body):
+            assert (GENERATED / name).is_file(), name
+            assert name.endswith(".pdf"), f"{name}: figures are vector PDF"
+        assert not re.search(r"\\begin\{tabular\}", body), "tables come from results/paper/*.tex"
+
+
+def test_every_citation_is_in_refs_bib():
+    keys = set(re.findall(r"@\w+\{([^,]+),", (PAPER / "refs.bib").read_text(encoding="utf-8")))
+    for path in SOURCES:
+        for group in re.findall(r"\\cite[pt]?\{([^}]+)\}", _body(path)):
+            for key in group.split(","):
+                assert key.strip() in keys, key
