@@ -12,6 +12,8 @@ ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "paper"
 GENERATED = ROOT / "results" / "paper"
 SOURCES = sorted(PAPER.glob("*.tex"))
+#: Capitalised LaTeX commands the paper may use (everything else capitalised is a result macro).
+LATEX_CAPITALS = {"Omega", "Theta", "Delta", "Sigma", "Gamma", "Lambda", "Phi", "Psi"}
 
 
 def _body(path: Path) -> str:
@@ -53,7 +55,7 @@ def test_every_macro_and_file_the_paper_uses_is_generated():
     for path in SOURCES:
         body = _body(path)
         defined_here = set(re.findall(r"\\newcommand\{\\([A-Za-z]+)\}", path.read_text()))
-        used = set(re.findall(r"\\([A-Z][A-Za-z]+)", body)) - defined_here
+        used = set(re.findall(r"\\([A-Z][A-Za-z]+)", body)) - defined_here - LATEX_CAPITALS
         assert used <= set(numbers), f"undefined in numbers.tex: {sorted(used - set(numbers))}"
         for name in re.findall(r"\\input\{\.\./results/paper/([^}]+)\}", body):
             assert (GENERATED / name).is_file(), name

@@ -220,7 +220,7 @@ def mounting_part(num: Numbers, out: Path) -> None:
         Column("kappa", "kappa", _fmt(4), latex=r"$\kappa$"),
         Column("gdop", "GDOP", _fmt(4)),
         Column("coupling_w", "max |C_w|", sci, latex=r"$\max|C_{\dot\omega}|$"),
-        Column("rate_error_30s_dps", "rate error 30 s", lambda v: f"{v:.3g}",
+        Column("rate_error_30s_dps", "rate error 30 s", _fmt(0),
                latex=r"$\omega$ error at 30\,s (deg\,s$^{-1}$)"),
     )
     write_text_atomic(out / "tab_mounting.tex", format_table(shown, cols, "latex"))
