@@ -69,3 +69,15 @@ def test_layout_drawing_tells_chips_apart_without_colour(tmp_path):
     plot.plot_layout(layout, out)
     data = out.read_bytes()
     assert data.startswith(b"%PDF") and b"/Subtype /Image" not in data
+
+
+def test_the_same_figure_gives_the_same_bytes(tmp_path):
+    def draw(path):
+        with print_style():
+            fig, ax = plt.subplots(figsize=figure_size("column"))
+            ax.plot([0, 1, 2], [1, 0, 1])
+            plot.save_figure(fig, path)
+        return path.read_bytes()
+
+    assert draw(tmp_path / "a.pdf") == draw(tmp_path / "b.pdf")
+    assert draw(tmp_path / "a.svg") == draw(tmp_path / "b.svg")

@@ -22,8 +22,11 @@ def save_figure(fig, path: str | os.PathLike[str], *, dpi: int = 120) -> None:
     import matplotlib.pyplot as plt
 
     target = Path(path)
+    fmt = target.suffix.lower().lstrip(".")
+    # No creation date in PDF and SVG: the same figure gives the same bytes (reproducible results).
+    metadata = {"pdf": {"CreationDate": None}, "svg": {"Date": None}}.get(fmt)
     with atomic_open(target, "wb") as fh:
-        fig.savefig(fh, format=target.suffix.lower().lstrip("."), dpi=dpi)
+        fig.savefig(fh, format=fmt, dpi=dpi, metadata=metadata)
     plt.close(fig)
 
 
