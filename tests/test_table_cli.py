@@ -104,7 +104,15 @@ def test_simulated_columns_match_the_noise_prediction():
     model = SensorModel.adxl345()
     var = model.noise_std(m, 100.0) ** 2 + model.lsb**2 / 12
     assert errors["rms_p"] == pytest.approx(math.sqrt(np.sum((S[3:] ** 2) @ var)), rel=0.15)
-    assert errors["rms_wdot"] == pytest.approx(math.sqrt(np.sum((S[:3] ** 2) @ var)), rel=0.15)
+    pred_wdot = math.sqrt(np.sum((S[:3] ** 2) @ var))
+    assert errors["rms_wdot"] == pytest.approx(pred_wdot, rel=0.15)
+    # At rest the rate is unobservable but wdot is not; its bound is the weighted least
+    # squares covariance, below (chips' z axes are noisier) and near the unweighted prediction.
+    Jw = np.hstack([np.cross(np.asarray(m.positions), np.asarray(m.directions)),
+                    np.asarray(m.directions)]) / np.sqrt(var)[:, None]
+    wls = math.sqrt(np.trace(np.linalg.inv(Jw.T @ Jw)[:3, :3]))
+    assert errors["crb_wdot"] == pytest.approx(wls, rel=1e-9)
+    assert errors["crb_wdot"] <= pred_wdot
     text = layout_table(["hm2017-proposed"], "csv", simulate=spec, columns="rms_wdot,rms_p")
     row = next(csv.DictReader(io.StringIO(text)))
     assert float(row["rms_p"]) == errors["rms_p"]  # seeded: the same numbers again

@@ -31,7 +31,7 @@ def table(
     columns: Annotated[
         str | None,
         typer.Option("--columns", help="Comma-separated: name, n, kappa, gdop, gdop_angular, "
-                     "gdop_linear, bound, gap, coupling, decided, rms_wdot, rms_w, rms_p."),
+                     "gdop_linear, bound, gap, coupling, decided, rms_wdot, rms_w, rms_p, crb_wdot."),
     ] = None,
     sort: Annotated[str | None, typer.Option("--sort", help="Sort rows by this column.")] = None,
     fmt: Annotated[Format, typer.Option("--format", "-f", help="Output format.")] = Format.markdown,
@@ -44,8 +44,8 @@ def table(
     scenario: Annotated[
         str | None,
         typer.Option("--simulate", metavar="SCENARIO",
-                     help="Add RMS errors of wdot, w, p from a Monte Carlo run (static, "
-                     "rotating-table, tumble)."),
+                     help="Add RMS errors of wdot, w, p from a Monte Carlo run and the "
+                     "Cramér–Rao bound on wdot (static, rotating-table, tumble)."),
     ] = None,
     seeds: Annotated[int | None, typer.Option("--seeds", help="Seeds 0..K-1 (default 10).")] = None,
     edge: Annotated[

@@ -12,7 +12,12 @@ Columns (``--columns``): see :data:`COLUMN_NAMES`.  The simulated ones need
 ``simulate=SimulationSpec(...)``: the RMS (over the run and the seeds) of the
 error vector norms of the angular acceleration, the angular rate and the
 specific force, with the ADXL345 model and the ``auto`` estimator, each
-layout on a cube of edge ``edge_m``.
+layout on a cube of edge ``edge_m``; and ``crb_wdot``, the Cramér–Rao bound
+(:mod:`gfopt.crb`, rate unknown like the rest) on the angular-acceleration
+error from one sample with the same noise (white noise and quantisation),
+as an RMS over the truth trajectory of seed 0.  The bound is for one sample
+with the rate unknown; an estimator that integrates the rate (``recursive``)
+uses information it does not, and can beat it on coupled layouts.
 """
 
 from __future__ import annotations
@@ -59,11 +64,12 @@ _SPECS: dict[str, _Spec] = {
     "rms_wdot": _Spec("wdot rms (rad/s^2)", r"$\dot\omega$ RMS (rad\,s$^{-2}$)", "number", "min"),
     "rms_w": _Spec("w rms (rad/s)", r"$\omega$ RMS (rad\,s$^{-1}$)", "number", "min"),
     "rms_p": _Spec("p rms (m/s^2)", r"$p$ RMS (m\,s$^{-2}$)", "number", "min"),
+    "crb_wdot": _Spec("wdot CRB (rad/s^2)", r"$\dot\omega$ CRB (rad\,s$^{-2}$)", "number", "min"),
 }
 #: Every column ``--columns`` accepts, in their default order.
 COLUMN_NAMES = tuple(_SPECS)
 #: Columns that need a simulation.
-SIMULATED_COLUMNS = ("rms_wdot", "rms_w", "rms_p")
+SIMULATED_COLUMNS = ("rms_wdot", "rms_w", "rms_p", "crb_wdot")
 DEFAULT_COLUMNS = tuple(c for c in COLUMN_NAMES if c not in SIMULATED_COLUMNS)
 
 
@@ -107,8 +113,23 @@ def simulated_errors(layout, spec: SimulationSpec) -> dict[str, float]:
             for key, truth, value in (("rms_wdot", run.wdot_true, est.wdot),
                                       ("rms_w", run.w_true, est.w), ("rms_p", run.p_true, est.p)):
                 sums[key] += float(np.mean(np.sum((value - truth) ** 2, axis=1)))
-    return {k: math.sqrt(v / spec.seeds) if math.isfinite(v) else float("nan")
-            for k, v in sums.items()}
+    out = {k: math.sqrt(v / spec.seeds) if math.isfinite(v) else float("nan")
+           for k, v in sums.items()}
+    out["crb_wdot"] = crb_wdot(m, spec, model)
+    return out
+
+
+def crb_wdot(m, spec: SimulationSpec, model) -> float:
+    """RMS over the seed-0 truth (every 10th sample) of the CRB on |wdot error|, one sample."""
+    import numpy as np
+
+    from gfopt.crb import cramer_rao_bound
+    from gfopt.simulate import SensorModel, simulate
+
+    truth = simulate(m, spec.scenario, spec.duration_s, spec.rate_hz, 0, SensorModel.ideal())
+    noise = np.sqrt(model.noise_std(m, spec.rate_hz) ** 2 + model.lsb**2 / 12)
+    total = [float(np.sum(cramer_rao_bound(m, w, noise).std_wdot ** 2)) for w in truth.w_true[::10]]
+    return math.sqrt(float(np.mean(total)))
 
 
 def _decided(record: Mapping[str, Any]) -> str:
