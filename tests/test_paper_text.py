@@ -17,10 +17,16 @@ LATEX_CAPITALS = {"Omega", "Theta", "Delta", "Sigma", "Gamma", "Lambda", "Phi", 
 
 
 def _body(path: Path) -> str:
-    """The text after \\begin{document}, comments removed."""
+    """The text after \\begin{document}, comments removed, and without the blocks
+    ``\\ifnum\\XHaveResults=1 ... \\fi`` whose results numbers.tex says are absent."""
     text = path.read_text(encoding="utf-8")
     text = re.sub(r"(?<!\\)%.*", "", text)
-    return text.split(r"\begin{document}", 1)[-1]
+    body = text.split(r"\begin{document}", 1)[-1]
+    flags = {k: v for k, v in _numbers().items() if k.endswith("HaveResults")}
+    for name, value in flags.items():
+        if value != "1":
+            body = re.sub(rf"\\ifnum\\{name}=1.*?\\fi", "", body, flags=re.S)
+    return body
 
 
 def _numbers() -> dict[str, str]:

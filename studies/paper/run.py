@@ -2,9 +2,9 @@
 
 Run:  gfopt study paper          (or .venv/bin/python studies/paper/run.py [--out results/paper])
 
-Reads the other studies' results (section5, gdop_vs_error, mounting_tolerance),
-the search benchmark (results/search) and, when present, the firmware
-benchmark (results/firmware); recomputes what the paper states about the
+Reads the other studies' results (section5, gdop_vs_error, mounting_tolerance,
+and calibration when present), the search benchmark (results/search) and the
+firmware benchmark (results/firmware); recomputes what the paper states about the
 catalogue with gfopt itself; and writes under the output folder:
 
 - ``numbers.tex``: one ``\\newcommand`` per number the text quotes;
@@ -313,6 +313,28 @@ def firmware_part(num: Numbers) -> None:
     num.add("FwLinkFps", any_board["link_limit_frames_per_s"], "{:.0f}")
 
 
+def calibration_part(num: Numbers) -> None:
+    """The calibration study's headline numbers, when its results exist (else a 0 flag)."""
+    path = RESULTS / "calibration" / "summary.json"
+    num.add("CalHaveResults", "1" if path.is_file() else "0")
+    if not path.is_file():
+        return
+    data = _read(path)
+    layouts = data["layouts"]
+    for name, tag in (("hm2017-proposed", "Proposed"), ("best-n12", "Best")):
+        if name not in layouts:
+            continue
+        r = layouts[name]["rate_rms"]
+        num.add(f"CalUncal{tag}", r["uncalibrated_rms"], "{:.3g}")
+        num.add(f"CalCal{tag}", r["calibrated_rms"], "{:.3g}")
+        num.add(f"CalOracle{tag}", r["oracle_rms"], "{:.3g}")
+        num.add(f"CalRatio{tag}", r["ratio_of_rms"], "{:.2f}")
+        num.add(f"CalSeeds{tag}", len(layouts[name]["units"]), "{:d}")
+    within = [c["within_2sigma"] for c in data["coverage_all"].values()]
+    num.add("CalCoverageMin", 100 * min(within), "{:.0f}")
+    num.add("CalCoverageMax", 100 * max(within), "{:.0f}")
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("results/paper"))
@@ -334,6 +356,7 @@ def main(argv=None) -> None:
     mounting_part(num, out)
     section5_part(num, out)
     model_part(num)
+    calibration_part(num)
     firmware_part(num)
     write_text_atomic(out / "numbers.tex", num.text())
     record.write(out, seeds=range(SECTION5_SEEDS))
