@@ -121,3 +121,56 @@ def test_firmware_cli(tmp_path):
     assert not (tmp_path / "none").exists()
     bad = run_cli("firmware", "hm2017-a3", "--edge", "0.05", "--baud", "7", "-o", tmp_path / "x")
     assert bad.returncode == 2 and "--baud" in bad.stderr
+
+
+def test_too_slow_baud_is_refused_at_build_time():
+    """Sensor mode sends 78 B per sample for N = 12: 9600 baud cannot carry 100 Hz."""
+    from gfopt.firmware import build, sensor_mode_bits_per_sample
+    from gfopt.export.c_header import render_c_header
+
+    assert sensor_mode_bits_per_sample(12) == 10 * (33 + 45)
+    with pytest.raises(GfoptError, match="need 78000 baud") as err:
+        build_firmware(load("hm2017-proposed"), "lpc1768", edge_m=0.05, baud=9600)
+    assert err.value.where == "--baud"
+    build_firmware(load("hm2017-proposed"), "lpc1768", edge_m=0.05, baud=78000)
+    # The C build refuses it too, without the Python check.
+    header = render_c_header(load("hm2017-proposed"), edge_m=0.05, fixed_point=True)
+    with pytest.raises(GfoptError, match="gfopt_baud_carries_the_sample_rate"):
+        build("lpc1768", header, defines={"GFOPT_UART_BAUD": "9600u"})
+
+
+def test_fault_handlers_are_distinct_and_record_before_reset(image):
+    sym = _symbols(image.program)
+    vectors = struct.unpack_from("<16I", image.binary.read_bytes())
+    handlers = {name: sym[name] | 1 for name in ("NMI_Handler", "HardFault_Handler",
+                                                  "MemManage_Handler", "BusFault_Handler",
+                                                  "UsageFault_Handler")}
+    assert list(vectors[2:7]) == list(handlers.values())
+    assert len(set(handlers.values()) | {sym["Default_Handler"] | 1}) == 6
+    assert "cortexm_fault" in sym and "cortexm_take_fault_record" in sym
+    # The record lives in .noinit, which the reset code neither loads nor zeroes.
+    assert sym["fault_record"] >= sym["_ebss"]
+
+
+def test_register_definitions_once_and_no_function_bodies_in_headers():
+    import re
+
+    from gfopt.firmware import source_root
+
+    root = source_root()
+    sources = sorted(root.rglob("*.[ch]"))
+    defines: dict[str, list[str]] = {}
+    for path in sources:
+        for name in re.findall(r"^#define\s+(\w+)", path.read_text(), flags=re.M):
+            defines.setdefault(name, []).append(str(path.relative_to(root)))
+    for name in ("PINSEL0", "SC_PCONP", "SC_PLL0CON", "I2C_SI", "NVIC_ISER0", "U0LCR"):
+        assert len(defines.get(name, [])) == 1, (name, defines.get(name))
+    for path in sources:
+        if path.suffix == ".h":
+            text = re.sub(r"/\*.*?\*/", "", path.read_text(), flags=re.S)
+            assert not re.search(r"\)\s*\{", text), f"function body in {path.name}"
+    # Board code writes registers with named fields, never bare numbers.
+    for path in (root / "boards" / "lpc1768").glob("*.c"):
+        for args in re.findall(r"MMIO_(?:WRITE|SET|CLEAR|FIELD)\(([^;]*)\);", path.read_text()):
+            assert not re.search(r"\b0x[0-9A-Fa-f]+|\b[2-9]u?\b|\b\d{2,}u?\b", args), \
+                (path.name, args)

@@ -8,6 +8,7 @@ coefficient header and compiles one target; see ``docs/firmware.md``.
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 
@@ -32,6 +33,7 @@ __all__ = [
     "Build",
     "build",
     "build_firmware",
+    "sensor_mode_bits_per_sample",
     "cache_root",
     "find_tool",
     "patch_bin",
@@ -44,6 +46,16 @@ __all__ = [
 
 #: Four ADXL345 chips: two I2C buses with two addresses each.
 MAX_CHIPS_LPC1768 = 4
+
+
+def _wire_bytes(payload: int) -> int:
+    """A frame on the wire: type, seq, payload, CRC, one COBS byte, two delimiters."""
+    return 3 + payload + 2 + 1 + 2
+
+
+def sensor_mode_bits_per_sample(n_sensors: int) -> int:
+    """UART bits (8N1) sensor mode sends per sample: a MEASURED and an ESTIMATE frame."""
+    return 10 * (_wire_bytes(1 + 2 * n_sensors) + _wire_bytes(37))
 
 
 def build_firmware(
@@ -76,6 +88,13 @@ def build_firmware(
                          where="--baud")
     header = render_c_header(layout, edge_m=edge_m, sample_rate_hz=sample_rate_hz,
                              fixed_point=True, chip_map=chip_map)
+    needed = sensor_mode_bits_per_sample(layout.n_sensors) * sample_rate_hz
+    if baud < needed:
+        raise GfoptError(
+            f"{baud} baud cannot carry sensor mode: {layout.n_sensors} signals at "
+            f"{sample_rate_hz:g} Hz need {math.ceil(needed)} baud (a MEASURED and an ESTIMATE "
+            f"frame of {sensor_mode_bits_per_sample(layout.n_sensors) // 10} bytes per sample, "
+            "8N1)", where="--baud")
     if target == "lpc1768":
         from gfopt.export.c_header import chip_channels
 

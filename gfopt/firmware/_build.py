@@ -12,6 +12,9 @@ Targets:
   readings (the unit test of the C core against the Python reference);
 * ``host-lib``: the portable core and protocol as a shared library (tests
   call the C frame codec through ctypes);
+* ``host-lpc-model``: the LPC1768 board layer, I2C and ADXL345 drivers and
+  clock setup as a shared library built against a register-level model of
+  the peripherals (``boards/model/``, ``GFOPT_MMIO_MODEL``), for host tests;
 * ``qemu-bench``: the instruction-count benchmark image;
 * ``fuzz``: the libFuzzer target for the frame decoder (``clang``).
 
@@ -36,22 +39,22 @@ from gfopt.firmware import checksum
 
 __all__ = ["TARGETS", "Build", "build", "source_root", "cache_root", "require_tool"]
 
-TARGETS = ("host", "qemu", "lpc1768", "host-vectors", "host-lib", "qemu-bench", "fuzz")
+TARGETS = ("host", "qemu", "lpc1768", "host-vectors", "host-lib", "host-lpc-model", "qemu-bench",
+           "fuzz")
 
 _PORTABLE = ["src/gfopt_estimator.c", "src/gfopt_protocol.c"]
 _FIRMWARE = _PORTABLE + ["src/gfopt_layout_config.c", "src/gfopt_app.c", "src/gfopt_main.c"]
-_CORTEX_M = ["src/cortexm_startup.c"]
+_CORTEX_M = ["src/cortexm_startup.c", "src/cortexm_faults.c"]
+_LPC1768 = ["boards/lpc1768/board_lpc1768.c", "boards/lpc1768/lpc1768_clock.c",
+            "boards/lpc1768/lpc1768_i2c.c", "boards/lpc1768/lpc1768_time.c",
+            "boards/lpc1768/lpc1768_baud.c", "src/adxl345.c", "src/gfopt_sensors.c"]
 _QEMU = ["boards/qemu/startup_mps2_an385.c"]
 _SOURCES = {
     "host": _FIRMWARE + ["boards/host/board_host.c"],
     "qemu": _FIRMWARE + _CORTEX_M + _QEMU + ["boards/qemu/board_qemu.c"],
-    "lpc1768": _FIRMWARE + _CORTEX_M + [
-        "boards/lpc1768/startup_lpc1768.c",
-        "boards/lpc1768/board_lpc1768.c",
-        "boards/lpc1768/lpc1768_i2c.c",
-        "boards/lpc1768/lpc1768_baud.c",
-        "boards/lpc1768/adxl345.c",
-    ],
+    "lpc1768": _FIRMWARE + _CORTEX_M + ["boards/lpc1768/startup_lpc1768.c"] + _LPC1768,
+    "host-lpc-model": _LPC1768 + ["src/gfopt_app.c", "src/gfopt_estimator.c", "src/gfopt_protocol.c",
+                                  "src/gfopt_layout_config.c", "boards/model/lpc17xx_model.c"],
     "host-vectors": ["src/gfopt_estimator.c", "src/gfopt_layout_config.c",
                      "boards/host/vector_runner.c"],
     "host-lib": _PORTABLE + ["boards/lpc1768/lpc1768_baud.c"],
@@ -59,6 +62,11 @@ _SOURCES = {
     + ["bench/bench_update.c"],
     "fuzz": ["src/gfopt_protocol.c", "fuzz/fuzz_decoder.c"],
 }
+#: The board directory on the include path (its regs/ headers come with it).
+_BOARD_DIR = {"host": "boards/host", "host-vectors": "boards/host", "qemu": "boards/qemu",
+              "qemu-bench": "boards/qemu", "lpc1768": "boards/lpc1768",
+              "host-lpc-model": "boards/lpc1768", "host-lib": "boards/lpc1768",
+              "fuzz": "fuzz"}
 _LINKER = {"qemu": "boards/qemu", "qemu-bench": "boards/qemu", "lpc1768": "boards/lpc1768"}
 _SCRIPT = {"qemu": "mps2_an385.ld", "qemu-bench": "mps2_an385.ld", "lpc1768": "lpc1768.ld"}
 _WARN = ["-std=c99", "-Wall", "-Wextra", "-Werror"]
@@ -157,7 +165,7 @@ def _compile(target: str, work: Path, defines: dict[str, str]) -> Build:
     root = source_root()
     srcs = [str(root / rel) for rel in _SOURCES[target]]
     incs = ["-I", str(work), "-I", str(root / "src")]
-    incs += ["-I", str(root / Path(_SOURCES[target][-1]).parent)]
+    incs += ["-I", str(root / _BOARD_DIR[target])]
     dflags = [f"-D{k}={v}" for k, v in sorted(defines.items())]
     name = f"gfopt-{target}"
     if target in ("host", "host-vectors"):
@@ -165,10 +173,11 @@ def _compile(target: str, work: Path, defines: dict[str, str]) -> Build:
         _run([require_tool("gcc"), *_WARN, "-O2", *incs, *dflags, *srcs, "-o", str(out), "-lm"],
              work)
         return Build(target, work, out)
-    if target == "host-lib":
+    if target in ("host-lib", "host-lpc-model"):
         out = work / f"lib{name}.so"
-        _run([require_tool("gcc"), *_WARN, "-O2", "-shared", "-fPIC", *incs, *dflags, *srcs,
-              "-o", str(out)], work)
+        model = ["-DGFOPT_MMIO_MODEL"] if target == "host-lpc-model" else []
+        _run([require_tool("gcc"), *_WARN, "-O2", "-shared", "-fPIC", *model, *incs, *dflags,
+              *srcs, "-o", str(out)], work)
         return Build(target, work, out)
     if target == "fuzz":
         out = work / name
@@ -255,7 +264,7 @@ def _load(target: str, directory: Path) -> Build:
     name = f"gfopt-{target}"
     if target in ("host", "host-vectors", "fuzz"):
         return Build(target, directory, directory / name)
-    if target == "host-lib":
+    if target in ("host-lib", "host-lpc-model"):
         return Build(target, directory, directory / f"lib{name}.so")
     elf = directory / f"{name}.elf"
     map_file = directory / f"{name}.map"

@@ -42,6 +42,13 @@ SECTIONS
         _ebss = .;
     } > RAM
 
+    /* Kept across a reset (never zeroed or loaded): what a fault handler saw. */
+    .noinit (NOLOAD) : ALIGN(4)
+    {
+        *(.noinit .noinit.*)
+        . = ALIGN(4);
+    } > RAM
+
     /* Fail the link when data, bss and the minimum stack do not fit. */
-    ASSERT(_ebss + _min_stack <= _estack, "RAM overflow: data + bss + stack exceed RAM")
+    ASSERT(ADDR(.noinit) + SIZEOF(.noinit) + _min_stack <= _estack, "RAM overflow: data + bss + stack exceed RAM")
 }

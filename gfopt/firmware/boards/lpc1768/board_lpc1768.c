@@ -1,45 +1,44 @@
 /* NXP LPC1768 board: UART0 on P0.2/P0.3 (interrupt-driven receive ring), four
- * ADXL345 on I2C1 and I2C2 (0x53 and 0x1D on each), TIMER0 at the sample rate.
- * Clocks come from SystemInit (startup_lpc1768.c): CCLK 100 MHz, PCLK 25 MHz. */
+ * ADXL345 on I2C1 and I2C2 (0x53 and 0x1D on each), TIMER0 at the sample rate,
+ * TIMER1 as the microsecond clock, the watchdog fed from the main loop.
+ * Clocks come from SystemInit (lpc1768_clock.c): CCLK 100 MHz, PCLK 25 MHz. */
 #include "gfopt_board.h"
 #include "gfopt_layout.h"
 #include "gfopt_protocol.h"
+#include "gfopt_sensors.h"
 
-#include "adxl345.h"
+#include "cortexm_handlers.h"
 #include "lpc1768_baud.h"
 #include "lpc1768_i2c.h"
+#include "lpc1768_time.h"
+#include "regs/cortexm_scb.h"
+#include "regs/lpc17xx_mmio.h"
+#include "regs/lpc17xx_pinsel.h"
+#include "regs/lpc17xx_sc.h"
+#include "regs/lpc17xx_timer.h"
+#include "regs/lpc17xx_uart.h"
+#include "regs/lpc17xx_wdt.h"
 
 #ifndef GFOPT_UART_BAUD
 #define GFOPT_UART_BAUD 115200u
 #endif
-#define PCLK_HZ 25000000u
 
-#define PINSEL0 (*(volatile uint32_t *)0x4002C000u)
-#define PCONP (*(volatile uint32_t *)0x400FC0C4u)
-#define NVIC_ISER0 (*(volatile uint32_t *)0xE000E100u)
+/* Sensor mode sends a MEASURED frame (chips u8 + N int16) and an ESTIMATE
+ * frame (flags u8 + 9 f32) per sample; each wire frame is its body plus CRC,
+ * one COBS byte and two delimiters, 10 bits per byte at 8N1. The UART must
+ * carry them at the sample rate (gfopt.firmware refuses such a build first). */
+#define WIRE_BYTES(payload) (3u + (payload) + 2u + 1u + 2u)
+#define SAMPLE_WIRE_BITS \
+    (10u * (WIRE_BYTES(1u + 2u * GFOPT_NUM_SENSORS) + WIRE_BYTES(37u)))
+/* (A compile-time backstop; the rate rounded down, as C's constant expressions allow.) */
+typedef char gfopt_baud_carries_the_sample_rate
+    [(GFOPT_UART_BAUD >= SAMPLE_WIRE_BITS * (unsigned long)(GFOPT_SAMPLE_RATE_HZ)) ? 1 : -1];
 
-#define U0_BASE 0x4000C000u
-#define U0RBR (*(volatile uint32_t *)(U0_BASE + 0x00u))
-#define U0THR (*(volatile uint32_t *)(U0_BASE + 0x00u))
-#define U0DLL (*(volatile uint32_t *)(U0_BASE + 0x00u))
-#define U0DLM (*(volatile uint32_t *)(U0_BASE + 0x04u))
-#define U0IER (*(volatile uint32_t *)(U0_BASE + 0x04u))
-#define U0FCR (*(volatile uint32_t *)(U0_BASE + 0x08u))
-#define U0LCR (*(volatile uint32_t *)(U0_BASE + 0x0Cu))
-#define U0LSR (*(volatile uint32_t *)(U0_BASE + 0x14u))
-#define U0FDR (*(volatile uint32_t *)(U0_BASE + 0x28u))
-#define LSR_RDR 0x01u
-#define LSR_THRE 0x20u
-
-#define T0_BASE 0x40004000u
-#define T0IR (*(volatile uint32_t *)(T0_BASE + 0x00u))
-#define T0TCR (*(volatile uint32_t *)(T0_BASE + 0x04u))
-#define T0PR (*(volatile uint32_t *)(T0_BASE + 0x0Cu))
-#define T0MCR (*(volatile uint32_t *)(T0_BASE + 0x14u))
-#define T0MR0 (*(volatile uint32_t *)(T0_BASE + 0x18u))
-
+#define UART0_PINS (PIN_FIELD(2u) | PIN_FIELD(3u))
+#define UART0_FUNC (PIN_FUNC(2u, PIN_FUNC_ALT1) | PIN_FUNC(3u, PIN_FUNC_ALT1))
 #define IRQ_TIMER0 1u
 #define IRQ_UART0 5u
+#define WATCHDOG_US 250000u /* a main loop pass takes at most one sample period */
 
 /* Receive ring: at 115200 baud the host's window of frames arrives while the
  * main loop is busy sending, so reception cannot wait for it. */
@@ -47,13 +46,16 @@
 static volatile uint8_t rx_ring[RX_RING];
 static volatile uint32_t rx_head, rx_tail;
 static volatile uint8_t sample_due;
-static uint8_t chips_present;
-static gfopt_chip_stats_t chip_stats[GFOPT_NUM_CHIPS];
+static gfopt_sensors_t sensors;
+static gfopt_reset_info_t reset_info;
+
+void UART0_IRQHandler(void);
+void TIMER0_IRQHandler(void);
 
 void UART0_IRQHandler(void)
 {
-    while (U0LSR & LSR_RDR) {
-        uint8_t byte = (uint8_t)U0RBR;
+    while (MMIO_READ(U0LSR) & LSR_RDR) {
+        uint8_t byte = (uint8_t)MMIO_READ(U0RBR);
         uint32_t next = (rx_head + 1u) & (RX_RING - 1u);
         if (next != rx_tail) { /* on overflow the byte is dropped; CRC catches it */
             rx_ring[rx_head] = byte;
@@ -64,57 +66,84 @@ void UART0_IRQHandler(void)
 
 void TIMER0_IRQHandler(void)
 {
-    T0IR = 1u;
+    MMIO_WRITE(TIMER_IR(T0_BASE), IR_MR0);
     sample_due = 1u;
-}
-
-static void uart_set_baud(uint32_t baud)
-{
-    uint32_t dl, div_add, mul;
-    (void)lpc_uart_divisors(PCLK_HZ, baud, &dl, &div_add, &mul);
-    U0LCR = 0x83u; /* DLAB, 8 data bits, no parity, 1 stop bit */
-    U0DLL = dl & 0xFFu;
-    U0DLM = dl >> 8;
-    U0FDR = (mul << 4) | div_add;
-    U0LCR = 0x03u;
 }
 
 static void uart_init(void)
 {
-    PCONP |= (1u << 3);
-    PINSEL0 = (PINSEL0 & ~(0xFu << 4)) | (0x5u << 4); /* P0.2 TXD0, P0.3 RXD0 */
-    uart_set_baud(GFOPT_UART_BAUD);
-    U0FCR = 0x07u; /* FIFOs on and cleared, receive trigger at 1 byte */
-    U0IER = 0x01u; /* receive-data interrupt */
-    NVIC_ISER0 = (1u << IRQ_UART0);
+    uint32_t dl, div_add, mul;
+    MMIO_SET(SC_PCONP, PCONP_UART0);
+    MMIO_FIELD(PINSEL0, UART0_PINS, UART0_FUNC); /* P0.2 TXD0, P0.3 RXD0 */
+    (void)lpc_uart_divisors(LPC_PCLK_HZ, GFOPT_UART_BAUD, &dl, &div_add, &mul);
+    MMIO_WRITE(U0LCR, LCR_DLAB | LCR_8N1);
+    MMIO_WRITE(U0DLL, DLL_OF(dl));
+    MMIO_WRITE(U0DLM, DLM_OF(dl));
+    MMIO_WRITE(U0FDR, FDR_MULVAL(mul) | FDR_DIVADDVAL(div_add));
+    MMIO_WRITE(U0LCR, LCR_8N1);
+    MMIO_WRITE(U0FCR, FCR_FIFO_ENABLE | FCR_RX_RESET | FCR_TX_RESET | FCR_RX_TRIGGER_1);
+    MMIO_WRITE(U0IER, IER_RBR);
+    MMIO_WRITE(NVIC_ISER0, 1u << IRQ_UART0);
 }
 
 static void timer_init(float rate_hz)
 {
-    PCONP |= (1u << 1);
-    T0TCR = 2u; /* reset */
-    T0PR = 0u;
-    T0MR0 = (uint32_t)((float)PCLK_HZ / rate_hz + 0.5f) - 1u;
-    T0MCR = 3u; /* interrupt and reset on MR0 */
-    T0TCR = 1u;
-    NVIC_ISER0 = (1u << IRQ_TIMER0);
+    MMIO_SET(SC_PCONP, PCONP_TIM0);
+    MMIO_WRITE(TIMER_TCR(T0_BASE), TCR_RESET);
+    MMIO_WRITE(TIMER_PR(T0_BASE), 0u);
+    MMIO_WRITE(TIMER_MR0(T0_BASE), (uint32_t)((float)LPC_PCLK_HZ / rate_hz + 0.5f) - 1u);
+    MMIO_WRITE(TIMER_MCR(T0_BASE), MCR_MR0_INTERRUPT | MCR_MR0_RESET);
+    MMIO_WRITE(TIMER_TCR(T0_BASE), TCR_ENABLE);
+    MMIO_WRITE(NVIC_ISER0, 1u << IRQ_TIMER0);
 }
 
-static uint8_t chip_address(unsigned chip) { return (chip & 1u) ? ADXL345_ADDR_HIGH : ADXL345_ADDR_LOW; }
+static void watchdog_init(void)
+{
+    MMIO_WRITE(WDT_CLKSEL, WDCLKSEL_IRC);
+    MMIO_WRITE(WDT_TC, WATCHDOG_US * WDT_COUNTS_PER_US);
+    MMIO_WRITE(WDT_MOD, WDMOD_WDEN | WDMOD_WDRESET);
+    board_watchdog_feed(); /* the first feed starts it */
+}
+
+/* Why this boot happened: RSID (then cleared), and a fault handler's record. */
+static void read_reset_cause(void)
+{
+    cortexm_fault_record_t fault;
+    const uint32_t rsid = MMIO_READ(SC_RSID);
+    reset_info.cause = (uint8_t)(rsid & RSID_ALL);
+    MMIO_WRITE(SC_RSID, RSID_ALL);
+    if (cortexm_take_fault_record(&fault)) {
+        reset_info.cause |= GFOPT_RESET_FAULT;
+        reset_info.fault = (uint8_t)fault.code;
+        reset_info.fault_pc = fault.pc;
+    }
+}
+
+static int bus_read(void *ctx, uint8_t addr, uint8_t reg, uint8_t *data, size_t len)
+{
+    return lpc_i2c_read_regs((unsigned)(uintptr_t)ctx, addr, reg, data, len);
+}
+
+static int bus_write(void *ctx, uint8_t addr, uint8_t reg, uint8_t value)
+{
+    return lpc_i2c_write_reg((unsigned)(uintptr_t)ctx, addr, reg, value);
+}
+
+static const adxl345_bus_t buses[2] = {
+    {bus_read, bus_write, (void *)(uintptr_t)0u},
+    {bus_read, bus_write, (void *)(uintptr_t)1u},
+};
 
 void board_init(void)
 {
-    unsigned chip;
-    uint8_t rate_code = adxl345_rate_code(GFOPT_SAMPLE_RATE_HZ);
+    read_reset_cause();
+    watchdog_init();
+    lpc_time_init();
     uart_init();
-    lpc_i2c_init(0);
-    lpc_i2c_init(1);
-    chips_present = 0u;
-    for (chip = 0; chip < GFOPT_NUM_CHIPS; ++chip) {
-        if (adxl345_init(chip / 2u, chip_address(chip), rate_code) == 0) {
-            chips_present |= (uint8_t)(1u << chip);
-        }
-    }
+    (void)lpc_i2c_init(0);
+    (void)lpc_i2c_init(1);
+    (void)gfopt_sensors_init(&sensors, GFOPT_NUM_CHIPS, buses,
+                             adxl345_rate_code(GFOPT_SAMPLE_RATE_HZ));
     timer_init(GFOPT_SAMPLE_RATE_HZ);
 }
 
@@ -133,20 +162,37 @@ void board_write(const uint8_t *data, size_t len)
 {
     size_t i;
     for (i = 0; i < len; ++i) {
-        while (!(U0LSR & LSR_THRE)) {
+        while (!(MMIO_READ(U0LSR) & LSR_THRE)) {
         }
-        U0THR = data[i];
+        MMIO_WRITE(U0THR, data[i]);
     }
 }
 
+/* Interrupts off, check, wait, interrupts on: an interrupt that arrives after
+ * the check stays pending, and a pending interrupt ends WFI even while masked,
+ * so the main loop never sleeps on work that has arrived. */
 void board_idle(void)
 {
-    __asm volatile("wfi");
+    CPU_IRQ_OFF();
+    if (rx_tail == rx_head && !sample_due) {
+        CPU_WFI();
+    }
+    CPU_IRQ_ON();
+}
+
+void board_watchdog_feed(void)
+{
+    CPU_IRQ_OFF(); /* the feed sequence must not be split by another APB access */
+    MMIO_WRITE(WDT_FEED, WDT_FEED_FIRST);
+    MMIO_WRITE(WDT_FEED, WDT_FEED_SECOND);
+    CPU_IRQ_ON();
 }
 
 uint8_t board_id(void) { return GFOPT_BOARD_LPC1768; }
 uint8_t board_chip_count(void) { return GFOPT_NUM_CHIPS; }
-uint8_t board_chips_present(void) { return chips_present; }
+uint8_t board_chips_present(void) { return sensors.present; }
+const gfopt_chip_stats_t *board_chip_stats(unsigned chip) { return &sensors.stats[chip]; }
+void board_reset_info(gfopt_reset_info_t *info) { *info = reset_info; }
 
 int board_sample_due(void)
 {
@@ -160,15 +206,8 @@ int board_sample_due(void)
 uint8_t board_read_sensors(int16_t *counts)
 {
     int16_t raw[GFOPT_NUM_CHIPS][3];
-    unsigned chip, i;
-    uint8_t read = 0;
-    for (chip = 0; chip < GFOPT_NUM_CHIPS; ++chip) {
-        if (adxl345_read(chip / 2u, chip_address(chip), raw[chip]) == 0) {
-            read |= (uint8_t)(1u << chip);
-        } else {
-            chip_stats[chip].errors++;
-        }
-    }
+    unsigned i;
+    const uint8_t read = gfopt_sensors_read(&sensors, raw);
     for (i = 0; i < GFOPT_NUM_SENSORS; ++i) {
         const gfopt_channel_t *ch = &gfopt_chip_map[i];
         if (read & (1u << ch->chip)) {
@@ -177,14 +216,3 @@ uint8_t board_read_sensors(int16_t *counts)
     }
     return read;
 }
-
-const gfopt_chip_stats_t *board_chip_stats(unsigned chip) { return &chip_stats[chip]; }
-
-void board_reset_info(gfopt_reset_info_t *info)
-{
-    info->cause = 0;
-    info->fault = GFOPT_FAULT_NONE;
-    info->fault_pc = 0;
-}
-
-void board_watchdog_feed(void) {}

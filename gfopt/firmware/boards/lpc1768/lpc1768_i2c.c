@@ -1,119 +1,205 @@
-/* Polled I2C master for the LPC1768 (UM10360 chapter 19, master modes). */
+/* Polled I2C master for the LPC1768 (UM10360 chapter 19, master modes; see
+ * lpc1768_i2c.h for the timeouts and the bus clear). */
 #include "lpc1768_i2c.h"
 
-#define PINSEL0 (*(volatile uint32_t *)0x4002C000u)
-#define PINMODE0 (*(volatile uint32_t *)0x4002C040u)
-#define PINMODE_OD0 (*(volatile uint32_t *)0x4002C068u)
-#define PCONP (*(volatile uint32_t *)0x400FC0C4u)
-
-typedef struct {
-    volatile uint32_t CONSET, STAT, DAT, ADR0, SCLH, SCLL, CONCLR;
-} i2c_regs_t;
-
-#define I2C1 ((i2c_regs_t *)0x4005C000u)
-#define I2C2 ((i2c_regs_t *)0x400A0000u)
-
-#define AA 0x04u
-#define SI 0x08u
-#define STO 0x10u
-#define STA 0x20u
-#define I2EN 0x40u
+#include "lpc1768_time.h"
+#include "regs/lpc17xx_gpio.h"
+#include "regs/lpc17xx_i2c.h"
+#include "regs/lpc17xx_mmio.h"
+#include "regs/lpc17xx_pinsel.h"
+#include "regs/lpc17xx_sc.h"
 
 /* PCLK 25 MHz: SCLH + SCLL = 63 gives 397 kHz, low time 1.5 us (>= 1.3 us). */
 #define SCL_HIGH 25u
 #define SCL_LOW 38u
-/* About 2 ms at 100 MHz: many byte times at 400 kHz. */
-#define WAIT_LIMIT 200000u
+/* Half a clock of the GPIO bus clear (100 kHz, standard mode). */
+#define CLEAR_HALF_US 5u
+#define CLEAR_CLOCKS 9u
 
-static i2c_regs_t *regs(unsigned bus) { return bus == 0 ? I2C1 : I2C2; }
+typedef struct {
+    uint32_t base;
+    uint32_t power;
+    uint8_t sda, scl; /* P0 pin numbers */
+    uint8_t func;     /* their I2C function in PINSEL0 */
+} bus_t;
 
-void lpc_i2c_init(unsigned bus)
+static const bus_t buses[2] = {
+    {I2C1_BASE, PCONP_I2C1, 0u, 1u, PIN_FUNC_ALT3},
+    {I2C2_BASE, PCONP_I2C2, 10u, 11u, PIN_FUNC_ALT2},
+};
+
+static void pins(const bus_t *b, uint32_t func)
 {
-    i2c_regs_t *i2c = regs(bus);
-    if (bus == 0) {
-        PCONP |= (1u << 19);
-        PINSEL0 = (PINSEL0 & ~0xFu) | 0xFu;               /* P0.0 SDA1, P0.1 SCL1 */
-        PINMODE0 = (PINMODE0 & ~0xFu) | 0xAu;             /* neither pull-up nor down */
-        PINMODE_OD0 |= (1u << 0) | (1u << 1);             /* open drain */
-    } else {
-        PCONP |= (1u << 26);
-        PINSEL0 = (PINSEL0 & ~(0xFu << 20)) | (0xAu << 20); /* P0.10 SDA2, P0.11 SCL2 */
-        PINMODE0 = (PINMODE0 & ~(0xFu << 20)) | (0xAu << 20);
-        PINMODE_OD0 |= (1u << 10) | (1u << 11);
-    }
-    i2c->CONCLR = AA | SI | STA | I2EN;
-    i2c->SCLH = SCL_HIGH;
-    i2c->SCLL = SCL_LOW;
-    i2c->CONSET = I2EN;
+    MMIO_FIELD(PINSEL0, PIN_FIELD(b->sda) | PIN_FIELD(b->scl),
+               PIN_FUNC(b->sda, func) | PIN_FUNC(b->scl, func));
 }
 
-/* Wait for SI and return the status code, or 0xFF on a timeout. */
-static uint32_t wait_si(i2c_regs_t *i2c)
+static void peripheral_init(const bus_t *b)
 {
-    uint32_t n;
-    for (n = 0; n < WAIT_LIMIT; ++n) {
-        if (i2c->CONSET & SI) {
-            return i2c->STAT & 0xF8u;
+    MMIO_WRITE(I2C_CONCLR(b->base), I2C_AA | I2C_SI | I2C_STA | I2C_EN);
+    MMIO_WRITE(I2C_SCLH(b->base), SCL_HIGH);
+    MMIO_WRITE(I2C_SCLL(b->base), SCL_LOW);
+    MMIO_WRITE(I2C_CONSET(b->base), I2C_EN);
+}
+
+static int sda_high(const bus_t *b) { return (MMIO_READ(FIO0PIN) & GPIO_BIT(b->sda)) != 0; }
+
+/* Open drain as GPIO: a pin is released (high through the pull-up) as an
+ * input and pulled low as an output driving 0. */
+static void line(uint8_t pin, int high)
+{
+    if (high) {
+        MMIO_CLEAR(FIO0DIR, GPIO_BIT(pin));
+    } else {
+        MMIO_WRITE(FIO0CLR, GPIO_BIT(pin));
+        MMIO_SET(FIO0DIR, GPIO_BIT(pin));
+    }
+}
+
+int lpc_i2c_recover(unsigned bus)
+{
+    const bus_t *b = &buses[bus & 1u];
+    unsigned n;
+    int ok;
+    MMIO_WRITE(I2C_CONCLR(b->base), I2C_EN);
+    line(b->sda, 1);
+    line(b->scl, 1);
+    pins(b, PIN_FUNC_GPIO);
+    lpc_delay_us(CLEAR_HALF_US);
+    /* A device stuck in a read holds SDA low until it has clocked out its byte. */
+    for (n = 0; n < CLEAR_CLOCKS && !sda_high(b); ++n) {
+        line(b->scl, 0);
+        lpc_delay_us(CLEAR_HALF_US);
+        line(b->scl, 1);
+        lpc_delay_us(CLEAR_HALF_US);
+    }
+    ok = sda_high(b);
+    /* STOP: SDA rises while SCL is high. */
+    line(b->scl, 0);
+    lpc_delay_us(CLEAR_HALF_US);
+    line(b->sda, 0);
+    lpc_delay_us(CLEAR_HALF_US);
+    line(b->scl, 1);
+    lpc_delay_us(CLEAR_HALF_US);
+    line(b->sda, 1);
+    lpc_delay_us(CLEAR_HALF_US);
+    pins(b, b->func);
+    peripheral_init(b);
+    return ok ? LPC_I2C_OK : LPC_I2C_ERR_STUCK;
+}
+
+int lpc_i2c_init(unsigned bus)
+{
+    const bus_t *b = &buses[bus & 1u];
+    MMIO_SET(SC_PCONP, b->power);
+    MMIO_FIELD(PINMODE0, PIN_FIELD(b->sda) | PIN_FIELD(b->scl),
+               PIN_FUNC(b->sda, PIN_MODE_NO_PULL) | PIN_FUNC(b->scl, PIN_MODE_NO_PULL));
+    MMIO_SET(PINMODE_OD0, GPIO_BIT(b->sda) | GPIO_BIT(b->scl));
+    return lpc_i2c_recover(bus);
+}
+
+/* Wait for SI; the status code, or -1 on a timeout. */
+static int wait_si(const bus_t *b)
+{
+    const uint32_t start = lpc_micros();
+    for (;;) {
+        if (MMIO_READ(I2C_CONSET(b->base)) & I2C_SI) {
+            return (int)(MMIO_READ(I2C_STAT(b->base)) & I2C_STAT_MASK);
+        }
+        if ((uint32_t)(lpc_micros() - start) > LPC_I2C_TIMEOUT_US) {
+            return -1;
         }
     }
-    return 0xFFu;
 }
 
-static uint32_t start(i2c_regs_t *i2c)
+/* The error for an unexpected status (or a timeout). */
+static int error_of(int status)
 {
-    i2c->CONSET = STA;
-    i2c->CONCLR = SI;
-    return wait_si(i2c);
+    switch (status) {
+    case -1: return LPC_I2C_ERR_TIMEOUT;
+    case I2C_ST_SLA_W_NACK:
+    case I2C_ST_SLA_R_NACK: return LPC_I2C_ERR_ADDR_NACK;
+    case I2C_ST_DATA_W_NACK: return LPC_I2C_ERR_DATA_NACK;
+    case I2C_ST_ARB_LOST: return LPC_I2C_ERR_ARBITRATION;
+    case I2C_ST_BUS_ERROR: return LPC_I2C_ERR_BUS;
+    default: return LPC_I2C_ERR_STATE;
+    }
 }
 
-static uint32_t send_byte(i2c_regs_t *i2c, uint8_t byte)
+/* End a transfer: STOP, and after a timeout or bus error the bus clear. */
+static int finish(const bus_t *b, unsigned bus, int result)
 {
-    i2c->DAT = byte;
-    i2c->CONCLR = STA | SI;
-    return wait_si(i2c);
-}
-
-static int stop(i2c_regs_t *i2c, int result)
-{
-    uint32_t n;
-    i2c->CONSET = STO;
-    i2c->CONCLR = SI | STA | AA;
-    for (n = 0; n < WAIT_LIMIT && (i2c->CONSET & STO); ++n) {
+    const uint32_t start = lpc_micros();
+    MMIO_WRITE(I2C_CONSET(b->base), I2C_STO);
+    MMIO_WRITE(I2C_CONCLR(b->base), I2C_SI | I2C_STA | I2C_AA);
+    while (MMIO_READ(I2C_CONSET(b->base)) & I2C_STO) {
+        if ((uint32_t)(lpc_micros() - start) > LPC_I2C_TIMEOUT_US) {
+            if (result == LPC_I2C_OK) {
+                result = LPC_I2C_ERR_TIMEOUT;
+            }
+            break;
+        }
+    }
+    if (result == LPC_I2C_ERR_TIMEOUT || result == LPC_I2C_ERR_BUS) {
+        (void)lpc_i2c_recover(bus);
     }
     return result;
 }
 
+static int start(const bus_t *b, int expected)
+{
+    int status;
+    MMIO_WRITE(I2C_CONSET(b->base), I2C_STA);
+    MMIO_WRITE(I2C_CONCLR(b->base), I2C_SI);
+    status = wait_si(b);
+    return status == expected ? LPC_I2C_OK : error_of(status);
+}
+
+static int send_byte(const bus_t *b, uint8_t byte, int expected)
+{
+    int status;
+    MMIO_WRITE(I2C_DAT(b->base), byte);
+    MMIO_WRITE(I2C_CONCLR(b->base), I2C_STA | I2C_SI);
+    status = wait_si(b);
+    return status == expected ? LPC_I2C_OK : error_of(status);
+}
+
 int lpc_i2c_write_reg(unsigned bus, uint8_t addr, uint8_t reg, uint8_t value)
 {
-    i2c_regs_t *i2c = regs(bus);
-    if (start(i2c) != 0x08u) return stop(i2c, -1);
-    if (send_byte(i2c, (uint8_t)(addr << 1)) != 0x18u) return stop(i2c, -1);
-    if (send_byte(i2c, reg) != 0x28u) return stop(i2c, -1);
-    if (send_byte(i2c, value) != 0x28u) return stop(i2c, -1);
-    return stop(i2c, 0);
+    const bus_t *b = &buses[bus & 1u];
+    int r = start(b, I2C_ST_START);
+    if (r == LPC_I2C_OK) r = send_byte(b, (uint8_t)(addr << 1), I2C_ST_SLA_W_ACK);
+    if (r == LPC_I2C_OK) r = send_byte(b, reg, I2C_ST_DATA_W_ACK);
+    if (r == LPC_I2C_OK) r = send_byte(b, value, I2C_ST_DATA_W_ACK);
+    return finish(b, bus, r);
 }
 
 int lpc_i2c_read_regs(unsigned bus, uint8_t addr, uint8_t reg, uint8_t *data, size_t len)
 {
-    i2c_regs_t *i2c = regs(bus);
+    const bus_t *b = &buses[bus & 1u];
     size_t i;
-    if (len == 0) return 0;
-    if (start(i2c) != 0x08u) return stop(i2c, -1);
-    if (send_byte(i2c, (uint8_t)(addr << 1)) != 0x18u) return stop(i2c, -1);
-    if (send_byte(i2c, reg) != 0x28u) return stop(i2c, -1);
-    if (start(i2c) != 0x10u) return stop(i2c, -1); /* repeated start */
-    if (send_byte(i2c, (uint8_t)((addr << 1) | 1u)) != 0x40u) return stop(i2c, -1);
-    for (i = 0; i < len; ++i) {
-        uint32_t status;
-        if (i + 1 < len) {
-            i2c->CONSET = AA; /* acknowledge: more bytes wanted */
+    int r;
+    if (len == 0) return LPC_I2C_OK;
+    r = start(b, I2C_ST_START);
+    if (r == LPC_I2C_OK) r = send_byte(b, (uint8_t)(addr << 1), I2C_ST_SLA_W_ACK);
+    if (r == LPC_I2C_OK) r = send_byte(b, reg, I2C_ST_DATA_W_ACK);
+    if (r == LPC_I2C_OK) r = start(b, I2C_ST_REP_START);
+    if (r == LPC_I2C_OK) r = send_byte(b, (uint8_t)((addr << 1) | 1u), I2C_ST_SLA_R_ACK);
+    for (i = 0; r == LPC_I2C_OK && i < len; ++i) {
+        const int last = i + 1 == len;
+        int status;
+        if (last) {
+            MMIO_WRITE(I2C_CONCLR(b->base), I2C_AA); /* not-acknowledge the last byte */
         } else {
-            i2c->CONCLR = AA; /* not-acknowledge the last byte */
+            MMIO_WRITE(I2C_CONSET(b->base), I2C_AA); /* acknowledge: more bytes wanted */
         }
-        i2c->CONCLR = SI;
-        status = wait_si(i2c);
-        if (status != (i + 1 < len ? 0x50u : 0x58u)) return stop(i2c, -1);
-        data[i] = (uint8_t)i2c->DAT;
+        MMIO_WRITE(I2C_CONCLR(b->base), I2C_SI);
+        status = wait_si(b);
+        if (status != (last ? (int)I2C_ST_DATA_R_NACK : (int)I2C_ST_DATA_R_ACK)) {
+            r = error_of(status);
+            break;
+        }
+        data[i] = (uint8_t)MMIO_READ(I2C_DAT(b->base));
     }
-    return stop(i2c, 0);
+    return finish(b, bus, r);
 }

@@ -1,0 +1,10 @@
+/* Cortex-M3 system control space: NVIC enables and the reset request. */
+#ifndef CORTEXM_SCB_H
+#define CORTEXM_SCB_H
+
+#define NVIC_ISER0 0xE000E100u
+#define SCB_AIRCR 0xE000ED0Cu
+#define AIRCR_VECTKEY (0x05FAu << 16)
+#define AIRCR_SYSRESETREQ (1u << 2)
+
+#endif /* CORTEXM_SCB_H */

@@ -1,0 +1,236 @@
+"""The LPC1768 board layer, I2C and ADXL345 drivers on the host, against a
+register-level model of the LPC17xx peripherals and ADXL345 chips
+(gfopt/firmware/boards/model/lpc17xx_model.c; a model, not the chip)."""
+
+from __future__ import annotations
+
+import ctypes
+
+import pytest
+
+from gfopt.catalogue import load
+from gfopt.export.c_header import render_c_header
+from gfopt.firmware import build
+
+pytestmark = pytest.mark.requires("gcc")
+
+# Driver error codes (lpc1768_i2c.h, adxl345.h) and model faults (lpc17xx_model.c).
+ADDR_NACK, DATA_NACK, TIMEOUT, BUS, ARBITRATION = -1, -2, -3, -4, -5
+ERR_DEVID = -16
+NACK_ADDR, NACK_DATA, STALL, DEVID, RESET_IN_READ, ARB, BUS_ERROR = 1, 2, 3, 4, 5, 6, 7
+EV_OFF, EV_ON, EV_WFI = 1, 2, 3
+# Registers
+PCLKSEL0, PCLKSEL1, PLL0CON, PLL0FEED, RSID = (0x400FC1A8, 0x400FC1AC, 0x400FC080, 0x400FC08C,
+                                               0x400FC180)
+WDMOD, WDTC, WDFEED = 0x40000000, 0x40000004, 0x40000008
+I2C1_CONCLR = 0x4005C018
+
+
+class ChipStats(ctypes.Structure):
+    _fields_ = [("errors", ctypes.c_uint32), ("duplicates", ctypes.c_uint32),
+                ("skips", ctypes.c_uint32), ("recoveries", ctypes.c_uint32),
+                ("last_error", ctypes.c_uint8)]
+
+
+class ResetInfo(ctypes.Structure):
+    _fields_ = [("cause", ctypes.c_uint8), ("fault", ctypes.c_uint8),
+                ("fault_pc", ctypes.c_uint32)]
+
+
+@pytest.fixture(scope="module")
+def lib():
+    header = render_c_header(load("hm2017-proposed"), edge_m=0.05, fixed_point=True)
+    so = ctypes.CDLL(str(build("host-lpc-model", header).program))
+    so.model_now_ns.restype = ctypes.c_uint64
+    so.model_reg.restype = ctypes.c_uint32
+    so.model_reg.argtypes = [ctypes.c_uint32]
+    so.board_chip_stats.restype = ctypes.POINTER(ChipStats)
+    so.board_read_sensors.restype = ctypes.c_uint8
+    so.board_chips_present.restype = ctypes.c_uint8
+    so.lpc_i2c_read_regs.argtypes = [ctypes.c_uint, ctypes.c_uint8, ctypes.c_uint8,
+                                     ctypes.c_char_p, ctypes.c_size_t]
+    return so
+
+
+@pytest.fixture
+def board(lib):
+    """A freshly reset model with the board initialised (RSID says power-on)."""
+    lib.model_reset(1)
+    lib.board_init()
+    return lib
+
+
+def _writes(lib) -> list[tuple[int, int]]:
+    addr, value = ctypes.POINTER(ctypes.c_uint32)(), ctypes.POINTER(ctypes.c_uint32)()
+    n = lib.model_log(ctypes.byref(addr), ctypes.byref(value))
+    return [(addr[i], value[i]) for i in range(n)]
+
+
+def _events(lib) -> list[int]:
+    ev, at = ctypes.POINTER(ctypes.c_int)(), ctypes.POINTER(ctypes.c_uint32)()
+    n = lib.model_events(ctypes.byref(ev), ctypes.byref(at))
+    return [ev[i] for i in range(n)]
+
+
+def _read(lib, bus=0, addr=0x53, reg=0x00, n=1):
+    buf = ctypes.create_string_buffer(n)
+    return lib.lpc_i2c_read_regs(bus, addr, reg, buf, n), buf.raw
+
+
+def _stats(lib, chip) -> ChipStats:
+    return lib.board_chip_stats(chip).contents
+
+
+def _read_all(lib, pushes=1):
+    for _ in range(pushes):
+        for chip in range(4):
+            lib.model_sample(chip, 100 + chip, -200, 300)
+    counts = (ctypes.c_int16 * 12)()
+    return lib.board_read_sensors(counts), list(counts)
+
+
+def test_every_chip_answers_and_is_fully_configured(lib):
+    lib.model_reset(1)
+    # An MCU reset does not reset the sensors: leave stale settings in them.
+    for chip in range(4):
+        for reg, stale in ((0x38, 0x9F), (0x2E, 0x7F), (0x1E, 5), (0x1F, 6), (0x20, 7),
+                           (0x2F, 0xFF), (0x31, 0x00)):
+            lib.model_chip_set(chip, reg, stale)
+    lib.board_init()
+    assert lib.board_chips_present() == 0b1111
+    for chip in range(4):
+        regs = {r: lib.model_chip_reg(chip, r) for r in (0x2C, 0x2D, 0x2E, 0x2F, 0x31, 0x38,
+                                                          0x1E, 0x1F, 0x20)}
+        assert regs == {0x2C: 0x0A, 0x2D: 0x08, 0x2E: 0x80, 0x2F: 0x00, 0x31: 0x0B, 0x38: 0x00,
+                        0x1E: 0, 0x1F: 0, 0x20: 0}
+    read, counts = _read_all(lib)
+    assert read == 0b1111
+    # hm2017-proposed: signal i is chip i // 3, axis i % 3 (sign +1).
+    assert counts == [100, -200, 300, 101, -200, 300, 102, -200, 300, 103, -200, 300]
+
+
+@pytest.mark.parametrize("fault, arg, code", [
+    (NACK_ADDR, 1, ADDR_NACK), (STALL, 1, TIMEOUT), (ARB, 1, ARBITRATION), (BUS_ERROR, 1, BUS)])
+def test_i2c_errors_are_distinct(board, fault, arg, code):
+    board.model_fault(0, fault, arg, 0)
+    assert _read(board)[0] == code
+    r, data = _read(board)  # the bus works again afterwards
+    assert r == 0 and data == b"\xe5"
+
+
+def test_data_nack_has_its_own_code(board):
+    board.model_fault(1, NACK_DATA, 1, 0)
+    assert board.lpc_i2c_write_reg(0, 0x1D, 0x2D, 8) == DATA_NACK
+
+
+def test_timeout_is_timed_by_the_timer(board):
+    """A stalled chip gives a timeout after about 1 ms of TIMER1 time (not a loop count)."""
+    board.model_fault(2, STALL, 1, 0)
+    start = board.model_now_ns()
+    assert _read(board, bus=1)[0] == TIMEOUT
+    elapsed = (board.model_now_ns() - start) * 1e-9
+    assert 1.0e-3 <= elapsed <= 1.5e-3
+
+
+def test_bus_clear_after_a_chip_reset_during_a_read(board):
+    """A chip reset during a 6-byte read holds SDA low; the driver clocks it free,
+    sends a STOP, and the chip is set up again before its next read."""
+    assert _read_all(board)[0] == 0b1111
+    board.model_fault(0, RESET_IN_READ, 3, 5)
+    before = len(_writes(board))
+    read, _ = _read_all(board)
+    during = _writes(board)[before:]
+    assert read == 0b1110  # chip 0 failed; chip 1, on the same bus, was read after the clear
+    assert board.model_sda_held(0) == 0
+    s = _stats(board, 0)
+    assert (s.errors, s.last_error) == (1, -TIMEOUT)
+    assert board.model_chip_reg(0, 0x31) == 0x00 and s.recoveries == 0  # set-up lost
+    read, counts = _read_all(board)
+    assert read == 0b1111 and counts[:3] == [100, -200, 300]
+    assert board.model_chip_reg(0, 0x31) == 0x0B  # set up again
+    s = _stats(board, 0)
+    assert (s.errors, s.recoveries) == (1, 1)
+    # The clear on the GPIO: SCL (P0.1) pulled low (FIO0DIR bit 1) five times until
+    # the chip let SDA go, then once more for the STOP.
+    dirs = [0] + [v & 0b10 for a, v in during if a == 0x2009C000]
+    assert sum(1 for a, b in zip(dirs, dirs[1:]) if b and not a) == 5 + 1
+
+
+def test_wrong_devid_and_missing_chip_are_counted_per_chip(lib):
+    lib.model_reset(1)
+    lib.model_fault(2, DEVID, 0xE6, 0)
+    lib.model_fault(3, NACK_ADDR, -1, 0)
+    lib.board_init()
+    assert lib.board_chips_present() == 0b0011
+    assert _stats(lib, 2).last_error == -ERR_DEVID
+    assert _stats(lib, 3).last_error == -ADDR_NACK
+    read, _ = _read_all(lib)
+    assert read == 0b0011
+    assert _stats(lib, 3).errors == 1 and _stats(lib, 0).errors == 0
+
+
+def test_data_ready_counts_duplicates_and_skips(board):
+    assert _read_all(board)[0] == 0b1111
+    counts = (ctypes.c_int16 * 12)()
+    board.board_read_sensors(counts)  # no new sample since: a duplicate
+    _read_all(board, pushes=2)  # two samples, one read: one skipped
+    for chip in range(4):
+        s = _stats(board, chip)
+        assert (s.duplicates, s.skips, s.errors) == (1, 1, 0)
+
+
+def test_pclksel_is_written_before_pll0_is_enabled(lib):
+    lib.model_reset(1)
+    lib.SystemInit()
+    writes = _writes(lib)
+    feeds = [i for i, (a, v) in enumerate(writes) if a == PLL0FEED and v == 0x55]
+    enable = next(i for i, (a, v) in enumerate(writes) if a == PLL0CON and v & 1)
+    enable_fed = min(f for f in feeds if f > enable)
+    pclksel = [i for i, (a, _) in enumerate(writes) if a in (PCLKSEL0, PCLKSEL1)]
+    assert len(pclksel) == 2 and max(pclksel) < enable < enable_fed
+    assert (PLL0CON, 3) in writes  # connected at the end
+
+
+def test_idle_masks_interrupts_around_the_check(board):
+    board.model_reset(1)
+    board.board_idle()
+    assert _events(board) == [EV_OFF, EV_WFI, EV_ON]
+    # A byte already received: no sleep.
+    board.model_reset(1)
+    board.model_uart_rx(0x55)
+    board.UART0_IRQHandler()
+    board.board_idle()
+    assert _events(board) == [EV_OFF, EV_ON]
+
+
+def test_watchdog_enabled_and_fed_from_the_main_loop(board):
+    writes = _writes(board)
+    assert (WDTC, 250_000) in writes and (WDMOD, 0b11) in writes
+    board.model_reset(1)
+    app = ctypes.create_string_buffer(1 << 16)
+    config = ctypes.c_void_p.in_dll(board, "gfopt_layout_config")
+    hash_ = ctypes.c_void_p.in_dll(board, "gfopt_layout_hash")
+    assert board.gfopt_app_init(app, ctypes.byref(config), ctypes.byref(hash_), 4) == 0
+    for _ in range(3):
+        board.gfopt_app_poll(app)
+    feeds = [v for a, v in _writes(board) if a == WDFEED]
+    assert feeds == [0xAA, 0x55] * 3
+
+
+@pytest.mark.parametrize("rsid, cause", [(1, 1), (2, 2), (4, 4), (8, 8)])
+def test_reset_cause_from_rsid(lib, rsid, cause):
+    lib.model_reset(rsid)
+    lib.board_init()
+    info = ResetInfo()
+    lib.board_reset_info(ctypes.byref(info))
+    assert (info.cause, info.fault) == (cause, 0)
+    assert (RSID, 0xF) in _writes(lib)  # cleared for the next boot
+
+
+def test_fault_record_is_reported_after_the_reset(lib):
+    lib.model_reset(0)
+    lib.model_set_fault_record(5, 0x1234)
+    lib.board_init()
+    info = ResetInfo()
+    lib.board_reset_info(ctypes.byref(info))
+    assert (info.cause, info.fault, info.fault_pc) == (0x10, 5, 0x1234)
