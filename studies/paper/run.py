@@ -342,8 +342,8 @@ def main(argv=None) -> None:
     record = provenance.start(argv)
     out: Path = args.out
     num = Numbers()
-    for name in ("hm2017-proposed", "hm2017-a3"):
-        plot_layout(catalogue.load(name), out / f"fig_layouts_{name}.pdf", title=name)
+    plot_layout(catalogue.load("hm2017-proposed"), out / "fig_layouts_hm2017-proposed.pdf",
+                title="hm2017-proposed")
     plot_layout(read_layout(BEST12), out / "fig_layouts_best-n12.pdf", title="search: best, N = 12")
     catalogue_part(num, out)
     from gfopt import symbolic
