@@ -39,7 +39,11 @@ def study(
         )
     root = lib.find_root()
     if name is not None or run_all:
-        names = lib.study_order(root, [name] if name is not None else None)
+        # NAME runs that study alone (its inputs may then be stale: --check says so);
+        # --all runs each study after those it REQUIRES.
+        if name is not None:
+            lib.study_script(root, name)  # an unknown NAME fails before anything runs
+        names = [name] if name is not None else lib.study_order(root)
         for each in names:
             typer.echo(f"running studies/{each} ...", err=True)
             folder = lib.run_study(each, root)

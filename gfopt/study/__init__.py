@@ -7,7 +7,16 @@
 """
 
 from gfopt.study.provenance import FILE_NAME, Recorder, find_root, read_provenance, staleness, start
-from gfopt.study.runner import Status, check, description, run_all, run_study, study_names, study_order
+from gfopt.study.runner import (
+    Status,
+    check,
+    description,
+    run_all,
+    run_study,
+    study_names,
+    study_order,
+    study_script,
+)
 
 __all__ = [
     "FILE_NAME",
@@ -23,4 +32,5 @@ __all__ = [
     "start",
     "study_names",
     "study_order",
+    "study_script",
 ]

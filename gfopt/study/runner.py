@@ -24,7 +24,7 @@ from pathlib import Path
 from gfopt.errors import GfoptError
 from gfopt.study import provenance
 
-__all__ = ["Status", "check", "run_study", "run_all", "study_names", "study_order"]
+__all__ = ["Status", "check", "run_all", "run_study", "study_names", "study_order", "study_script"]
 
 
 def _studies_dir(root: Path) -> Path:
@@ -39,7 +39,8 @@ def study_names(root: Path) -> list[str]:
     return sorted(p.name for p in folder.iterdir() if (p / "run.py").is_file())
 
 
-def _script(root: Path, name: str) -> Path:
+def study_script(root: Path, name: str) -> Path:
+    """``studies/NAME/run.py``; a GfoptError naming the known studies when there is none."""
     script = _studies_dir(root) / name / "run.py"
     if not script.is_file():
         known = ", ".join(study_names(root)) or "none"
@@ -65,7 +66,7 @@ def _module_constant(script: Path, name: str):
 def description(root: Path, name: str) -> str:
     """First line of the study's docstring."""
     try:
-        doc = ast.get_docstring(ast.parse(_script(root, name).read_text(encoding="utf-8")))
+        doc = ast.get_docstring(ast.parse(study_script(root, name).read_text(encoding="utf-8")))
     except SyntaxError:
         doc = None
     return (doc or "").strip().splitlines()[0] if doc else ""
@@ -83,7 +84,7 @@ def study_order(root: Path, names: list[str] | None = None) -> list[str]:
         if name in visiting:
             raise GfoptError("studies require each other in a cycle", where=name)
         visiting.add(name)
-        for dep in _module_constant(_script(root, name), "REQUIRES") or ():
+        for dep in _module_constant(study_script(root, name), "REQUIRES") or ():
             visit(str(dep))
         visiting.discard(name)
         order.append(name)
@@ -109,7 +110,7 @@ def run_study(name: str, root: Path, *, results: Path | None = None) -> Path:
     The study runs with the repository root as working directory.  Returns the
     result folder.
     """
-    script = _script(root, name)
+    script = study_script(root, name)
     results = (results or root / "results").resolve()
     target = results / name
     results.mkdir(parents=True, exist_ok=True)
