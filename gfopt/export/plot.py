@@ -42,6 +42,55 @@ def _cube_edges(half: float):
             yield corners[a], corners[b]
 
 
+def _chip_style(k: int | None) -> tuple[str, str]:
+    """(colour, marker) of chip number `k`; black dots for elements without a chip."""
+    if k is None:
+        return "black", "o"
+    return _CHIP_COLOURS[k % len(_CHIP_COLOURS)], _CHIP_MARKERS[k % len(_CHIP_MARKERS)]
+
+
+def _draw_elements(ax, layout: Layout, pos, dirs, arrow: float, chip_index) -> None:
+    """A marker, a sensing arrow and the id of each element."""
+    for i, sensor in enumerate(layout.ids):
+        chip = layout.chips[i]
+        # Chips differ in marker shape and lightness (greyscale print), then in hue.
+        colour, marker = _chip_style(chip_index[chip] if chip is not None else None)
+        ax.scatter(*pos[i], color=colour, marker=marker, s=22, edgecolors="black",
+                   linewidths=0.4, depthshade=False)
+        ax.quiver(*pos[i], *(dirs[i] * arrow), color=colour, arrow_length_ratio=0.25,
+                  linewidth=1.0)
+        tip = pos[i] + dirs[i] * arrow * 1.18
+        ax.text(*tip, sensor, fontsize=6, color="black")
+
+
+def _label_chips(ax, layout: Layout, pos, chip_index) -> None:
+    """Each chip's name at its centre, and a legend of the chips' markers."""
+    for chip, k in chip_index.items():
+        centre = pos[layout.chip_members(chip)[0]]
+        ax.text(*(centre * 1.14), chip, fontsize=7, color="black",
+                bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.7, "pad": 0.5})
+        colour, marker = _chip_style(k)
+        ax.scatter([], [], [], color=colour, marker=marker, edgecolors="black",
+                   linewidths=0.4, label=f"chip {chip}")
+    if chip_index:
+        ax.legend(loc="upper left", ncol=min(4, len(chip_index)), fontsize=6,
+                  handletextpad=0.2, columnspacing=0.8, borderaxespad=0.0)
+
+
+def _frame(ax, layout: Layout, half: float, title: str | None) -> None:
+    """Equal axes around the cube, labelled in the layout's unit, and the title."""
+    lim = 1.35 * half
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+    ax.set_zlim(-lim, lim)
+    ax.set_box_aspect((1, 1, 1), zoom=0.86)
+    unit = "L/2" if layout.length_unit == "normalised" else layout.length_unit
+    ax.set_xlabel(f"x [{unit}]")
+    ax.set_ylabel(f"y [{unit}]")
+    ax.set_zlabel(f"z [{unit}]")
+    ax.set_title(title or f"{layout.name}: {layout.n_sensors} elements")
+
+
 def plot_layout(layout: Layout, path: str | os.PathLike[str], *, title: str | None = None) -> None:
     """Draw `layout` in 3-D and save it (atomically) as PNG, PDF or SVG.
 
@@ -68,43 +117,13 @@ def plot_layout(layout: Layout, path: str | os.PathLike[str], *, title: str | No
     pos = np.asarray(layout.positions)
     dirs = np.asarray(layout.directions)
     half = layout.half_edge or float(np.max(np.abs(pos))) or 1.0
-    arrow = 0.35 * half
     chip_index = {c: k for k, c in enumerate(layout.chip_ids)}
     with print_style():
         fig = plt.figure(figsize=(COLUMN_WIDTH_IN, COLUMN_WIDTH_IN))
         ax = fig.add_subplot(projection="3d")
         for a, b in _cube_edges(half):
             ax.plot(*zip(a, b), color="0.7", linewidth=0.6, linestyle="-", marker="")
-        for i, sensor in enumerate(layout.ids):
-            chip = layout.chips[i]
-            # Chips differ in marker shape and lightness (greyscale print), then in hue.
-            k = chip_index[chip] if chip is not None else None
-            colour = _CHIP_COLOURS[k % len(_CHIP_COLOURS)] if k is not None else "black"
-            marker = _CHIP_MARKERS[k % len(_CHIP_MARKERS)] if k is not None else "o"
-            ax.scatter(*pos[i], color=colour, marker=marker, s=22, edgecolors="black",
-                       linewidths=0.4, depthshade=False)
-            ax.quiver(*pos[i], *(dirs[i] * arrow), color=colour, arrow_length_ratio=0.25,
-                      linewidth=1.0)
-            tip = pos[i] + dirs[i] * arrow * 1.18
-            ax.text(*tip, sensor, fontsize=6, color="black")
-        for chip, k in chip_index.items():
-            centre = pos[layout.chip_members(chip)[0]]
-            ax.text(*(centre * 1.14), chip, fontsize=7, color="black",
-                    bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.7, "pad": 0.5})
-            ax.scatter([], [], [], color=_CHIP_COLOURS[k % len(_CHIP_COLOURS)],
-                       marker=_CHIP_MARKERS[k % len(_CHIP_MARKERS)], edgecolors="black",
-                       linewidths=0.4, label=f"chip {chip}")
-        if chip_index:
-            ax.legend(loc="upper left", ncol=min(4, len(chip_index)), fontsize=6,
-                      handletextpad=0.2, columnspacing=0.8, borderaxespad=0.0)
-        lim = 1.35 * half
-        ax.set_xlim(-lim, lim)
-        ax.set_ylim(-lim, lim)
-        ax.set_zlim(-lim, lim)
-        ax.set_box_aspect((1, 1, 1), zoom=0.86)
-        unit = "L/2" if layout.length_unit == "normalised" else layout.length_unit
-        ax.set_xlabel(f"x [{unit}]")
-        ax.set_ylabel(f"y [{unit}]")
-        ax.set_zlabel(f"z [{unit}]")
-        ax.set_title(title or f"{layout.name}: {layout.n_sensors} elements")
+        _draw_elements(ax, layout, pos, dirs, 0.35 * half, chip_index)
+        _label_chips(ax, layout, pos, chip_index)
+        _frame(ax, layout, half, title)
         save_figure(fig, target, dpi=300)
