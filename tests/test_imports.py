@@ -24,8 +24,9 @@ def _run(code: str) -> str:
 
 
 def _loaded_after(code: str) -> set[str]:
+    """Top-level modules loaded after running `code` (printed on the last line)."""
     out = _run(f"{code}\nimport sys\nprint(' '.join(sorted(m for m in sys.modules if '.' not in m)))")
-    return set(out.split())
+    return set(out.splitlines()[-1].split())
 
 
 @pytest.mark.parametrize(
@@ -71,6 +72,13 @@ def test_jax_is_set_up_whatever_is_imported_first(first):
     # float64 and the Layout pytree hold whether JAX comes before or after gfopt.
     value = float(_run(first + "\n" + _JIT_A_LAYOUT).splitlines()[-1])
     assert value == pytest.approx((9 / 8) ** 0.5, abs=1e-14)
+
+
+def test_the_clis_list_of_mounts_is_the_librarys():
+    from gfopt.search import MOUNTS
+    from gfopt.search._problem import MOUNT_NAMES
+
+    assert tuple(MOUNTS) == MOUNT_NAMES
 
 
 def test_public_names_resolve():

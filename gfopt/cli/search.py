@@ -13,8 +13,7 @@ import typer
 from gfopt._atomic import check_writable
 from gfopt.cli._app import app
 from gfopt.errors import GfoptError
-from gfopt.search._mounts import MOUNTS
-from gfopt.search._problem import DECOUPLE_MODES, OBJECTIVES
+from gfopt.search._problem import DECOUPLE_MODES, MOUNT_NAMES, OBJECTIVES
 
 #: Default exploration budget: the default run (12 elements) stays well
 #: inside a minute on two cores, compilation included.
@@ -54,7 +53,7 @@ def search(
     sensors: Annotated[int | None, typer.Option("--sensors", "-n", help="Number of single-axis elements N (>= 6).")] = None,
     chips: Annotated[int | None, typer.Option("--chips", help="Number of chips M (with --triaxial).")] = None,
     triaxial: Annotated[bool, typer.Option("--triaxial", help="Chips are triaxial (three orthogonal axes at one point).")] = False,
-    mount: Annotated[str, typer.Option("--mount", help=f"Where elements may sit: {', '.join(MOUNTS)}.")] = "surface",
+    mount: Annotated[str, typer.Option("--mount", help=f"Where elements may sit: {', '.join(MOUNT_NAMES)}.")] = "surface",
     aligned: Annotated[bool, typer.Option("--aligned", help="Directions along body axes; chip rotations axis-aligned.")] = False,
     objective: Annotated[str | None, typer.Option("--objective", help=f"{', '.join(OBJECTIVES)} (default {OBJECTIVES[0]}); weighted = GDOP + weight*kappa.")] = None,
     weight: Annotated[float, typer.Option("--weight", help="Weight of kappa in the weighted objective.")] = 0.25,

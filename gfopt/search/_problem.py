@@ -7,9 +7,21 @@ import math
 from typing import Literal, get_args
 
 from gfopt.errors import GfoptError
-from gfopt.search._mounts import MOUNTS, POINT_CAPACITY
 
-__all__ = ["DECOUPLE_MODES", "MIN_CHIPS", "OBJECTIVES", "Decouple", "Objective", "SearchProblem"]
+__all__ = [
+    "DECOUPLE_MODES",
+    "MIN_CHIPS",
+    "MOUNT_NAMES",
+    "OBJECTIVES",
+    "Decouple",
+    "Objective",
+    "SearchProblem",
+]
+
+#: The mount sets of :data:`gfopt.search.MOUNTS`, named without building them (NumPy),
+#: so that the command line lists them at start-up.
+MountName = Literal["surface", "faces", "edges", "corners", "interior"]
+MOUNT_NAMES: tuple[str, ...] = get_args(MountName)
 
 #: What is minimised: GDOP, kappa, or ``GDOP + weight * kappa``.
 Objective = Literal["gdop", "kappa", "weighted"]
@@ -54,6 +66,7 @@ class SearchProblem:
 
     def __post_init__(self) -> None:
         from gfopt.layout import MIN_SENSORS
+        from gfopt.search._mounts import MOUNTS, POINT_CAPACITY
 
         if self.mount not in MOUNTS:
             raise GfoptError(
@@ -121,6 +134,8 @@ class SearchProblem:
     @property
     def discrete(self) -> bool:
         """True when the design space is finite (points and, for elements, axes)."""
+        from gfopt.search._mounts import MOUNTS
+
         m = MOUNTS[self.mount]
         # Chip rotations change neither J^T J nor C, so chips on points are a
         # finite choice with or without --aligned.
