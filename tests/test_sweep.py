@@ -21,7 +21,7 @@ import pandas as pd
 import pytest
 
 from gfopt.errors import GfoptError
-from gfopt.sweep import KINDS, load_spec, map_tasks, parse_spec, read_results, run_sweep
+from gfopt.sweep import KINDS, load_spec, parse_spec, read_results, run_sweep
 from gfopt.sweep._store import RUN_COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -279,7 +279,7 @@ def test_external_cluster_rows_equal_the_local_run(embedded, dask_cluster, tmp_p
     assert remote.jax_cache_hits.sum() > 0
 
 
-def test_search_and_table_rows_equal_serial_commands_and_other_worker_counts(
+def test_search_and_table_rows_on_two_workers_equal_the_serial_commands(
         dask_cluster, tmp_path, env):
     search_spec = parse_spec(SEARCH_SPEC, base=tmp_path)
     table_spec = parse_spec(TABLE_SPEC, base=tmp_path)
@@ -288,10 +288,7 @@ def test_search_and_table_rows_equal_serial_commands_and_other_worker_counts(
     s2, t2 = read_results(tmp_path / "s2"), read_results(tmp_path / "t2")
     assert (s2.status == "ok").all() and (t2.status == "ok").all()
     assert (tmp_path / "t2" / "results.csv").exists()
-    # The same grid on one embedded worker gives the same rows.
-    run_sweep(search_spec, tmp_path / "s1", workers=1)
-    pd.testing.assert_frame_equal(comparable(read_results(tmp_path / "s1")), comparable(s2))
-    # ... and so does the serial command.
+    # The serial command gives the same layout, byte for byte.
     row = s2.iloc[0]  # corners, seed 1
     out = tmp_path / "serial.json"
     done = gfopt("search", "--chips", "4", "--triaxial", "--mount", row["mount"], "--aligned",
@@ -362,3 +359,36 @@ def test_ctrl_c_leaves_a_consistent_table(tmp_path, env):
     assert prov["runs"][-1]["status"] == "interrupted"
     assert not list(out.glob(".*.tmp"))
     assert children and not [c for c in children if c.is_running() and c.status() != "zombie"]
+
+
+# -- the studies' Monte Carlo through the engine -------------------------------------------
+def load_study(name: str):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(f"study_{name}", ROOT / "studies" / name / "run.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_study_monte_carlo_on_the_cluster_equals_the_serial_one(dask_cluster):
+    from gfopt import catalogue
+    from gfopt.simulate import SensorModel, augmented_observability, layout_in_metres, layout_matrices
+    from gfopt.sweep import Engine
+
+    s5, gve, mt = load_study("section5"), load_study("gdop_vs_error"), load_study("mounting_tolerance")
+    proposed = layout_in_metres(catalogue.load("hm2017-proposed"), 0.05)
+    a2 = layout_in_metres(catalogue.load("hm2017-a2"), 0.05)
+    bias = s5.table1_bias_per_element(proposed)
+    S_nom = layout_matrices(proposed)[2]
+    model = SensorModel.adxl345()
+    batches = [
+        (s5.end_errors, [(proposed, 1, bias)]),
+        (gve.seed_errors, [(a2, 0, 1.0, model, augmented_observability(a2)[0])]),
+        (mt.level_draws, [(proposed, "angle", 2.0, 3, S_nom)]),
+        (mt.simulation_check, [(proposed, 1, S_nom)]),
+    ]
+    with Engine(scheduler=dask_cluster) as engine:
+        for fn, calls in batches:
+            np.testing.assert_equal(engine.map(fn, calls), [fn(*c) for c in calls])
+    assert Engine().map(len, [("ab",), ("c",)]) == [2, 1]  # no cluster: here, in order

@@ -7,14 +7,14 @@
   embedded cluster of local processes or on an existing ``dask scheduler``,
   and streams one row per task into ``results.parquet`` (or ``.csv``) with
   ``provenance.json`` beside it; :func:`read_results` reads the table back.
-* :func:`map_tasks` maps a function over many inputs on the same engine (the
+* :class:`Engine` maps a function over many inputs on the same engine (the
   studies' Monte Carlo runs through it).
 
 Dask is imported only when a sweep runs.  See ``docs/sweep.md``.
 """
 
 from gfopt.sweep._cluster import DEFAULT_MEMORY_LIMIT, available_cores
-from gfopt.sweep._engine import SweepReport, map_tasks, run_sweep
+from gfopt.sweep._engine import Engine, SweepReport, add_engine_arguments, run_sweep
 from gfopt.sweep._kinds import KINDS, Column, Parameter, TaskKind
 from gfopt.sweep._spec import SweepSpec, Task, load_spec, parse_spec
 from gfopt.sweep._store import FORMATS, read_results
@@ -23,6 +23,7 @@ from gfopt.sweep._worker import run_task
 
 __all__ = [
     "DEFAULT_MEMORY_LIMIT",
+    "Engine",
     "FORMATS",
     "KINDS",
     "Column",
@@ -31,10 +32,10 @@ __all__ = [
     "SweepSpec",
     "Task",
     "TaskKind",
+    "add_engine_arguments",
     "available_cores",
     "code_version",
     "load_spec",
-    "map_tasks",
     "parse_spec",
     "read_results",
     "run_sweep",

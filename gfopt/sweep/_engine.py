@@ -18,7 +18,7 @@ from gfopt.study.provenance import find_root, git_state
 from gfopt.sweep._version import code_version, package_versions
 from gfopt.sweep._worker import error_message, run_task, setup_process
 
-__all__ = ["SweepReport", "map_tasks", "run_sweep"]
+__all__ = ["Engine", "SweepReport", "add_engine_arguments", "run_sweep"]
 
 Progress = Callable[[int, int], None]
 
@@ -206,44 +206,83 @@ def _ship_by_value(fn: Callable) -> None:
     cloudpickle.register_pickle_by_value(module)
 
 
-def map_tasks(
-    fn: Callable,
-    calls: Sequence[tuple],
-    *,
-    scheduler: str | None = None,
-    workers: int | None = None,
-    retries: int = 2,
-    memory_limit: int | str | None = None,
-    connect_timeout: float = 10.0,
-) -> list:
-    """``[fn(*args) for args in calls]``, on Dask workers when asked.
+class Engine:
+    """Where a study's many calls run: here, on an embedded cluster, or on a running scheduler.
 
     The engine of :func:`run_sweep` for code that maps a function over many
-    inputs (the studies' Monte Carlo): with neither `scheduler` nor `workers`
-    the calls run here, one after another; with ``workers=N`` on an embedded
-    cluster of N processes; with ``scheduler`` on an existing cluster.  The
-    results come back in the order of `calls`, so the caller's numbers do not
-    depend on where or in what order the calls ran.
+    inputs (the studies' Monte Carlo)::
 
-    Raises:
-        GfoptError: a call failed (its one-line message and its position), or
-            the scheduler cannot be reached.
+        engine = Engine(workers=4)
+        ends = engine.map(one_run, [(layout, seed) for seed in range(100)])
+        engine.close()
+
+    (or ``with Engine(...) as engine:``).  With neither `scheduler` nor
+    `workers` the calls run in this process, one after another; with
+    ``workers=N`` on an embedded cluster of N processes, started at the first
+    :meth:`map` and kept until :meth:`close`; with ``scheduler`` on an
+    existing cluster.  The other arguments are :func:`run_sweep`'s.
     """
-    if scheduler is None and workers is None:
-        return [fn(*args) for args in calls]
-    _ship_by_value(fn)
-    results: list = [None] * len(calls)
-    with connect(scheduler=scheduler, workers=workers, memory_limit=memory_limit,
-                 allowed_failures=retries, connect_timeout=connect_timeout) as client:
-        futures = [client.submit(_call, fn, args, pure=False) for args in calls]
+
+    def __init__(self, *, scheduler: str | None = None, workers: int | None = None,
+                 retries: int = 2, memory_limit: int | str | None = None,
+                 connect_timeout: float = 10.0) -> None:
+        self.local = scheduler is None and workers is None
+        self._connect = dict(scheduler=scheduler, workers=workers, memory_limit=memory_limit,
+                             allowed_failures=retries, connect_timeout=connect_timeout)
+        self._context = None
+        self.client = None
+
+    @classmethod
+    def from_args(cls, args) -> Engine:
+        """The engine that :func:`add_engine_arguments`' options ask for."""
+        return cls(scheduler=args.scheduler, workers=args.workers)
+
+    def __enter__(self) -> Engine:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Close the client and the embedded cluster (if one was started)."""
+        if self._context is not None:
+            context, self._context, self.client = self._context, None, None
+            context.__exit__(None, None, None)
+
+    def map(self, fn: Callable, calls: Sequence[tuple]) -> list:
+        """``[fn(*args) for args in calls]``, in the order of `calls` wherever they ran.
+
+        Raises:
+            GfoptError: a call failed on a worker (its one-line message and
+                position), or the scheduler cannot be reached.
+        """
+        if self.local:
+            return [fn(*args) for args in calls]
+        if self.client is None:
+            context = connect(**self._connect)
+            self.client = context.__enter__()
+            self._context = context
+        _ship_by_value(fn)
+        results: list = [None] * len(calls)
+        futures = [self.client.submit(_call, fn, args, pure=False) for args in calls]
         try:
-            for i, ok, value in _dask_outcomes(client, futures):
+            for i, ok, value in _dask_outcomes(self.client, futures):
                 if not ok:
                     raise GfoptError(value, where=f"{getattr(fn, '__name__', 'task')} call {i}")
                 results[i] = value
         finally:
-            client.cancel(futures)
-    return results
+            self.client.cancel(futures)
+        return results
+
+
+def add_engine_arguments(parser) -> None:
+    """Add ``--scheduler`` and ``--workers`` (see :class:`Engine`) to an argparse parser."""
+    group = parser.add_argument_group("where the Monte Carlo runs (docs/sweep.md)")
+    where = group.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                       help="a running dask scheduler (default: this process)")
+    where.add_argument("--workers", type=int, metavar="N",
+                       help="an embedded cluster of N worker processes")
 
 
 def _call(fn: Callable, args: tuple):

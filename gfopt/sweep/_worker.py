@@ -46,8 +46,9 @@ def setup_process() -> None:
         directory = jax_cache_dir()
         directory.mkdir(parents=True, exist_ok=True)
         jax.config.update("jax_compilation_cache_dir", str(directory))
-        # Cache the solver-sized compilations, not every small jitted helper.
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+        # Every compilation: a search needs dozens of small ones, which add up to
+        # most of a fresh worker's first task.
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     except OSError:
         pass  # an unwritable cache directory only costs compile time
 

@@ -1,7 +1,7 @@
 """Does GDOP predict estimation error?  A seeded Monte Carlo over layouts.
 
 Run:  .venv/bin/python studies/gdop_vs_error/run.py  [--seeds 20] [--duration 10] [--edge 0.05]
-      [--out results/gdop_vs_error]
+      [--out results/gdop_vs_error] [--workers N | --scheduler tcp://HOST:PORT]
 
 Every catalogue layout, and every layout file (``*.json``) under
 ``results/search/`` if that folder exists, is put on the same cube (edge
@@ -31,6 +31,7 @@ from gfopt._atomic import write_text_atomic
 from gfopt.errors import GfoptError
 from gfopt.export.plot import save_figure
 from gfopt.study import provenance
+from gfopt.sweep import Engine, add_engine_arguments
 from gfopt.interchange import read_layout
 from gfopt.simulate import (
     SensorModel,
@@ -58,6 +59,30 @@ def candidate_layouts(search_dir: Path) -> list[tuple[str, object]]:
     return out
 
 
+def seed_errors(m, seed: int, duration: float, model, augmented: bool) -> dict:
+    """One seed's run: the mean squared errors of the recursive (and augmented) estimate."""
+    out: dict = {}
+    with np.errstate(all="ignore"):
+        run = simulate(m, "tumble", duration, RATE, seed, model)
+        est = estimate(m, run.readings, RATE, estimator="recursive")
+        if seed == 0:
+            out["growth"] = recursion_growth_rate(m, run.w_true)
+        if augmented:
+            aug = estimate(m, run.readings, RATE, estimator="augmented")
+            out["w_aug"] = np.mean(np.sum((aug.w - run.w_true) ** 2, axis=1))
+        out["diverged"] = bool(
+            not np.all(np.isfinite(est.w)) or np.abs(est.w - run.w_true).max() > DIVERGED
+        )
+        if not out["diverged"]:
+            for key, truth, value in (
+                ("wdot", run.wdot_true, est.wdot),
+                ("w", run.w_true, est.w),
+                ("p", run.p_true, est.p),
+            ):
+                out[key] = np.mean(np.sum((value - truth) ** 2, axis=1))
+    return out
+
+
 def spearman(x, y) -> float:
     rx = np.argsort(np.argsort(x))
     ry = np.argsort(np.argsort(y))
@@ -71,9 +96,11 @@ def main(argv=None) -> None:
     parser.add_argument("--edge", type=float, default=0.05)
     parser.add_argument("--search", type=Path, default=Path("results/search"))
     parser.add_argument("--out", type=Path, default=Path("results/gdop_vs_error"))
+    add_engine_arguments(parser)
     args = parser.parse_args(argv)
     record = provenance.start(argv)
     model = SensorModel.adxl345()
+    engine = Engine.from_args(args)  # where the runs go (docs/sweep.md)
     rows = []
     for label, layout in candidate_layouts(args.search):
         try:
@@ -90,24 +117,17 @@ def main(argv=None) -> None:
         augmented = augmented_observability(m)[0]
         diverged = 0
         growth = []
-        with np.errstate(all="ignore"):
-            for seed in range(args.seeds):
-                run = simulate(m, "tumble", args.duration, RATE, seed, model)
-                est = estimate(m, run.readings, RATE, estimator="recursive")
-                if seed == 0:
-                    growth = recursion_growth_rate(m, run.w_true)
-                if augmented:
-                    aug = estimate(m, run.readings, RATE, estimator="augmented")
-                    errs["w_aug"].append(np.mean(np.sum((aug.w - run.w_true) ** 2, axis=1)))
-                if not np.all(np.isfinite(est.w)) or np.abs(est.w - run.w_true).max() > DIVERGED:
-                    diverged += 1
-                    continue
-                for key, truth, value in (
-                    ("wdot", run.wdot_true, est.wdot),
-                    ("w", run.w_true, est.w),
-                    ("p", run.p_true, est.p),
-                ):
-                    errs[key].append(np.mean(np.sum((value - truth) ** 2, axis=1)))
+        calls = [(m, seed, args.duration, model, augmented) for seed in range(args.seeds)]
+        for seed, one in enumerate(engine.map(seed_errors, calls)):
+            if seed == 0:
+                growth = one["growth"]
+            if augmented:
+                errs["w_aug"].append(one["w_aug"])
+            if one["diverged"]:
+                diverged += 1
+                continue
+            for key in ("wdot", "w", "p"):
+                errs[key].append(one[key])
         rms = {k: math.sqrt(np.mean(v)) if v else float("nan") for k, v in errs.items()}
         rows.append(
             {
@@ -130,6 +150,7 @@ def main(argv=None) -> None:
             }
         )
         print(rows[-1])
+    engine.close()
     if not rows:
         raise SystemExit("no layouts")
     g = np.array([r["gdop"] for r in rows])

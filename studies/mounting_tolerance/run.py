@@ -2,6 +2,7 @@
 
 Run:  .venv/bin/python studies/mounting_tolerance/run.py  [--draws 200] [--edge 0.05]
       [--layout hm2017-proposed] [--out results/mounting_tolerance]
+      [--workers N | --scheduler tcp://HOST:PORT]   (the draws on Dask, docs/sweep.md)
 
 Each chip (or single element) of the layout, on a cube of edge `--edge` m, is
 displaced by a random vector (std sigma_r per axis), or turned as a whole by a
@@ -35,6 +36,7 @@ from gfopt import catalogue, centripetal_matrix, regression_matrix
 from gfopt._atomic import write_text_atomic
 from gfopt.export.plot import save_figure
 from gfopt.study import provenance
+from gfopt.sweep import Engine, add_engine_arguments
 from gfopt.simulate import (
     GRAVITY,
     SensorModel,
@@ -74,52 +76,66 @@ def metrics(layout, positions, directions, S_nom) -> dict[str, float]:
     }
 
 
+def level_draws(layout, kind: str, level: float, n_draws: int, S_nom) -> list[dict[str, float]]:
+    """:func:`metrics` of `n_draws` seeded as-built geometries at one perturbation level."""
+    if kind == "position":
+        model = SensorModel.ideal().replace(mount_position_std_m=level * 1e-3)
+    elif kind == "angle":
+        model = SensorModel.ideal().replace(mount_angle_std_rad=level * 1e-3)
+    else:
+        model = SensorModel.ideal().replace(misalignment_std_rad=level * 1e-3)
+    draws = []
+    for seed in range(n_draws):
+        pos, dirs = model.true_geometry(layout, np.random.default_rng(seed))
+        draws.append(metrics(layout, pos, dirs, S_nom))
+    return draws
+
+
+def simulation_check(layout, seed: int, S_nom) -> dict[str, float]:
+    """The simulated rate error at 30 s of one static run with mounting errors, and the prediction."""
+    model = SensorModel.ideal().replace(mount_angle_std_rad=2e-3, mount_position_std_m=0.2e-3)
+    run = simulate(layout, "static", HORIZON_S, 100.0, seed, model)
+    est = estimate(layout, run.readings, 100.0)
+    pos, dirs = model.true_geometry(layout, np.random.default_rng(seed))
+    pred = metrics(layout, pos, dirs, S_nom)["rate_error_30s_dps"]
+    return {
+        "seed": seed,
+        "simulated_dps": float(math.degrees(np.linalg.norm(est.w[-1]))),
+        "predicted_dps": pred,
+    }
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--draws", type=int, default=200)
     parser.add_argument("--edge", type=float, default=0.05)
     parser.add_argument("--layout", default="hm2017-proposed")
     parser.add_argument("--out", type=Path, default=Path("results/mounting_tolerance"))
+    add_engine_arguments(parser)
     args = parser.parse_args(argv)
     record = provenance.start(argv)
     layout = layout_in_metres(catalogue.load(args.layout), args.edge)
     _, _, S_nom, _ = layout_matrices(layout)
+    levels = [
+        (kind, level)
+        for kind, values in (("position", POSITION_MM), ("angle", ANGLE_MRAD), ("axis", ANGLE_MRAD))
+        for level in values
+    ]
+    engine = Engine.from_args(args)  # where the draws go (docs/sweep.md)
+    per_level = engine.map(level_draws, [(layout, k, v, args.draws, S_nom) for k, v in levels])
     rows = []
-    for kind, levels in (("position", POSITION_MM), ("angle", ANGLE_MRAD), ("axis", ANGLE_MRAD)):
-        for level in levels:
-            if kind == "position":
-                model = SensorModel.ideal().replace(mount_position_std_m=level * 1e-3)
-            elif kind == "angle":
-                model = SensorModel.ideal().replace(mount_angle_std_rad=level * 1e-3)
-            else:
-                model = SensorModel.ideal().replace(misalignment_std_rad=level * 1e-3)
-            draws = []
-            for seed in range(args.draws):
-                pos, dirs = model.true_geometry(layout, np.random.default_rng(seed))
-                draws.append(metrics(layout, pos, dirs, S_nom))
-            row = {"kind": kind, "level": level, "unit": "mm" if kind == "position" else "mrad"}
-            for key in draws[0]:
-                values = np.array([d[key] for d in draws])
-                row[key] = float(np.median(values))
-                row[key + "_p90"] = float(np.percentile(values, 90))
-            rows.append(row)
-            print(row)
+    for (kind, level), draws in zip(levels, per_level):
+        row = {"kind": kind, "level": level, "unit": "mm" if kind == "position" else "mrad"}
+        for key in draws[0]:
+            values = np.array([d[key] for d in draws])
+            row[key] = float(np.median(values))
+            row[key + "_p90"] = float(np.percentile(values, 90))
+        rows.append(row)
+        print(row)
 
     # Check: the simulator, static and level, ideal sensors but the same mounting draws.
-    checks = []
-    for seed in range(3):
-        model = SensorModel.ideal().replace(mount_angle_std_rad=2e-3, mount_position_std_m=0.2e-3)
-        run = simulate(layout, "static", HORIZON_S, 100.0, seed, model)
-        est = estimate(layout, run.readings, 100.0)
-        pos, dirs = model.true_geometry(layout, np.random.default_rng(seed))
-        pred = metrics(layout, pos, dirs, S_nom)["rate_error_30s_dps"]
-        checks.append(
-            {
-                "seed": seed,
-                "simulated_dps": float(math.degrees(np.linalg.norm(est.w[-1]))),
-                "predicted_dps": pred,
-            }
-        )
+    checks = engine.map(simulation_check, [(layout, seed, S_nom) for seed in range(3)])
+    engine.close()
     summary = {
         "layout": layout.name,
         "edge_m": args.edge,

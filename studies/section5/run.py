@@ -1,6 +1,7 @@
 """Section 5 of Hoseini & Moradi (2017): the 30-s rotating-table run, and the 30-deg/h claim.
 
 Run:  .venv/bin/python studies/section5/run.py  [--edge 0.05] [--seeds 100] [--out results/section5]
+      [--workers N | --scheduler tcp://HOST:PORT]   (the Monte Carlo on Dask, docs/sweep.md)
 
 Writes the counterparts of Figs 6-11, a Monte Carlo figure, ``summary.json`` and
 ``summary.md`` under the output folder (each file atomically).  Everything is
@@ -24,6 +25,7 @@ from gfopt import catalogue
 from gfopt._atomic import write_text_atomic
 from gfopt.export.plot import save_figure
 from gfopt.study import provenance
+from gfopt.sweep import Engine, add_engine_arguments
 from gfopt.simulate import (
     GRAVITY,
     SensorModel,
@@ -86,6 +88,17 @@ def errors_at_end(run, est, nav) -> dict[str, float]:
     }
 
 
+def end_errors(layout, seed: int, bias: np.ndarray, estimator: str = "linear") -> dict[str, float]:
+    """One Monte Carlo run, reduced to its errors at the end (a task of the engine)."""
+    return errors_at_end(*one_run(layout, seed, bias, estimator=estimator))
+
+
+def rate_error_deg_s(layout, seed: int, bias: np.ndarray) -> np.ndarray:
+    """One Monte Carlo run's rate error about z against the tachometer, deg/s."""
+    r, e, _ = one_run(layout, seed, bias)
+    return np.degrees(e.w[:, 2] - r.reference["tachometer"])
+
+
 def rest_bias(run, est) -> np.ndarray:
     """The paper's Table 1 procedure: mean p over the rest intervals minus gravity there (mg)."""
     rest = np.abs(run.reference["command"]) == 0
@@ -98,6 +111,7 @@ def main(argv=None) -> None:
     parser.add_argument("--edge", type=float, default=0.05, help="cube edge, m")
     parser.add_argument("--seeds", type=int, default=100, help="Monte Carlo runs")
     parser.add_argument("--out", type=Path, default=Path("results/section5"))
+    add_engine_arguments(parser)
     args = parser.parse_args(argv)
     out: Path = args.out
     record = provenance.start(argv)
@@ -213,11 +227,13 @@ def main(argv=None) -> None:
     beta_sd = sigma_b * np.sqrt(np.sum(S[:3] ** 2, 1))  # rad/s^2 per axis
 
     # -- Monte Carlo over seeds (noise + quantisation + Table 1 bias) ------------------------
-    ends = [errors_at_end(*one_run(layout, s, bias)) for s in range(args.seeds)]
-    ends_aug = [
-        errors_at_end(*one_run(layout, s, bias, estimator="augmented"))
-        for s in range(min(args.seeds, 30))
-    ]
+    engine = Engine.from_args(args)  # where the runs go (docs/sweep.md)
+    ends = engine.map(end_errors, [(layout, s, bias) for s in range(args.seeds)])
+    ends_aug = engine.map(
+        end_errors, [(layout, s, bias, "augmented") for s in range(min(args.seeds, 30))]
+    )
+    traces = engine.map(rate_error_deg_s, [(layout, s, bias) for s in range(min(args.seeds, 20))])
+    engine.close()
     rate_end = np.array([e["rate_error_z"] for e in ends])
     angle_end = np.array([e["angle_error_z"] for e in ends])
     pos_end = np.array([e["position_error_norm"] for e in ends])
@@ -230,9 +246,8 @@ def main(argv=None) -> None:
     sd_angle_pred = sd_wdot * math.sqrt(h) * DURATION**1.5 / math.sqrt(3)
 
     fig, ax = plt.subplots(figsize=(8, 3.8))
-    for s in range(min(args.seeds, 20)):
-        r, e, _ = one_run(layout, s, bias)
-        ax.plot(t, np.degrees(e.w[:, 2] - r.reference["tachometer"]), lw=0.5, color="0.6")
+    for trace in traces:
+        ax.plot(t, trace, lw=0.5, color="0.6")
     env = np.degrees(sd_wdot[2] * np.sqrt(t * h))
     ax.plot(t, env, "r", lw=1.2, label="±1 sd predicted from S and the noise")
     ax.plot(t, -env, "r", lw=1.2)
