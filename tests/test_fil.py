@@ -226,3 +226,55 @@ def test_missing_samples_span_the_gap_with_the_true_step():
     dropped = reference_estimates(layout_m, counts[~missing], 100.0)
     last = np.flatnonzero(~missing)[-1]
     assert np.abs(dropped[-1, 3:6] - s.estimates[last, 3:6]).max() > 100 * report.errors["w"]["max"]
+
+
+@needs_qemu
+def test_qemu_board_reports_a_simulated_sensor_fault_through_the_protocol():
+    """QEMU with four simulated ADXL345 behind the real driver and chip layer:
+    chip 1 fails 10 of every 50 reads; the hello, the MEASURED bitmaps, the
+    missing estimates and the per-chip STATS all say so."""
+    from gfopt.fil.boards import _open_qemu
+    from gfopt.fil.harness import _Link, _request, handshake, reset
+    from gfopt.fil.protocol import (EST_MISSING, MODE_SENSORS, MSG, encode_frame,
+                                    parse_estimate, parse_stats)
+    from gfopt.export.c_header import render_c_header
+    from gfopt.firmware import build
+
+    header = render_c_header(load("hm2017-proposed"), edge_m=0.05, fixed_point=True)
+    elf = build("qemu", header, defines={
+        "GFOPT_UART_BAUD": "115200u", "GFOPT_APP_MAX_SENSORS": "12", "GFOPT_QEMU_SENSORS": "1",
+        "GFOPT_QEMU_FAULT_CHIP": "1u", "GFOPT_QEMU_FAULT_PERIOD": "50u",
+        "GFOPT_QEMU_FAULT_FROM": "20u", "GFOPT_QEMU_FAULT_TO": "30u"}).program
+    with _open_qemu(elf, 115200) as dev:
+        link = _Link(dev, None)
+        hello, _ = handshake(link, probes=0)
+        assert (hello.n_chips, hello.chips_present) == (4, 0b1111)
+        stats = []
+        measured, estimates = {}, {}
+        assert reset(link, MODE_SENSORS, seq=0) == 0
+        link.send(encode_frame(MSG.STATS_REQ, 1))
+        deadline = time.monotonic() + 20
+        while len(stats) < 2 and time.monotonic() < deadline:
+            for frame in link.receive(0.05):
+                if frame.type == MSG.STATS:
+                    stats.append((parse_stats(frame.payload), len(measured)))
+                elif frame.type == MSG.MEASURED and stats:
+                    measured[frame.seq] = frame.payload[0]
+                elif frame.type == MSG.ESTIMATE and stats:
+                    estimates[frame.seq] = parse_estimate(frame.payload)[0]
+            if stats and len(measured) >= 120 and len(stats) == 1:
+                link.send(encode_frame(MSG.STATS_REQ, 2))
+        assert len(stats) == 2, "no second STATS frame"
+        (first, _), (second, n) = stats
+        seqs = sorted(measured)[:n]
+        bad = [s for s in seqs if measured[s] != 0b1111]
+        assert bad and all(measured[s] == 0b1101 for s in bad)
+        assert 20 <= len(bad) <= 0.3 * len(seqs)
+        c0, c1 = first.chips[1], second.chips[1]
+        assert c1.errors - c0.errors == len(bad) and c1.last_error == 1
+        # Set up again before the read after each failure (the last may fall after).
+        assert len(bad) - 1 <= c1.recoveries - c0.recoveries <= len(bad)
+        assert all(second.chips[k].errors == 0 for k in (0, 2, 3))
+        assert all(estimates[s] & EST_MISSING for s in bad if s in estimates)
+        assert second.missing - first.missing == len(bad)
+        _request(link, MSG.HELLO, 9, MSG.HELLO_REPLY, attempts=20, wait=0.25, what="hello")

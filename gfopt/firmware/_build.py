@@ -51,7 +51,8 @@ _LPC1768 = ["boards/lpc1768/board_lpc1768.c", "boards/lpc1768/lpc1768_clock.c",
 _QEMU = ["boards/qemu/startup_mps2_an385.c"]
 _SOURCES = {
     "host": _FIRMWARE + ["boards/host/board_host.c"],
-    "qemu": _FIRMWARE + _CORTEX_M + _QEMU + ["boards/qemu/board_qemu.c"],
+    "qemu": _FIRMWARE + _CORTEX_M + _QEMU + ["src/adxl345.c", "src/gfopt_sensors.c",
+                                             "boards/qemu/adxl345_sim.c", "boards/qemu/board_qemu.c"],
     "lpc1768": _FIRMWARE + _CORTEX_M + ["boards/lpc1768/startup_lpc1768.c"] + _LPC1768,
     "host-lpc-model": _LPC1768 + ["src/gfopt_app.c", "src/gfopt_estimator.c", "src/gfopt_protocol.c",
                                   "src/gfopt_layout_config.c", "boards/model/lpc17xx_model.c"],

@@ -1,8 +1,41 @@
 /* QEMU mps2-an385 board: Cortex-M3 with a CMSDK APB UART0 standing in for the
  * LPC1768's UART0. Polled; QEMU holds bytes back while the one-byte receive
- * buffer is full, so none are lost. */
+ * buffer is full, so none are lost.
+ *
+ * Built with GFOPT_QEMU_SENSORS, it also has four simulated ADXL345
+ * (adxl345_sim.c) read through the real ADXL345 driver and chip layer at a
+ * SysTick sample clock, with a scripted fault: a sensor fault reported through
+ * the real protocol. */
 #include "gfopt_board.h"
 #include "gfopt_protocol.h"
+
+#ifdef GFOPT_QEMU_SENSORS
+#include "adxl345_sim.h"
+#include "gfopt_layout.h"
+#include "gfopt_sensors.h"
+
+#define SYST_CSR (*(volatile uint32_t *)0xE000E010u)
+#define SYST_RVR (*(volatile uint32_t *)0xE000E014u)
+#define SYST_CVR (*(volatile uint32_t *)0xE000E018u)
+#define SYST_ENABLE (1u << 0)
+#define SYST_TICKINT (1u << 1)
+#define SYST_CPU_CLOCK (1u << 2)
+#define CPU_CLOCK_HZ 25000000u
+
+#if GFOPT_NUM_CHIPS > ADXL345_SIM_CHIPS
+#error "the simulated sensors are four ADXL345 on two buses"
+#endif
+
+static gfopt_sensors_t sensors;
+static volatile uint8_t sample_due;
+
+void SysTick_Handler(void);
+void SysTick_Handler(void)
+{
+    adxl345_sim_tick();
+    sample_due = 1u;
+}
+#endif
 
 #define UART0_BASE 0x40004000u
 #define UART_DATA (*(volatile uint32_t *)(UART0_BASE + 0x00u))
@@ -24,6 +57,14 @@ void board_init(void)
 {
     UART_BAUDDIV = APB_CLOCK_HZ / GFOPT_UART_BAUD;
     UART_CTRL = CTRL_TX_EN | CTRL_RX_EN;
+#ifdef GFOPT_QEMU_SENSORS
+    adxl345_sim_init();
+    (void)gfopt_sensors_init(&sensors, GFOPT_NUM_CHIPS, adxl345_sim_buses,
+                             adxl345_rate_code(GFOPT_SAMPLE_RATE_HZ));
+    SYST_RVR = (uint32_t)((float)CPU_CLOCK_HZ / GFOPT_SAMPLE_RATE_HZ + 0.5f) - 1u;
+    SYST_CVR = 0u;
+    SYST_CSR = SYST_ENABLE | SYST_TICKINT | SYST_CPU_CLOCK;
+#endif
 }
 
 int board_read_byte(void)
@@ -47,9 +88,36 @@ void board_write(const uint8_t *data, size_t len)
 /* The UART is polled (no interrupt would end a wait for interrupt). */
 void board_idle(void) {}
 
+uint8_t board_id(void) { return GFOPT_BOARD_QEMU; }
+
+#ifdef GFOPT_QEMU_SENSORS
+uint8_t board_chip_count(void) { return GFOPT_NUM_CHIPS; }
+uint8_t board_chips_present(void) { return sensors.present; }
+int board_sample_due(void)
+{
+    if (sample_due) {
+        sample_due = 0u;
+        return 1;
+    }
+    return 0;
+}
+uint8_t board_read_sensors(int16_t *counts)
+{
+    int16_t raw[GFOPT_NUM_CHIPS][3];
+    unsigned i;
+    const uint8_t read = gfopt_sensors_read(&sensors, raw);
+    for (i = 0; i < GFOPT_NUM_SENSORS; ++i) {
+        const gfopt_channel_t *ch = &gfopt_chip_map[i];
+        if (read & (1u << ch->chip)) {
+            counts[i] = (int16_t)(ch->sign * raw[ch->chip][ch->axis]);
+        }
+    }
+    return read;
+}
+const gfopt_chip_stats_t *board_chip_stats(unsigned chip) { return &sensors.stats[chip]; }
+#else
 static const gfopt_chip_stats_t no_chip;
 
-uint8_t board_id(void) { return GFOPT_BOARD_QEMU; }
 uint8_t board_chip_count(void) { return 0; }
 uint8_t board_chips_present(void) { return 0; }
 int board_sample_due(void) { return 0; }
@@ -63,6 +131,7 @@ const gfopt_chip_stats_t *board_chip_stats(unsigned chip)
     (void)chip;
     return &no_chip;
 }
+#endif
 void board_reset_info(gfopt_reset_info_t *info)
 {
     info->cause = 0; /* the AN385 has no reset-source register */
