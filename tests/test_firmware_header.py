@@ -190,3 +190,36 @@ def test_header_estimator_inverts_J(seed, n, edge):
 def test_every_catalogue_entry_renders():
     for name in names():
         assert "GFOPT_NUM_SENSORS" in render_c_header(load(name), edge_m=EDGE)
+
+
+def test_header_decoupling_uses_the_geometry_tolerance():
+    """A part that gfopt.geometry calls decoupled (residual within its one tolerance)
+    is written with exact zeros, so the firmware skips it; one that is not, is not."""
+    from gfopt.export.c_header import layout_coefficients
+    from gfopt.geometry import coupling_matrix, decoupled_parts
+
+    base = load("hm2017-proposed").scaled_to(0.05, "m")
+    for shift, decoupled in ((2e-12, True), (1e-6, False)):
+        positions = np.array(base.positions)
+        chip = [i for i, c in enumerate(base.chips) if c == base.chips[0]]
+        positions[chip, 0] -= np.sign(positions[chip, 0]) * shift  # a chip moved inward
+        moved = base.replace(positions=positions)
+        C_float = np.asarray(coupling_matrix(moved.positions, moved.directions))
+        assert decoupled_parts(C_float, moved.positions) == (decoupled, decoupled)
+        if decoupled:
+            assert np.abs(C_float).max() > 1e-13  # not round-off: a real, tiny coupling
+        _, C = layout_coefficients(moved)
+        assert bool(np.all(C == 0.0)) is decoupled
+
+
+def test_header_comes_from_the_shipped_template():
+    from importlib import resources
+
+    template = resources.files("gfopt.export").joinpath("templates", "gfopt_layout.h.in")
+    text = template.read_text()
+    assert "${estimator_rows}" in text and "#ifndef ${guard}" in text
+    header = render_c_header(load("hm2017-a1"), edge_m=0.05)
+    assert "$" not in header
+    # Every fixed line of the template is in the header as written.
+    fixed = [line for line in text.splitlines() if "$" not in line]
+    assert all(line in header.splitlines() for line in fixed)

@@ -28,11 +28,14 @@ from __future__ import annotations
 import math
 import os
 import re
+import string
 from collections.abc import Mapping, Sequence
+from importlib import resources
 from typing import Any
 
 import numpy as np
 
+from gfopt import units
 from gfopt._atomic import write_text_atomic
 from gfopt.errors import GfoptError
 from gfopt.layout import Layout
@@ -50,14 +53,13 @@ __all__ = [
 ]
 
 #: ADXL345 full-resolution scale: 3.9 mg per LSB, in m/s^2 per LSB.
-ADXL345_LSB_MPS2 = 3.9e-3 * 9.80665
+ADXL345_LSB_MPS2 = units.mg_to_mps2(3.9)
 
 _AXES = ("X", "Y", "Z")
-#: Entries below this fraction of the matrix scale are round-off and written as 0.
+#: Entries of S below this fraction of its scale are round-off and written as 0.
 _SNAP = 1e-12
 _ROWS = ("wdot_x [rad/s^2]", "wdot_y [rad/s^2]", "wdot_z [rad/s^2]",
          "a_x [m/s^2]", "a_y [m/s^2]", "a_z [m/s^2]")
-_COLUMNS_Q = ("wx^2", "wy^2", "wz^2", "wx*wy", "wx*wz", "wy*wz")
 
 
 class ChipChannel(tuple):
@@ -150,7 +152,7 @@ def metric_layout(layout: Layout, edge_m: float | None) -> Layout:
     if layout.length_unit == "normalised":
         raise GfoptError("layout is normalised (L/2 = 1); give the cube edge in metres",
                          where="--edge")
-    scale = {"m": 1.0, "cm": 1e-2, "mm": 1e-3, "in": 0.0254}[layout.length_unit]
+    scale = units.metres_per(layout.length_unit)
     if scale == 1.0:
         return layout
     edge = None if layout.cube_edge is None else layout.cube_edge * scale
@@ -158,22 +160,30 @@ def metric_layout(layout: Layout, edge_m: float | None) -> Layout:
 
 
 def layout_coefficients(layout: Layout, edge_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """(S (6, N), C (6, 6)) in SI units, float64, for `layout` on a cube of edge `edge_m`."""
-    from gfopt.geometry import centripetal_matrix, estimator_matrix, regression_matrix
+    """(S (6, N), C (6, 6)) in SI units, float64, for `layout` on a cube of edge `edge_m`.
+
+    An entry of C at or below the decoupling tolerance of its part
+    (:func:`gfopt.geometry.coupling_tolerance`, the one tolerance gfopt decides
+    decoupling with) is written as an exact zero, so the firmware skips exactly
+    the terms that gfopt calls decoupled.  Entries of S below 1e-12 of S's
+    scale are round-off and written as zeros too (no decoupling decision).
+
+    Raises:
+        GfoptError: J has rank below 6 (the message names what is not observed).
+    """
+    from gfopt.geometry import (centripetal_matrix, check_rank, coupling_tolerance,
+                                estimator_matrix, regression_matrix)
 
     metric = metric_layout(layout, edge_m)
     J = np.asarray(regression_matrix(metric.positions, metric.directions))
-    if np.linalg.matrix_rank(J) < 6:
-        raise GfoptError("regression matrix J has rank below 6; no estimator exists",
-                         where=layout.name)
+    check_rank(J, layout.name)
     S = np.asarray(estimator_matrix(J))
     K = np.asarray(centripetal_matrix(metric.positions, metric.directions))
     C = S @ K
-    # Round-off (1e-16 relative) would hide exact zeros: a decoupled layout's
-    # firmware skips the recursive terms only when its rows are exactly zero.
     s_tol = _SNAP * float(np.max(np.abs(S)))
-    c_tol = s_tol * max(float(np.max(np.abs(K))), 1e-300)
-    return np.where(np.abs(S) < s_tol, 0.0, S), np.where(np.abs(C) < c_tol, 0.0, C)
+    tol_angular, tol_linear = coupling_tolerance(metric.positions)
+    c_tol = np.array([tol_angular] * 3 + [tol_linear] * 3)[:, None]
+    return np.where(np.abs(S) < s_tol, 0.0, S), np.where(np.abs(C) <= c_tol, 0.0, C)
 
 
 def fixed_point_frac_bits(matrix: np.ndarray) -> int:
@@ -231,17 +241,38 @@ def _float_literal(x: float) -> str:
     return text + "f"
 
 
-def _matrix(name: str, ctype: str, matrix: np.ndarray, fmt, row_names, cols: str) -> list[str]:
-    lines = [f"static const {ctype} {name}[6][{cols}] = {{"]
-    for r, row in enumerate(matrix):
-        body = ", ".join(fmt(v) for v in row)
-        lines.append(f"    {{{body}}}, /* {row_names[r]} */")
-    lines.append("};")
-    return lines
+def _rows(matrix: np.ndarray, fmt) -> str:
+    """Matrix rows as C initialisers, one per line, each named in a comment."""
+    return "\n".join(f"    {{{', '.join(fmt(v) for v in row)}}}, /* {_ROWS[r]} */"
+                     for r, row in enumerate(matrix))
 
 
 def _guard(name: str) -> str:
     return "GFOPT_LAYOUT_" + re.sub(r"[^A-Za-z0-9]", "_", name).upper() + "_H"
+
+
+def _template(name: str) -> string.Template:
+    """A header template shipped with the package (``gfopt/export/templates/``)."""
+    text = resources.files("gfopt.export").joinpath("templates", name).read_text()
+    return string.Template(text)
+
+
+def _int32_literal(v: int) -> str:
+    return f"{int(v)}" if v != -(2**31) else "INT32_MIN"
+
+
+def _fixed_point_block(metric: Layout, S: np.ndarray, C: np.ndarray,
+                       sample_rate_hz: float) -> str:
+    counts = S * ADXL345_LSB_MPS2
+    fs, fc, fn = (fixed_point_frac_bits(m) for m in (S, C, counts))
+    rate_bits, rate_max = fixed_point_rate_format(metric, S, C, sample_rate_hz)
+    return _template("gfopt_layout_fixed.h.in").substitute(
+        estimator_frac_bits=fs, centripetal_frac_bits=fc, counts_frac_bits=fn,
+        rate_frac_bits=rate_bits, rate_max=_float_literal(rate_max),
+        estimator_q_rows=_rows(_quantise(S, fs), _int32_literal),
+        centripetal_q_rows=_rows(_quantise(C, fc), _int32_literal),
+        estimator_counts_q_rows=_rows(_quantise(counts, fn), _int32_literal),
+    )
 
 
 def render_c_header(
@@ -253,6 +284,9 @@ def render_c_header(
     chip_map: Mapping[str, Any] | None = None,
 ) -> str:
     """The C99 header for `layout` on a cube of edge `edge_m` metres.
+
+    The text comes from ``templates/gfopt_layout.h.in`` (and
+    ``gfopt_layout_fixed.h.in`` with `fixed_point`), filled in here.
 
     Args:
         layout: the layout; a normalised one needs `edge_m`.
@@ -278,109 +312,31 @@ def render_c_header(
     metric = metric_layout(layout, edge_m)
     S, C = layout_coefficients(metric)
     channels = chip_channels(layout, chip_map)
-    n = layout.n_sensors
-    n_chips = max(ch.chip for ch in channels) + 1
-    guard = _guard(layout.name)
-    edge_text = "none" if metric.cube_edge is None else f"{metric.cube_edge:.9g} m"
-    lines = [
-        f"/* Generated by gfopt {gfopt.__version__}: do not edit.",
-        f" * Layout: {layout.name} ({n} signals, {len(layout.chip_ids)} chips)",
-        f" * Layout content hash (sha256 of the geometry as given): {layout.content_hash()}",
-        f" * Cube edge: {edge_text}",
-        f" * Geometry hash in metres (sha256, sent in the hello frame): {metric.content_hash()}",
-        " *",
-        " * Estimator (least squares, SI units):",
-        " *   [wdot; p] = S a - C q(w)",
-        " *   a    readings, m/s^2, one per signal in gfopt_sensor_ids order",
-        " *   wdot angular acceleration, rad/s^2; w angular rate, rad/s",
-        " *   p    specific force at the block origin, m/s^2",
-        " *   q(w) = (wx^2, wy^2, wz^2, wx*wy, wx*wz, wy*wz), rad^2/s^2",
-        " * Rows of gfopt_estimator and gfopt_centripetal: wdot_x, wdot_y, wdot_z, a_x, a_y, a_z.",
-        " * Columns of gfopt_estimator: signals in gfopt_sensor_ids order.",
-        " * Columns of gfopt_centripetal: q(w) in the order above.",
-        " */",
-        f"#ifndef {guard}",
-        f"#define {guard}",
-        "",
-        "#include <stdint.h>",
-        "",
-        f"#define GFOPT_LAYOUT_NAME \"{layout.name}\"",
-        f"#define GFOPT_LAYOUT_HASH \"{layout.content_hash()}\"",
-        f"#define GFOPT_GEOMETRY_HASH \"{metric.content_hash()}\"",
-        "/* First 8 bytes of the geometry hash (the layout at this cube size, in metres), as",
-        " * sent in the protocol's hello frame so the host can check what the board runs. */",
-        "#define GFOPT_GEOMETRY_HASH_BYTES {"
-        + ", ".join(f"0x{b:02x}u" for b in bytes.fromhex(metric.content_hash()[:16])) + "}",
-        f"#define GFOPT_NUM_SENSORS {n}",
-        f"#define GFOPT_NUM_CHIPS {n_chips}",
-        f"#define GFOPT_SAMPLE_RATE_HZ {_float_literal(sample_rate_hz)} /* Hz */",
-        f"#define GFOPT_CUBE_EDGE_M {_float_literal(metric.cube_edge or 0.0)} /* m (0: not a cube) */",
-        "/* ADXL345 full resolution: 3.9 mg per LSB, in m/s^2 per LSB. */",
-        f"#define GFOPT_COUNT_TO_MPS2 {_float_literal(ADXL345_LSB_MPS2)}",
-        "",
-        "/* Signal ids, in the order of the estimator's columns. */",
-        "static const char *const gfopt_sensor_ids[GFOPT_NUM_SENSORS] = {",
-        "    " + ", ".join(f'"{s}"' for s in layout.ids),
-        "};",
-        "",
-        "/* Estimator S, 6 x N: rows wdot (rad/s^2 per m/s^2, i.e. 1/m) then a (dimensionless). */",
-    ]
-    lines += _matrix("gfopt_estimator", "float", S, _float_literal, _ROWS, "GFOPT_NUM_SENSORS")
-    lines += [
-        "",
-        "/* Coupling C = S K, 6 x 6: columns q(w) = (wx^2, wy^2, wz^2, wx*wy, wx*wz, wy*wz);",
-        " * rows wdot (dimensionless) then a (m). All-zero rows 0-2 (3-5): the angular",
-        " * (linear) part is non-recursive. */",
-    ]
-    lines += _matrix("gfopt_centripetal", "float", C, _float_literal, _ROWS, "6")
-    lines += [
-        "",
-        "/* Wiring: signal i = sign * raw register (0 = DATAX, 1 = DATAY, 2 = DATAZ) of ADXL345",
-        " * number chip. Chip k is on I2C bus k / 2 (bus 0 = I2C1 P0.0/P0.1, bus 1 = I2C2",
-        " * P0.10/P0.11) at address 0x53 (k even, ALT ADDRESS low) or 0x1D (k odd). For a",
-        " * triaxial chip, its X/Y/Z registers are the chip's elements j = 1, 2, 3 in layout",
-        " * order, whose directions already give the mounting rotation. */",
-        "typedef struct { uint8_t chip; uint8_t axis; int8_t sign; } gfopt_channel_t;",
-        "static const gfopt_channel_t gfopt_chip_map[GFOPT_NUM_SENSORS] = {",
-    ]
-    for sensor, ch in zip(layout.ids, channels):
-        lines.append(f"    {{{ch.chip}u, {ch.axis}u, {ch.sign:+d}}}, /* {sensor} = "
-                     f"{'+' if ch.sign > 0 else '-'}chip {ch.chip} {_AXES[ch.axis]} */")
-    lines.append("};")
-    if fixed_point:
-        counts = S * ADXL345_LSB_MPS2
-        fs, fc, fn = (fixed_point_frac_bits(m) for m in (S, C, counts))
-        lines += [
-            "",
-            "/* Fixed point: each matrix as int32 in Q(F): value = entry / 2^F. */",
-            f"#define GFOPT_ESTIMATOR_Q_FRAC_BITS {fs}",
-            f"#define GFOPT_CENTRIPETAL_Q_FRAC_BITS {fc}",
-            f"#define GFOPT_ESTIMATOR_COUNTS_Q_FRAC_BITS {fn}",
-            "#define GFOPT_HAVE_FIXED_POINT 1",
-            "/* S in Q(GFOPT_ESTIMATOR_Q_FRAC_BITS), SI units as gfopt_estimator. */",
-        ]
-        rate_bits, rate_max = fixed_point_rate_format(metric, S, C, sample_rate_hz)
-        lines += [
-            "/* Fixed-point estimator (the firmware's raw-count path): w in",
-            f" * Q(GFOPT_FIXED_RATE_FRAC_BITS) int32, |w| <= GFOPT_FIXED_RATE_MAX (4 x the rate at",
-            " * which the outermost element reads 16 g); wdot, p and S a in",
-            " * Q(2 * GFOPT_FIXED_RATE_FRAC_BITS) int64. */",
-            f"#define GFOPT_FIXED_RATE_FRAC_BITS {rate_bits}",
-            f"#define GFOPT_FIXED_RATE_MAX {_float_literal(rate_max)} /* rad/s */",
-        ]
-        fmt = lambda v: f"{int(v)}" if v != -(2**31) else "INT32_MIN"  # noqa: E731
-        lines += _matrix("gfopt_estimator_q", "int32_t", _quantise(S, fs), fmt, _ROWS,
-                         "GFOPT_NUM_SENSORS")
-        lines.append("/* C in Q(GFOPT_CENTRIPETAL_Q_FRAC_BITS), SI units as gfopt_centripetal. */")
-        lines += _matrix("gfopt_centripetal_q", "int32_t", _quantise(C, fc), fmt, _ROWS, "6")
-        lines += [
-            "/* S scaled to raw ADXL345 counts, Q(GFOPT_ESTIMATOR_COUNTS_Q_FRAC_BITS):",
-            " * [wdot; p] = (sum_i entry * counts_i) / 2^F - C q(w). */",
-        ]
-        lines += _matrix("gfopt_estimator_counts_q", "int32_t", _quantise(counts, fn), fmt,
-                         _ROWS, "GFOPT_NUM_SENSORS")
-    lines += ["", f"#endif /* {guard} */", ""]
-    return "\n".join(lines)
+    chip_lines = "\n".join(
+        f"    {{{ch.chip}u, {ch.axis}u, {ch.sign:+d}}}, /* {sensor} = "
+        f"{'+' if ch.sign > 0 else '-'}chip {ch.chip} {_AXES[ch.axis]} */"
+        for sensor, ch in zip(layout.ids, channels))
+    geometry_hash = metric.content_hash()
+    return _template("gfopt_layout.h.in").substitute(
+        version=gfopt.__version__,
+        name=layout.name,
+        n_sensors=layout.n_sensors,
+        n_layout_chips=len(layout.chip_ids),
+        n_chips=max(ch.chip for ch in channels) + 1,
+        layout_hash=layout.content_hash(),
+        geometry_hash=geometry_hash,
+        geometry_hash_bytes=", ".join(f"0x{b:02x}u" for b in bytes.fromhex(geometry_hash[:16])),
+        edge_text="none" if metric.cube_edge is None else f"{metric.cube_edge:.9g} m",
+        guard=_guard(layout.name),
+        sample_rate=_float_literal(sample_rate_hz),
+        cube_edge=_float_literal(metric.cube_edge or 0.0),
+        count_to_mps2=_float_literal(ADXL345_LSB_MPS2),
+        sensor_ids=", ".join(f'"{sid}"' for sid in layout.ids),
+        estimator_rows=_rows(S, _float_literal),
+        centripetal_rows=_rows(C, _float_literal),
+        chip_map_rows=chip_lines,
+        fixed_point=_fixed_point_block(metric, S, C, sample_rate_hz) if fixed_point else "",
+    )
 
 
 def write_c_header(layout: Layout, path: str | os.PathLike[str], **options: Any) -> None:
