@@ -1,7 +1,7 @@
 """Does GDOP predict estimation error?  A seeded Monte Carlo over layouts.
 
 Run:  .venv/bin/python studies/gdop_vs_error/run.py  [--seeds 20] [--duration 10] [--edge 0.05]
-      [--out results/gdop_vs_error]
+      [--out results/gdop_vs_error] [--workers N | --scheduler tcp://HOST:PORT]
 
 Every catalogue layout, and every layout file (``*.json``) under
 ``results/search/`` if that folder exists, is put on the same cube (edge
@@ -31,6 +31,7 @@ from gfopt._atomic import write_text_atomic
 from gfopt.errors import GfoptError
 from gfopt.export.plot import save_figure
 from gfopt.study import provenance
+from gfopt.sweep import Engine, add_engine_arguments
 from gfopt.interchange import read_layout
 from gfopt.simulate import (
     SensorModel,
@@ -64,46 +65,64 @@ def spearman(x, y) -> float:
     return float(np.corrcoef(rx, ry)[0, 1]) if len(x) > 2 else float("nan")
 
 
-def monte_carlo_errors(m, seeds: int, duration: float, model) -> dict:
-    """Recursive (and, where it applies, augmented) errors on the tumble over `seeds` seeds.
-
-    Returns the mean squared error norms per seed (``wdot``, ``w``, ``p`` over the
-    seeds that did not diverge, ``w_aug`` over all), the divergence count and the
-    recursion's growth rate along the seed-0 truth.
-    """
-    errs = {"wdot": [], "w": [], "p": [], "w_aug": []}
-    augmented = augmented_observability(m)[0]
-    diverged = 0
-    growth = []
+def seed_errors(m, seed: int, duration: float, model, augmented: bool) -> dict:
+    """One seed's run: the mean squared errors of the recursive (and augmented) estimate."""
+    out: dict = {}
     with np.errstate(all="ignore"):
-        for seed in range(seeds):
-            run = simulate(m, "tumble", duration, RATE, seed, model)
-            est = estimate(m, run.readings, RATE, estimator="recursive")
-            if seed == 0:
-                growth = recursion_growth_rate(m, run.w_true)
-            if augmented:
-                aug = estimate(m, run.readings, RATE, estimator="augmented")
-                errs["w_aug"].append(np.mean(np.sum((aug.w - run.w_true) ** 2, axis=1)))
-            if not np.all(np.isfinite(est.w)) or np.abs(est.w - run.w_true).max() > DIVERGED:
-                diverged += 1
-                continue
+        run = simulate(m, "tumble", duration, RATE, seed, model)
+        est = estimate(m, run.readings, RATE, estimator="recursive")
+        if seed == 0:
+            out["growth"] = recursion_growth_rate(m, run.w_true)
+        if augmented:
+            aug = estimate(m, run.readings, RATE, estimator="augmented")
+            out["w_aug"] = np.mean(np.sum((aug.w - run.w_true) ** 2, axis=1))
+        out["diverged"] = bool(
+            not np.all(np.isfinite(est.w)) or np.abs(est.w - run.w_true).max() > DIVERGED
+        )
+        if not out["diverged"]:
             for key, truth, value in (
                 ("wdot", run.wdot_true, est.wdot),
                 ("w", run.w_true, est.w),
                 ("p", run.p_true, est.p),
             ):
-                errs[key].append(np.mean(np.sum((value - truth) ** 2, axis=1)))
+                out[key] = np.mean(np.sum((value - truth) ** 2, axis=1))
+    return out
+
+
+def monte_carlo_errors(m, seeds: int, duration: float, model, engine: Engine) -> dict:
+    """Recursive (and, where it applies, augmented) errors on the tumble over `seeds` seeds.
+
+    Returns the mean squared error norms per seed (``wdot``, ``w``, ``p`` over the
+    seeds that did not diverge, ``w_aug`` over all), the divergence count and the
+    recursion's growth rate along the seed-0 truth.  The runs go where `engine`
+    sends them (docs/sweep.md).
+    """
+    errs = {"wdot": [], "w": [], "p": [], "w_aug": []}
+    augmented = augmented_observability(m)[0]
+    diverged = 0
+    growth = []
+    calls = [(m, seed, duration, model, augmented) for seed in range(seeds)]
+    for seed, one in enumerate(engine.map(seed_errors, calls)):
+        if seed == 0:
+            growth = one["growth"]
+        if augmented:
+            errs["w_aug"].append(one["w_aug"])
+        if one["diverged"]:
+            diverged += 1
+            continue
+        for key in ("wdot", "w", "p"):
+            errs[key].append(one[key])
     return {"errs": errs, "diverged": diverged, "growth": growth}
 
 
-def layout_row(label: str, layout, m, metrics, args, model) -> dict:
+def layout_row(label: str, layout, m, metrics, args, model, engine: Engine) -> dict:
     """One row of the table: the layout's metrics, its predicted and simulated errors.
 
     `m` is `layout` in metres; `metrics` its :func:`gfopt.analyse` (normalised).
     """
     _, _, S, _ = layout_matrices(m)
     var = model.noise_std(m, RATE) ** 2 + model.lsb**2 / 12
-    mc = monte_carlo_errors(m, args.seeds, args.duration, model)
+    mc = monte_carlo_errors(m, args.seeds, args.duration, model, engine)
     rms = {k: math.sqrt(np.mean(v)) if v else float("nan") for k, v in mc["errs"].items()}
     return {
         "layout": label,
@@ -224,9 +243,11 @@ def main(argv=None) -> None:
     parser.add_argument("--edge", type=float, default=0.05)
     parser.add_argument("--search", type=Path, default=Path("results/search"))
     parser.add_argument("--out", type=Path, default=Path("results/gdop_vs_error"))
+    add_engine_arguments(parser)
     args = parser.parse_args(argv)
     record = provenance.start(argv)
     model = SensorModel.adxl345()
+    engine = Engine.from_args(args)  # where the runs go (docs/sweep.md)
     rows = []
     for label, layout in candidate_layouts(args.search):
         try:
@@ -235,8 +256,9 @@ def main(argv=None) -> None:
         except GfoptError as exc:
             print(f"skip {label}: {exc}")
             continue
-        rows.append(layout_row(label, layout, m, metrics, args, model))
+        rows.append(layout_row(label, layout, m, metrics, args, model, engine))
         print(rows[-1])
+    engine.close()
     if not rows:
         raise SystemExit("no layouts")
     stats = rank_statistics(rows, args.seeds)

@@ -2,6 +2,7 @@
 
 Run:  .venv/bin/python studies/mounting_tolerance/run.py  [--draws 200] [--edge 0.05]
       [--layout hm2017-proposed] [--out results/mounting_tolerance]
+      [--workers N | --scheduler tcp://HOST:PORT]   (the draws on Dask, docs/sweep.md)
 
 Each chip (or single element) of the layout, on a cube of edge `--edge` m, is
 displaced by a random vector (std sigma_r per axis), or turned as a whole by a
@@ -43,6 +44,7 @@ from gfopt._atomic import write_text_atomic
 from gfopt.units import mm_to_m, mrad_to_rad
 from gfopt.export.plot import save_figure
 from gfopt.study import provenance
+from gfopt.sweep import Engine, add_engine_arguments
 from gfopt.simulate import (
     GRAVITY,
     SensorModel,
@@ -79,48 +81,56 @@ def metrics(layout, positions, directions, S_nom) -> dict[str, float]:
     }
 
 
-def sweep_levels(layout, S_nom, draws: int) -> list[dict]:
+def level_draws(layout, kind: str, level: float, n_draws: int, S_nom) -> list[dict[str, float]]:
+    """:func:`metrics` of `n_draws` seeded as-built geometries at one perturbation level."""
+    if kind == "position":
+        model = SensorModel.ideal().replace(mount_position_std_m=mm_to_m(level))
+    elif kind == "angle":
+        model = SensorModel.ideal().replace(mount_angle_std_rad=mrad_to_rad(level))
+    else:
+        model = SensorModel.ideal().replace(misalignment_std_rad=mrad_to_rad(level))
+    draws = []
+    for seed in range(n_draws):
+        pos, dirs = model.true_geometry(layout, np.random.default_rng(seed))
+        draws.append(metrics(layout, pos, dirs, S_nom))
+    return draws
+
+
+def sweep_levels(layout, S_nom, n_draws: int, engine: Engine) -> list[dict]:
     """Median and 90th percentile of each metric, per kind of mounting error and level."""
+    levels = [
+        (kind, level)
+        for kind, values in (("position", POSITION_MM), ("angle", ANGLE_MRAD), ("axis", ANGLE_MRAD))
+        for level in values
+    ]
+    per_level = engine.map(level_draws, [(layout, k, v, n_draws, S_nom) for k, v in levels])
     rows = []
-    for kind, levels in (("position", POSITION_MM), ("angle", ANGLE_MRAD), ("axis", ANGLE_MRAD)):
-        for level in levels:
-            if kind == "position":
-                model = SensorModel.ideal().replace(mount_position_std_m=mm_to_m(level))
-            elif kind == "angle":
-                model = SensorModel.ideal().replace(mount_angle_std_rad=mrad_to_rad(level))
-            else:
-                model = SensorModel.ideal().replace(misalignment_std_rad=mrad_to_rad(level))
-            found = []
-            for seed in range(draws):
-                pos, dirs = model.true_geometry(layout, np.random.default_rng(seed))
-                found.append(metrics(layout, pos, dirs, S_nom))
-            row = {"kind": kind, "level": level, "unit": "mm" if kind == "position" else "mrad"}
-            for key in found[0]:
-                values = np.array([d[key] for d in found])
-                row[key] = float(np.median(values))
-                row[key + "_p90"] = float(np.percentile(values, 90))
-            rows.append(row)
-            print(row)
+    for (kind, level), draws in zip(levels, per_level):
+        row = {"kind": kind, "level": level, "unit": "mm" if kind == "position" else "mrad"}
+        for key in draws[0]:
+            values = np.array([d[key] for d in draws])
+            row[key] = float(np.median(values))
+            row[key + "_p90"] = float(np.percentile(values, 90))
+        rows.append(row)
+        print(row)
     return rows
 
 
-def simulation_check(layout, S_nom) -> list[dict]:
-    """The simulator, static and level, ideal sensors but the same mounting draws, against the leak."""
-    checks = []
-    for seed in range(3):
-        model = SensorModel.ideal().replace(mount_angle_std_rad=2e-3, mount_position_std_m=0.2e-3)
-        run = simulate(layout, "static", HORIZON_S, 100.0, seed, model)
-        est = estimate(layout, run.readings, 100.0)
-        pos, dirs = model.true_geometry(layout, np.random.default_rng(seed))
-        pred = metrics(layout, pos, dirs, S_nom)["rate_error_30s_dps"]
-        checks.append(
-            {
-                "seed": seed,
-                "simulated_dps": float(math.degrees(np.linalg.norm(est.w[-1]))),
-                "predicted_dps": pred,
-            }
-        )
-    return checks
+def simulation_check(layout, seed: int, S_nom) -> dict[str, float]:
+    """The simulated rate error at 30 s of one static run with mounting errors, and the prediction.
+
+    The simulator, static and level, ideal sensors but the same mounting draws as :func:`metrics`.
+    """
+    model = SensorModel.ideal().replace(mount_angle_std_rad=2e-3, mount_position_std_m=0.2e-3)
+    run = simulate(layout, "static", HORIZON_S, 100.0, seed, model)
+    est = estimate(layout, run.readings, 100.0)
+    pos, dirs = model.true_geometry(layout, np.random.default_rng(seed))
+    pred = metrics(layout, pos, dirs, S_nom)["rate_error_30s_dps"]
+    return {
+        "seed": seed,
+        "simulated_dps": float(math.degrees(np.linalg.norm(est.w[-1]))),
+        "predicted_dps": pred,
+    }
 
 
 def markdown_table(layout, rows: list[dict], checks: list[dict], args) -> list[str]:
@@ -196,12 +206,15 @@ def main(argv=None) -> None:
     parser.add_argument("--edge", type=float, default=0.05)
     parser.add_argument("--layout", default="hm2017-proposed")
     parser.add_argument("--out", type=Path, default=Path("results/mounting_tolerance"))
+    add_engine_arguments(parser)
     args = parser.parse_args(argv)
     record = provenance.start(argv)
     layout = layout_in_metres(catalogue.load(args.layout), args.edge)
     _, _, S_nom, _ = layout_matrices(layout)
-    rows = sweep_levels(layout, S_nom, args.draws)
-    checks = simulation_check(layout, S_nom)
+    engine = Engine.from_args(args)  # where the draws go (docs/sweep.md)
+    rows = sweep_levels(layout, S_nom, args.draws, engine)
+    checks = engine.map(simulation_check, [(layout, seed, S_nom) for seed in range(3)])
+    engine.close()
     summary = {
         "layout": layout.name,
         "edge_m": args.edge,

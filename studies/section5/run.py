@@ -1,6 +1,7 @@
 """Section 5 of Hoseini & Moradi (2017): the 30-s rotating-table run, and the 30-deg/h claim.
 
 Run:  .venv/bin/python studies/section5/run.py  [--edge 0.05] [--seeds 100] [--out results/section5]
+      [--workers N | --scheduler tcp://HOST:PORT]   (the Monte Carlo on Dask, docs/sweep.md)
 
 Writes the counterparts of Figs 6-11, a Monte Carlo figure, ``summary.json`` and
 ``summary.md`` under the output folder (each file atomically).  Everything is
@@ -24,6 +25,7 @@ from gfopt import catalogue
 from gfopt._atomic import write_text_atomic
 from gfopt.export.plot import save_figure
 from gfopt.study import provenance
+from gfopt.sweep import Engine, add_engine_arguments
 from gfopt.units import RAD_S_TO_DEG_H, mg_to_mps2, mps2_to_mg
 from gfopt.simulate import (
     GRAVITY,
@@ -85,6 +87,17 @@ def errors_at_end(run, est, nav) -> dict[str, float]:
             for j, a in enumerate("xyz")
         },
     }
+
+
+def end_errors(layout, seed: int, bias: np.ndarray, estimator: str = "linear") -> dict[str, float]:
+    """One Monte Carlo run, reduced to its errors at the end (a task of the engine)."""
+    return errors_at_end(*one_run(layout, seed, bias, estimator=estimator))
+
+
+def rate_error_deg_s(layout, seed: int, bias: np.ndarray) -> np.ndarray:
+    """One Monte Carlo run's rate error about z against the tachometer, deg/s."""
+    r, e, _ = one_run(layout, seed, bias)
+    return np.degrees(e.w[:, 2] - r.reference["tachometer"])
 
 
 def rest_bias(run, est) -> np.ndarray:
@@ -181,13 +194,16 @@ def plot_position_error(run, nav, pred, out: Path) -> None:
           out / "fig11_position_error.png")  # fmt: skip
 
 
-def monte_carlo(layout, bias, S, seeds: int, out: Path) -> dict:
-    """Noise + quantisation + Table 1 bias over `seeds` seeds, the predicted random walk, Fig 12."""
-    ends = [errors_at_end(*one_run(layout, s, bias)) for s in range(seeds)]
-    ends_aug = [
-        errors_at_end(*one_run(layout, s, bias, estimator="augmented"))
-        for s in range(min(seeds, 30))
-    ]
+def monte_carlo(layout, bias, S, seeds: int, out: Path, engine: Engine) -> dict:
+    """Noise + quantisation + Table 1 bias over `seeds` seeds, the predicted random walk, Fig 12.
+
+    The runs go where `engine` sends them (docs/sweep.md); it returns them in call order.
+    """
+    ends = engine.map(end_errors, [(layout, s, bias) for s in range(seeds)])
+    ends_aug = engine.map(
+        end_errors, [(layout, s, bias, "augmented") for s in range(min(seeds, 30))]
+    )
+    traces = engine.map(rate_error_deg_s, [(layout, s, bias) for s in range(min(seeds, 20))])
     # Prediction of the rate random walk: S_w times the per-element noise (white noise
     # plus quantisation, LSB^2/12), integrated: sd(w(T)) = sd(wdot) sqrt(T h).
     h = 1 / RATE
@@ -195,13 +211,13 @@ def monte_carlo(layout, bias, S, seeds: int, out: Path) -> dict:
     var_el = model.noise_std(layout, RATE) ** 2 + model.lsb**2 / 12
     sd_wdot = np.sqrt((S[:3] ** 2) @ var_el)
 
+    t = np.arange(len(traces[0])) / RATE
     fig, ax = plt.subplots(figsize=(8, 3.8))
-    for s in range(min(seeds, 20)):
-        r, e, _ = one_run(layout, s, bias)
-        ax.plot(r.t, np.degrees(e.w[:, 2] - r.reference["tachometer"]), lw=0.5, color="0.6")
-    env = np.degrees(sd_wdot[2] * np.sqrt(r.t * h))
-    ax.plot(r.t, env, "r", lw=1.2, label="±1 sd predicted from S and the noise")
-    ax.plot(r.t, -env, "r", lw=1.2)
+    for trace in traces:
+        ax.plot(t, trace, lw=0.5, color="0.6")
+    env = np.degrees(sd_wdot[2] * np.sqrt(t * h))
+    ax.plot(t, env, "r", lw=1.2, label="±1 sd predicted from S and the noise")
+    ax.plot(t, -env, "r", lw=1.2)
     ax.set_ylabel("rate error (deg/s)")
     ax.legend(fontsize=8)
     title = f"Rate error about z, {min(seeds, 20)} seeds: a random walk, not a drift"
@@ -331,6 +347,7 @@ def main(argv=None) -> None:
     parser.add_argument("--edge", type=float, default=0.05, help="cube edge, m")
     parser.add_argument("--seeds", type=int, default=100, help="Monte Carlo runs")
     parser.add_argument("--out", type=Path, default=Path("results/section5"))
+    add_engine_arguments(parser)
     args = parser.parse_args(argv)
     out: Path = args.out
     record = provenance.start(argv)
@@ -347,7 +364,9 @@ def main(argv=None) -> None:
     plot_position_error(run, nav, pred, out)
     _, est_b, nav_b = one_run(layout, 0, bias, noise=False)
     bias_only = errors_at_end(run, est_b, nav_b)
-    mc = monte_carlo(layout, bias, S, args.seeds, out)
+    engine = Engine.from_args(args)  # where the runs go (docs/sweep.md)
+    mc = monte_carlo(layout, bias, S, args.seeds, out, engine)
+    engine.close()
 
     summary = {
         "layout": layout.name,
