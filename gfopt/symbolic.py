@@ -46,11 +46,13 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
-from collections.abc import Mapping
+import math
+from collections.abc import Callable, Mapping
 from fractions import Fraction
 
 import numpy as np
 import sympy as sp
+from sympy.core.mul import _keep_coeff
 
 from gfopt import _surds
 from gfopt._surds import Surd
@@ -113,7 +115,8 @@ def snap_value(value: float, tolerance: float = SNAP_TOL) -> tuple[sp.Expr, bool
         return sp.Integer(0), True
     for surd, root in zip(_SURDS, _ROOTS):
         ratio = Fraction(v / root).limit_denominator(_MAX_DENOMINATOR)
-        if abs(ratio.numerator) <= 10**6:
+        # A float pre-check (with slack for its rounding) spares building sympy numbers.
+        if abs(ratio.numerator) <= 10**6 and abs(float(ratio) * root - v) <= 2 * tolerance:
             candidate = sp.Rational(ratio.numerator, ratio.denominator) * surd
             if abs(float(candidate) - v) <= tolerance:
                 return candidate, True
@@ -206,33 +209,31 @@ def _centripetal_row(r: sp.Matrix, t: sp.Matrix) -> list[sp.Expr]:
     ]
 
 
-def _exact_matrices(geom: ExactGeometry) -> tuple[sp.Matrix, sp.Matrix, sp.Matrix, sp.Matrix]:
-    """Dimensionless (J_hat, K_hat, S_hat, C_hat) of exact geometry, in exact arithmetic.
-
-    ``S_hat = (J_hat^T J_hat)^-1 J_hat^T`` and ``C_hat = S_hat K_hat``, computed
-    in Q(sqrt 2, sqrt 3) (:mod:`gfopt._surds`).
-    """
+def _field_rows(geom: ExactGeometry) -> tuple[list[list[Surd]], list[list[Surd]]]:
+    """Rows of J_hat and K_hat (positions in units of the scale) in exact arithmetic."""
     to_field = lambda m: [[Surd.from_expr(e) for e in m.row(i)] for i in range(m.rows)]
     rows_j, rows_k = [], []
     for r, t in zip(to_field(geom.positions), to_field(geom.directions)):
         rows_j.append(_cross(r, t) + t)
         rows_k.append(_centripetal_row(r, t))
-    s_hat, c_hat = _surds.least_squares(rows_j, rows_k)
-    return tuple(_surds.to_matrix(m) for m in (rows_j, rows_k, s_hat, c_hat))
+    return rows_j, rows_k
 
 
-def _scaled(J_hat, K_hat, S_hat, C_hat, s):
-    """(J, K, S, C) with the scale ``s`` (``L/2`` on a cube) attached.
-
-    ``J = J_hat diag(s I, I)``, ``K = s K_hat``, ``S = diag(I/s, I) S_hat``,
-    ``C = diag(I, s I) C_hat``, entry by entry.
-    """
+def _scaled_jk(J_hat, K_hat, s):
+    """``J = J_hat diag(s I, I)`` and ``K = s K_hat``: the scale ``s`` (``L/2`` on a cube) attached."""
     if s == 1:
-        return J_hat, K_hat, S_hat, C_hat
+        return J_hat, K_hat
     J = sp.Matrix(J_hat.rows, 6, lambda i, k: J_hat[i, k] * s if k < 3 else J_hat[i, k])
+    return J, K_hat.applyfunc(lambda e: e * s)
+
+
+def _scaled_sc(S_hat, C_hat, s):
+    """``S = diag(I/s, I) S_hat`` and ``C = diag(I, s I) C_hat``, entry by entry."""
+    if s == 1:
+        return S_hat, C_hat
     S = sp.Matrix(6, S_hat.cols, lambda r, j: S_hat[r, j] / s if r < 3 else S_hat[r, j])
     C = sp.Matrix(6, 6, lambda r, k: C_hat[r, k] * s if r >= 3 else C_hat[r, k])
-    return J, K_hat.applyfunc(lambda e: e * s), S, C
+    return S, C
 
 
 def _terms(C: sp.Matrix) -> dict[str, tuple[str, ...]]:
@@ -245,16 +246,9 @@ def _terms(C: sp.Matrix) -> dict[str, tuple[str, ...]]:
 
 def _exact_coupling(geom: ExactGeometry) -> sp.Matrix:
     """The exact C (with the scale attached) of exact geometry."""
-    return _scaled(*_exact_matrices(geom), geom.scale)[3]
-
-
-def _exact_jk(geom: ExactGeometry) -> tuple[sp.Matrix, sp.Matrix]:
-    """Dimensionless (J_hat, K_hat) of exact geometry (no solve)."""
-    rows = [(geom.positions.row(i), geom.directions.row(i)) for i in range(geom.positions.rows)]
-    return (
-        sp.Matrix([_cross(r, t) + list(t) for r, t in rows]),
-        sp.Matrix([_centripetal_row(r, t) for r, t in rows]),
-    )
+    _, c_rows = _surds.least_squares(*_field_rows(geom))
+    s = geom.scale
+    return sp.Matrix(6, 6, lambda r, k: c_rows[r][k].to_expr() * (s if r >= 3 else 1))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -277,17 +271,41 @@ class SymbolicAnalysis:
 
     layout_name: str
     sensor_ids: tuple[str, ...]
-    J: sp.Matrix
-    K: sp.Matrix
-    S: sp.Matrix
-    C: sp.Matrix
     equations: Mapping[str, sp.Expr]
     offending_terms: Mapping[str, tuple[str, ...]]
     decoupling: DecouplingCheck
     rounded: bool
     snapped: bool
     on_cube: bool
+    #: Makes (J, K, S, C) on first use: a report needs the equations, not the matrices.
+    _matrices: Callable[[], tuple[sp.Matrix, ...]] = dataclasses.field(
+        default=None, repr=False, compare=False
+    )
     _stored: ExactGeometry | None = dataclasses.field(default=None, repr=False, compare=False)
+
+    @functools.cached_property
+    def _made(self) -> tuple[sp.Matrix, ...]:
+        return self._matrices()
+
+    @property
+    def J(self) -> sp.Matrix:
+        """The regression matrix (N x 6)."""
+        return self._made[0]
+
+    @property
+    def K(self) -> sp.Matrix:
+        """The centripetal matrix (N x 6)."""
+        return self._made[1]
+
+    @property
+    def S(self) -> sp.Matrix:
+        """The estimator matrix (6 x N)."""
+        return self._made[2]
+
+    @property
+    def C(self) -> sp.Matrix:
+        """The coupling matrix (6 x 6)."""
+        return self._made[3]
 
     @property
     def check(self) -> str:
@@ -331,14 +349,34 @@ class SymbolicAnalysis:
         return np.array(matrix.subs(subs).evalf(30).tolist(), dtype=np.float64)
 
 
-def _exact_equations(S, C, signals):
+def _signal_sum(coeffs: list[Surd], signals: list[sp.Symbol], factor: sp.Expr) -> sp.Expr:
+    """``factor * sum_j coeffs_j a_j`` with the rational content of the coefficients pulled out.
+
+    E.g. ``(-a11 - a13 + a21 + a23)/(4*L)``: the gcd of every rational part
+    goes in front (with the surd, when all coefficients are multiples of one),
+    each coefficient is written out over 1, sqrt 2, sqrt 3, sqrt 6.
+    """
+    parts = [c for x in coeffs for c in x.v if c]
+    if not parts:
+        return sp.Integer(0)
+    g = Fraction(math.gcd(*(c.numerator for c in parts)), math.lcm(*(c.denominator for c in parts)))
+    used = {k for x in coeffs for k, c in enumerate(x.v) if c}
+    common = _SURDS[used.pop()] if len(used) == 1 else sp.Integer(1)  # e.g. all multiples of sqrt 2
+    terms = [
+        sp.Rational(c / g) * (surd / common) * a
+        for x, a in zip(coeffs, signals)
+        for c, surd in zip(x.v, _SURDS)
+        if c
+    ]
+    # As factor_terms writes it: the rational in front of an unexpanded sum.
+    return _keep_coeff(sp.Rational(g), sp.Add(*terms) * factor * common)
+
+
+def _exact_equations(s_rows: list[list[Surd]], C: sp.Matrix, signals, scale) -> dict[str, sp.Expr]:
+    """``unknown = sum_j S[unknown, j] a_j - sum_k C[unknown, k] q_k`` (S_hat rows, scaled C)."""
     equations: dict[str, sp.Expr] = {}
     for row, unknown in enumerate(UNKNOWNS):
-        # factor_terms of the unexpanded sum: the same expression as of the expanded
-        # one, in a fraction of the time on long rows.
-        signal_part = sp.factor_terms(
-            sp.Add(*(S[row, j] * a for j, a in enumerate(signals) if S[row, j] != 0))
-        )
+        signal_part = _signal_sum(s_rows[row], signals, 1 / scale if row < 3 else sp.Integer(1))
         omega_terms = [-C[row, k] * Q[k] for k in range(6) if C[row, k] != 0]
         equations[unknown] = sp.Add(*omega_terms, signal_part)
     return equations
@@ -352,14 +390,18 @@ def _rounded_equations(S_hat, C_hat, scale, signals, significant, digits: int = 
         coeffs = S_hat[row]
         keep = np.abs(coeffs) > 1e-12 * np.max(np.abs(coeffs))
         # Angular rows: S = S_hat / (L/2), C = C_hat; linear rows: S = S_hat, C = (L/2) C_hat.
-        s_factor, c_factor = (1 / scale, 1) if row < 3 else (1, scale)
+        # The number in the factor (1/2) goes into the float (exactly: a power of two).
+        s_factor, c_factor = (1 / scale, sp.Integer(1)) if row < 3 else (sp.Integer(1), scale)
+        (s_num, s_sym), (c_num, c_sym) = s_factor.as_coeff_Mul(), c_factor.as_coeff_Mul()
         omega = [
-            -sp.Float(C_hat[row, k], digits) * c_factor * Q[k]
+            sp.Mul(sp.Float(-C_hat[row, k] * float(c_num), digits), c_sym, Q[k])
             for k in range(6)
             if significant[row, k]
         ]
         signal = [
-            sp.Float(v, digits) * s_factor * a for v, a, k in zip(coeffs, signals, keep) if k
+            sp.Mul(sp.Float(v * float(s_num), digits), s_sym, a)
+            for v, a, k in zip(coeffs, signals, keep)
+            if k
         ]
         # Unevaluated, so that the printers keep the sensors in layout order.
         equations[unknown] = sp.Add(*omega, *signal, evaluate=False)
@@ -369,7 +411,9 @@ def _rounded_equations(S_hat, C_hat, scale, signals, significant, digits: int = 
 
 def _exact_analysis(layout: Layout, metrics: LayoutMetrics, geom: ExactGeometry, snap: bool):
     """The analysis of a layout whose coordinates are all exact numbers."""
-    J, K, S, C = _scaled(*_exact_matrices(geom), geom.scale)
+    rows_j, rows_k = _field_rows(geom)
+    s_rows, c_rows = _surds.least_squares(rows_j, rows_k)
+    C = _scaled_sc(sp.zeros(6, 1), _surds.to_matrix(c_rows), geom.scale)[1]
     terms = _terms(C)
     exact = geom.stored_exact or not snap
     check = DecouplingCheck(
@@ -379,17 +423,22 @@ def _exact_analysis(layout: Layout, metrics: LayoutMetrics, geom: ExactGeometry,
         residual=coupling_residual(metrics.coupling),
         max_snap_distance=0.0 if exact else geom.max_distance,
     )
-    signals = sp.Matrix([sp.Symbol(i) for i in layout.ids])
+    signals = [sp.Symbol(i) for i in layout.ids]
+
+    def matrices():
+        J, K = _scaled_jk(_surds.to_matrix(rows_j), _surds.to_matrix(rows_k), geom.scale)
+        return J, K, _scaled_sc(_surds.to_matrix(s_rows), C, geom.scale)[0], C
+
     return SymbolicAnalysis(
         layout_name=layout.name,
         sensor_ids=layout.ids,
-        J=J, K=K, S=S, C=C,
-        equations=_exact_equations(S, C, signals),
+        equations=_exact_equations(s_rows, C, signals, geom.scale),
         offending_terms=terms,
         decoupling=check,
         rounded=False,
         snapped=geom.snapped,
         on_cube=layout.half_edge is not None,
+        _matrices=matrices,
     )
 
 
@@ -401,7 +450,6 @@ def _numeric_analysis(layout: Layout, metrics: LayoutMetrics):
     arithmetic on long numbers: S and C come from floats instead.
     """
     stored = exact_geometry(layout, snap=False)
-    J_hat, K_hat = _exact_jk(stored)
     half = layout.half_edge or 1.0
     positions = np.asarray(layout.positions)
     hat_positions = positions / half
@@ -412,17 +460,23 @@ def _numeric_analysis(layout: Layout, metrics: LayoutMetrics):
     significant = np.abs(metrics.coupling) > tol
     signals = sp.Matrix([sp.Symbol(i) for i in layout.ids])
     equations, offending = _rounded_equations(S_hat, C_hat, stored.scale, signals, significant)
-    J, K, S, C = _scaled(J_hat, K_hat, sp.Matrix(S_hat), sp.Matrix(C_hat), stored.scale)
+
+
+    def matrices():  # J and K exact (rationals of the floats), S and C floats
+        J_hat, K_hat = (_surds.to_matrix(m) for m in _field_rows(stored))
+        S_C = _scaled_sc(sp.Matrix(S_hat), sp.Matrix(C_hat), stored.scale)
+        return (*_scaled_jk(J_hat, K_hat, stored.scale), *S_C)
+
     return SymbolicAnalysis(
         layout_name=layout.name,
         sensor_ids=layout.ids,
-        J=J, K=K, S=S, C=C,
         equations=equations,
         offending_terms=offending,
         decoupling=numeric_check(metrics.coupling, positions),
         rounded=True,
         snapped=False,
         on_cube=layout.half_edge is not None,
+        _matrices=matrices,
         _stored=stored,
     )
 
