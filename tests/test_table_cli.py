@@ -149,3 +149,15 @@ def test_cli_writes_the_file_and_bad_input_writes_nothing(tmp_path):
     assert done.stderr.strip().splitlines() == [
         f"gfopt: error: {broken}: is not valid JSON (line 1, column 2: Expecting property name "
         "enclosed in double quotes)"]
+
+
+def test_a_layout_gfopt_cannot_analyse_is_named(tmp_path):
+    import json as _json
+
+    path = tmp_path / "flat.json"
+    sensors = [{"id": f"a{i}", "chip": None, "position": [0, 0, i / 10], "direction": [1, 0, 0]}
+               for i in range(6)]
+    path.write_text(_json.dumps({"format": "gfopt-layout", "version": 1, "name": "flat",
+                                 "length_unit": "normalised", "sensors": sensors}))
+    with pytest.raises(GfoptError, match=re.escape(f"{path}: layout flat: regression matrix J")):
+        layout_table(["hm2017-a1", str(path)], "csv")

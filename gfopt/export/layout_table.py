@@ -253,13 +253,12 @@ def layout_table(
         simulate.check()
     if not specs:
         raise GfoptError("give at least one layout", where="table")
-    layouts = []
+    records = []
     for spec in specs:
-        try:
-            layouts.append(resolve(spec))
+        try:  # a file that fails to read, or a layout gfopt cannot analyse: name it
+            records += table_records([resolve(spec)], simulate=simulate)
         except GfoptError as exc:
-            raise (exc if spec in str(exc) else exc.located(spec)) from None
-    records = table_records(layouts, simulate=simulate)
+            raise (exc if str(exc).startswith(spec) else exc.located(spec)) from None
     if sort is not None:
         records.sort(key=_sort_key(sort))
     if fmt == "json":
