@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Debian packages that `make -C paper` needs: pdflatex, bibtex, latexmk and the LaTeX packages
 # the manuscript uses (amsmath, booktabs, graphicx, natbib, microtype, hyperref, geometry).
-# About 50 MB installed with --no-install-recommends. Run as root (CI does).
+# About 160 MB installed (about 45 MB to download) with --no-install-recommends; texlive-latex-extra
+# and texlive-science are not needed. Run as root (CI does), or with sudo.
 set -euo pipefail
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
