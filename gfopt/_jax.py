@@ -10,7 +10,6 @@ imported, by gfopt or by the user's own code, or at once if it already is.
 
 from __future__ import annotations
 
-import importlib.abc
 import sys
 from types import ModuleType
 
@@ -31,10 +30,12 @@ def configure(jax: ModuleType) -> None:
     _register_pytree(jax.tree_util)
 
 
-class _ConfiguringLoader(importlib.abc.Loader):
+# The finder and the loader follow importlib's protocols without subclassing
+# importlib.abc, whose import alone costs a few per cent of `gfopt --help`.
+class _ConfiguringLoader:
     """Runs the real loader of ``jax``, then :func:`configure` on the module."""
 
-    def __init__(self, loader: importlib.abc.Loader) -> None:
+    def __init__(self, loader) -> None:
         self._loader = loader
 
     def create_module(self, spec):
@@ -48,7 +49,7 @@ class _ConfiguringLoader(importlib.abc.Loader):
         configure(module)
 
 
-class _JaxImportHook(importlib.abc.MetaPathFinder):
+class _JaxImportHook:
     """Finds ``jax`` with the other finders and wraps its loader; removes itself then."""
 
     def find_spec(self, fullname, path, target=None):
