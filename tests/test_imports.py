@@ -13,7 +13,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-HEAVY = ("jax", "jaxlib", "sympy", "cvxpy", "optimistix", "equinox", "matplotlib", "scipy")
+HEAVY = ("jax", "jaxlib", "sympy", "cvxpy", "optimistix", "equinox", "matplotlib", "scipy",
+         "dask", "distributed", "pyarrow", "pandas", "jsonschema", "serial")
 
 
 def _run(code: str) -> str:
@@ -51,7 +52,7 @@ def test_show_of_a_catalogue_layout_needs_no_jax():
             "try:\n    main()\nexcept SystemExit as exc:\n    assert not exc.code, exc.code")
     loaded = _loaded_after(code)
     assert "sympy" in loaded  # the exact layer runs
-    assert not loaded & {"jax", "cvxpy", "optimistix", "matplotlib"}
+    assert not loaded & {"jax", "cvxpy", "optimistix", "matplotlib", "dask", "pyarrow"}
 
 
 _JIT_A_LAYOUT = """
