@@ -8,8 +8,6 @@ error and exit status 2).  No command module imports NumPy, JAX or sympy at
 module level, so ``gfopt --help`` starts at once.
 """
 
-from __future__ import annotations
-
 from gfopt.cli._app import app, main, run
 
 # Importing a command module registers its commands; the order is the order of `--help`.

@@ -10,8 +10,6 @@ catches or prints errors of its own:
 * an abort, Ctrl-C or a closed pipe: status 130.
 """
 
-from __future__ import annotations
-
 import sys
 from typing import Annotated
 

@@ -1,7 +1,5 @@
 """Accuracy of a built unit: ``gfopt crb`` (the Cramér–Rao bound) and ``gfopt calibrate``."""
 
-from __future__ import annotations
-
 import json
 import sys
 from typing import Annotated

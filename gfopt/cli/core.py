@@ -4,8 +4,6 @@ Each command resolves LAYOUT (a catalogue name or a .json/.csv file) with
 :func:`gfopt.catalogue.resolve`, calls the library and prints.
 """
 
-from __future__ import annotations
-
 import contextlib
 import json
 import sys

@@ -1,7 +1,5 @@
 """`gfopt` commands for the firmware area: ``firmware`` (build an image) and ``fil``."""
 
-from __future__ import annotations
-
 from enum import Enum
 from pathlib import Path
 from typing import Annotated, Optional

@@ -1,7 +1,5 @@
 """``gfopt search``: find the best layout on a cube (see docs/search.md)."""
 
-from __future__ import annotations
-
 import json
 import math
 import sys

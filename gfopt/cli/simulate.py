@@ -1,7 +1,5 @@
 """`gfopt simulate`: simulate a layout through a scenario, estimate, write the run as CSV."""
 
-from __future__ import annotations
-
 import contextlib
 import inspect
 import json

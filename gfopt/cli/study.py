@@ -1,7 +1,5 @@
 """``gfopt study``: run a study into results/ with its provenance, list studies, check results."""
 
-from __future__ import annotations
-
 from typing import Annotated
 
 import typer

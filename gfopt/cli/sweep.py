@@ -1,7 +1,5 @@
 """``gfopt sweep``: run a grid of searches, simulations or tables on Dask (see docs/sweep.md)."""
 
-from __future__ import annotations
-
 import sys
 from pathlib import Path
 from typing import Annotated

@@ -1,7 +1,5 @@
 """``gfopt table``: any layouts side by side, for a paper (Markdown, LaTeX, CSV, JSON, HTML)."""
 
-from __future__ import annotations
-
 import sys
 from enum import Enum
 from pathlib import Path
