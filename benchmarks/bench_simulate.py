@@ -60,12 +60,8 @@ def numpy_loop_rk4(S, C, a, h):
     return out
 
 
-def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--cli-runs", type=int, default=5)
-    parser.add_argument("--duration", type=float, default=3000.0, help="seconds of data per call")
-    args = parser.parse_args(argv)
+def throughput_table(args) -> None:
+    """Table 1: simulate + estimate throughput against the NumPy-loop baseline."""
     layout = layout_in_metres(catalogue.load("hm2017-proposed"))
     n = layout.n_sensors
     rate = 100.0
@@ -109,6 +105,9 @@ def main(argv=None) -> None:
         f"slowest case: {worst:.3e} sensor-samples/s (target 1e6: {'met' if worst >= 1e6 else 'NOT met'})"
     )
 
+
+def command_table(args) -> None:
+    """Table 2: the 30-s command end to end against `gfopt --help`."""
     gfopt = shutil.which("gfopt") or str(Path(sys.executable).with_name("gfopt"))
     with tempfile.TemporaryDirectory() as tmp:
 
@@ -146,6 +145,16 @@ def main(argv=None) -> None:
         f"{'gfopt simulate hm2017-proposed --duration 30 --rate 100 -o':<60}{t_sim:>10.3f}{t_sim / t_help:>8.2f}"
     )
     print(f"target < 5 s: {'met' if t_sim < 5 else 'NOT met'}")
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--cli-runs", type=int, default=5)
+    parser.add_argument("--duration", type=float, default=3000.0, help="seconds of data per call")
+    args = parser.parse_args(argv)
+    throughput_table(args)
+    command_table(args)
 
 
 if __name__ == "__main__":
