@@ -172,14 +172,14 @@ def calibrate(
     from pathlib import Path
 
     import gfopt
+    from gfopt._atomic import check_writable
     from gfopt.calibrate import calibrate as fit_calibration
     from gfopt.calibrate import read_recording, write_calibration
     from gfopt.catalogue import resolve
-    from gfopt.errors import GfoptError
     from gfopt.simulate import layout_in_metres
 
-    if output is not None and Path(output).is_dir():
-        raise GfoptError("is a directory; give a file name", where=output)
+    if output is not None:
+        check_writable(output)  # before the fit, which takes seconds
     nominal = layout_in_metres(resolve(layout), edge)
     rec = read_recording(recording, nominal)
     fit = fit_calibration(nominal, rec)
