@@ -38,8 +38,9 @@ _EXPORTS = {
     "read_layout": "gfopt.interchange",
     "write_layout": "gfopt.interchange",
 }
-#: Subpackages reachable as attributes (``gfopt.catalogue``) without an import.
-_SUBMODULES = ("catalogue", "interchange", "symbolic")
+#: Modules listed by ``dir(gfopt)``; any module of gfopt is an attribute once used
+#: (``import gfopt; gfopt.geometry.analyse``), as when ``gfopt`` imported them all.
+_SUBMODULES = ("catalogue", "errors", "geometry", "interchange", "layout", "symbolic")
 
 __all__ = sorted([*_EXPORTS, "catalogue", "interchange", "__version__"])
 
@@ -49,10 +50,15 @@ _jax.configure_when_imported()
 def __getattr__(name: str):
     if name in _EXPORTS:
         value = getattr(importlib.import_module(_EXPORTS[name]), name)
-    elif name in _SUBMODULES:
-        value = importlib.import_module(f"gfopt.{name}")
-    else:
+    elif name.startswith("_"):
         raise AttributeError(f"module 'gfopt' has no attribute {name!r}")
+    else:
+        try:
+            value = importlib.import_module(f"gfopt.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"gfopt.{name}":
+                raise
+            raise AttributeError(f"module 'gfopt' has no attribute {name!r}") from None
     globals()[name] = value
     return value
 

@@ -88,6 +88,8 @@ def test_public_names_resolve():
     for name in gfopt.__all__:
         assert getattr(gfopt, name) is not None, name
     assert gfopt.symbolic.__name__ == "gfopt.symbolic"
+    assert gfopt.geometry.analyse is gfopt.analyse
+    assert gfopt.search.__name__ == "gfopt.search"
     with pytest.raises(AttributeError):
         gfopt.no_such_name  # noqa: B018
 
