@@ -110,3 +110,30 @@ def test_paths_that_can_never_be_written_fail_before_any_write(tmp_path, relativ
 def test_check_writable_names_the_option_it_is_given(tmp_path):
     with pytest.raises(GfoptError, match=r"^-o .*: is a directory"):
         check_writable(tmp_path, where=f"-o {tmp_path}")
+
+
+def _limit_file_size(limit: int):
+    def set_limit():  # runs in the child before exec
+        import resource
+        import signal
+
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
+
+    return set_limit
+
+
+@pytest.mark.parametrize("name", ["out.json", "out.h"])
+def test_gfopt_export_that_the_kernel_stops_midway_keeps_the_old_file(tmp_path, name):
+    # The real command and writer: the layout file (~3.6 kB) and the C header (~4.4 kB) each
+    # outgrow a 1 kB file-size limit part way through the write.
+    old = tmp_path / name
+    old.write_text(OLD)
+    done = subprocess.run(
+        [sys.executable, "-m", "gfopt", "export", "hm2017-proposed", "--edge", "0.05", "-o", str(old)],
+        capture_output=True, text=True, timeout=120, preexec_fn=_limit_file_size(1024),
+    )
+    assert done.returncode == 2, done.stderr
+    assert done.stderr == f"gfopt: error: {old}: cannot write (File too large)\n"
+    assert old.read_text() == OLD
+    assert _leftovers(tmp_path, old) == []
