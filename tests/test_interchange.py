@@ -59,7 +59,7 @@ def test_csv_reads_in_pandas(tmp_path):
     assert len(frame) == 12 and frame["chip"].iloc[0] == "c1"
 
 
-def test_write_is_atomic(tmp_path):
+def test_unknown_suffix_writes_nothing(tmp_path):  # atomicity itself: tests/test_atomic.py
     path = tmp_path / "out.json"
     path.write_text("old")
     with pytest.raises(GfoptError):
