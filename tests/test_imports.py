@@ -13,7 +13,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-HEAVY = ("jax", "jaxlib", "sympy", "cvxpy", "optimistix", "equinox", "matplotlib", "scipy")
+HEAVY = ("jax", "jaxlib", "sympy", "cvxpy", "optimistix", "equinox", "matplotlib", "scipy",
+         "dask", "distributed", "pyarrow", "pandas", "jsonschema", "serial")
 
 
 def _run(code: str) -> str:
@@ -24,8 +25,9 @@ def _run(code: str) -> str:
 
 
 def _loaded_after(code: str) -> set[str]:
+    """Top-level modules loaded after running `code` (printed on the last line)."""
     out = _run(f"{code}\nimport sys\nprint(' '.join(sorted(m for m in sys.modules if '.' not in m)))")
-    return set(out.split())
+    return set(out.splitlines()[-1].split())
 
 
 @pytest.mark.parametrize(
@@ -50,7 +52,7 @@ def test_show_of_a_catalogue_layout_needs_no_jax():
             "try:\n    main()\nexcept SystemExit as exc:\n    assert not exc.code, exc.code")
     loaded = _loaded_after(code)
     assert "sympy" in loaded  # the exact layer runs
-    assert not loaded & {"jax", "cvxpy", "optimistix", "matplotlib"}
+    assert not loaded & {"jax", "cvxpy", "optimistix", "matplotlib", "dask", "pyarrow"}
 
 
 _JIT_A_LAYOUT = """
@@ -73,12 +75,21 @@ def test_jax_is_set_up_whatever_is_imported_first(first):
     assert value == pytest.approx((9 / 8) ** 0.5, abs=1e-14)
 
 
+def test_the_clis_list_of_mounts_is_the_librarys():
+    from gfopt.search import MOUNTS
+    from gfopt.search._problem import MOUNT_NAMES
+
+    assert tuple(MOUNTS) == MOUNT_NAMES
+
+
 def test_public_names_resolve():
     import gfopt
 
     for name in gfopt.__all__:
         assert getattr(gfopt, name) is not None, name
     assert gfopt.symbolic.__name__ == "gfopt.symbolic"
+    assert gfopt.geometry.analyse is gfopt.analyse
+    assert gfopt.search.__name__ == "gfopt.search"
     with pytest.raises(AttributeError):
         gfopt.no_such_name  # noqa: B018
 

@@ -8,8 +8,6 @@ error and exit status 2).  No command module imports NumPy, JAX or sympy at
 module level, so ``gfopt --help`` starts at once.
 """
 
-from __future__ import annotations
-
 from gfopt.cli._app import app, main, run
 
 # Importing a command module registers its commands; the order is the order of `--help`.
@@ -21,6 +19,7 @@ from gfopt.cli import firmware as _firmware  # noqa: F401
 from gfopt.cli import calibrate as _calibrate  # noqa: F401
 from gfopt.cli import study as _study  # noqa: F401
 from gfopt.cli import table as _table  # noqa: F401
+from gfopt.cli import sweep as _sweep  # noqa: F401
 
 # isort: on
 

@@ -13,14 +13,17 @@ from gfopt.geometry import specific_force
 from gfopt.layout import Layout
 from gfopt.simulate._estimate import Estimate, _check_layout_in_metres
 from gfopt.simulate._sensor import SensorModel
-from gfopt.simulate._truth import SCENARIOS, Trajectory, calibration_duration, make_trajectory
+from gfopt.simulate._options import check_positive, check_scenario
+from gfopt.simulate._truth import Trajectory, calibration_duration, make_trajectory
 from gfopt.units import metres_per
 
-__all__ = ["DEFAULT_EDGE_M", "Run", "error_summary", "layout_in_metres", "sample_times", "simulate"]
+__all__ = ["DEFAULT_DURATION_S", "DEFAULT_EDGE_M", "Run", "error_summary", "layout_in_metres", "sample_times", "simulate"]
 
 #: Physical cube edge (m) used when a normalised catalogue layout is simulated
 #: and no edge is given: 5 cm, the size of a small machined block.
 DEFAULT_EDGE_M = 0.05
+#: Run length (s) when none is given: the paper's 30-s table run.
+DEFAULT_DURATION_S = 30.0
 
 
 #: The paper's eq (20) for every element and sample, compiled once.
@@ -34,8 +37,8 @@ def layout_in_metres(layout: Layout, edge_m: float | None = None) -> Layout:
     :data:`DEFAULT_EDGE_M`); a layout in physical units is converted to metres,
     and rescaled to `edge_m` when that is given.
     """
-    if edge_m is not None and not (math.isfinite(edge_m) and edge_m > 0):
-        raise GfoptError(f"must be positive, got {edge_m}", where="edge")
+    if edge_m is not None:
+        edge_m = check_positive(edge_m, "edge")
     if layout.length_unit == "normalised":
         return layout.scaled_to(DEFAULT_EDGE_M if edge_m is None else edge_m, "m")
     factor = metres_per(layout.length_unit)
@@ -100,10 +103,8 @@ class Run:
 
 def sample_times(duration: float, rate_hz: float) -> np.ndarray:
     """``k / rate_hz`` for ``k = 0 .. floor(duration * rate_hz)`` (both ends included)."""
-    if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
-        raise GfoptError(f"must be positive, got {duration}", where="duration")
-    if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
-        raise GfoptError(f"must be positive, got {rate_hz}", where="rate")
+    check_positive(duration, "duration")
+    check_positive(rate_hz, "rate")
     n = math.floor(duration * rate_hz + 1e-9) + 1
     if n < 2:
         raise GfoptError(
@@ -129,8 +130,9 @@ def simulate(
         layout: the nominal layout, ``length_unit == "m"``
             (``layout.scaled_to(edge_m, "m")`` for a catalogue entry).
         scenario: one of ``static``, ``rotating-table``, ``tumble``, ``csv``.
-        duration: seconds (> 0); ``None`` for the calibration scenario's
-            whole schedule (:func:`calibration_duration` of its options).
+        duration: seconds (> 0); ``None``: the calibration scenario's whole
+            schedule (:func:`calibration_duration` of its options), else
+            :data:`DEFAULT_DURATION_S`.
         rate_hz: host sampling rate (> 0).
         seed: seeds every random term (same seed, same run).
         unit_seed: when given, the unit's constant errors (mounting, misalignment,
@@ -145,12 +147,8 @@ def simulate(
             a normalised layout, a malformed trajectory file.
     """
     _check_layout_in_metres(layout)
-    if scenario not in SCENARIOS:
-        raise GfoptError(
-            f"unknown scenario {scenario!r} (known: {', '.join(SCENARIOS)})", where="scenario"
-        )
-    seeds = [("seed", seed)] + ([] if unit_seed is None else [("unit seed", unit_seed)])
-    for name, value in seeds:
+    check_scenario(scenario)
+    for name, value in [("seed", seed)] + ([] if unit_seed is None else [("unit_seed", unit_seed)]):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
             raise GfoptError(f"must be a non-negative integer, got {value!r}", where=name)
     model = SensorModel.adxl345() if sensor_model is None else sensor_model
@@ -159,6 +157,8 @@ def simulate(
             duration = calibration_duration(**scenario_options)
         except TypeError as exc:
             raise GfoptError(f"bad option: {exc}", where="scenario calibration") from None
+    elif duration is None:
+        duration = DEFAULT_DURATION_S
     t = sample_times(duration, rate_hz)
     if scenario in ("rotating-table", "calibration"):
         scenario_options.setdefault("seed", seed)
@@ -167,42 +167,35 @@ def simulate(
     unit_rng = rng if unit_seed is None else np.random.default_rng(unit_seed)
     positions, directions = model.true_geometry(layout, unit_rng)
     bias, scale = model.errors(layout, unit_rng)
-    hold, tick = model.hold_times(t)
-    sampled: Trajectory = truth
-    if not np.array_equal(hold, t):
-        ticks, first = np.unique(tick, return_index=True)
-        held = make_trajectory(scenario, hold[first], **scenario_options)
-        index = np.searchsorted(ticks, tick)
-        sampled = dataclasses.replace(
-            truth, w=held.w[index], wdot=held.wdot[index], p=held.p[index]
-        )
+    sampled, tick = _held(truth, t, model, scenario, scenario_options)
     exact = np.asarray(_exact_readings(positions, directions, sampled.w, sampled.wdot, sampled.p))
     noise_std = model.noise_std(layout, rate_hz)
     readings, counts = model.finish(exact, bias, scale, noise_std, tick, rng)
     return Run(
-        layout=layout,
-        scenario=scenario,
-        seed=seed,
-        rate_hz=float(rate_hz),
-        sensor_model=model,
-        t=t,
-        w_true=truth.w,
-        wdot_true=truth.wdot,
-        p_true=truth.p,
-        attitude_true=truth.attitude,
-        position_true=truth.position,
-        velocity_true=truth.velocity,
-        exact=exact,
-        readings=readings,
-        counts=counts,
-        reference=truth.reference,
-        true_positions=positions,
-        true_directions=directions,
-        bias=bias,
-        scale_factor=scale,
-        noise_std=noise_std,
+        layout=layout, scenario=scenario, seed=seed, rate_hz=float(rate_hz), sensor_model=model,
+        t=t, w_true=truth.w, wdot_true=truth.wdot, p_true=truth.p, attitude_true=truth.attitude,
+        position_true=truth.position, velocity_true=truth.velocity, exact=exact,
+        readings=readings, counts=counts, reference=truth.reference, true_positions=positions,
+        true_directions=directions, bias=bias, scale_factor=scale, noise_std=noise_std,
         unit_seed=unit_seed,
-    )
+    )  # fmt: skip
+
+
+def _held(
+    truth: Trajectory, t: np.ndarray, model: SensorModel, scenario: str, scenario_options: dict
+) -> tuple[Trajectory, np.ndarray]:
+    """(the motion the chip samples, output-sample index of each host sample).
+
+    With an output data rate the host reads the latest chip output (sample and
+    hold): w, wdot and p at the chip's own sample times.
+    """
+    hold, tick = model.hold_times(t)
+    if np.array_equal(hold, t):
+        return truth, tick
+    ticks, first = np.unique(tick, return_index=True)
+    held = make_trajectory(scenario, hold[first], **scenario_options)
+    index = np.searchsorted(ticks, tick)
+    return dataclasses.replace(truth, w=held.w[index], wdot=held.wdot[index], p=held.p[index]), tick
 
 
 def error_summary(run: Run, est: Estimate) -> dict[str, dict[str, float]]:
