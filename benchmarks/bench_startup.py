@@ -36,10 +36,11 @@ COMMANDS = (
 )
 
 
-def timed_run(args: list[str], env: dict[str, str]) -> tuple[float, float]:
+def timed_run(args: list[str], env: dict[str, str], cwd: Path) -> tuple[float, float]:
     """(wall seconds, CPU seconds of the child) of one run of the interpreter with `args`."""
     t0 = time.perf_counter()
-    proc = subprocess.Popen([sys.executable, *args], env=env,
+    # `python -m` puts the working directory first on sys.path: run in the timed tree.
+    proc = subprocess.Popen([sys.executable, *args], env=env, cwd=cwd,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     _, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - t0
@@ -55,18 +56,19 @@ def main() -> int:
     parser.add_argument("--tree", type=Path, default=Path(__file__).resolve().parents[1],
                         help="checkout whose gfopt is timed (default: this one)")
     args = parser.parse_args()
-    env = dict(os.environ, PYTHONPATH=str(args.tree.resolve()))
+    tree = args.tree.resolve()
+    env = dict(os.environ, PYTHONPATH=str(tree))
     rows = (BASELINE + (None,), *COMMANDS)
     for _, argv, _ in rows:
-        timed_run(argv, env)  # warm the file cache and the .pyc files once
+        timed_run(argv, env, tree)  # warm the file cache and the .pyc files once
     runs: dict[str, list[tuple[float, float]]] = {label: [] for label, _, _ in rows}
     for _ in range(args.repeats):
         for label, argv, _ in rows:
-            runs[label].append(timed_run(argv, env))
+            runs[label].append(timed_run(argv, env, tree))
     med = {label: tuple(statistics.median(v[i] for v in r) for i in (0, 1))
            for label, r in runs.items()}
     base_wall, base_cpu = med[BASELINE[0]]
-    print(f"gfopt from {args.tree.resolve()}; medians of {args.repeats} runs; "
+    print(f"gfopt from {tree}; medians of {args.repeats} runs; "
           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print(f"{'command':28s} {'wall s':>7s} {'ratio':>6s} {'CPU s':>7s} {'ratio':>6s}  target")
     missed = 0
