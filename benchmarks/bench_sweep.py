@@ -160,7 +160,7 @@ def main(argv=None) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         scratch = Path(tmp)
         # A fresh persistent compilation cache: the first cluster compiles for real.
-        os.environ["GFOPT_JAX_CACHE"] = str(scratch / "jax-cache")
+        os.environ["GFOPT_CACHE_DIR"] = str(scratch / "jax-cache")
         start_s = cluster_start()
         sp = speedup(args, scratch)
         oh = overhead(args, scratch)

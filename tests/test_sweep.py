@@ -67,7 +67,7 @@ def gfopt(*args: str, env=None, **kw) -> subprocess.CompletedProcess:
 def env(tmp_path_factory):
     """Subprocess environment: this checkout's gfopt, a private persistent JAX cache."""
     patch = pytest.MonkeyPatch()
-    patch.setenv("GFOPT_JAX_CACHE", str(tmp_path_factory.mktemp("jax-cache")))  # workers inherit it
+    patch.setenv("GFOPT_CACHE_DIR", str(tmp_path_factory.mktemp("jax-cache")))  # workers inherit it
     e = dict(os.environ)
     e["PYTHONPATH"] = str(ROOT) + os.pathsep + e.get("PYTHONPATH", "")
     yield e
@@ -204,9 +204,13 @@ def test_rows_equal_the_serial_simulate_command(embedded, tmp_path):
         run_csv = tmp_path / f"run{index}.csv"
         done = gfopt("simulate", row.layout, "--scenario", "tumble", "--duration", "1",
                      "--seed", str(row.seed), "--estimator", row.estimator, "-o", str(run_csv),
-                     env=env)
+                     "--json", env=env)
         assert done.returncode == 0, done.stderr
-        assert row.estimator_used in done.stdout.splitlines()[0]
+        serial = json.loads(done.stdout)
+        assert serial["estimator"] == row.estimator_used and serial["diverged"] == row.diverged
+        for stat in ("rms", "max"):
+            for q in ("wdot", "w", "p"):
+                assert serial[stat][q] == [row[f"{q}_{a}_{stat}"] for a in "xyz"]  # exactly
         # The error statistics recomputed from the serial command's run file.
         run = pd.read_csv(run_csv)
         for q in ("wdot", "w", "p"):

@@ -11,7 +11,6 @@ do, so a row equals the serial command with the same arguments.
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Callable
 from typing import Any
 
@@ -121,17 +120,10 @@ def _check_search(grid: dict[str, list]) -> None:
 
 def _run_search(p: dict[str, Any]) -> dict[str, Any]:
     """``gfopt search`` with the same options (no file output), as one row."""
-    from gfopt.errors import GfoptError
     from gfopt.interchange import layout_to_json
-    from gfopt.search import SearchProblem, search
+    from gfopt.search import SearchProblem, check_budget, search
 
-    if p["starts"] < 1:
-        raise GfoptError(f"must be at least 1, got {p['starts']}", where="starts")
-    if not (math.isfinite(p["time_limit"]) and p["time_limit"] > 0):
-        raise GfoptError(f"must be a positive number of seconds, got {p['time_limit']}",
-                         where="time_limit")
-    if p["seed"] < 0:
-        raise GfoptError(f"must be a non-negative integer, got {p['seed']}", where="seed")
+    check_budget(p["starts"], p["seed"], p["time_limit"])
     chips = p["chips"]
     problem = SearchProblem(
         n_units=chips if chips is not None else p["sensors"],
@@ -189,9 +181,9 @@ SEARCH = TaskKind(
 
 # -- simulate -----------------------------------------------------------------------
 def _scenarios() -> tuple:
-    from gfopt.simulate import SCENARIOS
+    from gfopt.simulate import SCENARIO_NAMES
 
-    return tuple(SCENARIOS)
+    return tuple(SCENARIO_NAMES)
 
 
 def _estimators() -> tuple:
@@ -200,59 +192,36 @@ def _estimators() -> tuple:
     return tuple(ESTIMATORS)
 
 
-_ERROR_KEYS = tuple(f"{q}_{a}" for q in ("wdot", "w", "p") for a in "xyz")
-
-
 def _run_simulate(p: dict[str, Any]) -> dict[str, Any]:
     """``gfopt simulate`` with the same options (no file output), as one row."""
-    import numpy as np
+    from gfopt.simulate import (
+        SensorModel,
+        error_summary,
+        estimate,
+        layout_in_metres,
+        scenario_options,
+        simulate,
+    )
+    from gfopt.simulate._output import summary_record
 
-    from gfopt.errors import GfoptError
-    from gfopt.simulate import SensorModel, error_summary, estimate, layout_in_metres, simulate
-
-    for name in ("odr",):
-        if not p[name] > 0:
-            raise GfoptError(f"must be positive, got {p[name]}", where=name)
-    for name in ("bias_mg", "scale_ppm", "misalign_mrad", "mount_mm", "mount_mrad"):
-        if not p[name] >= 0:
-            raise GfoptError(f"must be zero or positive, got {p[name]}", where=name)
-    if p["ideal"]:
-        model = SensorModel.ideal()
-    else:
-        model = SensorModel.adxl345(
-            noise=p["noise"],
-            quantise=p["quantise"],
-            saturate=p["quantise"],
-            odr_hz=p["odr"],
-            bias_std=p["bias_mg"] * 1e-3 * 9.80665,
-            scale_factor_std=p["scale_ppm"] * 1e-6,
-            misalignment_std_rad=p["misalign_mrad"] * 1e-3,
-            mount_position_std_m=p["mount_mm"] * 1e-3,
-            mount_angle_std_rad=p["mount_mrad"] * 1e-3,
-        )
-    options: dict[str, Any] = {}
-    if p["scenario"] == "csv":
-        if p["trajectory"] is None:
-            raise GfoptError("scenario csv needs a trajectory file", where="trajectory")
-        options["path"] = p["trajectory"]
-    elif p["trajectory"] is not None:
-        raise GfoptError("only scenario csv reads a trajectory file", where="trajectory")
-    for name, key in (("tilt_deg", "tilt_deg"), ("table_rate_dps", "rate_dps")):
-        if p[name] is not None:
-            if p["scenario"] != "rotating-table":
-                raise GfoptError("applies to scenario rotating-table only", where=name)
-            options[key] = p[name]
+    model = SensorModel.from_options(
+        ideal=p["ideal"], noise=p["noise"], quantise=p["quantise"], odr=p["odr"],
+        bias_mg=p["bias_mg"], scale_ppm=p["scale_ppm"], misalign_mrad=p["misalign_mrad"],
+        mount_mm=p["mount_mm"], mount_mrad=p["mount_mrad"],
+    )  # fmt: skip
+    options = scenario_options(p["scenario"], trajectory=p["trajectory"], tilt_deg=p["tilt_deg"],
+                               table_rate_dps=p["table_rate_dps"])
     nominal = layout_in_metres(p["layout"], p["edge"])
-    run = simulate(nominal, scenario=p["scenario"], duration=p["duration"], rate_hz=p["rate"],
-                   seed=p["seed"], sensor_model=model, **options)
+    run = simulate(nominal, p["scenario"], p["duration"], p["rate"], p["seed"], sensor_model=model,
+                   unit_seed=p["unit_seed"], **options)
     est = estimate(nominal, run.readings, p["rate"], estimator=p["estimator"])
-    summary = error_summary(run, est)
-    row: dict[str, Any] = {"estimator_used": est.estimator, "samples": int(len(run.t))}
-    for key in _ERROR_KEYS:
-        row[f"{key}_rms"] = summary[key]["rms"]
-        row[f"{key}_max"] = summary[key]["max"]
-    w = np.asarray(est.w)
-    row["diverged"] = bool(np.any(~np.all(np.isfinite(w), axis=1) | (np.max(np.abs(w), axis=1) > 1e6)))
+    record = summary_record(run, est, error_summary(run, est))
+    row: dict[str, Any] = {"estimator_used": record["estimator"], "samples": int(len(run.t)),
+                           "duration_s": record["duration_s"], "diverged": record["diverged"]}
+    for stat in ("rms", "max"):
+        for q in ("wdot", "w", "p"):
+            for j, axis in enumerate("xyz"):
+                row[f"{q}_{axis}_{stat}"] = record[stat][q][j]
     return row
 
 
@@ -261,8 +230,9 @@ SIMULATE = TaskKind(
     parameters=(
         Parameter("layout", str, REQUIRED, layout=True),
         Parameter("scenario", str, "rotating-table", _scenarios),
-        Parameter("duration", float, 30.0),
+        Parameter("duration", float),
         Parameter("seed", int, 0),
+        Parameter("unit_seed", int),
         Parameter("ideal", bool, False),
         Parameter("estimator", str, "auto", _estimators),
         Parameter("rate", float, 100.0),
@@ -280,10 +250,10 @@ SIMULATE = TaskKind(
         Parameter("mount_mrad", float, 0.0),
     ),
     results=(
-        Column("estimator_used", str),
-        Column("samples", int),
-        *(Column(f"{key}_{stat}", float) for key in _ERROR_KEYS for stat in ("rms", "max")),
-        Column("diverged", bool),
+        *_columns(estimator_used=str, samples=int, duration_s=float),
+        *(Column(f"{q}_{axis}_{stat}", float)
+          for stat in ("rms", "max") for q in ("wdot", "w", "p") for axis in "xyz"),
+        *_columns(diverged=bool),
     ),
     run=_run_simulate,
 )

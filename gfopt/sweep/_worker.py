@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import os
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
 from gfopt.sweep._kinds import KINDS
@@ -19,38 +17,22 @@ _COUNTS = {"compiles": 0, "cache_hits": 0}
 _READY = False
 
 
-def jax_cache_dir() -> Path:
-    """Where the persistent JAX compilation cache lives: ``$GFOPT_JAX_CACHE``, else
-    ``$XDG_CACHE_HOME/gfopt/jax`` (``~/.cache/gfopt/jax``)."""
-    env = os.environ.get("GFOPT_JAX_CACHE")
-    if env:
-        return Path(env)
-    cache = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(cache) / "gfopt" / "jax"
-
-
 def setup_process() -> None:
     """Once per process: the persistent compilation cache, and counters of compilations.
 
     A worker process compiles each problem shape once (the search keeps its
     compiled solvers per problem, :func:`functools.cache`) and, with the
-    persistent cache, a new worker loads what another compiled before.
+    persistent cache (:func:`gfopt.search.enable_compilation_cache`), a new
+    worker loads what another compiled before.
     """
     global _READY
     if _READY:
         return
-    import jax
     from jax import monitoring
 
-    try:
-        directory = jax_cache_dir()
-        directory.mkdir(parents=True, exist_ok=True)
-        jax.config.update("jax_compilation_cache_dir", str(directory))
-        # Every compilation: a search needs dozens of small ones, which add up to
-        # most of a fresh worker's first task.
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    except OSError:
-        pass  # an unwritable cache directory only costs compile time
+    from gfopt.search import enable_compilation_cache
+
+    enable_compilation_cache()
 
     def on_duration(name: str, _seconds: float, **_kw) -> None:
         if name == "/jax/core/compile/backend_compile_duration":
