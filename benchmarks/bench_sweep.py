@@ -99,12 +99,14 @@ def speedup(args, scratch: Path) -> dict[int, dict]:
             for w, client in clients.items():
                 wall, df = timed_sweep(spec, client.scheduler.address, scratch / f"run{w}-{r}")
                 out[w]["walls"].append(wall)
+                out[w].setdefault("busy", []).append(float(df.seconds.sum()) / (w * wall))
                 out[w].update(task=statistics.median(df.seconds), sum=float(df.seconds.sum()),
                               compiles=int(df.jax_compiles.sum()), workers=df.worker.nunique())
         for w, client in clients.items():
             metrics = [v["metrics"]["memory"] for v in client.scheduler_info()["workers"].values()]
             out[w]["memory_mib"] = max(metrics) / 2**20
             out[w]["wall"] = statistics.median(out[w]["walls"])
+            out[w]["busy_median"] = statistics.median(out[w]["busy"])
     return out
 
 
@@ -130,8 +132,9 @@ def search_costs(args, scratch: Path) -> dict[str, float]:
     with connect(workers=1) as client:
         spec = search_spec("sensors = [12]", args.starts, [0, 1])
         _, df = timed_sweep(spec, client.scheduler.address, scratch / "search12")
+        memory = [v["metrics"]["memory"] for v in client.scheduler_info()["workers"].values()]
     return {"first": float(df.seconds.iloc[0]), "later": float(df.seconds.iloc[1]),
-            "gdop": float(df.gdop.iloc[1])}
+            "gdop": float(df.gdop.iloc[1]), "memory_mib": max(memory) / 2**20}
 
 
 def makespan(costs: list[float], first_extra: float, workers: int, overhead_s: float) -> float:
@@ -156,7 +159,8 @@ def main(argv=None) -> None:
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--overhead-tasks", type=int, default=64)
     args = parser.parse_args(argv)
-    print(f"cores available: {available_cores()}")
+    print(f"cores available: {available_cores()}, load average at start: "
+          f"{os.getloadavg()[0]:.1f}")
     with tempfile.TemporaryDirectory() as tmp:
         scratch = Path(tmp)
         # A fresh persistent compilation cache: the first cluster compiles for real.
@@ -171,13 +175,16 @@ def main(argv=None) -> None:
           f"{args.starts} starts), warm workers, medians of {args.repeats} alternating runs")
     print(f"{'workers':>8} {'warm-up s':>10} {'(executables, from cache)':>26} "
           f"{'sweep wall s':>13} {'runs':>14} {'median task s':>14} {'sum of tasks s':>15} "
-          f"{'compiles':>9} {'used':>5} {'worker RSS MiB':>15}")
+          f"{'compiles':>9} {'used':>5} {'busy':>5} {'worker RSS MiB':>15}")
     for w, r in sp.items():
         runs = ", ".join(f"{v:.1f}" for v in r["walls"])
         warm = f"({r['warm_compiles']}, {r['warm_cache_hits']})"
         print(f"{w:>8} {r['warm']:>10.2f} {warm:>26} {r['wall']:>13.2f} {runs:>14} "
               f"{r['task']:>14.3f} {r['sum']:>15.2f} {r['compiles']:>9} {r['workers']:>5} "
-              f"{r['memory_mib']:>15.0f}")
+              f"{r['busy_median']:>5.0%} {r['memory_mib']:>15.0f}")
+    print("(busy: the tasks' own seconds over workers x wall, i.e. how much of the time the "
+          "engine kept every worker running a task; a median task that is slower on 2 workers "
+          "than on 1 means the two processes did not get a core each)")
     ratio = sp[1]["wall"] / sp[2]["wall"]
     print(f"speed-up 2 workers / 1 worker: {ratio:.2f}x (target >= 1.6x): "
           f"{'met' if ratio >= 1.6 else 'NOT met'}")
@@ -189,7 +196,7 @@ def main(argv=None) -> None:
 
     print(f"\n3. search task, 12 elements ({args.starts} starts, no time limit) on 1 worker: "
           f"first (compiling) {s12['first']:.2f} s, later {s12['later']:.2f} s, "
-          f"GDOP {s12['gdop']:.7f}")
+          f"GDOP {s12['gdop']:.7f}; worker RSS after it {s12['memory_mib']:.0f} MiB")
 
     print("\n4. extrapolation: 1000 tasks on 64 workers (list scheduling of the measured costs, "
           "one compilation per worker, every task's overhead added on top)")
@@ -207,6 +214,7 @@ def main(argv=None) -> None:
         ideal = 1000 * cost / 64
         print(f"{label:<40} {cost:>10.2f} {serial / 3600:>11.2f} {parallel / 60:>15.2f} "
               f"{ideal / parallel:>10.0%}")
+    print(f"load average at the end: {os.getloadavg()[0]:.1f}")
     print(f"(the overhead term alone is 1000 x {1e3 * oh['per_task']:.1f} ms = "
           f"{1000 * oh['per_task']:.0f} s)")
 

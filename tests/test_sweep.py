@@ -345,7 +345,7 @@ def test_ctrl_c_leaves_a_consistent_table(tmp_path, env):
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "gfopt", "sweep", str(spec), "--workers", "1",
                              "-o", str(out)], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
     children = []
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and proc.poll() is None:
@@ -353,10 +353,11 @@ def test_ctrl_c_leaves_a_consistent_table(tmp_path, env):
         if (out / "results.parquet").exists() and len(read_results(out)) >= 1:
             break
         time.sleep(0.2)
-    proc.send_signal(signal.SIGINT)
+    os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C in a terminal: the whole process group
     _, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130, stderr
-    assert "interrupted" in stderr and "resume" in stderr
+    # One line: the workers ignore the signal and are closed by the client.
+    assert stderr.count("\n") == 1 and "interrupted" in stderr and "resume" in stderr, stderr
     rows = read_results(out)
     assert 1 <= len(rows) < 8
     prov = json.loads((out / "provenance.json").read_text())

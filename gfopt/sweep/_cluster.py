@@ -6,7 +6,9 @@ import contextlib
 import logging
 import os
 import re
+import signal
 import socket
+import threading
 from collections.abc import Iterator
 
 from gfopt.errors import GfoptError
@@ -43,6 +45,21 @@ def _parse_address(address: str) -> tuple[str, int]:
     if not 0 < port < 65536:
         raise GfoptError(f"port {port} is out of range", where=f"scheduler {address}")
     return host, port
+
+
+@contextlib.contextmanager
+def _workers_ignore_ctrl_c() -> Iterator[None]:
+    """Start worker processes with SIGINT ignored (they inherit it), so that Ctrl-C in a
+    terminal, which reaches the whole process group, stops the client alone; the client
+    then closes the cluster, and the workers with it."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 @contextlib.contextmanager
@@ -103,17 +120,18 @@ def connect(
     # its worker down no queued neighbour is counted as a suspect with it.
     with dask.config.set({"distributed.scheduler.allowed-failures": allowed_failures,
                           "distributed.scheduler.worker-saturation": 1.0}):
-        cluster = distributed.LocalCluster(
-            n_workers=n,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            # The scheduler serves HTTP (health, metrics) even without a dashboard;
-            # a random port on loopback, so nothing listens beyond this machine.
-            dashboard_address="127.0.0.1:0",
-            memory_limit=limit,
-            silence_logs=logging.ERROR,
-        )
+        with _workers_ignore_ctrl_c():
+            cluster = distributed.LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                # The scheduler serves HTTP (health, metrics) even without a dashboard;
+                # a random port on loopback, so nothing listens beyond this machine.
+                dashboard_address="127.0.0.1:0",
+                memory_limit=limit,
+                silence_logs=logging.ERROR,
+            )
         try:
             client = distributed.Client(cluster)
         except BaseException:
