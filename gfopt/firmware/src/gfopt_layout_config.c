@@ -23,3 +23,15 @@ const gfopt_config_t gfopt_layout_config = {
 const uint8_t gfopt_layout_hash[8] = GFOPT_GEOMETRY_HASH_BYTES;
 
 const uint8_t gfopt_layout_chips = GFOPT_NUM_CHIPS;
+
+uint8_t gfopt_layout_map_counts(const int16_t (*raw)[3], uint8_t read, int16_t *counts)
+{
+    unsigned i;
+    for (i = 0; i < GFOPT_NUM_SENSORS; ++i) {
+        const gfopt_channel_t *ch = &gfopt_chip_map[i];
+        if (read & (1u << ch->chip)) {
+            counts[i] = (int16_t)(ch->sign * raw[ch->chip][ch->axis]);
+        }
+    }
+    return read;
+}

@@ -11,5 +11,9 @@ extern const gfopt_config_t gfopt_layout_config;
 extern const uint8_t gfopt_layout_hash[8];
 /* ADXL345 chips the layout uses (GFOPT_NUM_CHIPS). */
 extern const uint8_t gfopt_layout_chips;
+/* Raw registers raw[chip][axis] to signals in layout order through the chip map
+ * (counts[i] = sign * register); signals of chips not in `read` are left as
+ * they were. Returns `read`. */
+uint8_t gfopt_layout_map_counts(const int16_t (*raw)[3], uint8_t read, int16_t *counts);
 
 #endif

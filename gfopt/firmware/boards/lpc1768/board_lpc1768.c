@@ -5,6 +5,7 @@
 #include "gfopt_board.h"
 #include "gfopt_layout.h"
 #include "gfopt_protocol.h"
+#include "gfopt_layout_config.h"
 #include "gfopt_sensors.h"
 
 #include "cortexm_handlers.h"
@@ -206,13 +207,6 @@ int board_sample_due(void)
 uint8_t board_read_sensors(int16_t *counts)
 {
     int16_t raw[GFOPT_NUM_CHIPS][3];
-    unsigned i;
-    const uint8_t read = gfopt_sensors_read(&sensors, raw);
-    for (i = 0; i < GFOPT_NUM_SENSORS; ++i) {
-        const gfopt_channel_t *ch = &gfopt_chip_map[i];
-        if (read & (1u << ch->chip)) {
-            counts[i] = (int16_t)(ch->sign * raw[ch->chip][ch->axis]);
-        }
-    }
-    return read;
+    return gfopt_layout_map_counts((const int16_t(*)[3])raw, gfopt_sensors_read(&sensors, raw),
+                                   counts);
 }

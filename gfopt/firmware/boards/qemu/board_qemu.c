@@ -12,6 +12,7 @@
 #ifdef GFOPT_QEMU_SENSORS
 #include "adxl345_sim.h"
 #include "gfopt_layout.h"
+#include "gfopt_layout_config.h"
 #include "gfopt_sensors.h"
 
 #define SYST_CSR (*(volatile uint32_t *)0xE000E010u)
@@ -104,15 +105,8 @@ int board_sample_due(void)
 uint8_t board_read_sensors(int16_t *counts)
 {
     int16_t raw[GFOPT_NUM_CHIPS][3];
-    unsigned i;
-    const uint8_t read = gfopt_sensors_read(&sensors, raw);
-    for (i = 0; i < GFOPT_NUM_SENSORS; ++i) {
-        const gfopt_channel_t *ch = &gfopt_chip_map[i];
-        if (read & (1u << ch->chip)) {
-            counts[i] = (int16_t)(ch->sign * raw[ch->chip][ch->axis]);
-        }
-    }
-    return read;
+    return gfopt_layout_map_counts((const int16_t(*)[3])raw, gfopt_sensors_read(&sensors, raw),
+                                   counts);
 }
 const gfopt_chip_stats_t *board_chip_stats(unsigned chip) { return &sensors.stats[chip]; }
 #else
