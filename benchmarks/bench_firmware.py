@@ -15,29 +15,44 @@ Run:  .venv/bin/python benchmarks/bench_firmware.py [--frames 100000] [--boards 
 2. Frames per second over the pseudo-terminal with zero loss (every sample
    answered once, no resend, estimates within tolerance of the Python
    reference), next to what a real 115200-baud 8N1 link can carry.
-3. Flash and RAM of the LPC1768 image (arm-none-eabi-size, from the build).
+3. Flash and RAM of the LPC1768 image (arm-none-eabi-size, from the build),
+   next to the same image built by the sources of ``--baseline-rev`` (the
+   commit before the bench-unit work; its own build code, from ``git archive``).
+4. The link under faults (``--inject drop=0.01,flip=0.01``): ``--runs``
+   consecutive seeded runs of ``--fault-frames`` frames per board, each
+   against the Python reference; frames the host sent per sample delivered
+   (target <= 3), goodput in samples/s and its ratio to the clean run of the
+   same board in the same benchmark run (target >= 0.30), stalls (target 0).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import shutil
 import statistics
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 from gfopt.catalogue import load
 from gfopt.export.c_header import render_c_header
 from gfopt.firmware import build, build_firmware
 from gfopt._atomic import write_text_atomic
-from gfopt.fil import run_fil
+from gfopt.errors import GfoptError
+from gfopt.fil import parse_faults, run_fil
 from gfopt.study import provenance
 
 EDGE = 0.05
 TARGET_INSTRUCTIONS = 2000
+TARGET_FRAMES_PER_SAMPLE = 3.0
+TARGET_GOODPUT_RATIO = 0.30
+FAULTS = "drop=0.01,flip=0.01"
+#: main before the bench-unit work (protocol v1, no I2C recovery, no watchdog).
+BASELINE_REV = "55f3c15"
 CALIBRATION_INSTRUCTIONS = 100_000
 
 
@@ -65,16 +80,90 @@ def instructions_per_update(name: str, runs: int = 3) -> dict[str, float]:
     return {k: statistics.median(r[k] for r in results) for k in results[0]}
 
 
+def baseline_image_size(rev: str) -> tuple[int, int] | None:
+    """(flash, RAM) of the LPC1768 image built by gfopt at `rev` (its own sources and build)."""
+    root = Path(__file__).resolve().parent.parent
+    with tempfile.TemporaryDirectory(prefix="gfopt-baseline-") as tmp:
+        archive = subprocess.run(["git", "-C", str(root), "archive", rev, "gfopt"],
+                                 capture_output=True)
+        if archive.returncode != 0:
+            return None
+        subprocess.run(["tar", "-x", "-C", tmp], input=archive.stdout, check=True)
+        code = ("from gfopt.catalogue import load; from gfopt.firmware import build_firmware; "
+                f"b = build_firmware(load('hm2017-proposed'), 'lpc1768', edge_m={EDGE}); "
+                "print(b.flash_bytes, b.ram_bytes)")
+        env = {**os.environ, "PYTHONPATH": tmp, "GFOPT_CACHE_DIR": str(Path(tmp) / "cache")}
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             env=env, cwd=tmp)
+        if out.returncode != 0:
+            return None
+        flash, ram = out.stdout.split()[-2:]
+        return int(flash), int(ram)
+
+
+def link_under_faults(board: str, runs: int, frames: int) -> tuple[dict, bool]:
+    """Clean run, then `runs` seeded faulty runs of `frames` frames, on one board."""
+    layout = load("hm2017-proposed")
+    clean = run_fil(layout, board=board, frames=frames, seed=0)
+    per_sample, goodput, stalls, failed = [], [], 0, 0
+    for seed in range(runs):
+        try:
+            rep = run_fil(layout, board=board, frames=frames, seed=seed,
+                          faults=parse_faults(FAULTS))
+        except GfoptError as exc:
+            if "stopped answering" not in str(exc):
+                raise
+            stalls += 1
+            continue
+        failed += not rep.passed or rep.board_stats.samples != frames
+        per_sample.append(rep.stream.frames_per_sample)
+        goodput.append(rep.frames_per_s)
+    row = {
+        "board": board, "clean": clean.frames_per_s, "clean_per_sample":
+        clean.stream.frames_per_sample, "runs": runs, "stalls": stalls, "failed": failed,
+        "per_sample_median": statistics.median(per_sample) if per_sample else float("nan"),
+        "per_sample_max": max(per_sample, default=float("nan")),
+        "goodput_median": statistics.median(goodput) if goodput else float("nan"),
+        "goodput_min": min(goodput, default=float("nan")),
+    }
+    row["ratio"] = row["goodput_median"] / row["clean"]
+    ok = (stalls == 0 and failed == 0 and row["per_sample_max"] <= TARGET_FRAMES_PER_SAMPLE
+          and row["ratio"] >= TARGET_GOODPUT_RATIO)
+    return row, ok
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=100_000)
     parser.add_argument("--boards", default="host,qemu")
     parser.add_argument("--window", type=int, default=32)
+    parser.add_argument("--sections", default="1,2,3,4", help="which tables (1-4) to measure")
+    parser.add_argument("--runs", type=int, default=20)
+    parser.add_argument("--fault-frames", type=int, default=2000)
+    parser.add_argument("--fault-boards", default="qemu,host")
+    parser.add_argument("--baseline-rev", default=BASELINE_REV)
     args = parser.parse_args(argv)
+    sections = set(args.sections.split(","))
     record = provenance.start(argv)
     report: dict = {"instructions": {}, "fil": {}, "frames": args.frames}
     ok = True
+    if "1" in sections:
+        ok &= section_instructions(report)
+    if "2" in sections:
+        ok &= section_throughput(args, report)
+    if "3" in sections:
+        section_image(args, report)
+    if "4" in sections:
+        ok &= section_faults(args, report)
+    if sections >= {"1", "2", "3", "4"}:  # only a whole run replaces the results
+        out = Path(__file__).resolve().parents[1] / "results" / "firmware"
+        write_text_atomic(out / "bench_firmware.json", json.dumps(report, indent=2) + "\n")
+        record.write(out, seeds=list(range(max(args.runs, 1))))
+    return 0 if ok else 1
 
+
+def section_instructions(report: dict) -> bool:
+    ok = True
     print("1. Instructions per estimator update (QEMU mps2-an385 Cortex-M3, -icount shift=0)")
     print(f"{'layout':<17} {'N':>3} {'coupled':>8} {'counts path':>12} {'float path':>11}"
           f" {'ratio':>6} {'target':>7}")
@@ -91,7 +180,11 @@ def main(argv: list[str] | None = None) -> int:
               f" {r['counts'] / r['float']:>6.2f} {meets:>7}")
     print(f"(calibration: {r['per_tick']:.2f} instructions per SysTick tick; ratio = counts path"
           " / float path baseline; target <= 2000 for N = 12)")
+    return ok
 
+
+def section_throughput(args, report: dict) -> bool:
+    ok = True
     print(f"\n2. FIL throughput over the pseudo-terminal, {args.frames} frames, zero loss")
     print(f"{'board':<6} {'frames/s':>9} {'115200 8N1 limit':>17} {'ratio':>7} {'lost':>5}"
           f" {'corrupt':>8} {'probes':>7} {'max |err| w (rad/s)':>21} {'zero loss':>10}")
@@ -100,8 +193,8 @@ def main(argv: list[str] | None = None) -> int:
                       window=args.window)
         s, b = rep.stream, rep.board_stats
         # Lost: samples the board never saw in order; corrupt: blocks either side
-        # rejected.  Probes are timeout resends of samples already delivered (the
-        # board answers them from its ring): they cost time, not data.
+        # rejected.  Probes are empty estimate requests after a quiet spell (the
+        # board answers with a SACK): they cost time, never a resend.
         lost = b.out_of_order + (args.frames - b.samples)
         corrupt = b.bad + s.bad_at_host
         lossless = lost == 0 and corrupt == 0 and rep.passed
@@ -115,15 +208,47 @@ def main(argv: list[str] | None = None) -> int:
     print(f"(a real 115200-baud link carries 11520 B/s; an estimate frame is "
           f"{rep.estimate_bytes} B, a sample frame {rep.sample_bytes} B for N = 12)")
 
+    return ok
+
+
+def section_image(args, report: dict) -> None:
     print("\n3. LPC1768 image (hm2017-proposed, 100 Hz, 115200 baud)")
     image = build_firmware(load("hm2017-proposed"), "lpc1768", edge_m=EDGE)
-    print(f"flash {image.flash_bytes} B of 524288 ({100 * image.flash_bytes / 524288:.2f} %), "
-          f"RAM {image.ram_bytes} B of 32768 ({100 * image.ram_bytes / 32768:.2f} %)")
     report["image"] = {"flash_bytes": image.flash_bytes, "ram_bytes": image.ram_bytes}
-    out = Path(__file__).resolve().parents[1] / "results" / "firmware"
-    write_text_atomic(out / "bench_firmware.json", json.dumps(report, indent=2) + "\n")
-    record.write(out, seeds=[0])
-    return 0 if ok else 1
+    before = baseline_image_size(args.baseline_rev)
+    if before is not None:
+        report["image_before"] = {"rev": args.baseline_rev, "flash_bytes": before[0],
+                                  "ram_bytes": before[1]}
+    print(f"{'':<9} {'flash B':>8} {'% of 512K':>10} {'RAM B':>7} {'% of 32K':>9}")
+    for label, size in (("before", before), ("after", (image.flash_bytes, image.ram_bytes))):
+        if size is None:
+            print(f"{label:<9} (could not build {args.baseline_rev})")
+            continue
+        flash, ram = size
+        print(f"{label:<9} {flash:>8} {100 * flash / 524288:>10.2f} {ram:>7} "
+              f"{100 * ram / 32768:>9.2f}")
+    print(f"(before: the sources and build code of {args.baseline_rev}; after: this tree)")
+
+
+def section_faults(args, report: dict) -> bool:
+    ok = True
+    print(f"\n4. Link under faults ({FAULTS}), hm2017-proposed, rotating-table, "
+          f"{args.runs} seeded runs of {args.fault_frames} frames per board")
+    print(f"{'board':<6} {'clean/s':>8} {'faulty/s':>9} {'min/s':>7} {'ratio':>6} "
+          f"{'frames/sample':>14} {'max':>6} {'stalls':>7} {'failed':>7} {'targets':>8}")
+    report["faults"] = {"inject": FAULTS, "runs": args.runs, "frames": args.fault_frames}
+    for board in args.fault_boards.split(","):
+        row, met = link_under_faults(board, args.runs, args.fault_frames)
+        report["faults"][board] = row
+        ok &= met
+        print(f"{board:<6} {row['clean']:>8.0f} {row['goodput_median']:>9.0f} "
+              f"{row['goodput_min']:>7.0f} {row['ratio']:>6.2f} {row['per_sample_median']:>14.2f}"
+              f" {row['per_sample_max']:>6.2f} {row['stalls']:>7} {row['failed']:>7} "
+              f"{'met' if met else 'missed':>8}")
+    print(f"(goodput: samples delivered per second, median over the runs; ratio = faulty / clean,"
+          f" same board, same run; targets: frames/sample <= {TARGET_FRAMES_PER_SAMPLE:g}, ratio"
+          f" >= {TARGET_GOODPUT_RATIO:.2f}, no stall, every run within tolerance)")
+    return ok
 
 
 if __name__ == "__main__":

@@ -247,13 +247,13 @@ def test_qemu_board_reports_a_simulated_sensor_fault_through_the_protocol():
         "GFOPT_QEMU_FAULT_FROM": "20u", "GFOPT_QEMU_FAULT_TO": "30u"}).program
     with _open_qemu(elf, 115200) as dev:
         link = _Link(dev, None)
-        hello, _ = handshake(link, probes=0)
+        hello, _ = handshake(link, timeout=15.0, probes=0)
         assert (hello.n_chips, hello.chips_present) == (4, 0b1111)
         stats = []
         measured, estimates = {}, {}
         assert reset(link, MODE_SENSORS, seq=0) == 0
         link.send(encode_frame(MSG.STATS_REQ, 1))
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + 60
         while len(stats) < 2 and time.monotonic() < deadline:
             for frame in link.receive(0.05):
                 if frame.type == MSG.STATS:

@@ -83,6 +83,7 @@ static void reset_fil(gfopt_app_t *app, uint16_t first_seq)
     app->next_seq = first_seq;
     app->have_last = 0;
     app->gap = 0;
+    app->ahead_since_sack = 0;
 }
 
 int gfopt_app_init(gfopt_app_t *app, const gfopt_config_t *config, const uint8_t *layout_hash,
@@ -177,6 +178,7 @@ static void on_sample(gfopt_app_t *app, const gfopt_frame_t *f)
         counts[i] = gfopt_get_i16(f->payload + 1u + 2u * i);
     }
     if (ahead == 0) {
+        app->ahead_since_sack = 0;
         process_next(app, counts, f->payload[0]);
         /* Then every kept sample that is now next in line. */
         for (;;) {
@@ -189,6 +191,9 @@ static void on_sample(gfopt_app_t *app, const gfopt_frame_t *f)
         }
     } else if (ahead < GFOPT_APP_RX_WINDOW) {
         const unsigned slot = f->seq & (GFOPT_APP_RX_WINDOW - 1u);
+        /* A SACK when this sample opens a new gap (or is the first kept), and
+         * every GFOPT_APP_SACK_EVERY samples kept in sequence after it. */
+        int report = 1;
         if (app->rx_valid[slot] && app->rx_seq[slot] == f->seq) {
             app->stats.duplicates++;
         } else {
@@ -197,8 +202,16 @@ static void on_sample(gfopt_app_t *app, const gfopt_frame_t *f)
             app->rx_seq[slot] = f->seq;
             app->rx_valid[slot] = 1;
             app->stats.out_of_order++;
+            if (app->ahead_since_sack > 0 && f->seq == (uint16_t)(app->highest_kept + 1u) &&
+                app->ahead_since_sack < GFOPT_APP_SACK_EVERY) {
+                report = 0;
+            }
+            app->highest_kept = f->seq;
+            app->ahead_since_sack = report ? 1u : (uint8_t)(app->ahead_since_sack + 1u);
         }
-        send_sack(app, GFOPT_SACK_AHEAD, f->seq);
+        if (report) {
+            send_sack(app, GFOPT_SACK_AHEAD, f->seq);
+        }
     } else if (ahead >= 0x8000u) {
         /* Processed already: its estimate was lost, answer from the ring. */
         const unsigned slot = f->seq & (GFOPT_APP_RING - 1u);

@@ -13,6 +13,8 @@
 /* Samples ahead of the expected one the board keeps (selective repeat; a power
  * of two, at most 32: the SACK bitmap). The host's window is at most this. */
 #define GFOPT_APP_RX_WINDOW 32u
+/* Samples kept ahead, in sequence, between two SACKs (a new gap always gets one). */
+#define GFOPT_APP_SACK_EVERY 4u
 /* Longest gap of missing samples the estimator spans; a longer one restarts it. */
 #define GFOPT_APP_MAX_GAP 64u
 /* Signals per sample the receive buffer holds. */
@@ -54,6 +56,8 @@ typedef struct {
     uint8_t n_chips;
     const uint8_t *layout_hash; /* 8 bytes */
     uint16_t next_seq;          /* next sample expected in FIL mode */
+    uint16_t highest_kept;      /* the latest sample kept ahead (valid while ahead_since_sack) */
+    uint8_t ahead_since_sack;   /* samples kept ahead since the last SACK (0: none kept) */
     uint16_t sensor_seq;        /* sequence of samples in sensor mode */
     uint8_t mode;
 } gfopt_app_t;
