@@ -234,3 +234,23 @@ def test_fault_record_is_reported_after_the_reset(lib):
     info = ResetInfo()
     lib.board_reset_info(ctypes.byref(info))
     assert (info.cause, info.fault, info.fault_pc) == (0x10, 5, 0x1234)
+
+
+def test_reads_follow_the_chips_sample_clock(board):
+    """A chip whose sample is due shortly is waited for (read late, not twice); one
+    that is far off is read without new data after at most 1/8 period, and counted."""
+    board.model_sample_after.argtypes = [ctypes.c_int] * 4 + [ctypes.c_uint64]
+    assert _read_all(board)[0] == 0b1111
+    for chip in range(4):
+        board.model_sample_after(chip, 7, 8, 9, 300_000)  # 0.3 ms from now
+    counts = (ctypes.c_int16 * 12)()
+    assert board.board_read_sensors(counts) == 0b1111
+    assert list(counts)[:3] == [7, 8, 9]
+    assert [_stats(board, chip).duplicates for chip in range(4)] == [0] * 4
+    for chip in range(4):
+        board.model_sample_after(chip, 1, 2, 3, 50_000_000)  # 50 ms: beyond the wait
+    start = board.model_now_ns()
+    assert board.board_read_sensors(counts) == 0b1111
+    elapsed = (board.model_now_ns() - start) * 1e-9
+    assert all(_stats(board, chip).duplicates == 1 for chip in range(4))
+    assert 4 * 1.25e-3 <= elapsed <= 4 * 1.25e-3 + 2e-3  # each chip waited 10 ms / 8

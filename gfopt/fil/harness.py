@@ -268,6 +268,9 @@ def handshake(link: _Link, *, timeout: float = 5.0, probes: int = 20) -> tuple[H
     return hello, float(np.median(times)) if times else math.nan
 
 
+#: Estimates the board keeps for resends (GFOPT_APP_RING in gfopt_app.h).
+ESTIMATE_RING = 64
+
 #: Lost estimates are asked for in batches: at once when the oldest one blocks a
 #: full window or the stream is at its end, otherwise when this many are known lost
 #: or the oldest has waited half a round trip.
@@ -298,7 +301,7 @@ def stream(link: _Link, counts: np.ndarray, *, window: int, retry_s: float,
     lost: dict[int, float] = {}  # estimates known lost -> when that became known
     request_times: dict[int, float] = {}
     latencies: list[float] = []
-    base = nxt = 0
+    base = nxt = held_base = 0
     resent = timeouts = sacks = requests = backoff = 0
     # Retransmission timeout from the measured sample->estimate times
     # (Jacobson/Karels, as TCP): queueing in a full window must not look like loss.
@@ -370,7 +373,11 @@ def stream(link: _Link, counts: np.ndarray, *, window: int, retry_s: float,
                 send(j)
 
     while base < total:
-        while nxt < total and nxt - base < window:
+        # The window counts from the first sample the board lacks; its ring of
+        # estimates (ESTIMATE_RING) bounds how far past a lost estimate we may go.
+        while held_base < nxt and held[held_base]:
+            held_base += 1
+        while nxt < total and nxt - held_base < window and nxt - base < ESTIMATE_RING:
             send(nxt)
             nxt += 1
         for frame in link.receive(min(retry_s, 0.01)):
@@ -416,7 +423,8 @@ def stream(link: _Link, counts: np.ndarray, *, window: int, retry_s: float,
         now = time.monotonic()
         if lost:
             oldest = min(lost.values())
-            blocked = base in lost and nxt - base >= window
+            blocked = base in lost and (nxt - held_base >= window
+                                        or nxt - base >= ESTIMATE_RING)
             if (blocked or nxt == total or len(lost) >= _REQUEST_BATCH
                     or now - oldest > 0.5 * (srtt if srtt is not None else rto)):
                 wanted = sorted(lost)

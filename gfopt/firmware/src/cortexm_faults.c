@@ -2,10 +2,7 @@
  * reset clears (.noinit), then request a system reset; the next boot reports
  * the record in its hello (gfopt_board.h). */
 #include "cortexm_handlers.h"
-
-#define SCB_AIRCR (*(volatile uint32_t *)0xE000ED0Cu)
-#define AIRCR_VECTKEY (0x05FAu << 16)
-#define AIRCR_SYSRESETREQ (1u << 2)
+#include "cortexm_scb.h"
 /* Word 6 of the exception frame the core stacks: the return address. */
 #define FRAME_PC 6
 
@@ -25,7 +22,7 @@ void cortexm_fault(uint32_t code, const uint32_t *frame)
     fault_record.pc = frame[FRAME_PC];
     fault_record.magic = CORTEXM_FAULT_MAGIC;
     __asm volatile("dsb" ::: "memory");
-    SCB_AIRCR = AIRCR_VECTKEY | AIRCR_SYSRESETREQ;
+    *(volatile uint32_t *)SCB_AIRCR = AIRCR_VECTKEY | AIRCR_SYSRESETREQ;
     __asm volatile("dsb" ::: "memory");
     for (;;) {
     }

@@ -33,6 +33,25 @@ uint8_t gfopt_sensors_init(gfopt_sensors_t *s, unsigned n_chips, const adxl345_b
     return s->present;
 }
 
+void gfopt_sensors_sync(gfopt_sensors_t *s, uint32_t (*micros)(void), uint32_t wait_us)
+{
+    s->micros = micros;
+    s->wait_us = wait_us;
+}
+
+/* One reading; while DATA_READY is clear, again, up to the sync wait. */
+static int read_synced(const gfopt_sensors_t *s, const adxl345_t *dev, adxl345_sample_t *out)
+{
+    int r = adxl345_read(dev, out);
+    if (r == 0 && !out->fresh && s->micros != NULL) {
+        const uint32_t start = s->micros();
+        while (r == 0 && !out->fresh && (uint32_t)(s->micros() - start) < s->wait_us) {
+            r = adxl345_read(dev, out);
+        }
+    }
+    return r;
+}
+
 uint8_t gfopt_sensors_read(gfopt_sensors_t *s, int16_t raw[][3])
 {
     unsigned chip;
@@ -51,7 +70,7 @@ uint8_t gfopt_sensors_read(gfopt_sensors_t *s, int16_t raw[][3])
             s->configured |= (uint8_t)(1u << chip);
             s->present |= (uint8_t)(1u << chip);
         }
-        r = adxl345_read(&s->dev[chip], &sample);
+        r = read_synced(s, &s->dev[chip], &sample);
         if (r != 0) {
             failed(s, chip, r);
             continue;

@@ -12,7 +12,7 @@
 #include "lpc1768_baud.h"
 #include "lpc1768_i2c.h"
 #include "lpc1768_time.h"
-#include "regs/cortexm_scb.h"
+#include "cortexm_scb.h"
 #include "regs/lpc17xx_mmio.h"
 #include "regs/lpc17xx_pinsel.h"
 #include "regs/lpc17xx_sc.h"
@@ -40,6 +40,8 @@ typedef char gfopt_baud_carries_the_sample_rate
 #define IRQ_TIMER0 1u
 #define IRQ_UART0 5u
 #define WATCHDOG_US 250000u /* a main loop pass takes at most one sample period */
+#define US_PER_S 1000000.0f
+#define SYNC_WAIT_FRACTION 8.0f
 
 /* Receive ring: at 115200 baud the host's window of frames arrives while the
  * main loop is busy sending, so reception cannot wait for it. */
@@ -145,6 +147,9 @@ void board_init(void)
     (void)lpc_i2c_init(1);
     (void)gfopt_sensors_init(&sensors, GFOPT_NUM_CHIPS, buses,
                              adxl345_rate_code(GFOPT_SAMPLE_RATE_HZ));
+    /* Wait up to an eighth of a period for a chip's sample rather than read it twice. */
+    gfopt_sensors_sync(&sensors, lpc_micros,
+                       (uint32_t)(US_PER_S / GFOPT_SAMPLE_RATE_HZ / SYNC_WAIT_FRACTION));
     timer_init(GFOPT_SAMPLE_RATE_HZ);
 }
 

@@ -47,6 +47,8 @@ typedef struct {
     int read_index;
     int holding_sda;                 /* SCL clocks until it lets SDA go (0: released) */
     uint32_t transactions;
+    uint64_t sample_at; /* a scheduled sample arrives at this model time (0: none) */
+    int16_t next_xyz[3];
 } chip_t;
 
 typedef struct {
@@ -249,6 +251,7 @@ static void stop(bus_model_t *b)
         return; /* no STOP while SDA is held low: STO stays set */
     }
     b->con &= ~I2C_STO;
+    if (b->target >= 0) m.chip[b->target].phase = 0;
     b->master = 0;
     b->target = -1;
     b->status = I2C_ST_IDLE;
@@ -313,11 +316,32 @@ static void levels(uint32_t out[4])
     out[3] = (uint32_t)level(m.bus[1].sda);
 }
 
+static void new_sample(chip_t *c, const int16_t xyz[3])
+{
+    if (c->data_ready) c->overrun = 1;
+    memcpy(c->xyz, xyz, sizeof c->xyz);
+    c->data_ready = 1;
+}
+
+/* Scheduled samples whose time has come; as on the ADXL345, a sample does not
+ * replace the data registers during a read of them (it waits for its end). */
+static void chip_clocks(void)
+{
+    int k;
+    for (k = 0; k < CHIPS; ++k) {
+        if (m.chip[k].sample_at && m.now >= m.chip[k].sample_at && m.chip[k].phase != 3u) {
+            m.chip[k].sample_at = 0;
+            new_sample(&m.chip[k], m.chip[k].next_xyz);
+        }
+    }
+}
+
 uint32_t gfopt_mmio_read(uint32_t addr)
 {
     uint32_t off;
     bus_model_t *b;
     m.now += ACCESS_NS;
+    chip_clocks();
     if ((b = bus_of(addr, &off)) != NULL) {
         if (b->si_at && m.now >= b->si_at) {
             b->con |= I2C_SI;
@@ -483,12 +507,19 @@ void model_fault(int chip, int kind, int a, int b)
 void model_sample(int chip, int x, int y, int z);
 void model_sample(int chip, int x, int y, int z)
 {
+    const int16_t xyz[3] = {(int16_t)x, (int16_t)y, (int16_t)z};
+    new_sample(&m.chip[chip], xyz);
+}
+
+/* A sample that arrives `after_ns` of model time from now (the chip's own clock). */
+void model_sample_after(int chip, int x, int y, int z, uint64_t after_ns);
+void model_sample_after(int chip, int x, int y, int z, uint64_t after_ns)
+{
     chip_t *c = &m.chip[chip];
-    if (c->data_ready) c->overrun = 1;
-    c->xyz[0] = (int16_t)x;
-    c->xyz[1] = (int16_t)y;
-    c->xyz[2] = (int16_t)z;
-    c->data_ready = 1;
+    c->next_xyz[0] = (int16_t)x;
+    c->next_xyz[1] = (int16_t)y;
+    c->next_xyz[2] = (int16_t)z;
+    c->sample_at = m.now + after_ns;
 }
 
 void model_chip_set(int chip, int reg, int value);

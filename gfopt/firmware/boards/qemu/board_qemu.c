@@ -6,9 +6,13 @@
  * (adxl345_sim.c) read through the real ADXL345 driver and chip layer at a
  * SysTick sample clock, with a scripted fault: a sensor fault reported through
  * the real protocol. */
+#include "cortexm_scb.h"
 #include "gfopt_board.h"
 #include "gfopt_protocol.h"
 
+#ifndef GFOPT_QEMU_SENSORS
+#define QEMU_SAMPLE_PENDING() 0
+#endif
 #ifdef GFOPT_QEMU_SENSORS
 #include "adxl345_sim.h"
 #include "gfopt_layout.h"
@@ -29,6 +33,7 @@
 
 static gfopt_sensors_t sensors;
 static volatile uint8_t sample_due;
+#define QEMU_SAMPLE_PENDING() (sample_due)
 
 void SysTick_Handler(void);
 void SysTick_Handler(void)
@@ -42,7 +47,11 @@ void SysTick_Handler(void)
 #define UART_DATA (*(volatile uint32_t *)(UART0_BASE + 0x00u))
 #define UART_STATE (*(volatile uint32_t *)(UART0_BASE + 0x04u))
 #define UART_CTRL (*(volatile uint32_t *)(UART0_BASE + 0x08u))
+#define UART_INTCLEAR (*(volatile uint32_t *)(UART0_BASE + 0x0Cu))
 #define UART_BAUDDIV (*(volatile uint32_t *)(UART0_BASE + 0x10u))
+#define IRQ_UART0_RX 0u
+#define CTRL_RX_INT_EN 0x8u
+#define INT_RX 0x2u
 #define STATE_TX_FULL 0x1u
 #define STATE_RX_FULL 0x2u
 #define CTRL_TX_EN 0x1u
@@ -57,7 +66,10 @@ void SysTick_Handler(void)
 void board_init(void)
 {
     UART_BAUDDIV = APB_CLOCK_HZ / GFOPT_UART_BAUD;
-    UART_CTRL = CTRL_TX_EN | CTRL_RX_EN;
+    /* The receive interrupt only wakes the core from WFI (board_idle): the
+     * main loop reads the byte. */
+    UART_CTRL = CTRL_TX_EN | CTRL_RX_EN | CTRL_RX_INT_EN;
+    *(volatile uint32_t *)NVIC_ISER0 = 1u << IRQ_UART0_RX;
 #ifdef GFOPT_QEMU_SENSORS
     adxl345_sim_init();
     (void)gfopt_sensors_init(&sensors, GFOPT_NUM_CHIPS, adxl345_sim_buses,
@@ -86,8 +98,20 @@ void board_write(const uint8_t *data, size_t len)
     }
 }
 
-/* The UART is polled (no interrupt would end a wait for interrupt). */
-void board_idle(void) {}
+void UART0RX_IRQHandler(void);
+void UART0RX_IRQHandler(void) { UART_INTCLEAR = INT_RX; }
+
+/* Interrupts off, check, wait, interrupts on (as on the LPC1768): a byte that
+ * arrives after the check leaves its interrupt pending, which ends the wait.
+ * Sleeping instead of polling leaves the host's CPU to QEMU's I/O thread. */
+void board_idle(void)
+{
+    __asm volatile("cpsid i" ::: "memory");
+    if (!(UART_STATE & STATE_RX_FULL) && !QEMU_SAMPLE_PENDING()) {
+        __asm volatile("wfi" ::: "memory");
+    }
+    __asm volatile("cpsie i" ::: "memory");
+}
 
 uint8_t board_id(void) { return GFOPT_BOARD_QEMU; }
 

@@ -4,7 +4,10 @@
 /* QEMU needs no clock setup. */
 void SystemInit(void) {}
 
-__attribute__((section(".isr_vector"), used)) void (*const vector_table[16])(void) = {
+/* UART0 receive (IRQ 0), where the board uses it (weak: 0 in images that do not). */
+extern void UART0RX_IRQHandler(void) __attribute__((weak));
+
+__attribute__((section(".isr_vector"), used)) void (*const vector_table[17])(void) = {
     (void (*)(void))(&_estack),
     Reset_Handler,
     NMI_Handler,
@@ -18,4 +21,5 @@ __attribute__((section(".isr_vector"), used)) void (*const vector_table[16])(voi
     0,
     PendSV_Handler,
     SysTick_Handler,
+    UART0RX_IRQHandler, /* IRQ 0 */
 };

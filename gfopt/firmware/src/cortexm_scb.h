@@ -1,4 +1,4 @@
-/* Cortex-M3 system control space: NVIC enables and the reset request. */
+/* Cortex-M3 system control space: NVIC enables and the reset request (addresses). */
 #ifndef CORTEXM_SCB_H
 #define CORTEXM_SCB_H
 
