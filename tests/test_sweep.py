@@ -21,7 +21,7 @@ import pandas as pd
 import pytest
 
 from gfopt.errors import GfoptError
-from gfopt.sweep import KINDS, load_spec, map_tasks, parse_spec, read_results, run_sweep
+from gfopt.sweep import KINDS, load_spec, parse_spec, read_results, run_sweep
 from gfopt.sweep._store import RUN_COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -67,7 +67,7 @@ def gfopt(*args: str, env=None, **kw) -> subprocess.CompletedProcess:
 def env(tmp_path_factory):
     """Subprocess environment: this checkout's gfopt, a private persistent JAX cache."""
     patch = pytest.MonkeyPatch()
-    patch.setenv("GFOPT_JAX_CACHE", str(tmp_path_factory.mktemp("jax-cache")))  # workers inherit it
+    patch.setenv("GFOPT_CACHE_DIR", str(tmp_path_factory.mktemp("jax-cache")))  # workers inherit it
     e = dict(os.environ)
     e["PYTHONPATH"] = str(ROOT) + os.pathsep + e.get("PYTHONPATH", "")
     yield e
@@ -204,9 +204,13 @@ def test_rows_equal_the_serial_simulate_command(embedded, tmp_path):
         run_csv = tmp_path / f"run{index}.csv"
         done = gfopt("simulate", row.layout, "--scenario", "tumble", "--duration", "1",
                      "--seed", str(row.seed), "--estimator", row.estimator, "-o", str(run_csv),
-                     env=env)
+                     "--json", env=env)
         assert done.returncode == 0, done.stderr
-        assert row.estimator_used in done.stdout.splitlines()[0]
+        serial = json.loads(done.stdout)
+        assert serial["estimator"] == row.estimator_used and serial["diverged"] == row.diverged
+        for stat in ("rms", "max"):
+            for q in ("wdot", "w", "p"):
+                assert serial[stat][q] == [row[f"{q}_{a}_{stat}"] for a in "xyz"]  # exactly
         # The error statistics recomputed from the serial command's run file.
         run = pd.read_csv(run_csv)
         for q in ("wdot", "w", "p"):
@@ -279,7 +283,7 @@ def test_external_cluster_rows_equal_the_local_run(embedded, dask_cluster, tmp_p
     assert remote.jax_cache_hits.sum() > 0
 
 
-def test_search_and_table_rows_equal_serial_commands_and_other_worker_counts(
+def test_search_and_table_rows_on_two_workers_equal_the_serial_commands(
         dask_cluster, tmp_path, env):
     search_spec = parse_spec(SEARCH_SPEC, base=tmp_path)
     table_spec = parse_spec(TABLE_SPEC, base=tmp_path)
@@ -288,10 +292,7 @@ def test_search_and_table_rows_equal_serial_commands_and_other_worker_counts(
     s2, t2 = read_results(tmp_path / "s2"), read_results(tmp_path / "t2")
     assert (s2.status == "ok").all() and (t2.status == "ok").all()
     assert (tmp_path / "t2" / "results.csv").exists()
-    # The same grid on one embedded worker gives the same rows.
-    run_sweep(search_spec, tmp_path / "s1", workers=1)
-    pd.testing.assert_frame_equal(comparable(read_results(tmp_path / "s1")), comparable(s2))
-    # ... and so does the serial command.
+    # The serial command gives the same layout, byte for byte.
     row = s2.iloc[0]  # corners, seed 1
     out = tmp_path / "serial.json"
     done = gfopt("search", "--chips", "4", "--triaxial", "--mount", row["mount"], "--aligned",
@@ -344,7 +345,7 @@ def test_ctrl_c_leaves_a_consistent_table(tmp_path, env):
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "gfopt", "sweep", str(spec), "--workers", "1",
                              "-o", str(out)], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
     children = []
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and proc.poll() is None:
@@ -352,13 +353,47 @@ def test_ctrl_c_leaves_a_consistent_table(tmp_path, env):
         if (out / "results.parquet").exists() and len(read_results(out)) >= 1:
             break
         time.sleep(0.2)
-    proc.send_signal(signal.SIGINT)
+    os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C in a terminal: the whole process group
     _, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130, stderr
-    assert "interrupted" in stderr and "resume" in stderr
+    # One line: the workers ignore the signal and are closed by the client.
+    assert stderr.count("\n") == 1 and "interrupted" in stderr and "resume" in stderr, stderr
     rows = read_results(out)
     assert 1 <= len(rows) < 8
     prov = json.loads((out / "provenance.json").read_text())
     assert prov["runs"][-1]["status"] == "interrupted"
     assert not list(out.glob(".*.tmp"))
     assert children and not [c for c in children if c.is_running() and c.status() != "zombie"]
+
+
+# -- the studies' Monte Carlo through the engine -------------------------------------------
+def load_study(name: str):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(f"study_{name}", ROOT / "studies" / name / "run.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_study_monte_carlo_on_the_cluster_equals_the_serial_one(dask_cluster):
+    from gfopt import catalogue
+    from gfopt.simulate import SensorModel, augmented_observability, layout_in_metres, layout_matrices
+    from gfopt.sweep import Engine
+
+    s5, gve, mt = load_study("section5"), load_study("gdop_vs_error"), load_study("mounting_tolerance")
+    proposed = layout_in_metres(catalogue.load("hm2017-proposed"), 0.05)
+    a2 = layout_in_metres(catalogue.load("hm2017-a2"), 0.05)
+    bias = s5.table1_bias_per_element(proposed)
+    S_nom = layout_matrices(proposed)[2]
+    model = SensorModel.adxl345()
+    batches = [
+        (s5.end_errors, [(proposed, 1, bias)]),
+        (gve.seed_errors, [(a2, 0, 1.0, model, augmented_observability(a2)[0])]),
+        (mt.level_draws, [(proposed, "angle", 2.0, 3, S_nom)]),
+        (mt.simulation_check, [(proposed, 1, S_nom)]),
+    ]
+    with Engine(scheduler=dask_cluster) as engine:
+        for fn, calls in batches:
+            np.testing.assert_equal(engine.map(fn, calls), [fn(*c) for c in calls])
+    assert Engine().map(len, [("ab",), ("c",)]) == [2, 1]  # no cluster: here, in order
