@@ -30,6 +30,7 @@ import numpy as np
 from gfopt import catalogue
 from gfopt._atomic import write_text_atomic
 from gfopt.calibrate import Calibration, calibrate, gauge_fixed_truth, recording_from_run
+from gfopt.crb import cramer_rao_bound
 from gfopt.export.plot import save_figure
 from gfopt.interchange import read_layout
 from gfopt.simulate import SensorModel, estimate, layout_in_metres, simulate
@@ -57,6 +58,34 @@ ESTIMATOR = "recursive"  # the shared definition; equal to `linear` for a decoup
 LENGTH_FACTORS = (0.25, 0.5, 1.0, 2.0)
 POSE_COUNTS = (6, 12, 24)
 SWEEP_SEEDS = 5
+#: Table rates of the efficiency comparison (augmented estimator against the bound).
+EFFICIENCY_RATES_DPS = (15.0, 30.0, 60.0, 120.0, 240.0, 480.0)
+
+
+def efficiency(layout) -> list[dict]:
+    """The augmented estimator's rate error at constant table rate against the one-sample CRB.
+
+    A calibrated (here: error-free) unit with datasheet noise on the 30-s table
+    at each rate; the error is taken over the +rate hold (10 % + 1 s to 45 % of
+    the run).  The bound is that of one sample at the same rate with the same
+    per-element noise; the filter, which also integrates S_w a, can beat it.
+    """
+    model = SensorModel.adxl345()
+    rows = []
+    for rate_dps in EFFICIENCY_RATES_DPS:
+        run = simulate(layout, "rotating-table", DURATION, RATE, 0, model, **{**TABLE, "rate_dps": rate_dps})
+        est = estimate(layout, run.readings, RATE, estimator="augmented", noise_std=run.noise_std)
+        hold = (run.t >= 0.10 * DURATION + TABLE["ramp_s"]) & (run.t <= 0.45 * DURATION)
+        err = est.w[hold] - run.w_true[hold]
+        bound = cramer_rao_bound(layout, run.w_true[hold][0], run.noise_std)
+        rms = np.sqrt(np.mean(err**2, axis=0))
+        rows.append({
+            "rate_dps": rate_dps,
+            "rms_error_w": [float(v) for v in rms],
+            "crb_std_w": [float(v) for v in bound.std_w],
+            "ratio": [float(v) for v in rms / bound.std_w],
+        })
+    return rows
 
 
 def rate_rms(est, run) -> float:
@@ -171,6 +200,7 @@ def main(argv=None) -> None:
                             "coverage": coverage(units)})
     summary["length_sweep"] = sweep_len
     summary["pose_sweep"] = sweep_poses
+    summary["crb_efficiency"] = efficiency(layout)
 
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     write_text_atomic(out / "summary.md", markdown(summary, args.seeds))
@@ -214,6 +244,13 @@ def markdown(s: dict, seeds: int) -> str:
     for row in s["pose_sweep"]:
         lines.append(f"| {row['poses']} | {row['recording_s']:g} | {row['calibrated_rms']:.4g} | "
                      f"{row['oracle_rms']:.4g} | {row['ratio_of_rms']:.3f} |")
+    lines += ["", "Augmented estimator on an error-free unit (datasheet noise) against the one-sample "
+              "Cramér–Rao bound, hm2017-proposed, +rate hold of the table run (rad/s, axes x, y, z):", "",
+              "| rate (deg/s) | RMS error | CRB std, one sample | error / bound |", "|---|---|---|---|"]
+    for row in s["crb_efficiency"]:
+        fmt = lambda v: ", ".join(f"{x:.3g}" for x in v)
+        lines.append(f"| {row['rate_dps']:g} | {fmt(row['rms_error_w'])} | {fmt(row['crb_std_w'])} | "
+                     f"{fmt(row['ratio'])} |")
     return "\n".join(lines) + "\n"
 
 
