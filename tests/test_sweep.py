@@ -397,3 +397,29 @@ def test_study_monte_carlo_on_the_cluster_equals_the_serial_one(dask_cluster):
         for fn, calls in batches:
             np.testing.assert_equal(engine.map(fn, calls), [fn(*c) for c in calls])
     assert Engine().map(len, [("ab",), ("c",)]) == [2, 1]  # no cluster: here, in order
+
+
+def test_calibrate_rows_equal_the_serial_command(dask_cluster, tmp_path, env):
+    from gfopt import catalogue
+    from gfopt.calibrate import write_recording
+    from gfopt.simulate import SensorModel, layout_in_metres, simulate
+
+    nominal = layout_in_metres(catalogue.load("hm2017-proposed"))
+    run = simulate(nominal, "calibration", None, 100.0, 1,
+                   sensor_model=SensorModel.from_options(bias_mg=2.0))
+    write_recording(run, tmp_path / "rec.csv")
+    spec = parse_spec('task = "calibrate"\n[grid]\nlayout = ["hm2017-proposed"]\n'
+                      'recording = ["rec.csv"]\n', base=tmp_path)  # relative to the spec
+    run_sweep(spec, tmp_path / "out", scheduler=dask_cluster)
+    row = read_results(tmp_path / "out").iloc[0]
+    assert row.status == "ok", row.error
+    # Dask starts workers with single-threaded BLAS (distributed.nanny.pre-spawn-environ);
+    # the fit's sums then run in one order, so the serial command is run the same way.
+    one_thread = dict(env, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    done = gfopt("calibrate", "hm2017-proposed", str(tmp_path / "rec.csv"), "-o",
+                 str(tmp_path / "cal.json"), env=one_thread)
+    assert done.returncode == 0, done.stderr
+    serial, swept = json.loads((tmp_path / "cal.json").read_text()), json.loads(row.calibration_json)
+    for key in ("fit", "elements", "parameters", "estimate", "covariance", "undetermined"):
+        assert swept[key] == serial[key], key
+    assert row.converged and row.chi2 == serial["fit"]["chi2"] and row.spins == serial["fit"]["spins"]

@@ -2,7 +2,7 @@
 
 * :func:`load_spec` reads a TOML spec (a task kind and a grid whose Cartesian
   product gives the tasks) into a :class:`SweepSpec`; :data:`KINDS` are the
-  task kinds (``search``, ``simulate``, ``table``) with their parameters.
+  task kinds (``search``, ``simulate``, ``table``, ``calibrate``) with their parameters.
 * :func:`run_sweep` runs the tasks that the output folder has no row for, on an
   embedded cluster of local processes or on an existing ``dask scheduler``,
   and streams one row per task into ``results.parquet`` (or ``.csv``) with

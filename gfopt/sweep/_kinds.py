@@ -61,7 +61,7 @@ class TaskKind:
     """A kind of task: what a spec may vary and what one task returns.
 
     Attributes:
-        name: ``search``, ``simulate`` or ``table``.
+        name: ``search``, ``simulate``, ``table`` or ``calibrate``.
         parameters: every parameter, in row order.
         results: the result columns, in row order.
         run: ``run(inputs) -> {column: value}``; `inputs` maps every parameter
@@ -297,5 +297,45 @@ TABLE = TaskKind(
     run=_run_table,
 )
 
+# -- calibrate ----------------------------------------------------------------------
+def _run_calibrate(p: dict[str, Any]) -> dict[str, Any]:
+    """``gfopt calibrate LAYOUT RECORDING``: the fit's figures, and the calibration file's content."""
+    import json
+
+    from gfopt.calibrate import calibrate, read_recording
+    from gfopt.simulate import layout_in_metres
+
+    nominal = layout_in_metres(p["layout"], p["edge"])
+    fit = calibrate(nominal, read_recording(p["recording"], nominal))
+    record = fit.to_dict()
+    f = record["fit"]
+    return {
+        "converged": f["converged"],
+        "steps": f["steps"],
+        "chi2": f["chi2"],
+        "dof": f["dof"],
+        "reduced_chi2": f["reduced_chi2"],
+        "residual_rms": f["residual_rms"],
+        "static_poses": f["static_poses"],
+        "spins": f["spins"],
+        "undetermined": len(record["undetermined"]),
+        "calibration_json": json.dumps(record),
+    }
+
+
+CALIBRATE = TaskKind(
+    name="calibrate",
+    parameters=(
+        Parameter("layout", str, REQUIRED, layout=True),
+        Parameter("recording", str, REQUIRED, path=True),
+        Parameter("edge", float),
+    ),
+    results=_columns(
+        converged=bool, steps=int, chi2=float, dof=int, reduced_chi2=float, residual_rms=float,
+        static_poses=int, spins=int, undetermined=int, calibration_json=str,
+    ),
+    run=_run_calibrate,
+)
+
 #: Every task kind, by name.
-KINDS: dict[str, TaskKind] = {k.name: k for k in (SEARCH, SIMULATE, TABLE)}
+KINDS: dict[str, TaskKind] = {k.name: k for k in (SEARCH, SIMULATE, TABLE, CALIBRATE)}
