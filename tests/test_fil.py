@@ -278,3 +278,31 @@ def test_qemu_board_reports_a_simulated_sensor_fault_through_the_protocol():
         assert all(estimates[s] & EST_MISSING for s in bad if s in estimates)
         assert second.missing - first.missing == len(bad)
         _request(link, MSG.HELLO, 9, MSG.HELLO_REPLY, attempts=20, wait=0.25, what="hello")
+
+
+@needs_qemu
+def test_qemu_fault_is_recorded_and_reported_after_the_reset():
+    """A fault in the firmware (a test build executes an undefined instruction):
+    the handler records it and resets the core; the next hello reports it."""
+    from gfopt.fil.boards import _open_qemu
+    from gfopt.fil.harness import _Link, handshake
+    from gfopt.fil.protocol import FAULTS, MSG, encode_frame
+    from gfopt.export.c_header import render_c_header
+    from gfopt.firmware import build
+
+    header = render_c_header(load("hm2017-proposed"), edge_m=0.05, fixed_point=True)
+    elf = build("qemu", header, defines={"GFOPT_UART_BAUD": "115200u",
+                                          "GFOPT_APP_MAX_SENSORS": "12",
+                                          "GFOPT_TEST_HOOKS": "1"}).program
+    with _open_qemu(elf, 115200) as dev:
+        link = _Link(dev, None)
+        before, _ = handshake(link, timeout=15.0, probes=0)
+        assert (before.reset_cause, before.fault) == (0, 0)
+        deadline = time.monotonic() + 30
+        after = before
+        while after.reset_cause == 0 and time.monotonic() < deadline:
+            link.send(encode_frame(MSG.TEST_FAULT, 1))
+            time.sleep(0.3)
+            after, _ = handshake(link, timeout=15.0, probes=0)
+        assert after.reset_cause == 0x10 and FAULTS[after.fault] in ("hard fault", "usage fault")
+        assert after.fault_pc != 0 and "fault handler" in after.reset_text()

@@ -66,6 +66,8 @@ class MSG:
     SACK = 0x84
     STATS = 0x85
     MEASURED = 0x86
+    #: Test builds only (GFOPT_TEST_HOOKS): the board executes an undefined instruction.
+    TEST_FAULT = 0x7F
 
 
 #: ESTIMATE flags.

@@ -355,6 +355,11 @@ static void on_frame(gfopt_app_t *app, const gfopt_frame_t *f)
     case GFOPT_MSG_STATS_REQ:
         on_stats_request(app, f);
         break;
+#ifdef GFOPT_TEST_HOOKS
+    case GFOPT_MSG_TEST_FAULT: /* test builds only: execute an undefined instruction */
+        __asm volatile("udf #0");
+        break;
+#endif
     default:
         app->stats.good--;
         app->stats.bad++;

@@ -23,6 +23,8 @@
 #define GFOPT_MSG_STATS_REQ 0x04u /* payload: none */
 #define GFOPT_MSG_EST_REQ 0x05u   /* seq = request id; first u16, held u32: estimates the host
                                      lacks are resent, then a SACK answers */
+/* Test builds only (GFOPT_TEST_HOOKS): the board faults on purpose. */
+#define GFOPT_MSG_TEST_FAULT 0x7Fu
 /* Board -> host */
 #define GFOPT_MSG_HELLO_REPLY 0x81u /* see gfopt_app.c (docs/firmware.md, section 4) */
 #define GFOPT_MSG_ESTIMATE 0x82u    /* flags u8 | 9 x f32: wdot xyz (rad/s^2), w xyz (rad/s),

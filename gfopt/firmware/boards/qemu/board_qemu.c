@@ -6,6 +6,7 @@
  * (adxl345_sim.c) read through the real ADXL345 driver and chip layer at a
  * SysTick sample clock, with a scripted fault: a sensor fault reported through
  * the real protocol. */
+#include "cortexm_handlers.h"
 #include "cortexm_scb.h"
 #include "gfopt_board.h"
 #include "gfopt_protocol.h"
@@ -63,8 +64,17 @@ void SysTick_Handler(void)
 #define GFOPT_UART_BAUD 115200u
 #endif
 
+/* The AN385 has no reset-source register: only a fault handler's record. */
+static gfopt_reset_info_t reset_info;
+
 void board_init(void)
 {
+    cortexm_fault_record_t fault;
+    if (cortexm_take_fault_record(&fault)) {
+        reset_info.cause = GFOPT_RESET_FAULT;
+        reset_info.fault = (uint8_t)fault.code;
+        reset_info.fault_pc = fault.pc;
+    }
     UART_BAUDDIV = APB_CLOCK_HZ / GFOPT_UART_BAUD;
     /* The receive interrupt only wakes the core from WFI (board_idle): the
      * main loop reads the byte. */
@@ -150,10 +160,5 @@ const gfopt_chip_stats_t *board_chip_stats(unsigned chip)
     return &no_chip;
 }
 #endif
-void board_reset_info(gfopt_reset_info_t *info)
-{
-    info->cause = 0; /* the AN385 has no reset-source register */
-    info->fault = GFOPT_FAULT_NONE;
-    info->fault_pc = 0;
-}
+void board_reset_info(gfopt_reset_info_t *info) { *info = reset_info; }
 void board_watchdog_feed(void) {}
