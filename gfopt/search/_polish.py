@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -23,8 +24,16 @@ import numpy as np
 from gfopt.search._model import DesignSpace
 from gfopt.search._problem import SearchProblem
 
-__all__ = ["kkt_refine", "scorer"]
+__all__ = ["Score", "kkt_refine", "scorer"]
 
+
+class Score(NamedTuple):
+    """The figures of one design: objective, largest coupling entry asked to vanish, GDOP, kappa."""
+
+    objective: jax.Array
+    violation: jax.Array
+    gdop: jax.Array
+    kappa: jax.Array
 
 
 @functools.cache
@@ -36,13 +45,13 @@ def _scorer(problem: SearchProblem):
         f, c = space.objective(x, slots, axes, weight)
         g, k = space.figures(x, slots, axes)
         viol = jnp.max(jnp.abs(c)) if hi > lo else jnp.zeros((), x.dtype)
-        return f, viol, g, k
+        return Score(f, viol, g, k)
 
     return jax.jit(score)
 
 
 def scorer(problem: SearchProblem):
-    """A jitted ``(x, slots, axes, weight) -> (objective, |c|, gdop, kappa)`` for one design."""
+    """A jitted ``(x, slots, axes, weight) -> Score`` for one design."""
     return _scorer(dataclasses.replace(problem, weight=0.0))
 
 
@@ -91,8 +100,8 @@ def kkt_refine(problem: SearchProblem, x, slots, axes, weight=None, *, steps: in
     fn = scorer(problem)
 
     def score(y):
-        f, v, _, _ = fn(y, slots, axes, weight)
-        return float(f), float(v)
+        s = fn(y, slots, axes, weight)
+        return float(s.objective), float(s.violation)
 
     f0, v0 = score(x)
     best = (x, f0, v0)

@@ -480,8 +480,8 @@ def polish_stage(problem: SearchProblem, designs: Designs, weight: float) -> Des
     for i in range(len(x)):
         s, a = jnp.asarray(solved.slots[i]), jnp.asarray(solved.axes[i])
         x[i] = kkt_refine(problem, jnp.asarray(x[i]), s, a, weight)
-        fi, vi, _, _ = score(jnp.asarray(x[i]), s, a, w)
-        f[i], v[i] = float(fi), float(vi)
+        figures = score(jnp.asarray(x[i]), s, a, w)
+        f[i], v[i] = float(figures.objective), float(figures.violation)
     return Designs(x, solved.slots, solved.axes, f, v)
 
 
