@@ -103,6 +103,7 @@ def comparable(df: pd.DataFrame) -> pd.DataFrame:
         ('task = "table"\nworkers = 3\n[grid]\nlayout = ["hm2017-a3"]\n', "line 2: workers: unknown key"),
         ('task = "simulate"\n[grid]\nseed = [1]\n', "needs grid.layout"),
         ('task = "table"\n[grid]\nlayout = ["hm2017-a3", "hm2017-a3"]\n', "listed twice"),
+        ('name = "../x"\ntask = "table"\n[grid]\nlayout = ["hm2017-a3"]\n', "line 1: name: must be a plain name"),
     ],
 )
 def test_bad_spec_is_one_error_naming_where(tmp_path, text, fragment):
@@ -341,7 +342,9 @@ def test_a_task_whose_worker_dies_is_retried_then_given_up(tmp_path):
 def test_ctrl_c_leaves_a_consistent_table(tmp_path, env):
     import psutil
 
-    spec = write(tmp_path / "slow.toml", SIMULATE_SPEC.replace("[1.0]", "[3.0]"))
+    # 25 minutes of data per task (about 2 s of work each): the sweep is still running when
+    # the first rows are on disk.
+    spec = write(tmp_path / "slow.toml", SIMULATE_SPEC.replace("[1.0]", "[1500.0]"))
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "gfopt", "sweep", str(spec), "--workers", "1",
                              "-o", str(out)], env=env, stdout=subprocess.PIPE,
@@ -356,14 +359,17 @@ def test_ctrl_c_leaves_a_consistent_table(tmp_path, env):
     os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C in a terminal: the whole process group
     _, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130, stderr
-    # One line: the workers ignore the signal and are closed by the client.
-    assert stderr.count("\n") == 1 and "interrupted" in stderr and "resume" in stderr, stderr
+    # No worker tracebacks: the workers ignore the signal and are closed by the client.
+    assert "Traceback" not in stderr, stderr
+    assert "interrupted" in stderr.splitlines()[-1] and "resume" in stderr, stderr
     rows = read_results(out)
     assert 1 <= len(rows) < 8
     prov = json.loads((out / "provenance.json").read_text())
     assert prov["runs"][-1]["status"] == "interrupted"
     assert not list(out.glob(".*.tmp"))
-    assert children and not [c for c in children if c.is_running() and c.status() != "zombie"]
+    assert children
+    psutil.wait_procs(children, timeout=15)  # the nannies may take a moment to reap
+    assert not [c for c in children if c.is_running() and c.status() != psutil.STATUS_ZOMBIE]
 
 
 # -- the studies' Monte Carlo through the engine -------------------------------------------

@@ -169,8 +169,9 @@ def parse_spec(text: str, *, source: str = "<spec>", base: str | Path = ".") -> 
         if key not in _TOP_KEYS:
             raise GfoptError(f"unknown key (expected {', '.join(_TOP_KEYS)})", where=at(key))
     name = data.get("name", Path(source).stem if source != "<spec>" else "sweep")
-    if not isinstance(name, str) or not name:
-        raise GfoptError("must be a non-empty string", where=at("name"))
+    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", name):
+        raise GfoptError("must be a plain name (letters, digits, '-', '_', '.'): it names the "
+                         "default output folder sweep-NAME", where=at("name"))
     if "task" not in data:
         raise GfoptError(f"missing 'task' (one of {', '.join(KINDS)})", where=source)
     kind_name = data["task"]

@@ -28,11 +28,15 @@ def setup_process() -> None:
     global _READY
     if _READY:
         return
+    import jax
     from jax import monitoring
 
     from gfopt.search import enable_compilation_cache
 
-    enable_compilation_cache()
+    if enable_compilation_cache() is not None:
+        # Every compilation, not only those over the search's 0.2 s: a fresh worker's
+        # first task needs dozens of small ones, and on a cluster every worker is fresh once.
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 
     def on_duration(name: str, _seconds: float, **_kw) -> None:
         if name == "/jax/core/compile/backend_compile_duration":
