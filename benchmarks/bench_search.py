@@ -1,6 +1,7 @@
 """Benchmark of `gfopt search`: targets of the layout-search issue, in one table.
 
 Run:  .venv/bin/python benchmarks/bench_search.py [--quick]
+      .venv/bin/python benchmarks/bench_search.py --cache-only   (section 2's two runs alone, ~1 min)
 
 Prints and writes (atomically) results/search/bench_search.md, .csv and .json:
 
@@ -140,6 +141,7 @@ def default_runs():
         exe = Path(sys.executable).with_name("gfopt")
         for k in range(2):
             path = Path(tmp) / f"s12-{k}.json"
+            load = os.getloadavg()[0]
             t0 = time.perf_counter()
             proc = subprocess.run([str(exe), "search", "--sensors", "12", "-o", str(path), "--json"],
                                   capture_output=True, text=True, env=env)
@@ -149,9 +151,23 @@ def default_runs():
             summary = json.loads(proc.stdout)
             m = gfopt.analyse(read_layout(path))
             runs.append({"wall": wall, "search_s": summary["seconds"], "gdop": m.gdop,
-                         "kappa": m.kappa, "coupling": m.coupling_label})
-            print(f"  run {k + 1}: {wall:.1f} s wall, GDOP {m.gdop:.7f}", flush=True)
+                         "kappa": m.kappa, "coupling": m.coupling_label, "load_1min": load})
+            print(f"  run {k + 1}: {wall:.1f} s wall, GDOP {m.gdop:.7f}, load average {load:.2f}",
+                  flush=True)
     return runs
+
+
+def cache_table(runs) -> str:
+    """The two default runs as a table: wall, search time, GDOP, load average at the start."""
+    first, second = runs
+    lines = ["| run | compilation cache | wall s | search s | GDOP | load average (1 min) |",
+             "|---|---|---:|---:|---:|---:|"]
+    for label, cache, r in (("first", "empty", first), ("second", "filled", second)):
+        lines.append(f"| {label} | {cache} | {r['wall']:.1f} | {r['search_s']:.1f} | {r['gdop']:.7f} | "
+                     f"{r['load_1min']:.2f} |")
+    lines += ["", f"second / first: {second['wall'] / first['wall']:.2f}; target: second <= 10 s wall "
+              f"({'met' if second['wall'] <= 10 else 'NOT met'})."]
+    return "\n".join(lines) + "\n"
 
 
 def interior(starts):
@@ -265,6 +281,8 @@ def report(quick, c4, runs, inner, b, rows, base, total):
              f"| the same command again <= 10 s wall (compilation cache filled) | "
              f"{second['wall']:.1f} s (search {second['search_s']:.1f} s), GDOP {second['gdop']:.7f} | "
              f"{'yes' if second['wall'] <= 10 else 'NO'} |",
+             f"| load average (1 min) at the start of the two runs | {first['load_1min']:.2f}, "
+             f"{second['load_1min']:.2f} | reported |",
              f"| `--mount interior`, 12 elements, bounds inside `--time-limit 30` | "
              f"{inner['wall']:.1f} s in all, GDOP {inner['gdop']:.6f}, certified bound "
              f"{inner['certified']:.6f} | {'yes' if inner['wall'] <= 60 else 'NO'} |"]
@@ -318,12 +336,17 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer sizes, starts and seeds")
     ap.add_argument("--only-baseline", action="store_true", help="section 5 alone (no files written)")
+    ap.add_argument("--cache-only", action="store_true",
+                    help="the two default runs of section 2 alone (no files written)")
     args = ap.parse_args(argv)
     quick = args.quick
     record = provenance.start(argv)
     t_all = time.perf_counter()
     if args.only_baseline:
         print(baseline([0] if quick else [0, 1, 2], 64, 1.035, 60 if quick else 90))
+        return
+    if args.cache_only:
+        print(cache_table(default_runs()))
         return
     print("1. four triaxial chips", flush=True)
     c4 = chips4()

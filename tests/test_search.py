@@ -337,3 +337,56 @@ def test_twelve_elements_decoupled_below_1_035():
     assert np.max(np.abs(C)) < 1e-9
     assert r.check.kind == "numeric" and max(r.check.residual) < 1e-9
     assert r.gap == pytest.approx(r.gdop - 1.0)  # the analytic bound is 1 at N = 12
+
+
+def test_persistent_jit_loads_the_exported_function_and_survives_a_bad_entry(tmp_path, monkeypatch):
+    from gfopt.search import _cache
+
+    monkeypatch.setattr(_cache, "exported_dir", lambda: tmp_path)
+    x = jnp.linspace(0.0, 1.0, 5)
+    first = _cache.PersistentJit("probe", lambda v: (jnp.sin(v),), ("k",))
+    np.testing.assert_allclose(first(x)[0], np.sin(np.asarray(x)), rtol=1e-15)
+    (entry,) = tmp_path.glob("probe-*.bin")
+    # Same name and key, another function: the entry on disk is what runs.
+    again = _cache.PersistentJit("probe", lambda v: (jnp.cos(v),), ("k",))
+    np.testing.assert_allclose(again(x)[0], np.sin(np.asarray(x)), rtol=1e-15)
+    entry.write_bytes(b"not an export")
+    fresh = _cache.PersistentJit("probe", lambda v: (jnp.cos(v),), ("k",))
+    np.testing.assert_allclose(fresh(x)[0], np.cos(np.asarray(x)), rtol=1e-15)
+
+
+def test_batched_kkt_refine_matches_a_loop_over_designs():
+    import dataclasses
+
+    import jax
+
+    from gfopt.search._continuous import POLISH, batch_solver, random_starts
+    from gfopt.search._polish import _kkt_step, kkt_refine, scorer
+
+    p = SearchProblem(12)
+    space = DesignSpace(p)
+    x, s, a = random_starts(p, jax.random.PRNGKey(3), 3)
+    w = jnp.zeros(3)
+    out = batch_solver(p, POLISH)(x, s, a, w, jnp.zeros((3, space.n_constraints)), jnp.full(3, 10.0))
+    best, figures = kkt_refine(p, out.x, s, a, 0.0, steps=4)
+    step, score = _kkt_step(dataclasses.replace(p, weight=0.0)), scorer(p)
+    for i in range(3):
+        # One design at a time, in Python: the selection rule of kkt_refine.
+        def fv(y):
+            sc = score(y, s[i], a[i], w[i])
+            return float(sc.objective), float(sc.violation)
+
+        f0, v0 = fv(out.x[i])
+        keep, y = (out.x[i], f0, v0), out.x[i]
+        for _ in range(4):
+            y = step(y, s[i], a[i], w[i])
+            if not np.all(np.isfinite(y)):
+                break
+            f, v = fv(y)
+            if f <= f0 + 1e-3 * abs(f0) + 1e-9 and (max(v, 1e-14), f) < (max(keep[2], 1e-14), keep[1]):
+                keep = (y, f, v)
+        # The iterates may drift apart along a degenerate direction of the
+        # KKT system (batched and single SVDs round differently); what the
+        # polish keeps, the objective and the residual, agrees.
+        assert figures.objective[i] == pytest.approx(keep[1], rel=1e-12)
+        assert figures.violation[i] == pytest.approx(keep[2], rel=0.1, abs=1e-13)

@@ -2,20 +2,28 @@
 
 The compiled batch solvers are keyed by JAX on the computation and the
 machine; a second ``gfopt search`` of the same problem shape loads them from
-disk instead of compiling them again.
+disk instead of compiling them again, and (:class:`PersistentJit`) loads the
+exported computation instead of tracing the Python code again.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+import hashlib
 import os
 from pathlib import Path
 
-__all__ = ["CACHE_ENV", "cache_dir", "enable_compilation_cache"]
+from gfopt._atomic import write_bytes_atomic
+
+__all__ = ["CACHE_ENV", "PersistentJit", "cache_dir", "enable_compilation_cache"]
 
 #: Environment variable naming the cache directory; set it empty to disable the cache.
 CACHE_ENV = "GFOPT_CACHE_DIR"
-#: Compilations faster than this are not worth a disk entry.
-MIN_COMPILE_SECONDS = 0.2
+#: Every compilation gets a disk entry: JAX's default (1 s) leaves the many
+#: small ones (scorers, geometry, Newton steps) to be compiled again each run,
+#: and on a loaded machine they add up to most of a warm run.
+MIN_COMPILE_SECONDS = 0.0
 
 
 def cache_dir() -> Path | None:
@@ -42,4 +50,108 @@ def enable_compilation_cache() -> Path | None:
         return None
     jax.config.update("jax_compilation_cache_dir", str(path))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_SECONDS)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     return path
+
+
+def exported_dir() -> Path | None:
+    """``<compilation cache>/exported`` while JAX's compilation cache is on, else None."""
+    import jax
+
+    base = jax.config.jax_compilation_cache_dir
+    return Path(base) / "exported" if base else None
+
+
+@functools.cache
+def _source_digest() -> str:
+    """Hash of gfopt's own source and the numeric packages' versions: an exported function's validity."""
+    import importlib.metadata
+
+    h = hashlib.sha256()
+    root = Path(__file__).resolve().parents[1]
+    for path in sorted(root.rglob("*.py")):
+        h.update(str(path.relative_to(root)).encode())
+        h.update(path.read_bytes())
+    for dist in ("jax", "jaxlib", "equinox", "lineax", "optimistix"):
+        try:
+            h.update(f"{dist}={importlib.metadata.version(dist)}".encode())
+        except importlib.metadata.PackageNotFoundError:
+            h.update(dist.encode())
+    return h.hexdigest()
+
+
+class PersistentJit:
+    """A jitted function whose traced and lowered form is kept on disk, next to the compilation cache.
+
+    JAX's compilation cache saves compiling, but every process still traces
+    the Python function to find the cache key, and for the batch solvers
+    that tracing is seconds.  With the cache enabled, the first call for each
+    argument signature exports the function (``jax.export``) into
+    ``<cache>/exported/``; later processes deserialise it and call it, so
+    nothing is traced again.  The file name hashes `name`, `key`, the
+    argument shapes and dtypes, the platform and :func:`_source_digest`, so
+    an edited gfopt or another JAX never reads a stale entry.  Without the
+    cache this is the plain ``jax.jit(fn)``.
+
+    `fn` takes arrays and returns a tuple of arrays, or an instance of
+    `out_type` (a dataclass, such as an equinox Module, or a NamedTuple),
+    which is passed through the export as the tuple of its fields.
+    """
+
+    def __init__(self, name: str, fn, key, out_type=None):
+        import jax
+
+        self.name, self.key, self.out_type = name, repr(key), out_type
+        if out_type is None:
+            flat = fn
+        elif dataclasses.is_dataclass(out_type):
+            names = [f.name for f in dataclasses.fields(out_type)]
+
+            def flat(*args):
+                out = fn(*args)
+                return tuple(getattr(out, n) for n in names)
+        else:
+            def flat(*args):
+                return tuple(fn(*args))
+        self.jitted = jax.jit(flat)
+        self._calls: dict = {}
+
+    def __call__(self, *args):
+        out = self._call(*args)
+        return out if self.out_type is None else self.out_type(*out)
+
+    def _call(self, *args):
+        import jax
+
+        folder = exported_dir()
+        if folder is None:
+            return self.jitted(*args)
+        args = tuple(jax.numpy.asarray(a) for a in args)
+        signature = tuple((a.shape, str(a.dtype)) for a in args)
+        call = self._calls.get(signature)
+        if call is None:
+            call = self._calls[signature] = self._load(folder, args, signature)
+        return call(*args)
+
+    def _load(self, folder: Path, args, signature):
+        import jax
+        from jax import export
+
+        platform = jax.default_backend()
+        digest = hashlib.sha256(repr((self.name, self.key, signature, platform,
+                                      _source_digest())).encode()).hexdigest()[:32]
+        path = folder / f"{self.name}-{digest}.bin"
+        exported = None
+        if path.is_file():
+            try:
+                exported = export.deserialize(bytearray(path.read_bytes()))
+            except Exception:  # an unreadable entry is exported again below
+                exported = None
+        if exported is None:
+            exported = export.export(self.jitted)(*args)
+            try:
+                folder.mkdir(parents=True, exist_ok=True)
+                write_bytes_atomic(path, bytes(exported.serialize()))
+            except OSError:  # a read-only cache still works, it is just not kept
+                pass
+        return jax.jit(exported.call)

@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import optimistix as optx
 from jaxtyping import Array, Float
 
+from gfopt.search._cache import PersistentJit
 from gfopt.search._model import DesignSpace
 from gfopt.search._problem import SearchProblem
 
@@ -110,9 +111,10 @@ def _batch_solver(problem: SearchProblem, settings: Settings):
         (x, lam, mu), _ = jax.lax.scan(round_, (x0, lam0, mu0), None, length=n_rounds)
         return finish(x, slots, axes, weight, lam, mu)
 
+    key = (problem, settings)
     if space.n_params == 0:
-        return jax.jit(jax.vmap(finish))
-    return jax.jit(jax.vmap(solve_one))
+        return PersistentJit("finish", jax.vmap(finish), key, Solved)
+    return PersistentJit("solve", jax.vmap(solve_one), key, Solved)
 
 
 @functools.cache

@@ -21,6 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from gfopt.search._cache import PersistentJit
 from gfopt.search._model import DesignSpace
 from gfopt.search._problem import SearchProblem
 
@@ -86,33 +87,54 @@ def _kkt_step(problem: SearchProblem):
     return jax.jit(step)
 
 
-def kkt_refine(problem: SearchProblem, x, slots, axes, weight=None, *, steps: int = 10):
-    """Newton-refine one design; return the best iterate (``x`` if none is better).
+def _better(f, v, best_f, best_v):
+    """``(max(v, 1e-14), f) < (max(best_v, 1e-14), best_f)``, lexicographically."""
+    r, best_r = jnp.maximum(v, 1e-14), jnp.maximum(best_v, 1e-14)
+    return (r < best_r) | ((r == best_r) & (f < best_f))
 
-    Iterates are ranked by residual (floored at 1e-14), then objective; one
-    whose objective rose by more than 1e-3 (relative) is rejected.
+
+@functools.cache
+def _refiner(problem: SearchProblem, steps: int):
+    step = _kkt_step(problem)
+    score = _scorer(problem)
+
+    def refine(x, slots, axes, weight):
+        s0 = score(x, slots, axes, weight)
+        f0 = s0.objective
+        ceiling = f0 + 1e-3 * jnp.abs(f0) + 1e-9
+
+        def body(carry, _):
+            y, alive, best_x, best_f, best_v = carry
+            y_new = step(y, slots, axes, weight)
+            alive = alive & jnp.all(jnp.isfinite(y_new))
+            s = score(y_new, slots, axes, weight)
+            take = alive & (s.objective <= ceiling) & _better(s.objective, s.violation, best_f, best_v)
+            best = (jnp.where(take, y_new, best_x), jnp.where(take, s.objective, best_f),
+                    jnp.where(take, s.violation, best_v))
+            return (jnp.where(alive, y_new, y), alive) + best, None
+
+        init = (x, jnp.array(True), x, f0, s0.violation)
+        (_, _, best_x, _, _), _ = jax.lax.scan(body, init, None, length=steps)
+        return (best_x, *score(best_x, slots, axes, weight))
+
+    return PersistentJit("refine", jax.vmap(refine, in_axes=(0, 0, 0, None)), (problem, steps))
+
+
+def kkt_refine(problem: SearchProblem, x, slots, axes, weight=None, *, steps: int = 10):
+    """Newton-refine a batch of designs (leading axis); return the best iterates and their Score.
+
+    For each design, iterates are ranked by residual (floored at 1e-14), then
+    objective; one whose objective rose by more than 1e-3 (relative) is
+    rejected, and the first non-finite iterate ends that design's steps.  The
+    design itself is kept where no iterate is better.  One compiled call
+    refines the whole batch.
     """
     space = DesignSpace(problem)
-    if space.n_params == 0:
-        return np.asarray(x)
     weight = jnp.asarray(problem.weight if weight is None else weight, jnp.float64)
-    step = _kkt_step(dataclasses.replace(problem, weight=0.0))
-    fn = scorer(problem)
-
-    def score(y):
-        s = fn(y, slots, axes, weight)
-        return float(s.objective), float(s.violation)
-
-    f0, v0 = score(x)
-    best = (x, f0, v0)
-    y = jnp.asarray(x)
-    for _ in range(steps):
-        y = step(y, slots, axes, weight)
-        if not bool(jnp.all(jnp.isfinite(y))):
-            break
-        f, v = score(y)
-        if f > f0 + 1e-3 * abs(f0) + 1e-9:
-            continue
-        if (max(v, 1e-14), f) < (max(best[2], 1e-14), best[1]):
-            best = (y, f, v)
-    return np.asarray(best[0])
+    base = dataclasses.replace(problem, weight=0.0)
+    x, slots, axes = jnp.asarray(x), jnp.asarray(slots), jnp.asarray(axes)
+    if space.n_params == 0:
+        best, figures = x, jax.vmap(_scorer(base), in_axes=(0, 0, 0, None))(x, slots, axes, weight)
+    else:
+        best, *figures = _refiner(base, steps)(x, slots, axes, weight)
+    return np.asarray(best), Score(*(np.asarray(v) for v in figures))

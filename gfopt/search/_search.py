@@ -32,7 +32,7 @@ from gfopt.search._continuous import EXPLORE, MU0, POLISH, Settings, batch_solve
 from gfopt.search._discrete import exact_search, n_designs
 from gfopt.search._model import DesignSpace
 from gfopt.search._mounts import MOUNTS, proper_axis_rotations
-from gfopt.search._polish import kkt_refine, scorer
+from gfopt.search._polish import kkt_refine
 from gfopt.search._problem import SearchProblem
 from gfopt.search._relax import Relaxation, certified_bound, relax
 
@@ -469,19 +469,13 @@ def explore_stage(problem: SearchProblem, seeds: Starts, *, starts: int, seed: i
 
 def polish_stage(problem: SearchProblem, designs: Designs, weight: float) -> Designs:
     """The most promising designs, polished: tight augmented Lagrangian, then KKT Newton steps."""
-    import jax.numpy as jnp
-
     chosen = designs.take(designs.ranked(NEAR_FEASIBLE)[:POLISH_COUNT])
     solved, _ = solve_batches(problem, chosen, weight, POLISH_COUNT, POLISH)
-    x = solved.x.copy()
-    f, v = np.empty(len(x)), np.empty(len(x))
-    w = jnp.asarray(weight, jnp.float64)
-    score = scorer(problem)
-    for i in range(len(x)):
-        s, a = jnp.asarray(solved.slots[i]), jnp.asarray(solved.axes[i])
-        x[i] = kkt_refine(problem, jnp.asarray(x[i]), s, a, weight)
-        figures = score(jnp.asarray(x[i]), s, a, w)
-        f[i], v[i] = float(figures.objective), float(figures.violation)
+    # Padded to POLISH_COUNT (repeating the first), so one compilation serves every call.
+    n = len(solved)
+    pad = np.concatenate([np.arange(n), np.zeros(POLISH_COUNT - n, int)])
+    x, figures = kkt_refine(problem, solved.x[pad], solved.slots[pad], solved.axes[pad], weight)
+    x, f, v = np.array(x[:n]), figures.objective[:n].astype(float), figures.violation[:n].astype(float)
     return Designs(x, solved.slots, solved.axes, f, v)
 
 
