@@ -117,7 +117,9 @@ def _refiner(problem: SearchProblem, steps: int):
         (_, _, best_x, _, _), _ = jax.lax.scan(body, init, None, length=steps)
         return (best_x, *score(best_x, slots, axes, weight))
 
-    return PersistentJit("refine", jax.vmap(refine, in_axes=(0, 0, 0, None)), (problem, steps))
+    # One design per call: under vmap the batched least-squares solves (LAPACK
+    # through XLA's thread pool) inside the scan deadlocked on two cores.
+    return PersistentJit("refine", refine, (problem, steps))
 
 
 def kkt_refine(problem: SearchProblem, x, slots, axes, weight=None, *, steps: int = 10):
@@ -127,7 +129,7 @@ def kkt_refine(problem: SearchProblem, x, slots, axes, weight=None, *, steps: in
     objective; one whose objective rose by more than 1e-3 (relative) is
     rejected, and the first non-finite iterate ends that design's steps.  The
     design itself is kept where no iterate is better.  One compiled call
-    refines the whole batch.
+    (all the steps and the choice) refines each design.
     """
     space = DesignSpace(problem)
     weight = jnp.asarray(problem.weight if weight is None else weight, jnp.float64)
@@ -136,5 +138,7 @@ def kkt_refine(problem: SearchProblem, x, slots, axes, weight=None, *, steps: in
     if space.n_params == 0:
         best, figures = x, jax.vmap(_scorer(base), in_axes=(0, 0, 0, None))(x, slots, axes, weight)
     else:
-        best, *figures = _refiner(base, steps)(x, slots, axes, weight)
+        refine = _refiner(base, steps)
+        outs = [refine(x[i], slots[i], axes[i], weight) for i in range(x.shape[0])]
+        best, *figures = (jnp.stack(v) for v in zip(*outs))
     return np.asarray(best), Score(*(np.asarray(v) for v in figures))
