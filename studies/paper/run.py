@@ -101,17 +101,25 @@ def catalogue_part(num: Numbers, out: Path) -> None:
 def search_part(num: Numbers, out: Path) -> None:
     bench = _read(RESULTS / "search" / "bench_search.json")
     num.add("SearchChipsGdop", bench["chips4"]["gdop"], "{:.6f}")
-    num.add("SearchDefaultWall", bench["default"]["wall"], "{:.0f}")
-    num.add("SearchDefaultGdop", bench["default"]["gdop"], "{:.4f}")
+    runs = bench["default_runs"]
+    num.add("SearchDefaultWall", runs[0]["wall"], "{:.0f}")
+    num.add("SearchDefaultWarmWall", runs[-1]["wall"], "{:.0f}")
+    num.add("SearchDefaultGdop", runs[0]["gdop"], "{:.4f}")
     b12 = bench["best12"]
     num.add("SearchBestGdop", b12["gdop"], "{:.4f}")
     num.add("SearchBestKappa", b12["kappa"], "{:.3f}")
     num.add("SearchBestBound", b12["bounds"]["best"], "{:.3f}")
     num.add("SearchBestGapPct", 100 * (b12["gdop"] / b12["bounds"]["best"] - 1), "{:.1f}")
     num.add("SearchCertified", b12["bounds"]["certified"], "{:.4f}")
-    ratios = sorted(r["ratio_lower"] for r in bench["baseline"])
-    num.add("SearchSlsqpRatio", ratios[len(ratios) // 2], "{:.0f}")
-    num.add("SearchSlsqpSeeds", len(ratios), "{:d}")
+    # Median over seeds of each baseline's time to the target over gfopt's; a baseline that
+    # never reached it gives a lower bound, so the median is a lower bound on the median.
+    base = bench["baselines"]
+    num.add("SearchTarget", base[0]["target"], "{:g}")
+    num.add("SearchBaselineSeeds", len(base), "{:d}")
+    for method, tag in (("SLSQP", "Slsqp"), ("IPOPT", "Ipopt")):
+        ratios = sorted(b[method]["ratio_lower"] for b in base if method in b)
+        if ratios:
+            num.add(f"Search{tag}Ratio", ratios[len(ratios) // 2], "{:.0f}")
     rows = [dict(r, decoupled="yes" if r["decoupled"] else "no") for r in bench["table"]]
     cols = (
         Column("N", "N", latex="$N$"),
