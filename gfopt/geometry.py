@@ -57,6 +57,7 @@ __all__ = [
     "LayoutMetrics",
     "analyse",
     "centripetal_matrix",
+    "check_rank",
     "condition_number",
     "coupling_label",
     "coupling_matrix",
@@ -91,8 +92,9 @@ RANK_TOL = 1.0 / KAPPA_LIMIT
 #: The one decoupling tolerance, relative to the layout's scale (see
 #: :func:`coupling_tolerance`): an entry of C counts as zero when it is at most
 #: this large in the angular rows (dimensionless) and at most this times the
-#: layout's scale in the linear rows (which carry a length).  Every numeric
-#: decoupling decision in gfopt goes through :func:`coupling_tolerance`.
+#: layout's scale in the linear rows (which carry a length).  The numeric
+#: decoupling decisions in gfopt use this one constant, through
+#: :func:`coupling_tolerance` wherever C is in a layout's own units.
 COUPLING_TOL = 1e-9
 
 #: How each unobservable unknown reads in an error message.
