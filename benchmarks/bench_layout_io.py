@@ -112,6 +112,15 @@ def _cell(seconds: float, timeout: float) -> str:
     return f">{timeout:g}" if seconds == float("inf") else f"{seconds:.2f}"
 
 
+def _row(label: str, name: str, after: float, before_runs, timeout: float) -> str:
+    row = f"| {label:27s} | {name:11s} |"
+    if before_runs is None:
+        return row + f" {_cell(after, timeout):>7s} |"
+    before = statistics.median(before_runs)
+    ratio = f">{timeout / after:.0f}" if before == float("inf") else f"{before / after:.1f}"
+    return row + f" {_cell(before, timeout):>8s} | {_cell(after, timeout):>7s} | {ratio:>12s} |"
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
@@ -121,41 +130,28 @@ def main() -> int:
     here = Path(__file__).resolve().parents[1]
     trees = {"after": here} | ({"before": args.baseline.resolve()} if args.baseline else {})
     sys.path.insert(0, str(here))
-    with tempfile.TemporaryDirectory() as tmp:
-        paths = write_layouts(Path(tmp))
-        times: dict[tuple, list[float]] = {}
-        for _ in range(args.repeats):
-            for label, path in paths.items():
-                for name, template in COMMANDS:
-                    argv = [a.format(file=path, out=Path(tmp) / "out") for a in template]
-                    if "reproducer" in label and argv[-2:] == _EDGE:
-                        argv = argv[:-2]
-                    for which, tree in trees.items():
-                        runs = times.setdefault((label, name, which), [])
-                        if runs and runs[-1] == float("inf"):
-                            continue  # a timed-out run is not repeated
-                        runs.append(run_once(tree, argv, args.timeout))
     print(f"after: {here}" + (f"; before: {args.baseline.resolve()}" if args.baseline else ""))
-    print(f"median wall seconds of {args.repeats} fresh runs (timeout {args.timeout:g} s)\n")
+    print(f"median wall seconds of {args.repeats} fresh runs (timeout {args.timeout:g} s; "
+          "a timed-out run is not repeated)\n")
     head = f"| {'layout (elements)':27s} | {'command':11s} |"
     head += " before s | after s | before/after |" if args.baseline else " after s |"
     print(head)
-    print("|" + "|".join("---" for _ in head.split("|")[1:-1]) + "|")
+    print("|" + "|".join("---" for _ in head.split("|")[1:-1]) + "|", flush=True)
     missed = 0
-    for label in paths:
-        for name, _ in COMMANDS:
-            after = statistics.median(times[(label, name, "after")])
-            missed += after > TARGET_S
-            row = f"| {label:27s} | {name:11s} |"
-            if args.baseline:
-                before = statistics.median(times[(label, name, "before")])
-                ratio = before / after
-                ratio_cell = f">{args.timeout / after:.0f}" if before == float("inf") else f"{ratio:.1f}"
-                row += f" {_cell(before, args.timeout):>8s} | {_cell(after, args.timeout):>7s} |"
-                row += f" {ratio_cell:>12s} |"
-            else:
-                row += f" {_cell(after, args.timeout):>7s} |"
-            print(row)
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, path in write_layouts(Path(tmp)).items():
+            for name, template in COMMANDS:
+                argv = [a.format(file=path, out=Path(tmp) / "out") for a in template]
+                if "reproducer" in label and argv[-2:] == _EDGE:
+                    argv = argv[:-2]
+                times = {which: [] for which in trees}
+                for _ in range(args.repeats):  # interleaved: a busy machine slows both alike
+                    for which, tree in trees.items():
+                        if not times[which] or times[which][-1] != float("inf"):
+                            times[which].append(run_once(tree, argv, args.timeout))
+                after = statistics.median(times["after"])
+                missed += after > TARGET_S
+                print(_row(label, name, after, times.get("before"), args.timeout), flush=True)
     print(f"\ntarget: every command within {TARGET_S:g} s: "
           + ("met" if not missed else f"MISSED in {missed} case(s)"))
     return 1 if missed else 0
