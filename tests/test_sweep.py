@@ -67,7 +67,7 @@ def gfopt(*args: str, env=None, **kw) -> subprocess.CompletedProcess:
 def env(tmp_path_factory):
     """Subprocess environment: this checkout's gfopt, a private persistent JAX cache."""
     patch = pytest.MonkeyPatch()
-    patch.setenv("GFOPT_JAX_CACHE", str(tmp_path_factory.mktemp("jax-cache")))  # workers inherit it
+    patch.setenv("GFOPT_CACHE_DIR", str(tmp_path_factory.mktemp("jax-cache")))  # workers inherit it
     e = dict(os.environ)
     e["PYTHONPATH"] = str(ROOT) + os.pathsep + e.get("PYTHONPATH", "")
     yield e
@@ -103,6 +103,7 @@ def comparable(df: pd.DataFrame) -> pd.DataFrame:
         ('task = "table"\nworkers = 3\n[grid]\nlayout = ["hm2017-a3"]\n', "line 2: workers: unknown key"),
         ('task = "simulate"\n[grid]\nseed = [1]\n', "needs grid.layout"),
         ('task = "table"\n[grid]\nlayout = ["hm2017-a3", "hm2017-a3"]\n', "listed twice"),
+        ('name = "../x"\ntask = "table"\n[grid]\nlayout = ["hm2017-a3"]\n', "line 1: name: must be a plain name"),
     ],
 )
 def test_bad_spec_is_one_error_naming_where(tmp_path, text, fragment):
@@ -204,9 +205,13 @@ def test_rows_equal_the_serial_simulate_command(embedded, tmp_path):
         run_csv = tmp_path / f"run{index}.csv"
         done = gfopt("simulate", row.layout, "--scenario", "tumble", "--duration", "1",
                      "--seed", str(row.seed), "--estimator", row.estimator, "-o", str(run_csv),
-                     env=env)
+                     "--json", env=env)
         assert done.returncode == 0, done.stderr
-        assert row.estimator_used in done.stdout.splitlines()[0]
+        serial = json.loads(done.stdout)
+        assert serial["estimator"] == row.estimator_used and serial["diverged"] == row.diverged
+        for stat in ("rms", "max"):
+            for q in ("wdot", "w", "p"):
+                assert serial[stat][q] == [row[f"{q}_{a}_{stat}"] for a in "xyz"]  # exactly
         # The error statistics recomputed from the serial command's run file.
         run = pd.read_csv(run_csv)
         for q in ("wdot", "w", "p"):
@@ -337,11 +342,13 @@ def test_a_task_whose_worker_dies_is_retried_then_given_up(tmp_path):
 def test_ctrl_c_leaves_a_consistent_table(tmp_path, env):
     import psutil
 
-    spec = write(tmp_path / "slow.toml", SIMULATE_SPEC.replace("[1.0]", "[3.0]"))
+    # 25 minutes of data per task (about 2 s of work each): the sweep is still running when
+    # the first rows are on disk.
+    spec = write(tmp_path / "slow.toml", SIMULATE_SPEC.replace("[1.0]", "[1500.0]"))
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "gfopt", "sweep", str(spec), "--workers", "1",
                              "-o", str(out)], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
     children = []
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and proc.poll() is None:
@@ -349,16 +356,20 @@ def test_ctrl_c_leaves_a_consistent_table(tmp_path, env):
         if (out / "results.parquet").exists() and len(read_results(out)) >= 1:
             break
         time.sleep(0.2)
-    proc.send_signal(signal.SIGINT)
+    os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C in a terminal: the whole process group
     _, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130, stderr
-    assert "interrupted" in stderr and "resume" in stderr
+    # No worker tracebacks: the workers ignore the signal and are closed by the client.
+    assert "Traceback" not in stderr, stderr
+    assert "interrupted" in stderr.splitlines()[-1] and "resume" in stderr, stderr
     rows = read_results(out)
     assert 1 <= len(rows) < 8
     prov = json.loads((out / "provenance.json").read_text())
     assert prov["runs"][-1]["status"] == "interrupted"
     assert not list(out.glob(".*.tmp"))
-    assert children and not [c for c in children if c.is_running() and c.status() != "zombie"]
+    assert children
+    psutil.wait_procs(children, timeout=15)  # the nannies may take a moment to reap
+    assert not [c for c in children if c.is_running() and c.status() != psutil.STATUS_ZOMBIE]
 
 
 # -- the studies' Monte Carlo through the engine -------------------------------------------
@@ -392,3 +403,29 @@ def test_study_monte_carlo_on_the_cluster_equals_the_serial_one(dask_cluster):
         for fn, calls in batches:
             np.testing.assert_equal(engine.map(fn, calls), [fn(*c) for c in calls])
     assert Engine().map(len, [("ab",), ("c",)]) == [2, 1]  # no cluster: here, in order
+
+
+def test_calibrate_rows_equal_the_serial_command(dask_cluster, tmp_path, env):
+    from gfopt import catalogue
+    from gfopt.calibrate import write_recording
+    from gfopt.simulate import SensorModel, layout_in_metres, simulate
+
+    nominal = layout_in_metres(catalogue.load("hm2017-proposed"))
+    run = simulate(nominal, "calibration", None, 100.0, 1,
+                   sensor_model=SensorModel.from_options(bias_mg=2.0))
+    write_recording(run, tmp_path / "rec.csv")
+    spec = parse_spec('task = "calibrate"\n[grid]\nlayout = ["hm2017-proposed"]\n'
+                      'recording = ["rec.csv"]\n', base=tmp_path)  # relative to the spec
+    run_sweep(spec, tmp_path / "out", scheduler=dask_cluster)
+    row = read_results(tmp_path / "out").iloc[0]
+    assert row.status == "ok", row.error
+    # Dask starts workers with single-threaded BLAS (distributed.nanny.pre-spawn-environ);
+    # the fit's sums then run in one order, so the serial command is run the same way.
+    one_thread = dict(env, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    done = gfopt("calibrate", "hm2017-proposed", str(tmp_path / "rec.csv"), "-o",
+                 str(tmp_path / "cal.json"), env=one_thread)
+    assert done.returncode == 0, done.stderr
+    serial, swept = json.loads((tmp_path / "cal.json").read_text()), json.loads(row.calibration_json)
+    for key in ("fit", "elements", "parameters", "estimate", "covariance", "undetermined"):
+        assert swept[key] == serial[key], key
+    assert row.converged and row.chi2 == serial["fit"]["chi2"] and row.spins == serial["fit"]["spins"]

@@ -40,8 +40,8 @@ position scale error ``2d``.
 Solver.  Levenberg-Marquardt (the residual and its Jacobian one compiled
 JAX function, the damped normal equations in NumPy) in two stages: the static poses
 alone (bias, scale factor, directions, pose directions), then everything,
-with each spin's axis and mean specific force started from a linear fit of
-the corrected means.  Covariance: the inverse Gauss-Newton matrix in ``y``,
+with each spin's axis started from the best of 600 axes tried on the
+corrected means (and its mean specific force from linear least squares).  Covariance: the inverse Gauss-Newton matrix in ``y``,
 mapped to the parameters, inflated by the reduced chi-square when it exceeds 1.
 A parameter whose row of the map has a component along a null direction of
 the Gauss-Newton matrix is reported as undetermined.
@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -73,8 +74,10 @@ __all__ = ["MIN_POSES", "CalibrationFit", "SegmentMeans", "calibrate", "gauge_fi
 #: poses determine; six poses put gravity near each face of the cube).
 MIN_POSES = 6
 
-#: Eigenvalues of the Gauss-Newton matrix below this (relative) count as zero.
-RANK_TOL = 1e-10
+#: Eigenvalues of the Gauss-Newton matrix below this (relative) count as zero:
+#: directions the data do not fix at all, within rounding (e.g. the axis of a
+#: spin whose centripetal pattern a change of the mean specific force absorbs).
+RANK_TOL = 1e-13
 
 
 @dataclasses.dataclass(frozen=True)
@@ -194,6 +197,19 @@ class _Problem:
         self.theta0 = np.asarray(layout.directions)
         self.r0 = np.asarray(layout.positions)
         self.U, self.V = tilt_basis(self.theta0)
+        self.key = (n, self.K, self.S, self.G)
+
+    # Hashable by its shapes alone, so that the compiled residual is reused for
+    # every recording of the same shape; the geometry travels in `arrays`.
+    def __hash__(self):
+        return hash(self.key)
+
+    def __eq__(self, other):
+        return isinstance(other, _Problem) and self.key == other.key
+
+    def arrays(self) -> dict:
+        """The nominal geometry the residuals need (inputs of the compiled function)."""
+        return {"theta0": self.theta0, "U": self.U, "V": self.V, "r0": self.r0, "group": self.group}
 
     def unpack(self, x):
         s = self.slices
@@ -218,18 +234,25 @@ class _Problem:
                 row[self.slices["dr"]] = dr.ravel()
                 rows.append(row)
         C = np.array(rows)
-        _, _, vt = np.linalg.svd(C, full_matrices=True)
-        return vt[len(rows):].T
+        # The identity on the coordinates the conditions leave alone (so that each
+        # keeps its own column scale), a null-space basis on the tilts and shifts.
+        touched = np.flatnonzero(np.any(C != 0, axis=0))
+        free = np.setdiff1d(np.arange(self.size), touched)
+        _, _, vt = np.linalg.svd(C[:, touched], full_matrices=True)
+        Z = np.zeros((self.size, self.size - len(rows)))
+        Z[free, np.arange(len(free))] = 1.0
+        Z[np.ix_(touched, np.arange(len(free), Z.shape[1]))] = vt[len(rows):].T
+        return Z
 
     def residuals(self, x, data):
         b, s, tilt, dr, pose, axis, pbar = self.unpack(x)
-        theta = _normalise(self.theta0 + tilt[:, :1] * self.U + tilt[:, 1:] * self.V)
+        theta = _normalise(data["theta0"] + tilt[:, :1] * data["U"] + tilt[:, 1:] * data["V"])
         g = (1.0 + s)[:, None] * theta
         up = _normalise(data["u0"] + pose[:, :1] * data["e1"] + pose[:, 1:] * data["e2"])
         pred = (G0 * up) @ g.T + b
         out = [((data["static"] - pred) * data["w_static"]).ravel()]
         if self.S:
-            r = self.r0 + dr[self.group]
+            r = data["r0"] + dr[data["group"]]
             n = _normalise(data["n0"] + axis[:, :1] * data["f1"] + axis[:, 1:] * data["f2"])
             w = data["rate"][:, None] * n
             # [w x]^2 r = w (w . r) - |w|^2 r, for each spin and element.
@@ -244,7 +267,9 @@ def _levenberg_marquardt(residual_and_jacobian, y0: np.ndarray, max_steps: int):
 
     Converged when an accepted step changes no coordinate by more than 1e-7
     (the columns have unit norm at the start, so a unit of ``y`` is about one
-    standard deviation).  Returns ``(y, residual, jacobian, converged, steps)``.
+    standard deviation) or lowers the cost by less than 1e-12 of itself (a
+    direction the data do not fix lets the step wander without gain).
+    Returns ``(y, residual, jacobian, converged, steps)``.
     """
     y = np.asarray(y0, dtype=np.float64)
     r, J = (np.asarray(v) for v in residual_and_jacobian(y))
@@ -255,14 +280,21 @@ def _levenberg_marquardt(residual_and_jacobian, y0: np.ndarray, max_steps: int):
         r_new, J_new = (np.asarray(v) for v in residual_and_jacobian(y + delta))
         cost_new = float(r_new @ r_new)
         if np.isfinite(cost_new) and cost_new <= cost:
+            gain = cost - cost_new
             y, r, J, cost, lam = y + delta, r_new, J_new, cost_new, max(lam / 3.0, 1e-12)
-            if np.max(np.abs(delta)) < 1e-7:
+            if np.max(np.abs(delta)) < 1e-7 or gain <= 1e-12 * cost:
                 return y, r, J, True, step
         else:
             lam *= 4.0
             if lam > 1e12:
                 break
     return y, r, J, False, max_steps
+
+
+@partial(jax.jit, static_argnums=0)
+def _residual_and_jacobian(problem: _Problem, data: dict, x0, M, y):
+    fn = lambda y: problem.residuals(x0 + M @ y, data)
+    return fn(y), jax.jacfwd(fn)(y)
 
 
 def _solve(problem: _Problem, x0: np.ndarray, data: dict, max_steps: int):
@@ -273,18 +305,14 @@ def _solve(problem: _Problem, x0: np.ndarray, data: dict, max_steps: int):
     normal equations (a few hundred unknowns) are solved in NumPy.
     """
     Z = problem.gauge_basis()
-    data = {k: jnp.asarray(v) for k, v in data.items()}
-
-    @jax.jit
-    def residual_and_jacobian(x0, M, y):
-        fn = lambda y: problem.residuals(x0 + M @ y, data)
-        return fn(y), jax.jacfwd(fn)(y)
-
-    _, J0 = residual_and_jacobian(x0, Z, np.zeros(Z.shape[1]))
+    data = {k: jnp.asarray(v) for k, v in {**data, **problem.arrays()}.items()}
+    _, J0 = _residual_and_jacobian(problem, data, x0, Z, np.zeros(Z.shape[1]))
     norms = np.linalg.norm(np.asarray(J0), axis=0)
-    M = Z / np.where(norms > 0, norms, 1.0)[None, :]
+    # Unit columns, but a column the data hardly see (a spin axis that the mean
+    # specific force can absorb) is not blown up: its steps would then wander.
+    M = Z / np.maximum(norms, 1e-3 * np.median(norms))[None, :]
     y, r, J, converged, steps = _levenberg_marquardt(
-        lambda y: residual_and_jacobian(x0, M, y), np.zeros(Z.shape[1]), max_steps
+        lambda y: _residual_and_jacobian(problem, data, x0, M, y), np.zeros(Z.shape[1]), max_steps
     )
     return x0 + M @ y, J, M, r, converged, steps
 
@@ -408,27 +436,34 @@ def _initial_up(layout: Layout, means: np.ndarray) -> np.ndarray:
     return p / np.linalg.norm(p, axis=1, keepdims=True)
 
 
-def _initial_spins(layout, theta, bias, scale, r, means, rates):
-    """Spin axes and mean specific force from a linear fit of the corrected means."""
-    from gfopt.geometry import centripetal_matrix
+def _initial_spins(theta, bias, scale, r, means, rates, noise, candidates: int = 600):
+    """Spin axes and mean specific forces to start the fit from.
 
-    corrected = (means - bias) / (1 + scale)
-    A = np.hstack([theta, centripetal_matrix(r, theta)])  # [p; q(w)] -> reading
-    sol = np.linalg.lstsq(A, corrected.T, rcond=None)[0].T
-    axes = []
-    for q, rate in zip(sol[:, 3:], rates):
-        m = np.array([[q[0], q[3], q[4]], [q[3], q[1], q[5]], [q[4], q[5], q[2]]])
-        vals, vecs = np.linalg.eigh(m)
-        axes.append(vecs[:, -1] * np.sign(vecs[np.argmax(np.abs(vecs[:, -1])), -1]))
-    axes = np.array(axes).reshape(-1, 3)
-    # p from the fit with the axis fixed: mean - centripetal at the rate given by the table.
-    w = rates[:, None] * axes
-    cen = w[:, None, :] * (w @ r.T)[:, :, None] - np.sum(w * w, -1)[:, None, None] * r[None]
-    pbar = np.array([
-        np.linalg.lstsq(theta, c - np.sum(theta * k, -1), rcond=None)[0]
-        for c, k in zip(corrected, cen)
-    ]).reshape(-1, 3)
-    return axes, pbar
+    For each spin, every axis of a near-uniform set on the half sphere (the sign
+    of an axis does not matter: q(w) = q(-w)) is tried: given the axis, the mean
+    specific force follows by weighted linear least squares, and the axis with
+    the smallest residual wins.  A search rather than a linear fit of q(w),
+    because some layouts (lone corner elements) leave part of q(w) in the range
+    of the sensing directions, and a wrong start then ends in a wrong minimum.
+    """
+    k = np.arange(candidates) + 0.5
+    z = k / candidates  # z in (0, 1): the upper half sphere, Fibonacci spiral
+    phi = np.pi * (1 + 5**0.5) * k
+    axes = np.stack([np.sqrt(1 - z * z) * np.cos(phi), np.sqrt(1 - z * z) * np.sin(phi), z], -1)
+    g = (1 + scale)[:, None] * theta  # (N, 3)
+    corrected = (means - bias) / noise  # (S, N), whitened
+    gw = g / noise[:, None]
+    # Centripetal reading per unit |w|^2: g . (n (n . r) - r) for each candidate n and element.
+    cen = np.einsum("ik,ck,cj,ij->ci", g, axes, axes, r) - np.sum(g * r, -1)[None]  # (C, N)
+    Q, _ = np.linalg.qr(gw)  # projector onto the readings the mean specific force explains
+    best_axes, pbar = [], []
+    for mean, rate in zip(corrected, rates):
+        resid = mean[None] - rate**2 * cen / noise[None]  # (C, N)
+        resid = resid - (resid @ Q) @ Q.T
+        c = int(np.argmin(np.sum(resid**2, -1)))
+        best_axes.append(axes[c])
+        pbar.append(np.linalg.lstsq(gw, mean - rate**2 * cen[c] / noise, rcond=None)[0])
+    return np.array(best_axes).reshape(-1, 3), np.array(pbar).reshape(-1, 3)
 
 
 def calibrate(layout: Layout, recording: Recording, *, trim_s: float = 0.1, max_steps: int = 200) -> CalibrationFit:
@@ -468,7 +503,10 @@ def calibrate(layout: Layout, recording: Recording, *, trim_s: float = 0.1, max_
         problem = _Problem(layout, means, with_spins=True)
         b, s, tilt, _, pose, _, _ = first.unpack(x)
         theta = np.asarray(_normalise(first.theta0 + tilt[:, :1] * first.U + tilt[:, 1:] * first.V))
-        n0, pbar0 = _initial_spins(layout, theta, b, s, np.asarray(layout.positions), means.spin, means.spin_rate)
+        n0, pbar0 = _initial_spins(
+            theta, np.asarray(b), np.asarray(s), np.asarray(layout.positions), means.spin,
+            means.spin_rate, means.noise_std,
+        )
         f1, f2 = _perpendicular(n0)
         x2 = np.zeros(problem.size)
         for name in ("bias", "scale", "tilt", "pose"):
@@ -493,7 +531,6 @@ def _result(layout, problem, means, x, J, M, r, converged, steps) -> Calibration
     dof = int(len(r) - np.sum(keep))
     inflate = max(1.0, chi2 / max(dof, 1))
     # Reported parameters: everything but the nuisances (poses, spin axes, pbar).
-    n = problem.n
     b, s, tilt, dr, _, _, _ = problem.unpack(x)
     names = [f"bias[{i}]" for i in layout.ids] + [f"scale_factor[{i}]" for i in layout.ids]
     names += [f"tilt_{c}[{i}]" for i in layout.ids for c in "uv"]
