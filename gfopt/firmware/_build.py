@@ -47,12 +47,14 @@ _FIRMWARE = _PORTABLE + ["src/gfopt_layout_config.c", "src/gfopt_app.c", "src/gf
 _CORTEX_M = ["src/cortexm_startup.c", "src/cortexm_faults.c"]
 _LPC1768 = ["boards/lpc1768/board_lpc1768.c", "boards/lpc1768/lpc1768_clock.c",
             "boards/lpc1768/lpc1768_i2c.c", "boards/lpc1768/lpc1768_time.c",
-            "boards/lpc1768/lpc1768_baud.c", "src/adxl345.c", "src/gfopt_sensors.c"]
+            "boards/lpc1768/lpc1768_baud.c", "src/adxl345.c", "src/gfopt_sensors.c",
+            "src/gfopt_sensor_board.c"]
 _QEMU = ["boards/qemu/startup_mps2_an385.c"]
 _SOURCES = {
     "host": _FIRMWARE + ["boards/host/board_host.c"],
     "qemu": _FIRMWARE + _CORTEX_M + _QEMU + ["src/adxl345.c", "src/gfopt_sensors.c",
-                                             "boards/qemu/adxl345_sim.c", "boards/qemu/board_qemu.c"],
+                                             "src/gfopt_sensor_board.c", "boards/qemu/adxl345_sim.c",
+                                             "boards/qemu/board_qemu.c"],
     "lpc1768": _FIRMWARE + _CORTEX_M + ["boards/lpc1768/startup_lpc1768.c"] + _LPC1768,
     "host-lpc-model": _LPC1768 + ["src/gfopt_app.c", "src/gfopt_estimator.c", "src/gfopt_protocol.c",
                                   "src/gfopt_layout_config.c", "boards/model/lpc17xx_model.c"],

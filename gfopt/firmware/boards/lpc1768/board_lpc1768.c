@@ -5,8 +5,7 @@
 #include "gfopt_board.h"
 #include "gfopt_layout.h"
 #include "gfopt_protocol.h"
-#include "gfopt_layout_config.h"
-#include "gfopt_sensors.h"
+#include "gfopt_sensor_board.h"
 
 #include "cortexm_handlers.h"
 #include "lpc1768_baud.h"
@@ -48,8 +47,6 @@ typedef char gfopt_baud_carries_the_sample_rate
 #define RX_RING 1024u
 static volatile uint8_t rx_ring[RX_RING];
 static volatile uint32_t rx_head, rx_tail;
-static volatile uint8_t sample_due;
-static gfopt_sensors_t sensors;
 static gfopt_reset_info_t reset_info;
 
 void UART0_IRQHandler(void);
@@ -70,7 +67,7 @@ void UART0_IRQHandler(void)
 void TIMER0_IRQHandler(void)
 {
     MMIO_WRITE(TIMER_IR(T0_BASE), IR_MR0);
-    sample_due = 1u;
+    gfopt_board_sample_due = 1u;
 }
 
 static void uart_init(void)
@@ -145,10 +142,10 @@ void board_init(void)
     uart_init();
     (void)lpc_i2c_init(0);
     (void)lpc_i2c_init(1);
-    (void)gfopt_sensors_init(&sensors, GFOPT_NUM_CHIPS, buses,
+    (void)gfopt_sensors_init(&gfopt_board_sensors, GFOPT_NUM_CHIPS, buses,
                              adxl345_rate_code(GFOPT_SAMPLE_RATE_HZ));
     /* Wait up to an eighth of a period for a chip's sample rather than read it twice. */
-    gfopt_sensors_sync(&sensors, lpc_micros,
+    gfopt_sensors_sync(&gfopt_board_sensors, lpc_micros,
                        (uint32_t)(US_PER_S / GFOPT_SAMPLE_RATE_HZ / SYNC_WAIT_FRACTION));
     timer_init(GFOPT_SAMPLE_RATE_HZ);
 }
@@ -180,7 +177,7 @@ void board_write(const uint8_t *data, size_t len)
 void board_idle(void)
 {
     CPU_IRQ_OFF();
-    if (rx_tail == rx_head && !sample_due) {
+    if (rx_tail == rx_head && !gfopt_board_sample_due) {
         CPU_WFI();
     }
     CPU_IRQ_ON();
@@ -195,23 +192,4 @@ void board_watchdog_feed(void)
 }
 
 uint8_t board_id(void) { return GFOPT_BOARD_LPC1768; }
-uint8_t board_chip_count(void) { return GFOPT_NUM_CHIPS; }
-uint8_t board_chips_present(void) { return sensors.present; }
-const gfopt_chip_stats_t *board_chip_stats(unsigned chip) { return &sensors.stats[chip]; }
 void board_reset_info(gfopt_reset_info_t *info) { *info = reset_info; }
-
-int board_sample_due(void)
-{
-    if (sample_due) {
-        sample_due = 0u;
-        return 1;
-    }
-    return 0;
-}
-
-uint8_t board_read_sensors(int16_t *counts)
-{
-    int16_t raw[GFOPT_NUM_CHIPS][3];
-    return gfopt_layout_map_counts((const int16_t(*)[3])raw, gfopt_sensors_read(&sensors, raw),
-                                   counts);
-}

@@ -1,6 +1,7 @@
 /* QEMU mps2-an385 board: Cortex-M3 with a CMSDK APB UART0 standing in for the
- * LPC1768's UART0. Polled; QEMU holds bytes back while the one-byte receive
- * buffer is full, so none are lost.
+ * LPC1768's UART0. The main loop reads the one-byte receive buffer (QEMU holds
+ * bytes back while it is full, so none are lost) and sleeps in WFI until the
+ * receive interrupt when idle.
  *
  * Built with GFOPT_QEMU_SENSORS, it also has four simulated ADXL345
  * (adxl345_sim.c) read through the real ADXL345 driver and chip layer at a
@@ -10,15 +11,11 @@
 #include "cortexm_scb.h"
 #include "gfopt_board.h"
 #include "gfopt_protocol.h"
+#include "gfopt_sensor_board.h"
 
-#ifndef GFOPT_QEMU_SENSORS
-#define QEMU_SAMPLE_PENDING() 0
-#endif
 #ifdef GFOPT_QEMU_SENSORS
 #include "adxl345_sim.h"
 #include "gfopt_layout.h"
-#include "gfopt_layout_config.h"
-#include "gfopt_sensors.h"
 
 #define SYST_CSR (*(volatile uint32_t *)0xE000E010u)
 #define SYST_RVR (*(volatile uint32_t *)0xE000E014u)
@@ -32,15 +29,11 @@
 #error "the simulated sensors are four ADXL345 on two buses"
 #endif
 
-static gfopt_sensors_t sensors;
-static volatile uint8_t sample_due;
-#define QEMU_SAMPLE_PENDING() (sample_due)
-
 void SysTick_Handler(void);
 void SysTick_Handler(void)
 {
     adxl345_sim_tick();
-    sample_due = 1u;
+    gfopt_board_sample_due = 1u;
 }
 #endif
 
@@ -82,7 +75,7 @@ void board_init(void)
     *(volatile uint32_t *)NVIC_ISER0 = 1u << IRQ_UART0_RX;
 #ifdef GFOPT_QEMU_SENSORS
     adxl345_sim_init();
-    (void)gfopt_sensors_init(&sensors, GFOPT_NUM_CHIPS, adxl345_sim_buses,
+    (void)gfopt_sensors_init(&gfopt_board_sensors, GFOPT_NUM_CHIPS, adxl345_sim_buses,
                              adxl345_rate_code(GFOPT_SAMPLE_RATE_HZ));
     SYST_RVR = (uint32_t)((float)CPU_CLOCK_HZ / GFOPT_SAMPLE_RATE_HZ + 0.5f) - 1u;
     SYST_CVR = 0u;
@@ -117,7 +110,7 @@ void UART0RX_IRQHandler(void) { UART_INTCLEAR = INT_RX; }
 void board_idle(void)
 {
     __asm volatile("cpsid i" ::: "memory");
-    if (!(UART_STATE & STATE_RX_FULL) && !QEMU_SAMPLE_PENDING()) {
+    if (!(UART_STATE & STATE_RX_FULL) && !gfopt_board_sample_due) {
         __asm volatile("wfi" ::: "memory");
     }
     __asm volatile("cpsie i" ::: "memory");
@@ -125,40 +118,5 @@ void board_idle(void)
 
 uint8_t board_id(void) { return GFOPT_BOARD_QEMU; }
 
-#ifdef GFOPT_QEMU_SENSORS
-uint8_t board_chip_count(void) { return GFOPT_NUM_CHIPS; }
-uint8_t board_chips_present(void) { return sensors.present; }
-int board_sample_due(void)
-{
-    if (sample_due) {
-        sample_due = 0u;
-        return 1;
-    }
-    return 0;
-}
-uint8_t board_read_sensors(int16_t *counts)
-{
-    int16_t raw[GFOPT_NUM_CHIPS][3];
-    return gfopt_layout_map_counts((const int16_t(*)[3])raw, gfopt_sensors_read(&sensors, raw),
-                                   counts);
-}
-const gfopt_chip_stats_t *board_chip_stats(unsigned chip) { return &sensors.stats[chip]; }
-#else
-static const gfopt_chip_stats_t no_chip;
-
-uint8_t board_chip_count(void) { return 0; }
-uint8_t board_chips_present(void) { return 0; }
-int board_sample_due(void) { return 0; }
-uint8_t board_read_sensors(int16_t *counts)
-{
-    (void)counts;
-    return 0;
-}
-const gfopt_chip_stats_t *board_chip_stats(unsigned chip)
-{
-    (void)chip;
-    return &no_chip;
-}
-#endif
 void board_reset_info(gfopt_reset_info_t *info) { *info = reset_info; }
 void board_watchdog_feed(void) {}
