@@ -39,7 +39,8 @@ def names() -> tuple[str, ...]:
 def _load_cached(name: str) -> Layout:
     item = _data_dir().joinpath(f"{name}.json")
     try:
-        return layout_from_dict(json.loads(item.read_text()), name=name)
+        # Shipped data, checked against the schema by the tests: no schema machinery at start-up.
+        return layout_from_dict(json.loads(item.read_text()), name=name, validate=False)
     except GfoptError as exc:  # a broken shipped file is a bug, but say which
         raise exc.located(f"catalogue entry {name}") from None
 
@@ -68,6 +69,6 @@ def resolve(spec: str) -> Layout:
     This is what every CLI command that takes LAYOUT calls.
     """
     path = Path(spec)
-    if path.suffix.lower() in (".json", ".csv") or path.exists():
+    if path.suffix.lower() in (".json", ".csv", ".mat") or path.exists():
         return read_layout(path)
     return load(spec)

@@ -31,12 +31,13 @@ import math
 import numpy as np
 
 from gfopt.layout import Layout
-from gfopt.simulate._truth import GRAVITY
+from gfopt.simulate._options import check_nonnegative, check_positive
+from gfopt.units import g_to_mps2, mg_to_mps2, mm_to_m, mrad_to_rad, ppm_to_fraction, ug_to_mps2
 
 __all__ = ["ADXL345_LSB", "SensorModel", "chip_axis_index"]
 
 #: ADXL345 full-resolution scale: 3.9 mg per LSB, in m/s^2.
-ADXL345_LSB = 3.9e-3 * GRAVITY
+ADXL345_LSB = mg_to_mps2(3.9)
 
 
 def chip_axis_index(layout: Layout) -> np.ndarray:
@@ -111,6 +112,60 @@ class SensorModel:
         return cls(**changes)
 
     @classmethod
+    def from_options(
+        cls,
+        *,
+        ideal: bool = False,
+        noise: bool = True,
+        quantise: bool = True,
+        odr: float = 100.0,
+        bias_mg: float = 0.0,
+        scale_ppm: float = 0.0,
+        misalign_mrad: float = 0.0,
+        mount_mm: float = 0.0,
+        mount_mrad: float = 0.0,
+    ) -> SensorModel:
+        """The model from options in datasheet units, checked (what ``gfopt simulate`` takes).
+
+        Args:
+            ideal: no error of any kind (:meth:`ideal`); the others are still checked.
+            noise: white noise.  quantise: 3.9 mg/LSB counts and +/-16 g saturation.
+            odr: the chip's output data rate, Hz (> 0).
+            bias_mg, scale_ppm, misalign_mrad: std of each element's random bias
+                (mg), scale-factor error (ppm) and axis misalignment (mrad).
+            mount_mm, mount_mrad: std of each chip's position (mm) and
+                orientation (mrad) error.
+
+        Raises:
+            GfoptError: a non-positive `odr` or a negative or non-finite std,
+                naming the keyword.
+        """
+        odr = check_positive(odr, "odr")
+        stds = {
+            name: check_nonnegative(value, name)
+            for name, value in (
+                ("bias_mg", bias_mg),
+                ("scale_ppm", scale_ppm),
+                ("misalign_mrad", misalign_mrad),
+                ("mount_mm", mount_mm),
+                ("mount_mrad", mount_mrad),
+            )
+        }
+        if ideal:
+            return cls.ideal()
+        return cls.adxl345(
+            noise=noise,
+            quantise=quantise,
+            saturate=quantise,
+            odr_hz=odr,
+            bias_std=mg_to_mps2(stds["bias_mg"]),
+            scale_factor_std=ppm_to_fraction(stds["scale_ppm"]),
+            misalignment_std_rad=mrad_to_rad(stds["misalign_mrad"]),
+            mount_position_std_m=mm_to_m(stds["mount_mm"]),
+            mount_angle_std_rad=mrad_to_rad(stds["mount_mrad"]),
+        )
+
+    @classmethod
     def ideal(cls) -> SensorModel:
         """No error of any kind: the readings are the exact specific force."""
         return cls(quantise=False, saturate=False, noise=False, odr_hz=None)
@@ -129,7 +184,7 @@ class SensorModel:
         if not self.noise:
             return np.zeros(layout.n_sensors)
         odr = rate_hz if self.odr_hz is None else self.odr_hz
-        density = np.asarray(self.noise_density_ug)[chip_axis_index(layout)] * 1e-6 * GRAVITY
+        density = ug_to_mps2(np.asarray(self.noise_density_ug)[chip_axis_index(layout)])
         return density * math.sqrt(odr / 2.0)
 
     # -- the true geometry ------------------------------------------------------
@@ -185,7 +240,7 @@ class SensorModel:
             draws = rng.standard_normal((n_ticks, exact.shape[1])) * noise_std
             a = a + draws[tick]
         if self.saturate:
-            limit = self.range_g * GRAVITY
+            limit = g_to_mps2(self.range_g)
             a = np.clip(a, -limit, limit)
         if not self.quantise:
             return a, None
