@@ -112,15 +112,21 @@ def test_check_writable_names_the_option_it_is_given(tmp_path):
         check_writable(tmp_path, where=f"-o {tmp_path}")
 
 
-def _limit_file_size(limit: int):
-    def set_limit():  # runs in the child before exec
-        import resource
-        import signal
+#: Runs ``python ARGS...`` under a file-size limit: the limit is set in a small Python
+#: process that then execs the command (limits and an ignored SIGXFSZ survive exec). A
+#: preexec_fn would do the same in the forked child of this process, which holds JAX's
+#: and the test runner's threads: forking those is what Python warns about.
+_UNDER_FILE_SIZE_LIMIT = (
+    "import os, resource, signal, sys\n"
+    "signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
+    "hard = resource.getrlimit(resource.RLIMIT_FSIZE)[1]\n"
+    "resource.setrlimit(resource.RLIMIT_FSIZE, (int(sys.argv[1]), hard))\n"
+    "os.execv(sys.executable, [sys.executable, *sys.argv[2:]])\n"
+)
 
-        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
 
-    return set_limit
+def _under_file_size_limit(limit: int, *args: str) -> list[str]:
+    return [sys.executable, "-c", _UNDER_FILE_SIZE_LIMIT, str(limit), *args]
 
 
 @pytest.mark.parametrize("name", ["out.json", "out.h"])
@@ -130,8 +136,9 @@ def test_gfopt_export_that_the_kernel_stops_midway_keeps_the_old_file(tmp_path, 
     old = tmp_path / name
     old.write_text(OLD)
     done = subprocess.run(
-        [sys.executable, "-m", "gfopt", "export", "hm2017-proposed", "--edge", "0.05", "-o", str(old)],
-        capture_output=True, text=True, timeout=120, preexec_fn=_limit_file_size(1024),
+        _under_file_size_limit(1024, "-m", "gfopt", "export", "hm2017-proposed", "--edge", "0.05",
+                               "-o", str(old)),
+        capture_output=True, text=True, timeout=120,
     )
     assert done.returncode == 2, done.stderr
     assert done.stderr == f"gfopt: error: {old}: cannot write (File too large)\n"

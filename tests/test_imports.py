@@ -99,8 +99,9 @@ def test_public_names_resolve():
 #: Import name -> distribution name, where they differ.
 _DISTRIBUTION = {"serial": "pyserial", "yaml": "pyyaml", "sklearn": "scikit-learn"}
 #: Declared and needed at run time though gfopt never imports them: jaxlib is JAX's
-#: compiled half; clarabel is the cvxpy solver the relaxations name (solver="CLARABEL").
-_NOT_IMPORTED = {"jaxlib": "jax", "clarabel": "cvxpy"}
+#: compiled half; clarabel is the cvxpy solver the relaxations name (solver="CLARABEL");
+#: flatbuffers is what jax.export serialises with (the search's exported solvers).
+_NOT_IMPORTED = {"jaxlib": "jax", "clarabel": "cvxpy", "flatbuffers": "jax"}
 
 
 def _imported_distributions() -> set[str]:
