@@ -277,6 +277,213 @@ ESTIMATE_RING = 64
 _REQUEST_BATCH = 8
 
 
+class _SelectiveRepeat:
+    """The host side of the selective-repeat ARQ: what was sent, held, received, lost.
+
+    Sequence numbers are indices into the stream (the wire's u16 seq unwrapped
+    against `base`).  `base` is the first sample whose estimate has not arrived,
+    `nxt` the next sample to send for the first time, `held_base` the first
+    sample the board is not known to hold.
+    """
+
+    def __init__(self, link: _Link, frames: list[bytes], *, window: int, retry_s: float,
+                 dead_timeout_s: float) -> None:
+        total = len(frames)
+        self.link, self.frames, self.total = link, frames, total
+        self.window, self.retry_s, self.dead_timeout_s = window, retry_s, dead_timeout_s
+        self.est = np.full((total, 9), np.nan)
+        self.flags = np.zeros(total, dtype=np.uint8)
+        self.got = np.zeros(total, dtype=bool)  # the estimate arrived
+        self.held = np.zeros(total, dtype=bool)  # the board has the sample
+        self.first_sent = np.full(total, np.inf)
+        self.last_sent = np.full(total, -np.inf)
+        self.asked = np.full(total, -np.inf)  # when the host last asked for the estimate
+        self.sends = np.zeros(total, dtype=np.int64)
+        self.lost: dict[int, float] = {}  # estimates known lost -> when that became known
+        self.request_times: dict[int, float] = {}
+        self.latencies: list[float] = []
+        self.base = self.nxt = self.held_base = 0
+        self.resent = self.timeouts = self.sacks = self.requests = self.backoff = 0
+        # Retransmission timeout from the measured sample->estimate times
+        # (Jacobson/Karels, as TCP): queueing in a full window must not look like loss.
+        # Until a first sample has been timed, wait at least 0.1 s (TCP starts at 1 s).
+        self.srtt: float | None = None
+        self.rttvar, self.rto = 0.0, max(retry_s, 0.1)
+        self.last_resend = -math.inf
+        self.t_start = self.last_progress = time.monotonic()
+        self.last_probe = -math.inf
+
+    def run(self) -> StreamResult:
+        """Stream until every estimate has arrived (GfoptError when the board goes silent)."""
+        while self.base < self.total:
+            self.fill_window()
+            for frame in self.link.receive(min(self.retry_s, 0.01)):
+                if frame.type == MSG.ESTIMATE:
+                    self.on_estimate(frame)
+                elif frame.type == MSG.SACK:
+                    self.on_sack(frame)
+            now = time.monotonic()
+            self.request_lost(now)
+            self.probe_when_quiet(now)
+            self.check_alive(now)
+        return StreamResult(self.est, self.flags, time.monotonic() - self.t_start,
+                            int(self.sends.sum()), self.resent, self.requests, self.timeouts,
+                            self.sacks, self.link.decoder.bad, np.asarray(self.latencies))
+
+    def fill_window(self) -> None:
+        """Send new samples while the window and the board's estimate ring allow.
+
+        The window counts from the first sample the board lacks; its ring of
+        estimates (ESTIMATE_RING) bounds how far past a lost estimate we may go.
+        """
+        while self.held_base < self.nxt and self.held[self.held_base]:
+            self.held_base += 1
+        while (self.nxt < self.total and self.nxt - self.held_base < self.window
+               and self.nxt - self.base < ESTIMATE_RING):
+            self.send(self.nxt)
+            self.nxt += 1
+
+    def index(self, seq: int) -> int:
+        return self.base + ((seq - self.base) & 0xFFFF)
+
+    def rtt_sample(self, sample: float) -> None:
+        self.latencies.append(sample)
+        if self.srtt is None:
+            self.srtt, self.rttvar = sample, sample / 2
+        else:
+            self.rttvar = 0.75 * self.rttvar + 0.25 * abs(self.srtt - sample)
+            self.srtt = 0.875 * self.srtt + 0.125 * sample
+        self.rto = max(self.retry_s, self.srtt + 4 * self.rttvar)
+
+    def send(self, k: int) -> None:
+        now = time.monotonic()
+        if self.sends[k]:
+            self.resent += 1
+            self.last_resend = now
+        else:
+            self.first_sent[k] = now
+        self.sends[k] += 1
+        self.last_sent[k] = now
+        self.link.send(self.frames[k])
+
+    def on_estimate(self, frame) -> None:
+        k = self.index(frame.seq)
+        parsed = parse_estimate(frame.payload)
+        if k >= self.nxt or parsed is None or self.got[k]:
+            return
+        self.flags[k], self.est[k] = parsed
+        self.got[k] = self.held[k] = True
+        self.held[self.base:k] = True  # the board works in order
+        self.lost.pop(k, None)
+        # Timed only if nothing was resent since: a sample kept by the board
+        # while a gap before it filled would look like a slow link.
+        if (self.sends[k] == 1 and self.asked[k] == -np.inf
+                and self.last_resend < self.first_sent[k]):
+            self.rtt_sample(time.monotonic() - self.first_sent[k])
+        self.last_progress = time.monotonic()
+        self.backoff = 0
+        self.estimates_lost_before(k, self.first_sent[k])
+        while self.base < self.total and self.got[self.base]:
+            self.base += 1
+
+    def on_sack(self, frame) -> None:
+        sack = parse_sack(frame.payload, frame.seq)
+        if sack is None:
+            return
+        self.sacks += 1
+        nxt_board = min(self.index(sack.next_seq), self.nxt)
+        if sack.kind == SACK_AHEAD:
+            trigger = self.index(sack.trigger)
+            if not self.base <= trigger < self.nxt:
+                return
+            sent_before = self.first_sent[trigger]
+        else:
+            sent_before = self.request_times.pop(sack.trigger, -math.inf)
+            if sent_before > -math.inf:
+                self.rtt_sample(time.monotonic() - sent_before)
+        self.held[self.base:nxt_board] = True
+        for i in range(32):
+            if sack.held >> i & 1 and nxt_board + 1 + i < self.nxt:
+                self.held[nxt_board + 1 + i] = True
+        self.estimates_lost_before(nxt_board, sent_before)
+        self.samples_lost_before(self.nxt, sent_before)
+
+    def estimates_lost_before(self, upto: int, sent_before: float) -> None:
+        """Estimates before `upto` that every copy of precedes what just arrived are lost."""
+        now = time.monotonic()
+        for j in range(self.base, min(upto, self.nxt)):
+            if not self.got[j] and self.asked[j] <= sent_before and j not in self.lost:
+                self.lost[j] = now
+
+    def samples_lost_before(self, upto: int, sent_before: float) -> None:
+        for j in range(self.base, upto):
+            if not self.held[j] and self.last_sent[j] < sent_before:
+                self.send(j)
+
+    def request_lost(self, now: float) -> None:
+        """Name the lost estimates in EST_REQ frames, in batches (see _REQUEST_BATCH)."""
+        if not self.lost:
+            return
+        oldest = min(self.lost.values())
+        blocked = self.base in self.lost and (self.nxt - self.held_base >= self.window
+                                              or self.nxt - self.base >= ESTIMATE_RING)
+        half_rtt = 0.5 * (self.srtt if self.srtt is not None else self.rto)
+        if (blocked or self.nxt == self.total or len(self.lost) >= _REQUEST_BATCH
+                or now - oldest > half_rtt):
+            wanted = sorted(self.lost)
+            while wanted:
+                batch = [j for j in wanted if j - wanted[0] <= 32]
+                self.request(batch)
+                wanted = wanted[len(batch):]
+
+    def request(self, wanted: list[int]) -> None:
+        """One EST_REQ naming `wanted` (sorted, within 33 of the first)."""
+        now = time.monotonic()
+        first = wanted[0]
+        skip = 0xFFFFFFFF
+        for j in wanted[1:]:
+            skip &= ~(1 << (j - first - 1))
+        rid = self.requests & 0xFFFF
+        self.request_times[rid] = now
+        self.requests += 1
+        self.asked[wanted] = now
+        for j in wanted:
+            self.lost.pop(j, None)
+        self.link.send(encode_frame(MSG.EST_REQ, rid, estimate_request_payload(first, skip)))
+
+    def probe_when_quiet(self, now: float) -> None:
+        """Nothing for a while: probe with an empty EST_REQ.
+
+        The board's SACK says which samples it lacks and, arriving after every
+        estimate it sent before, which estimates were lost.  At least ten probes
+        before a board counts as dead: at 1 % drops and flips a probe or its
+        answer is lost about half the time.  A probe is one small frame that a
+        live board answers at once, so it follows the smoothed round trip (not
+        the conservative RTO, whose variance term is large while a queue fills
+        and empties), once the line has been quiet both ways for twice the
+        shortest round trip seen.
+        """
+        quiet = now - max(self.link.last_rx, self.link.last_tx)
+        probe_after = self.rto if self.srtt is None else max(self.retry_s, self.srtt)
+        wait = min(probe_after * 2.0 ** min(self.backoff, 2), self.dead_timeout_s / 10)
+        if (self.base < self.total and now - max(self.last_progress, self.last_probe) > wait
+                and quiet > min(wait, 2 * min(self.latencies, default=self.retry_s))):
+            self.timeouts += 1
+            self.backoff += 1
+            self.last_probe = now
+            rid = self.requests & 0xFFFF
+            self.request_times[rid] = time.monotonic()
+            self.requests += 1
+            self.link.send(encode_frame(MSG.EST_REQ, rid,
+                                        estimate_request_payload(self.nxt, 0xFFFFFFFF)))
+
+    def check_alive(self, now: float) -> None:
+        if now - max(self.last_progress, self.link.last_rx) > self.dead_timeout_s:
+            raise GfoptError(f"board stopped answering after {int(self.got.sum())} of "
+                             f"{self.total} frames ({self.dead_timeout_s:g} s without a frame)",
+                             where=self.link.board.device)
+
+
 def stream(link: _Link, counts: np.ndarray, *, window: int, retry_s: float,
            dead_timeout_s: float, chips: np.ndarray | None = None) -> StreamResult:
     """Deliver every row of `counts` (chip bitmaps `chips`) and return the board's estimates.
@@ -290,172 +497,8 @@ def stream(link: _Link, counts: np.ndarray, *, window: int, retry_s: float,
     chips = np.full(total, 0xFF, dtype=np.uint8) if chips is None else np.asarray(chips)
     frames = [encode_frame(MSG.SAMPLE, k, sample_payload(counts[k], int(chips[k])))
               for k in range(total)]
-    est = np.full((total, 9), np.nan)
-    flags = np.zeros(total, dtype=np.uint8)
-    got = np.zeros(total, dtype=bool)  # the estimate arrived
-    held = np.zeros(total, dtype=bool)  # the board has the sample
-    first_sent = np.full(total, np.inf)
-    last_sent = np.full(total, -np.inf)
-    asked = np.full(total, -np.inf)  # when the host last asked for the estimate
-    sends = np.zeros(total, dtype=np.int64)
-    lost: dict[int, float] = {}  # estimates known lost -> when that became known
-    request_times: dict[int, float] = {}
-    latencies: list[float] = []
-    base = nxt = held_base = 0
-    resent = timeouts = sacks = requests = backoff = 0
-    # Retransmission timeout from the measured sample->estimate times
-    # (Jacobson/Karels, as TCP): queueing in a full window must not look like loss.
-    # Until a first sample has been timed, wait at least 0.1 s (TCP starts at 1 s).
-    srtt, rttvar, rto = None, 0.0, max(retry_s, 0.1)
-    last_resend = -math.inf
-    t_start = last_progress = time.monotonic()
-    last_probe = -math.inf
-
-    def rtt_sample(sample: float) -> None:
-        nonlocal srtt, rttvar, rto
-        latencies.append(sample)
-        if srtt is None:
-            srtt, rttvar = sample, sample / 2
-        else:
-            rttvar = 0.75 * rttvar + 0.25 * abs(srtt - sample)
-            srtt = 0.875 * srtt + 0.125 * sample
-        rto = max(retry_s, srtt + 4 * rttvar)
-
-    def send(k: int) -> None:
-        nonlocal resent, last_resend
-        now = time.monotonic()
-        if sends[k]:
-            resent += 1
-            last_resend = now
-        else:
-            first_sent[k] = now
-        sends[k] += 1
-        last_sent[k] = now
-        link.send(frames[k])
-
-    def index(seq: int) -> int:
-        return base + ((seq - base) & 0xFFFF)
-
-    def request(wanted: list[int]) -> None:
-        """One EST_REQ naming `wanted` (sorted, within 33 of the first)."""
-        nonlocal requests
-        now = time.monotonic()
-        first = wanted[0]
-        skip = 0xFFFFFFFF
-        for j in wanted[1:]:
-            skip &= ~(1 << (j - first - 1))
-        rid = requests & 0xFFFF
-        request_times[rid] = now
-        requests += 1
-        asked[wanted] = now
-        for j in wanted:
-            lost.pop(j, None)
-        link.send(encode_frame(MSG.EST_REQ, rid, estimate_request_payload(first, skip)))
-
-    def probe() -> None:
-        """An EST_REQ naming nothing: the board answers with its SACK alone."""
-        nonlocal requests
-        rid = requests & 0xFFFF
-        request_times[rid] = time.monotonic()
-        requests += 1
-        link.send(encode_frame(MSG.EST_REQ, rid, estimate_request_payload(nxt, 0xFFFFFFFF)))
-
-    def estimates_lost_before(upto: int, sent_before: float) -> None:
-        """Estimates before `upto` that every copy of precedes what just arrived are lost."""
-        now = time.monotonic()
-        for j in range(base, min(upto, nxt)):
-            if not got[j] and asked[j] <= sent_before and j not in lost:
-                lost[j] = now
-
-    def samples_lost_before(upto: int, sent_before: float) -> None:
-        for j in range(base, upto):
-            if not held[j] and last_sent[j] < sent_before:
-                send(j)
-
-    while base < total:
-        # The window counts from the first sample the board lacks; its ring of
-        # estimates (ESTIMATE_RING) bounds how far past a lost estimate we may go.
-        while held_base < nxt and held[held_base]:
-            held_base += 1
-        while nxt < total and nxt - held_base < window and nxt - base < ESTIMATE_RING:
-            send(nxt)
-            nxt += 1
-        for frame in link.receive(min(retry_s, 0.01)):
-            if frame.type == MSG.ESTIMATE:
-                k = index(frame.seq)
-                parsed = parse_estimate(frame.payload)
-                if k >= nxt or parsed is None or got[k]:
-                    continue
-                flags[k], est[k] = parsed
-                got[k] = held[k] = True
-                held[base:k] = True  # the board works in order
-                lost.pop(k, None)
-                # Timed only if nothing was resent since: a sample kept by the board
-                # while a gap before it filled would look like a slow link.
-                if sends[k] == 1 and asked[k] == -np.inf and last_resend < first_sent[k]:
-                    rtt_sample(time.monotonic() - first_sent[k])
-                last_progress = time.monotonic()
-                backoff = 0
-                estimates_lost_before(k, first_sent[k])
-                while base < total and got[base]:
-                    base += 1
-            elif frame.type == MSG.SACK:
-                sack = parse_sack(frame.payload, frame.seq)
-                if sack is None:
-                    continue
-                sacks += 1
-                nxt_board = min(index(sack.next_seq), nxt)
-                if sack.kind == SACK_AHEAD:
-                    trigger = index(sack.trigger)
-                    if not base <= trigger < nxt:
-                        continue
-                    sent_before = first_sent[trigger]
-                else:
-                    sent_before = request_times.pop(sack.trigger, -math.inf)
-                    if sent_before > -math.inf:
-                        rtt_sample(time.monotonic() - sent_before)
-                held[base:nxt_board] = True
-                for i in range(32):
-                    if sack.held >> i & 1 and nxt_board + 1 + i < nxt:
-                        held[nxt_board + 1 + i] = True
-                estimates_lost_before(nxt_board, sent_before)
-                samples_lost_before(nxt, sent_before)
-        now = time.monotonic()
-        if lost:
-            oldest = min(lost.values())
-            blocked = base in lost and (nxt - held_base >= window
-                                        or nxt - base >= ESTIMATE_RING)
-            if (blocked or nxt == total or len(lost) >= _REQUEST_BATCH
-                    or now - oldest > 0.5 * (srtt if srtt is not None else rto)):
-                wanted = sorted(lost)
-                while wanted:
-                    batch = [j for j in wanted if j - wanted[0] <= 32]
-                    request(batch)
-                    wanted = wanted[len(batch):]
-        # Nothing for a while: probe with an empty EST_REQ.  The board's SACK says
-        # which samples it lacks and, arriving after every estimate it sent before,
-        # which estimates were lost.
-        # At least ten probes before a board counts as dead: at 1 % drops and flips
-        # a probe or its answer is lost about half the time.
-        # A probe is one small frame that a live board answers at once, so it
-        # follows the smoothed round trip (not the conservative RTO, whose variance
-        # term is large while a queue fills and empties), once the line has been
-        # quiet both ways for twice the shortest round trip seen.
-        quiet = now - max(link.last_rx, link.last_tx)
-        probe_after = rto if srtt is None else max(retry_s, srtt)
-        wait = min(probe_after * 2.0 ** min(backoff, 2), dead_timeout_s / 10)
-        if (base < total and now - max(last_progress, last_probe) > wait
-                and quiet > min(wait, 2 * min(latencies, default=retry_s))):
-            timeouts += 1
-            backoff += 1
-            last_probe = now
-            probe()
-        if now - max(last_progress, link.last_rx) > dead_timeout_s:
-            raise GfoptError(f"board stopped answering after {int(got.sum())} of {total} frames "
-                             f"({dead_timeout_s:g} s without a frame)", where=link.board.device)
-    seconds = time.monotonic() - t_start
-    return StreamResult(est, flags, seconds, int(sends.sum()), resent, requests, timeouts, sacks,
-                        link.decoder.bad, np.asarray(latencies))
+    return _SelectiveRepeat(link, frames, window=window, retry_s=retry_s,
+                            dead_timeout_s=dead_timeout_s).run()
 
 
 def reference_frames(layout_m, scenario: str, frames: int, rate_hz: float, seed: int):
@@ -543,6 +586,68 @@ def compare(board: np.ndarray, reference: np.ndarray, tol: Tolerance):
     return errors, limits, passed
 
 
+def _check_run_options(frames, window, dead_timeout_s) -> None:
+    if not isinstance(frames, int) or frames < 2:
+        raise GfoptError(f"must be an integer >= 2, got {frames}", where="--frames")
+    if not isinstance(window, int) or not 1 <= window <= 64:
+        raise GfoptError(f"must be an integer from 1 to 64, got {window}", where="--window")
+    if not (isinstance(dead_timeout_s, (int, float)) and dead_timeout_s > 0):
+        raise GfoptError(f"must be a positive number of seconds, got {dead_timeout_s}",
+                         where="--timeout")
+
+
+def _check_board_runs(hello: Hello, layout, layout_m, rate_hz: float, device: str) -> None:
+    """Refuse a board built for another geometry (layout and edge) or sample rate."""
+    expected = layout_m.content_hash()[:16]
+    if hello.layout_hash != expected or hello.n_sensors != layout.n_sensors:
+        raise GfoptError(f"board runs geometry {hello.layout_hash} ({hello.n_sensors} signals), "
+                         f"not {layout.name} at this edge ({expected})", where=device)
+    if abs(hello.sample_rate_hz - rate_hz) > 1e-3 * rate_hz:
+        raise GfoptError(f"board samples at {hello.sample_rate_hz:g} Hz, not {rate_hz:g} Hz",
+                         where=device)
+
+
+def _frame_bytes(n_sensors: int) -> tuple[int, int]:
+    """Wire bytes of (a SAMPLE frame of `n_sensors` counts, an ESTIMATE frame)."""
+    return (len(encode_frame(MSG.SAMPLE, 0, sample_payload(np.zeros(n_sensors)))),
+            len(encode_frame(MSG.ESTIMATE, 0, bytes(37))))
+
+
+def _retry_s(rtt_s: float, window: int, n_sensors: int, baud: int | None) -> float:
+    """The floor of the retransmission timeout.
+
+    Timers scale with the time a real link (`baud`; None for a pseudo-terminal,
+    which is not held to the baud rate) needs to carry the window.
+    """
+    link_time = 0.0 if baud is None else (
+        window * sum(_frame_bytes(n_sensors)) / LINK_8N1_BYTES_PER_S(baud))
+    return max(0.002, 4 * rtt_s + link_time)
+
+
+def _connect(link: _Link, layout, layout_m, rate_hz: float) -> tuple[Hello, float]:
+    """Handshake, check that the board runs this geometry and rate, RESET into FIL mode."""
+    hello, rtt = handshake(link)
+    _check_board_runs(hello, layout, layout_m, rate_hz, link.board.device)
+    reset(link, MODE_FIL)
+    return hello, rtt
+
+
+def _board_stats(link: _Link) -> Stats | None:
+    """The board's STATS, asked for over a clean link (no faults injected)."""
+    link.injector = None
+    link.decoder.bad = 0
+    frame = _request(link, MSG.STATS_REQ, 0xFFFF, MSG.STATS, attempts=20, wait=0.25,
+                     what="stats request")
+    return parse_stats(frame.payload)
+
+
+def _missing_chips(missing, counts: np.ndarray, layout_m, rate_hz: float):
+    """(chip bitmaps with chip 0 not read where `missing`, reference under the missing policy)."""
+    whole = ~np.asarray(missing, dtype=bool)
+    chips = np.where(whole, 0xFF, 0xFE).astype(np.uint8)
+    return chips, reference_estimates(layout_m, counts, rate_hz, whole)
+
+
 def run_fil(
     layout,
     *,
@@ -587,57 +692,31 @@ def run_fil(
     from gfopt.fil.boards import open_board
     from gfopt.simulate import DEFAULT_EDGE_M
 
-    if not isinstance(frames, int) or frames < 2:
-        raise GfoptError(f"must be an integer >= 2, got {frames}", where="--frames")
-    if not isinstance(window, int) or not 1 <= window <= 64:
-        raise GfoptError(f"must be an integer from 1 to 64, got {window}", where="--window")
-    if not (isinstance(dead_timeout_s, (int, float)) and dead_timeout_s > 0):
-        raise GfoptError(f"must be a positive number of seconds, got {dead_timeout_s}",
-                         where="--timeout")
+    _check_run_options(frames, window, dead_timeout_s)
     if edge_m is None and layout.length_unit == "normalised":
         edge_m = DEFAULT_EDGE_M
     layout_m = metric_layout(layout, edge_m)
     faults = faults or Faults()
-    tolerance = tolerance or Tolerance()
     counts, reference = reference_frames(layout_m, scenario, frames, rate_hz, seed)
+    chips = None
+    if missing is not None:
+        chips, reference = _missing_chips(missing, counts, layout_m, rate_hz)
     injector = Injector(faults, seed) if faults.any else None
     with open_board(board if port is None else None, layout, edge_m=edge_m,
                     sample_rate_hz=rate_hz, port=port, baud=baud) as dev:
         link = _Link(dev, None)
-        hello, rtt = handshake(link)
-        expected = layout_m.content_hash()[:16]
-        if hello.layout_hash != expected or hello.n_sensors != layout.n_sensors:
-            raise GfoptError(f"board runs geometry {hello.layout_hash} ({hello.n_sensors} signals), "
-                             f"not {layout.name} at this edge ({expected})", where=dev.device)
-        if abs(hello.sample_rate_hz - rate_hz) > 1e-3 * rate_hz:
-            raise GfoptError(f"board samples at {hello.sample_rate_hz:g} Hz, not {rate_hz:g} Hz",
-                             where=dev.device)
+        hello, rtt = _connect(link, layout, layout_m, rate_hz)
         window = min(window, hello.window)
-        reset(link, MODE_FIL)
         link.injector = injector
-        wire_bytes = len(encode_frame(MSG.SAMPLE, 0, sample_payload(counts[0])))
-        est_bytes = len(encode_frame(MSG.ESTIMATE, 0, bytes(37)))
-        # Timers scale with the time a real link needs to carry the window (a
-        # pseudo-terminal is not held to the baud rate).
-        link_time = 0.0 if port is None else (
-            window * (wire_bytes + est_bytes) / LINK_8N1_BYTES_PER_S(baud))
-        retry = max(0.002, 4 * rtt + link_time)
-        chips = None
-        if missing is not None:
-            whole = ~np.asarray(missing, dtype=bool)
-            chips = np.where(whole, 0xFF, 0xFE).astype(np.uint8)  # chip 0 not read
-            reference = reference_estimates(layout_m, counts, rate_hz, whole)
-        result = stream(link, counts, window=window, retry_s=retry,
-                        dead_timeout_s=dead_timeout_s, chips=chips)
-        link.injector = None
-        link.decoder.bad = 0
-        stats_frame = _request(link, MSG.STATS_REQ, 0xFFFF, MSG.STATS, attempts=20, wait=0.25,
-                               what="stats request")
-        board_stats = parse_stats(stats_frame.payload)
-        errors, limits, passed = compare(result.estimates, reference, tolerance)
-        return FilReport(
-            board=board if port is None else "serial", device=dev.device, layout=layout.name,
-            scenario=scenario, frames=frames, seed=seed, faults=faults, hello=hello,
-            errors=errors, limits=limits, passed=passed, stream=result, board_stats=board_stats,
-            rtt_s=rtt, injected=dict(injector.counts) if injector else {}, baud=baud,
-            sample_bytes=wire_bytes, estimate_bytes=est_bytes)
+        result = stream(link, counts, window=window, dead_timeout_s=dead_timeout_s, chips=chips,
+                        retry_s=_retry_s(rtt, window, layout.n_sensors,
+                                         None if port is None else baud))
+        board_stats = _board_stats(link)
+    errors, limits, passed = compare(result.estimates, reference, tolerance or Tolerance())
+    sample_bytes, estimate_bytes = _frame_bytes(layout.n_sensors)
+    return FilReport(
+        board=board if port is None else "serial", device=dev.device, layout=layout.name,
+        scenario=scenario, frames=frames, seed=seed, faults=faults, hello=hello,
+        errors=errors, limits=limits, passed=passed, stream=result, board_stats=board_stats,
+        rtt_s=rtt, injected=dict(injector.counts) if injector else {}, baud=baud,
+        sample_bytes=sample_bytes, estimate_bytes=estimate_bytes)
