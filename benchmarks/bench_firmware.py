@@ -18,11 +18,13 @@ Run:  .venv/bin/python benchmarks/bench_firmware.py [--frames 100000] [--boards 
 3. Flash and RAM of the LPC1768 image (arm-none-eabi-size, from the build),
    next to the same image built by the sources of ``--baseline-rev`` (the
    commit before the bench-unit work; its own build code, from ``git archive``).
-4. The link under faults (``--inject drop=0.01,flip=0.01``): ``--runs``
-   consecutive seeded runs of ``--fault-frames`` frames per board, each
-   against the Python reference; frames the host sent per sample delivered
-   (target <= 3), goodput in samples/s and its ratio to the clean run of the
-   same board in the same benchmark run (target >= 0.30), stalls (target 0).
+4. The link under faults (``--inject drop=0.01,flip=0.01``): for each of
+   ``--runs`` seeds, a clean run and a faulty run of ``--fault-frames``
+   frames on the same board, one after the other, each against the Python
+   reference; frames the host sent per sample delivered (target <= 3),
+   goodput in samples/s, the ratio of the faulty to the clean median over the
+   seeds (target >= 0.30) and the worst seed's ratio, the share of the faulty
+   runs spent waiting on a timer, stalls (target 0).
 """
 
 from __future__ import annotations
@@ -102,11 +104,17 @@ def baseline_image_size(rev: str) -> tuple[int, int] | None:
 
 
 def link_under_faults(board: str, runs: int, frames: int) -> tuple[dict, bool]:
-    """Clean run, then `runs` seeded faulty runs of `frames` frames, on one board."""
+    """`runs` seeds on one board, each a clean run then a faulty run, interleaved.
+
+    Interleaving gives both the same share of a shared machine's load: the
+    ratio is of the medians over the seeds, and each seed's own ratio is kept.
+    """
     layout = load("hm2017-proposed")
-    clean = run_fil(layout, board=board, frames=frames, seed=0)
-    per_sample, goodput, stalls, failed = [], [], 0, 0
+    clean, faulty, per_sample, ratios, timer, stalls, failed = [], [], [], [], [], 0, 0
     for seed in range(runs):
+        ok = run_fil(layout, board=board, frames=frames, seed=seed)
+        failed += not ok.passed
+        clean.append(ok.frames_per_s)
         try:
             rep = run_fil(layout, board=board, frames=frames, seed=seed,
                           faults=parse_faults(FAULTS))
@@ -117,16 +125,21 @@ def link_under_faults(board: str, runs: int, frames: int) -> tuple[dict, bool]:
             continue
         failed += not rep.passed or rep.board_stats.samples != frames
         per_sample.append(rep.stream.frames_per_sample)
-        goodput.append(rep.frames_per_s)
+        faulty.append(rep.frames_per_s)
+        ratios.append(rep.frames_per_s / ok.frames_per_s)
+        timer.append(rep.stream.timer_wait_s / rep.stream.seconds)
+    nan = float("nan")
     row = {
-        "board": board, "clean": clean.frames_per_s, "clean_per_sample":
-        clean.stream.frames_per_sample, "runs": runs, "stalls": stalls, "failed": failed,
-        "per_sample_median": statistics.median(per_sample) if per_sample else float("nan"),
-        "per_sample_max": max(per_sample, default=float("nan")),
-        "goodput_median": statistics.median(goodput) if goodput else float("nan"),
-        "goodput_min": min(goodput, default=float("nan")),
+        "board": board, "runs": runs, "stalls": stalls, "failed": failed,
+        "clean_median": statistics.median(clean),
+        "goodput_median": statistics.median(faulty) if faulty else nan,
+        "goodput_min": min(faulty, default=nan),
+        "per_sample_median": statistics.median(per_sample) if per_sample else nan,
+        "per_sample_max": max(per_sample, default=nan),
+        "ratio_min": min(ratios, default=nan),
+        "timer_share_median": statistics.median(timer) if timer else nan,
     }
-    row["ratio"] = row["goodput_median"] / row["clean"]
+    row["ratio"] = row["goodput_median"] / row["clean_median"]
     ok = (stalls == 0 and failed == 0 and row["per_sample_max"] <= TARGET_FRAMES_PER_SAMPLE
           and row["ratio"] >= TARGET_GOODPUT_RATIO)
     return row, ok
@@ -233,21 +246,26 @@ def section_image(args, report: dict) -> None:
 def section_faults(args, report: dict) -> bool:
     ok = True
     print(f"\n4. Link under faults ({FAULTS}), hm2017-proposed, rotating-table, "
-          f"{args.runs} seeded runs of {args.fault_frames} frames per board")
-    print(f"{'board':<6} {'clean/s':>8} {'faulty/s':>9} {'min/s':>7} {'ratio':>6} "
-          f"{'frames/sample':>14} {'max':>6} {'stalls':>7} {'failed':>7} {'targets':>8}")
+          f"{args.runs} seeds of {args.fault_frames} frames per board, clean and faulty "
+          "interleaved")
+    print(f"{'board':<6} {'clean/s':>8} {'faulty/s':>9} {'min/s':>7} {'ratio':>6} {'worst':>6} "
+          f"{'frames/sample':>14} {'max':>6} {'timer':>6} {'stalls':>7} {'failed':>7} "
+          f"{'targets':>8}")
     report["faults"] = {"inject": FAULTS, "runs": args.runs, "frames": args.fault_frames}
     for board in args.fault_boards.split(","):
         row, met = link_under_faults(board, args.runs, args.fault_frames)
         report["faults"][board] = row
         ok &= met
-        print(f"{board:<6} {row['clean']:>8.0f} {row['goodput_median']:>9.0f} "
-              f"{row['goodput_min']:>7.0f} {row['ratio']:>6.2f} {row['per_sample_median']:>14.2f}"
-              f" {row['per_sample_max']:>6.2f} {row['stalls']:>7} {row['failed']:>7} "
+        print(f"{board:<6} {row['clean_median']:>8.0f} {row['goodput_median']:>9.0f} "
+              f"{row['goodput_min']:>7.0f} {row['ratio']:>6.2f} {row['ratio_min']:>6.2f} "
+              f"{row['per_sample_median']:>14.2f} {row['per_sample_max']:>6.2f} "
+              f"{row['timer_share_median']:>6.2f} {row['stalls']:>7} {row['failed']:>7} "
               f"{'met' if met else 'missed':>8}")
-    print(f"(goodput: samples delivered per second, median over the runs; ratio = faulty / clean,"
-          f" same board, same run; targets: frames/sample <= {TARGET_FRAMES_PER_SAMPLE:g}, ratio"
-          f" >= {TARGET_GOODPUT_RATIO:.2f}, no stall, every run within tolerance)")
+    print("(samples delivered per second, medians over the seeds; ratio = faulty / clean medians,"
+          " same board, same run; worst = the lowest ratio of one seed's pair; timer = median"
+          " share of a faulty run spent in silences that only a timeout ended; targets:"
+          f" frames/sample <= {TARGET_FRAMES_PER_SAMPLE:g}, ratio >= {TARGET_GOODPUT_RATIO:.2f},"
+          " no stall, every run within tolerance)")
     return ok
 
 

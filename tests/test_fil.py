@@ -25,9 +25,11 @@ def _check_clean(report, frames):
     assert report.passed, "\n".join(report.lines())
     s, b = report.stream, report.board_stats
     # Nothing corrupted, lost or out of order.  A loaded machine can still stall
-    # the emulator past the probe timeout: a probe is an empty estimate request,
+    # the board past the silence timer: a probe is an empty estimate request,
+    # answered by two SACKs (those of the last may come after the stream ends),
     # and the link keeps order, so it never makes anything be sent twice.
-    assert s.bad_at_host == 0 and b.bad == 0 and b.out_of_order == 0 and s.sacks == s.timeouts
+    assert s.bad_at_host == 0 and b.bad == 0 and b.out_of_order == 0
+    assert s.sacks <= 2 * s.timeouts
     assert b.samples == frames and s.sent == frames and s.resent == 0
     assert b.resent == 0 and b.duplicates == 0 and s.requests == s.timeouts
     assert np.all(np.isfinite(s.estimates))
@@ -53,7 +55,8 @@ def test_host_board_clean_and_coupled_with_faults():
     _check_clean(report, 300)
     text = "\n".join(report.lines())
     for phrase in ("max", "rms", "resent", "round trip", "samples/s", "115200-baud", "PASS",
-                   "per sample", "no sensors wired", "last reset: power-on", "protocol v2"):
+                   "per sample", "no sensors wired", "last reset: power-on", "protocol v3",
+                   "waiting for the board", "only a timeout ended"):
         assert phrase in text
     faulty = run_fil(load("hm2017-a3"), board="host", scenario="tumble", frames=300, seed=2,
                      faults=parse_faults(FAULTS))
@@ -148,8 +151,11 @@ def test_selective_repeat_under_one_percent_drops_and_flips():
     assert max(per_sample) <= 3.0, per_sample
 
 
-def test_dead_board_mid_stream_is_reported(monkeypatch):
-    """A board that answers the hello and then stops is still reported as dead."""
+@pytest.mark.parametrize("inject", [None, "drop=0.01,flip=0.01"])
+def test_dead_board_mid_stream_is_reported(monkeypatch, inject):
+    """A board that answers the hello and then stops is still reported as dead,
+    on a clean link and while the host is repairing losses (probing at once
+    whenever it is blocked): probes back off, and silence ends the run."""
     import signal
     import threading
 
@@ -157,10 +163,10 @@ def test_dead_board_mid_stream_is_reported(monkeypatch):
 
     stream = harness.stream
     with open_board("host", load("hm2017-proposed"), edge_m=0.05, sample_rate_hz=100.0) as dev:
-        timer = threading.Timer(0.3, dev.process.send_signal, args=(signal.SIGSTOP,))
+        timer = threading.Timer(0.05, dev.process.send_signal, args=(signal.SIGSTOP,))
 
         def stream_then_stop(*args, **kwargs):
-            timer.start()  # the board freezes 0.3 s into the stream
+            timer.start()  # the board freezes 0.05 s into the stream
             return stream(*args, **kwargs)
 
         monkeypatch.setattr(harness, "stream", stream_then_stop)
@@ -168,7 +174,7 @@ def test_dead_board_mid_stream_is_reported(monkeypatch):
         try:
             with pytest.raises(GfoptError, match="board stopped answering after"):
                 run_fil(load("hm2017-proposed"), port=dev.device, frames=20_000,
-                        dead_timeout_s=1.0)
+                        dead_timeout_s=1.0, faults=parse_faults(inject))
         finally:
             timer.cancel()
             dev.process.send_signal(signal.SIGCONT)
@@ -188,12 +194,13 @@ def test_hello_negotiates_the_version_and_reset_refuses_missing_sensors():
             return parse_hello(frame.payload)
 
         ok = hello(hello_payload(1, 9))
-        assert (ok.version, ok.version_min, ok.version_max) == (2, 2, 2)
+        assert (ok.version, ok.version_min, ok.version_max) == (3, 2, 3)
         assert ok.n_chips == 0 and ok.chips_present == 0 and ok.reset_text() == "power-on"
+        assert hello(hello_payload(2, 2)).version == 2  # a version-2 host gets version 2
         # A version-1 host (hello without payload) or one that speaks only
         # versions the board does not: byte 0 names the board's own version.
-        assert hello(b"").version == 2 and hello(hello_payload(3, 4)).version == 2
-        assert hello(hello_payload(1, 1)).version == 2
+        assert hello(b"").version == 3 and hello(hello_payload(4, 5)).version == 3
+        assert hello(hello_payload(1, 1)).version == 3
         # No sensors on this board: sensor mode is refused and FIL mode kept.
         assert reset(link, MODE_SENSORS) == 1
         assert hello(hello_payload()).mode == MODE_FIL

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from gfopt.errors import GfoptError
 from gfopt.fil.inject import Faults, Injector, parse_faults
-from gfopt.fil.protocol import MSG, FrameDecoder, encode_frame
+from gfopt.fil.protocol import MSG, FrameDecoder, crc16, encode_frame
 
 
 def test_parse_faults():
@@ -52,7 +52,26 @@ def test_each_fault_kind():
     pauses = [stall.outgoing(f)[1] for f in frames]
     assert sum(p > 0 for p in pauses) == stall.counts["stalls"] > 100
     assert all(0.02 <= p <= 0.1 for p in pauses if p)
-    # Whatever the faults, the decoder never accepts a frame that was not sent.
-    mixed = Injector(Faults(drop=0.01, flip=0.01, burst=0.05), 5)
-    decoded = FrameDecoder().feed(b"".join(mixed.outgoing(f)[0] for f in frames))
-    assert decoded and all(f.payload == bytes(range(1, 25)) and f.seq == 7 for f in decoded)
+    # Whatever the faults, the decoder accepts only the frame sent, or that frame
+    # with one byte more (below), which every message's length check refuses.
+    payload = bytes(range(1, 25))
+    crc_high = crc16(bytes([MSG.SAMPLE, 7, 0]) + payload).to_bytes(2, "big")[:1]
+    for seed in range(5, 10):
+        mixed = Injector(Faults(drop=0.01, flip=0.01, burst=0.05), seed)
+        decoded = FrameDecoder().feed(b"".join(mixed.outgoing(f)[0] for f in frames))
+        assert decoded and all(f.seq == 7 and f.payload in (payload, payload + crc_high)
+                               for f in decoded)
+
+
+@given(body=st.binary(min_size=3, max_size=60))
+def test_closing_delimiter_flipped_to_one_passes_the_crc_with_one_byte_more(body):
+    """CRC-16 without a final XOR: when the closing 0x00 of a frame becomes 0x01,
+    COBS decodes one more zero, and the body with the CRC's first byte checks
+    out against the CRC's second byte and that zero.  The protocol relies on
+    lengths: every message has a fixed length (or ignores trailing bytes)."""
+    from gfopt.fil.protocol import parse_estimate, parse_sack
+
+    frame = encode_frame(body[0], int.from_bytes(body[1:3], "little"), body[3:])
+    f, = FrameDecoder().feed(frame[:-1] + b"\x01\x00")
+    assert f.payload == body[3:] + crc16(body).to_bytes(2, "big")[:1]
+    assert parse_estimate(bytes(38)) is None and parse_sack(bytes(8), 0) is None

@@ -67,6 +67,8 @@ class Board:
         view = memoryview(data)
         deadline = time.monotonic() + self.WRITE_TIMEOUT_S
         try:
+            with contextlib.suppress(BlockingIOError):  # the usual case: room for all of it
+                view = view[os.write(fd, view):]
             while view:
                 readable, writable, _ = select.select([fd], [fd], [], 0.05)
                 if readable:

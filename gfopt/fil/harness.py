@@ -7,23 +7,25 @@ compares them with ``gfopt.simulate.estimate(..., estimator="recursive")`` run
 on the same counts (``readings = counts * LSB``), the definition the C core
 implements.
 
-Delivery is reliable: a windowed selective-repeat ARQ (protocol version 2,
+Delivery is reliable: a windowed selective-repeat ARQ (protocol version 3,
 docs/firmware.md section 4).  Up to `window` samples are in flight.  The board
 keeps samples that arrive ahead of the expected one and says so in a SACK
 (the expected sequence number and a bitmap of what it keeps); its estimates,
 which it sends strictly in order, acknowledge every sample before them.  The
-host resends a sample only when it knows that its last copy was lost (a
-sample sent after that copy has arrived: the link keeps order), and asks for
-lost estimates with an EST_REQ naming exactly those; when nothing has arrived
-for a retransmission timeout (adapted to the measured round trips, backed off
-exponentially) it sends one EST_REQ as a probe.  A board that stays silent
-for `dead_timeout` seconds is an error, not a hang.
+host resends a sample only when it knows that its last copy was lost (a frame
+sent after that copy has been answered: the link keeps order), and asks for
+lost estimates with an EST_REQ naming exactly those.  When it can send nothing
+new while repairs are under way it probes at once, right behind its last
+frame, instead of waiting on a timer; only a silence on the line (the probe
+or both its answers lost) waits, for about twice the shortest round trip.  A
+board that stays silent for `dead_timeout` seconds is an error, not a hang.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import struct
 import time
 
 import numpy as np
@@ -45,7 +47,6 @@ from gfopt.fil.protocol import (
     encode_frame,
     estimate_request_payload,
     hello_payload,
-    parse_estimate,
     parse_hello,
     parse_sack,
     parse_stats,
@@ -94,6 +95,8 @@ class StreamResult:
     sacks: int  # SACK frames received
     bad_at_host: int
     latencies: np.ndarray  # seconds: samples answered at the first try, requests answered
+    idle_s: float = 0.0  # waiting for the board with nothing to send (receive found nothing)
+    timer_wait_s: float = 0.0  # silences that only a timeout ended (then a probe was sent)
 
     @property
     def frames_sent(self) -> int:
@@ -154,6 +157,8 @@ class FilReport:
             f"frames: sent {s.frames_sent} ({s.frames_per_sample:.2f} per sample: samples "
             f"{s.sent}, resent {s.resent}, estimate requests {s.requests}), bad at host "
             f"{s.bad_at_host}, SACKs {s.sacks}, timeouts {s.timeouts}",
+            f"time: {s.seconds:.3f} s streaming, of which {s.idle_s:.3f} s waiting for the board "
+            f"and {s.timer_wait_s:.3f} s in silences only a timeout ended",
         ]
         out += board_lines(self.hello, b)
         if self.faults.any:
@@ -190,23 +195,41 @@ def board_lines(hello: Hello, stats: Stats | None) -> list[str]:
 
 
 class _Link:
-    """A board link with fault injection and a frame decoder on the receive side."""
+    """A board link with fault injection and a frame decoder on the receive side.
+
+    Frames sent are queued and written together before the next read (one
+    write for a window's worth); `tx_count` numbers them in the order they go
+    out, which is the order the board sees them.
+    """
 
     def __init__(self, board: Board, injector: Injector | None) -> None:
         self.board = board
         self.injector = injector
         self.decoder = FrameDecoder()
         self.last_rx = self.last_tx = time.monotonic()
+        self.tx_count = 0
+        self._out = bytearray()
 
-    def send(self, frame: bytes) -> None:
+    def send(self, frame: bytes) -> int:
+        """Queue `frame`; returns its number (`tx_count` before it)."""
         if self.injector is not None:
             frame, stall = self.injector.outgoing(frame)
             if stall:
+                self.flush()
                 time.sleep(stall)
-        self.board.write(frame)
+        self._out += frame
         self.last_tx = time.monotonic()
+        self.tx_count += 1
+        return self.tx_count - 1
+
+    def flush(self) -> None:
+        if self._out:
+            self.board.write(bytes(self._out))
+            self._out.clear()
+            self.last_tx = time.monotonic()
 
     def receive(self, timeout: float):
+        self.flush()
         data = self.board.read(timeout)
         if not data:
             return []
@@ -271,6 +294,12 @@ def handshake(link: _Link, *, timeout: float = 5.0, probes: int = 20) -> tuple[H
 #: Estimates the board keeps for resends (GFOPT_APP_RING in gfopt_app.h).
 ESTIMATE_RING = 64
 
+_NEVER = -1  # a frame number: not sent
+_SILENCE_SCALE_MAX = 16.0
+#: Bytes of an ESTIMATE payload: flags u8, 9 x f32.
+ESTIMATE_PAYLOAD = 37
+_NO_ESTIMATE = bytes([0]) + struct.pack("<9f", *[math.nan] * 9)
+
 #: Lost estimates are asked for in batches: at once when the oldest one blocks a
 #: full window or the stream is at its end, otherwise when this many are known lost
 #: or the oldest has waited half a round trip.
@@ -283,7 +312,19 @@ class _SelectiveRepeat:
     Sequence numbers are indices into the stream (the wire's u16 seq unwrapped
     against `base`).  `base` is the first sample whose estimate has not arrived,
     `nxt` the next sample to send for the first time, `held_base` the first
-    sample the board is not known to hold.
+    sample the board is not known to hold.  Frames are numbered in the order
+    they go out (`_Link.tx_count`); the link keeps that order.
+
+    So whatever arrives tells the host about everything it sent before the
+    frame that caused it (`answered_upto`): a sample whose every copy went
+    before and that the board does not hold is lost, and so is an estimate
+    the board sent before it.  Losses are repaired as soon as they are known,
+    never on a timer.  When the host can send nothing new (window or ring
+    full, or every sample sent) while repairs are under way, it sends an
+    estimate request (a probe when it names nothing) right behind its last
+    frame: the board's SACK answering it, which comes after every answer to
+    what was sent before it, says exactly what is still missing.  Only a
+    silence, when that probe or its answer was lost too, waits on a timer.
     """
 
     def __init__(self, link: _Link, frames: list[bytes], *, window: int, retry_s: float,
@@ -291,44 +332,52 @@ class _SelectiveRepeat:
         total = len(frames)
         self.link, self.frames, self.total = link, frames, total
         self.window, self.retry_s, self.dead_timeout_s = window, retry_s, dead_timeout_s
-        self.est = np.full((total, 9), np.nan)
-        self.flags = np.zeros(total, dtype=np.uint8)
-        self.got = np.zeros(total, dtype=bool)  # the estimate arrived
-        self.held = np.zeros(total, dtype=bool)  # the board has the sample
-        self.first_sent = np.full(total, np.inf)
-        self.last_sent = np.full(total, -np.inf)
-        self.asked = np.full(total, -np.inf)  # when the host last asked for the estimate
-        self.sends = np.zeros(total, dtype=np.int64)
-        self.lost: dict[int, float] = {}  # estimates known lost -> when that became known
-        self.request_times: dict[int, float] = {}
+        self.payloads: list[bytes | None] = [None] * total  # ESTIMATE payloads that arrived
+        self.held = bytearray(total)  # 1: the board has the sample
+        self.first_sent = [_NEVER] * total  # frame numbers
+        self.last_sent = [_NEVER] * total
+        self.first_time = [0.0] * total  # monotonic seconds of the first copy
+        self.lost: set[int] = set()  # estimates known lost, not yet asked for again
+        self.asked: dict[int, int] = {}  # estimates asked for, not arrived -> the request's frame
+        self.scanned = 0  # estimates before this that were never asked for are known lost
+        self.request_sent: dict[int, tuple[int, float]] = {}  # request id -> (frame, time)
         self.latencies: list[float] = []
+        self.shortest = math.inf  # the shortest round trip seen
         self.base = self.nxt = self.held_base = 0
-        self.resent = self.timeouts = self.sacks = self.requests = self.backoff = 0
-        # Retransmission timeout from the measured sample->estimate times
-        # (Jacobson/Karels, as TCP): queueing in a full window must not look like loss.
-        # Until a first sample has been timed, wait at least 0.1 s (TCP starts at 1 s).
-        self.srtt: float | None = None
-        self.rttvar, self.rto = 0.0, max(retry_s, 0.1)
-        self.last_resend = -math.inf
+        self.sent = self.resent = self.timeouts = self.sacks = self.requests = self.backoff = 0
+        self.answered_upto = self.last_request = self.last_resend = _NEVER  # frame numbers
+        self.last_loss = -(1 << 30)  # nxt when a loss was last found
         self.t_start = self.last_progress = time.monotonic()
-        self.last_probe = -math.inf
+        self.idle_s = self.timer_wait_s = 0.0
+        # A silence that a timer ended is judged by what arrives next: an answer
+        # to a frame sent before the probe means the board was only slow (the
+        # silence was too short), the probe's own answer that it was a loss.
+        self.silence_scale = 1.0
+        self.probed_at: int | None = None  # frame number of the last timer probe
 
     def run(self) -> StreamResult:
         """Stream until every estimate has arrived (GfoptError when the board goes silent)."""
         while self.base < self.total:
             self.fill_window()
-            for frame in self.link.receive(min(self.retry_s, 0.01)):
+            self.request_lost()
+            self.probe_if_blocked()
+            t0 = time.monotonic()
+            received = self.link.receive(self.silence_deadline() - t0)
+            if not received:
+                self.idle_s += time.monotonic() - t0
+            for frame in received:
                 if frame.type == MSG.ESTIMATE:
                     self.on_estimate(frame)
                 elif frame.type == MSG.SACK:
                     self.on_sack(frame)
             now = time.monotonic()
-            self.request_lost(now)
-            self.probe_when_quiet(now)
+            self.probe_on_silence(now)
             self.check_alive(now)
-        return StreamResult(self.est, self.flags, time.monotonic() - self.t_start,
-                            int(self.sends.sum()), self.resent, self.requests, self.timeouts,
-                            self.sacks, self.link.decoder.bad, np.asarray(self.latencies))
+        seconds = time.monotonic() - self.t_start
+        est, flags = _parse_estimates(self.payloads)
+        return StreamResult(est, flags, seconds, self.sent, self.resent, self.requests,
+                            self.timeouts, self.sacks, self.link.decoder.bad,
+                            np.asarray(self.latencies), self.idle_s, self.timer_wait_s)
 
     def fill_window(self) -> None:
         """Send new samples while the window and the board's estimate ring allow.
@@ -338,52 +387,65 @@ class _SelectiveRepeat:
         """
         while self.held_base < self.nxt and self.held[self.held_base]:
             self.held_base += 1
-        while (self.nxt < self.total and self.nxt - self.held_base < self.window
-               and self.nxt - self.base < ESTIMATE_RING):
+        while not self.blocked():
             self.send(self.nxt)
             self.nxt += 1
+
+    def blocked(self) -> bool:
+        """Nothing new may be sent: every sample sent, or the window or the ring full."""
+        return (self.nxt >= self.total or self.nxt - self.held_base >= self.window
+                or self.nxt - self.base >= ESTIMATE_RING)
 
     def index(self, seq: int) -> int:
         return self.base + ((seq - self.base) & 0xFFFF)
 
     def rtt_sample(self, sample: float) -> None:
         self.latencies.append(sample)
-        if self.srtt is None:
-            self.srtt, self.rttvar = sample, sample / 2
-        else:
-            self.rttvar = 0.75 * self.rttvar + 0.25 * abs(self.srtt - sample)
-            self.srtt = 0.875 * self.srtt + 0.125 * sample
-        self.rto = max(self.retry_s, self.srtt + 4 * self.rttvar)
+        self.shortest = min(self.shortest, sample)
 
     def send(self, k: int) -> None:
-        now = time.monotonic()
-        if self.sends[k]:
+        tick = self.link.send(self.frames[k])
+        self.sent += 1
+        if self.last_sent[k] != _NEVER:
             self.resent += 1
-            self.last_resend = now
+            self.last_resend = tick
+            self.last_loss = self.nxt
         else:
-            self.first_sent[k] = now
-        self.sends[k] += 1
-        self.last_sent[k] = now
-        self.link.send(self.frames[k])
+            self.first_sent[k] = tick
+            self.first_time[k] = time.monotonic()
+        self.last_sent[k] = tick
+
+    def answered(self, sent_before: int) -> None:
+        """Something arrived that the board sent after every frame before number `sent_before`."""
+        self.last_progress = time.monotonic()
+        self.backoff = 0
+        if self.probed_at is not None:
+            if sent_before < self.probed_at:
+                self.silence_scale = min(1.5 * self.silence_scale, _SILENCE_SCALE_MAX)
+            else:
+                self.silence_scale = max(0.7 * self.silence_scale, 1.0)
+            self.probed_at = None
+        if sent_before > self.answered_upto:
+            self.answered_upto = sent_before
 
     def on_estimate(self, frame) -> None:
         k = self.index(frame.seq)
-        parsed = parse_estimate(frame.payload)
-        if k >= self.nxt or parsed is None or self.got[k]:
+        if k >= self.nxt or len(frame.payload) != ESTIMATE_PAYLOAD or self.payloads[k]:
             return
-        self.flags[k], self.est[k] = parsed
-        self.got[k] = self.held[k] = True
-        self.held[self.base:k] = True  # the board works in order
-        self.lost.pop(k, None)
-        # Timed only if nothing was resent since: a sample kept by the board
-        # while a gap before it filled would look like a slow link.
-        if (self.sends[k] == 1 and self.asked[k] == -np.inf
-                and self.last_resend < self.first_sent[k]):
-            self.rtt_sample(time.monotonic() - self.first_sent[k])
-        self.last_progress = time.monotonic()
-        self.backoff = 0
-        self.estimates_lost_before(k, self.first_sent[k])
-        while self.base < self.total and self.got[self.base]:
+        self.payloads[k] = frame.payload
+        self.lost.discard(k)
+        was_asked = self.asked.pop(k, None) is not None
+        if k >= self.held_base:
+            self.held[self.held_base:k + 1] = b"\x01" * (k + 1 - self.held_base)  # in order
+        # Timed only if sent once, never asked for, nothing resent since: a sample
+        # kept by the board while a gap before it filled would look like a slow link.
+        sent_before = self.first_sent[k]
+        if (self.last_sent[k] == sent_before and not was_asked
+                and self.last_resend < sent_before):
+            self.rtt_sample(time.monotonic() - self.first_time[k])
+        self.answered(sent_before)
+        self.estimates_lost_before(k, sent_before)
+        while self.base < self.total and self.payloads[self.base]:
             self.base += 1
 
     def on_sack(self, frame) -> None:
@@ -398,90 +460,141 @@ class _SelectiveRepeat:
                 return
             sent_before = self.first_sent[trigger]
         else:
-            sent_before = self.request_times.pop(sack.trigger, -math.inf)
-            if sent_before > -math.inf:
-                self.rtt_sample(time.monotonic() - sent_before)
-        self.held[self.base:nxt_board] = True
-        for i in range(32):
-            if sack.held >> i & 1 and nxt_board + 1 + i < self.nxt:
-                self.held[nxt_board + 1 + i] = True
+            if sack.trigger not in self.request_sent:
+                return
+            sent_before, at = self.request_sent.pop(sack.trigger)
+            self.rtt_sample(time.monotonic() - at)
+        self.answered(sent_before)
+        if nxt_board > self.held_base:
+            self.held[self.held_base:nxt_board] = b"\x01" * (nxt_board - self.held_base)
+        bits = sack.held
+        while bits:
+            j = nxt_board + (bits & -bits).bit_length()  # bit i: sample nxt_board + 1 + i
+            if j < self.nxt:
+                self.held[j] = 1
+            bits &= bits - 1
         self.estimates_lost_before(nxt_board, sent_before)
-        self.samples_lost_before(self.nxt, sent_before)
+        self.samples_lost_before(sent_before)
 
-    def estimates_lost_before(self, upto: int, sent_before: float) -> None:
-        """Estimates before `upto` that every copy of precedes what just arrived are lost."""
-        now = time.monotonic()
-        for j in range(self.base, min(upto, self.nxt)):
-            if not self.got[j] and self.asked[j] <= sent_before and j not in self.lost:
-                self.lost[j] = now
+    def estimates_lost_before(self, upto: int, sent_before: int) -> None:
+        """Estimates the board sent before what just arrived (it works in order) are lost.
 
-    def samples_lost_before(self, upto: int, sent_before: float) -> None:
-        for j in range(self.base, upto):
-            if not self.held[j] and self.last_sent[j] < sent_before:
+        Those before `upto` (processed by then) never asked for, and those asked
+        for by a request sent before frame `sent_before` (resent before it).
+        """
+        upto = min(upto, self.nxt)
+        payloads = self.payloads
+        for j in range(max(self.scanned, self.base), upto):
+            if not payloads[j]:
+                self.lost.add(j)
+                self.last_loss = self.nxt
+        self.scanned = max(self.scanned, upto)
+        late = [j for j, tick in self.asked.items() if tick <= sent_before and j < upto]
+        for j in late:
+            del self.asked[j]
+            self.lost.add(j)
+            self.last_loss = self.nxt
+
+    def samples_lost_before(self, sent_before: int) -> None:
+        """Resend each sample the board lacks whose every copy went before frame `sent_before`."""
+        held, last_sent = self.held, self.last_sent
+        for j in range(self.held_base, self.nxt):
+            if not held[j] and last_sent[j] < sent_before:
                 self.send(j)
 
-    def request_lost(self, now: float) -> None:
-        """Name the lost estimates in EST_REQ frames, in batches (see _REQUEST_BATCH)."""
+    def request_outstanding(self) -> bool:
+        """An estimate request was sent whose answer may still come."""
+        return self.last_request > self.answered_upto
+
+    def request_lost(self) -> None:
+        """Name the lost estimates in EST_REQ frames.
+
+        One request in flight at a time (its answer shows what it did not
+        repair), more when _REQUEST_BATCH are waiting or the oldest lost
+        estimate holds up a full ring.
+        """
         if not self.lost:
             return
-        oldest = min(self.lost.values())
-        blocked = self.base in self.lost and (self.nxt - self.held_base >= self.window
-                                              or self.nxt - self.base >= ESTIMATE_RING)
-        half_rtt = 0.5 * (self.srtt if self.srtt is not None else self.rto)
-        if (blocked or self.nxt == self.total or len(self.lost) >= _REQUEST_BATCH
-                or now - oldest > half_rtt):
-            wanted = sorted(self.lost)
-            while wanted:
-                batch = [j for j in wanted if j - wanted[0] <= 32]
-                self.request(batch)
-                wanted = wanted[len(batch):]
+        ring_full = self.base in self.lost and self.nxt - self.base >= ESTIMATE_RING
+        if self.request_outstanding() and len(self.lost) < _REQUEST_BATCH and not ring_full:
+            return
+        wanted = sorted(self.lost)
+        while wanted:
+            batch = [j for j in wanted if j - wanted[0] <= 32]
+            self.request(batch[0], batch[1:])
+            wanted = wanted[len(batch):]
 
-    def request(self, wanted: list[int]) -> None:
-        """One EST_REQ naming `wanted` (sorted, within 33 of the first)."""
-        now = time.monotonic()
-        first = wanted[0]
-        skip = 0xFFFFFFFF
-        for j in wanted[1:]:
-            skip &= ~(1 << (j - first - 1))
+    def request(self, first: int | None, also: list[int]) -> None:
+        """One EST_REQ naming `first` and `also` (each within 33 after it); None: a probe."""
         rid = self.requests & 0xFFFF
-        self.request_times[rid] = now
+        if first is None:
+            tick = self.link.send(encode_frame(MSG.EST_REQ, rid))
+        else:
+            skip = 0xFFFFFFFF
+            for j in also:
+                skip &= ~(1 << (j - first - 1))
+            tick = self.link.send(encode_frame(MSG.EST_REQ, rid,
+                                               estimate_request_payload(first, skip)))
+            for j in (first, *also):
+                self.asked[j] = tick
+            self.lost.difference_update((first, *also))
+        self.request_sent[rid] = (tick, time.monotonic())
         self.requests += 1
-        self.asked[wanted] = now
-        for j in wanted:
-            self.lost.pop(j, None)
-        self.link.send(encode_frame(MSG.EST_REQ, rid, estimate_request_payload(first, skip)))
+        self.last_request = tick
 
-    def probe_when_quiet(self, now: float) -> None:
-        """Nothing for a while: probe with an empty EST_REQ.
+    def probe(self) -> None:
+        """An empty EST_REQ: the board answers with its SACK alone."""
+        self.request(None, [])
 
-        The board's SACK says which samples it lacks and, arriving after every
-        estimate it sent before, which estimates were lost.  At least ten probes
-        before a board counts as dead: at 1 % drops and flips a probe or its
-        answer is lost about half the time.  A probe is one small frame that a
-        live board answers at once, so it follows the smoothed round trip (not
-        the conservative RTO, whose variance term is large while a queue fills
-        and empties), once the line has been quiet both ways for twice the
-        shortest round trip seen.
+    def probe_if_blocked(self) -> None:
+        """Blocked while repairs are under way: a probe right behind the last frame sent."""
+        if (self.blocked() and self.base < self.total and not self.request_outstanding()
+                and self.link.tx_count - 1 > self.answered_upto
+                and self.nxt - self.last_loss <= 2 * self.window):
+            self.probe()
+
+    def silence(self) -> float:
+        """How long a quiet line (nothing sent or received) waits before a probe.
+
+        Twice the shortest round trip seen (at least `retry_s`), times a scale
+        that doubles after each silence that was the board being slow and
+        shrinks after each that was a loss; from the third probe in a row that
+        goes unanswered, doubling each time, up to a tenth of the dead-board
+        timeout: ten probes at least before a board counts as dead.
         """
+        first = max(self.retry_s, 2 * self.shortest) if self.latencies else self.retry_s
+        return min(first * self.silence_scale * 2.0 ** max(self.backoff - 2, 0),
+                   self.dead_timeout_s / 10)
+
+    def silence_deadline(self) -> float:
+        if not self.blocked():
+            return time.monotonic()
+        return max(self.link.last_rx, self.link.last_tx) + self.silence()
+
+    def probe_on_silence(self, now: float) -> None:
+        """The line fell silent with something unanswered: a probe or its answer was lost."""
         quiet = now - max(self.link.last_rx, self.link.last_tx)
-        probe_after = self.rto if self.srtt is None else max(self.retry_s, self.srtt)
-        wait = min(probe_after * 2.0 ** min(self.backoff, 2), self.dead_timeout_s / 10)
-        if (self.base < self.total and now - max(self.last_progress, self.last_probe) > wait
-                and quiet > min(wait, 2 * min(self.latencies, default=self.retry_s))):
+        if self.base < self.total and quiet >= self.silence():
             self.timeouts += 1
-            self.backoff += 1
-            self.last_probe = now
-            rid = self.requests & 0xFFFF
-            self.request_times[rid] = time.monotonic()
-            self.requests += 1
-            self.link.send(encode_frame(MSG.EST_REQ, rid,
-                                        estimate_request_payload(self.nxt, 0xFFFFFFFF)))
+            self.timer_wait_s += quiet
+            self.backoff = min(self.backoff + 1, 40)
+            self.probe()
+            self.probed_at = self.last_request
 
     def check_alive(self, now: float) -> None:
         if now - max(self.last_progress, self.link.last_rx) > self.dead_timeout_s:
-            raise GfoptError(f"board stopped answering after {int(self.got.sum())} of "
-                             f"{self.total} frames ({self.dead_timeout_s:g} s without a frame)",
+            got = sum(p is not None for p in self.payloads)
+            raise GfoptError(f"board stopped answering after {got} of {self.total} frames "
+                             f"({self.dead_timeout_s:g} s without a frame)",
                              where=self.link.board.device)
+
+
+def _parse_estimates(payloads: list[bytes | None]) -> tuple[np.ndarray, np.ndarray]:
+    """(T, 9) estimates (NaN where none arrived or the sample was missing), (T,) flags."""
+    raw = np.frombuffer(b"".join(p or _NO_ESTIMATE for p in payloads), dtype=np.uint8)
+    raw = raw.reshape(len(payloads), ESTIMATE_PAYLOAD)
+    values = raw[:, 1:].copy().view("<f4").astype(np.float64)
+    return values, raw[:, 0].copy()
 
 
 def stream(link: _Link, counts: np.ndarray, *, window: int, retry_s: float,
@@ -621,7 +734,7 @@ def _retry_s(rtt_s: float, window: int, n_sensors: int, baud: int | None) -> flo
     """
     link_time = 0.0 if baud is None else (
         window * sum(_frame_bytes(n_sensors)) / LINK_8N1_BYTES_PER_S(baud))
-    return max(0.002, 4 * rtt_s + link_time)
+    return max(0.0002, 2 * rtt_s + link_time)
 
 
 def _connect(link: _Link, layout, layout_m, rate_hz: float) -> tuple[Hello, float]:

@@ -14,6 +14,7 @@ link (what the host sends and what it receives):
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -60,6 +61,36 @@ def parse_faults(spec: str | None) -> Faults:
     return Faults(**values)
 
 
+class _ByteEvents:
+    """Where independent per-byte events of probability `p` fall in a byte stream.
+
+    The gaps between events are geometric, so each call costs one comparison
+    unless an event falls in it (a Bernoulli draw per byte, without drawing one).
+    """
+
+    _BATCH = 256
+
+    def __init__(self, rng: np.random.Generator, p: float) -> None:
+        self.rng, self.p = rng, p
+        self._gaps: list[int] = []
+        self.ahead = self._gap() - 1 if p > 0 else math.inf  # bytes before the next event
+
+    def _gap(self) -> int:
+        if not self._gaps:
+            self._gaps = self.rng.geometric(self.p, self._BATCH).tolist()[::-1]
+        return self._gaps.pop()
+
+    def hits(self, n: int) -> list[int]:
+        """Positions of the events among the next `n` bytes."""
+        out = []
+        pos = self.ahead
+        while pos < n:
+            out.append(int(pos))
+            pos += self._gap()
+        self.ahead = pos - n
+        return out
+
+
 class Injector:
     """Applies :class:`Faults` with its own seeded generator and counts what it did."""
 
@@ -67,23 +98,21 @@ class Injector:
         self.faults = faults
         self.rng = np.random.default_rng([seed, 0xF11])
         self.counts = {"dropped": 0, "flipped": 0, "bursts": 0, "stalls": 0}
+        self._flips = _ByteEvents(self.rng, faults.flip)
+        self._drops = _ByteEvents(self.rng, faults.drop)
 
     def _mangle(self, data: bytes) -> bytes:
-        f = self.faults
-        if not data or (f.drop == 0 and f.flip == 0):
+        flips, drops = self._flips.hits(len(data)), self._drops.hits(len(data))
+        if not flips and not drops:
             return data
-        buf = np.frombuffer(data, dtype=np.uint8).copy()
-        if f.flip > 0:
-            hit = self.rng.random(buf.size) < f.flip
-            if hit.any():
-                bits = self.rng.integers(0, 8, size=int(hit.sum()))
-                buf[hit] ^= (1 << bits).astype(np.uint8)
-                self.counts["flipped"] += int(hit.sum())
-        if f.drop > 0:
-            keep = self.rng.random(buf.size) >= f.drop
-            self.counts["dropped"] += int(buf.size - keep.sum())
-            buf = buf[keep]
-        return buf.tobytes()
+        buf = bytearray(data)
+        for i in flips:
+            buf[i] ^= 1 << int(self.rng.integers(0, 8))
+        for i in reversed(drops):
+            del buf[i]
+        self.counts["flipped"] += len(flips)
+        self.counts["dropped"] += len(drops)
+        return bytes(buf)
 
     def outgoing(self, frame: bytes) -> tuple[bytes, float]:
         """(bytes to send, seconds to stall before sending them)."""

@@ -1,4 +1,4 @@
-"""The gfopt serial protocol, version 2, in Python (the firmware's is gfopt_protocol.c).
+"""The gfopt serial protocol, version 3, in Python (the firmware's is gfopt_protocol.c).
 
 A frame on the wire is ``b"\\x00" + COBS(body + crc) + b"\\x00"``, where
 ``body = type (u8) | seq (u16 LE) | payload`` and ``crc`` is CRC-16/CCITT-FALSE
@@ -13,6 +13,7 @@ from __future__ import annotations
 import binascii
 import dataclasses
 import struct
+from typing import NamedTuple
 
 import numpy as np
 
@@ -48,8 +49,8 @@ __all__ = [
 ]
 
 #: The versions the harness speaks; the hello negotiates one (docs/firmware.md, section 4).
-PROTOCOL_VERSION = 2
-PROTOCOL_VERSION_MIN = 2
+PROTOCOL_VERSION = 3
+PROTOCOL_VERSION_MIN = 3
 
 
 class MSG:
@@ -136,8 +137,7 @@ def encode_frame(msg_type: int, seq: int, payload: bytes = b"") -> bytes:
     return b"\x00" + cobs_encode(body + crc16(body).to_bytes(2, "big")) + b"\x00"
 
 
-@dataclasses.dataclass(frozen=True)
-class Frame:
+class Frame(NamedTuple):
     type: int
     seq: int
     payload: bytes

@@ -1,14 +1,14 @@
 /* The board-independent firmware: frame handling, FIL and sensor modes.
  *
- * FIL mode (protocol version 2, windowed selective repeat): the host sends
+ * FIL mode (protocol version 3, windowed selective repeat): the host sends
  * SAMPLE frames; the board processes them strictly in sequence order (the
  * estimator integrates) and answers each with an ESTIMATE of the same sequence
  * number. A sample that arrives ahead of the expected one is kept (up to
  * GFOPT_APP_RX_WINDOW ahead) and answered with a SACK: the expected sequence
  * number and a bitmap of the samples kept, so the host resends only what is
  * missing. An EST_REQ from the host names the estimates it lacks; the board
- * resends those from its ring and answers with a SACK. Nothing that arrived is
- * ever asked for again.
+ * resends those from its ring and answers with a SACK, twice (an empty EST_REQ
+ * is a probe: the SACKs alone). Nothing that arrived is ever asked for again.
  *
  * Missing samples (a chip not read): the sequence advances, the sample is
  * marked missing (its ESTIMATE carries GFOPT_EST_MISSING and no values), and
@@ -228,18 +228,19 @@ static void on_sample(gfopt_app_t *app, const gfopt_frame_t *f)
 }
 
 /* EST_REQ: first u16 (an estimate the host lacks), held u32 (bit i: the host
- * has estimate first + 1 + i). Resend the rest that the board has processed. */
+ * has estimate first + 1 + i). Resend the rest that the board has processed.
+ * An empty EST_REQ (version 3) is a probe: the SACK alone answers it. */
 static void on_estimate_request(gfopt_app_t *app, const gfopt_frame_t *f)
 {
     uint16_t first, seq;
     uint32_t held;
-    if (f->payload_len != 6u) {
+    if (f->payload_len != 6u && f->payload_len != 0u) {
         app->stats.good--;
         app->stats.bad++;
         return;
     }
-    first = gfopt_get_u16(f->payload);
-    held = gfopt_get_u32(f->payload + 2);
+    first = f->payload_len ? gfopt_get_u16(f->payload) : app->next_seq;
+    held = f->payload_len ? gfopt_get_u32(f->payload + 2) : 0u;
     for (seq = first; (uint16_t)(app->next_seq - seq) != 0u &&
                       (uint16_t)(app->next_seq - seq) <= GFOPT_APP_RING;
          ++seq) {
@@ -253,6 +254,9 @@ static void on_estimate_request(gfopt_app_t *app, const gfopt_frame_t *f)
             send_estimate(seq, app->ring_flags[slot], &app->ring[slot]);
         }
     }
+    /* Twice: the host waits on this answer when it can send nothing else, and
+     * a lost answer would cost it a timeout. */
+    send_sack(app, GFOPT_SACK_REQUEST, f->seq);
     send_sack(app, GFOPT_SACK_REQUEST, f->seq);
 }
 

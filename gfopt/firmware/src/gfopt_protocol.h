@@ -1,4 +1,4 @@
-/* gfopt serial protocol, version 2 (docs/firmware.md is the specification).
+/* gfopt serial protocol, version 3 (docs/firmware.md is the specification).
  *
  * A frame on the wire is 0x00, COBS(body | crc16), 0x00: the leading delimiter
  * ends whatever garbage came before, so a good frame is never lost to it:
@@ -13,7 +13,7 @@
 #include <stdint.h>
 
 /* The versions this firmware speaks (the hello negotiates one of them). */
-#define GFOPT_PROTOCOL_VERSION 2u
+#define GFOPT_PROTOCOL_VERSION 3u
 #define GFOPT_PROTOCOL_VERSION_MIN 2u
 
 /* Host -> board */
@@ -22,7 +22,8 @@
 #define GFOPT_MSG_RESET 0x03u     /* mode u8 (optional); next expected sample seq := seq */
 #define GFOPT_MSG_STATS_REQ 0x04u /* payload: none */
 #define GFOPT_MSG_EST_REQ 0x05u   /* seq = request id; first u16, held u32: estimates the host
-                                     lacks are resent, then a SACK answers */
+                                     lacks are resent, then a SACK answers, twice; empty
+                                     (version 3): a probe, the SACKs alone answer */
 /* Test builds only (GFOPT_TEST_HOOKS): the board faults on purpose. */
 #define GFOPT_MSG_TEST_FAULT 0x7Fu
 /* Board -> host */

@@ -11,6 +11,7 @@
 #include <poll.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 #include <termios.h>
 #include <unistd.h>
 #ifdef __linux__
@@ -53,10 +54,36 @@ void board_init(void)
     fflush(stdout);
 }
 
+/* What the board sends is queued and written when it has read all that was
+ * waiting (as a UART's transmit FIFO drains while the core works): one write
+ * per burst of answers, not one per frame. */
+static uint8_t tx_buf[4096];
+static size_t tx_len = 0;
+
+static void tx_flush(void)
+{
+    const uint8_t *data = tx_buf;
+    size_t len = tx_len;
+    while (len > 0) {
+        ssize_t n = write(master_fd, data, len);
+        if (n < 0) {
+            if (errno == EINTR || errno == EAGAIN) {
+                continue;
+            }
+            perror("gfopt host board: write");
+            exit(2);
+        }
+        data += n;
+        len -= (size_t)n;
+    }
+    tx_len = 0;
+}
+
 int board_read_byte(void)
 {
     if (rx_pos >= rx_len) {
         struct pollfd p;
+        tx_flush();
         p.fd = master_fd;
         p.events = POLLIN;
         p.revents = 0;
@@ -76,16 +103,18 @@ int board_read_byte(void)
 void board_write(const uint8_t *data, size_t len)
 {
     while (len > 0) {
-        ssize_t n = write(master_fd, data, len);
-        if (n < 0) {
-            if (errno == EINTR || errno == EAGAIN) {
-                continue;
-            }
-            perror("gfopt host board: write");
-            exit(2);
+        size_t n = sizeof tx_buf - tx_len;
+        if (n == 0) {
+            tx_flush();
+            continue;
         }
+        if (n > len) {
+            n = len;
+        }
+        memcpy(tx_buf + tx_len, data, n);
+        tx_len += n;
         data += n;
-        len -= (size_t)n;
+        len -= n;
     }
 }
 
@@ -95,6 +124,7 @@ void board_idle(void)
     if (rx_pos < rx_len) {
         return;
     }
+    tx_flush();
     p.fd = master_fd;
     p.events = POLLIN;
     p.revents = 0;
