@@ -10,6 +10,12 @@ with ``w_dot`` in rad/s^2 and ``p`` (the specific force at the block's origin)
 in m/s^2.  It also holds the map from each ADXL345's raw X/Y/Z registers to
 the layout's signals and, on request, the same matrices in Q-format ``int32``.
 
+With a :class:`gfopt.calibrate.Calibration` of one built unit, S and C are those
+of the unit as built (:meth:`Calibration.as_built`) and the header also holds
+each element's bias and scale correction, ``a_i' = (a_i - b_i) / (1 + s_i)``:
+in m/s^2 for the float path, in raw counts (Q-format ``int32``) for the
+integer path; the firmware's core applies them (``GFOPT_CALIBRATED``).
+
 Chip-axis convention.  A layout element's direction is the body-frame
 direction of the axis that produces that signal.  For a triaxial chip whose
 three elements are ``j = 1, 2, 3`` in layout order, the chip's own X, Y and Z
@@ -25,13 +31,15 @@ is raw channel ``i``: chip ``i // 3``, axis ``i % 3``, sign ``+1``) unless a
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import os
 import re
 import string
 from collections.abc import Mapping, Sequence
 from importlib import resources
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -40,8 +48,12 @@ from gfopt._atomic import write_text_atomic
 from gfopt.errors import GfoptError
 from gfopt.layout import Layout
 
+if TYPE_CHECKING:
+    from gfopt.calibrate import Calibration
+
 __all__ = [
     "ADXL345_LSB_MPS2",
+    "SCALE_CORRECTION_FRAC_BITS",
     "metric_layout",
     "ChipChannel",
     "chip_channels",
@@ -262,9 +274,14 @@ def _int32_literal(v: int) -> str:
 
 
 def _fixed_point_block(metric: Layout, S: np.ndarray, C: np.ndarray,
-                       sample_rate_hz: float) -> str:
+                       sample_rate_hz: float, scale_correction: np.ndarray | None) -> str:
     counts = S * ADXL345_LSB_MPS2
-    fs, fc, fn = (fixed_point_frac_bits(m) for m in (S, C, counts))
+    fs, fc = fixed_point_frac_bits(S), fixed_point_frac_bits(C)
+    # With a calibration the core folds k_i into the counts coefficients at init
+    # (S diag(k)): their format leaves room for the largest k (and its rounding).
+    folded = counts if scale_correction is None else (
+        np.abs(counts) * np.maximum(scale_correction, 1.0)[None, :] * (1.0 + 2.0**-20))
+    fn = fixed_point_frac_bits(folded)
     rate_bits, rate_max = fixed_point_rate_format(metric, S, C, sample_rate_hz)
     return _template("gfopt_layout_fixed.h.in").substitute(
         estimator_frac_bits=fs, centripetal_frac_bits=fc, counts_frac_bits=fn,
@@ -275,6 +292,58 @@ def _fixed_point_block(metric: Layout, S: np.ndarray, C: np.ndarray,
     )
 
 
+#: k_i = 1 / (1 + s_i) in Q30 int32 on the integer path (k < 2).
+SCALE_CORRECTION_FRAC_BITS = 30
+#: Largest |bias| the integer path takes, in counts: the ADXL345's full scale (16 g).
+_MAX_BIAS_COUNTS = _FULL_SCALE_COUNTS
+
+
+def _checked_corrections(calibration: Calibration) -> tuple[np.ndarray, np.ndarray]:
+    """(bias in m/s^2, k = 1 / (1 + s)), after checking that the integer path can hold them."""
+    bias = np.asarray(calibration.bias, dtype=np.float64)
+    scale = np.asarray(calibration.scale_factor, dtype=np.float64)
+    for sensor, b, s in zip(calibration.ids, bias, scale):
+        where = f"calibration element {sensor}"
+        if not math.isfinite(b) or abs(b) >= _MAX_BIAS_COUNTS * ADXL345_LSB_MPS2:
+            raise GfoptError(f"bias {b:g} m/s^2 is not finite or beyond the ADXL345's 16 g",
+                             where=where)
+        if not math.isfinite(s) or not -0.5 < s < 1.0:
+            raise GfoptError(f"scale-factor error {s:g} is outside (-0.5, 1)", where=where)
+    return bias, 1.0 / (1.0 + scale)
+
+
+def _calibration_text(calibration: Calibration) -> tuple[str, str]:
+    """(what the calibration is, in one line; sha256 of its file content or '(none)')."""
+    record = calibration.record
+    text = f"unit of {calibration.layout_name}"
+    if record is None:
+        return text, "(none: not read from a file)"
+    command = (record.get("provenance") or {}).get("command")
+    if command:
+        text += f", from `{command}`"
+    digest = hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
+    return text.replace("*/", "* /"), digest
+
+
+def _calibration_block(calibration: Calibration, bias: np.ndarray, k: np.ndarray) -> str:
+    counts = bias / ADXL345_LSB_MPS2
+    fb = min(30, fixed_point_frac_bits(counts))
+    text, digest = _calibration_text(calibration)
+    return _template("gfopt_layout_calibration.h.in").substitute(
+        calibration_label=calibration.label,
+        calibration_text=text,
+        calibration_hash=digest,
+        calibration_layout_hash=calibration.layout_hash,
+        bias_mps2=", ".join(_float_literal(v) for v in bias),
+        scale_correction=", ".join(_float_literal(v) for v in k),
+        bias_counts_frac_bits=fb,
+        scale_correction_frac_bits=SCALE_CORRECTION_FRAC_BITS,
+        bias_counts_q=", ".join(_int32_literal(v) for v in _quantise(counts, fb)),
+        scale_correction_q=", ".join(
+            _int32_literal(v) for v in _quantise(k, SCALE_CORRECTION_FRAC_BITS)),
+    )
+
+
 def render_c_header(
     layout: Layout,
     *,
@@ -282,6 +351,7 @@ def render_c_header(
     sample_rate_hz: float = 100.0,
     fixed_point: bool = False,
     chip_map: Mapping[str, Any] | None = None,
+    calibration: Calibration | None = None,
 ) -> str:
     """The C99 header for `layout` on a cube of edge `edge_m` metres.
 
@@ -295,13 +365,20 @@ def render_c_header(
         sample_rate_hz: the sample rate the firmware runs at (Hz, > 0).
         fixed_point: also emit Q-format ``int32`` copies of the matrices.
         chip_map: optional wiring, sensor id -> (chip, axis, sign).
+        calibration: the calibration of one built unit of `layout` at this
+            size: the matrices become those of the unit as built and the
+            header holds its per-element corrections
+            (``templates/gfopt_layout_calibration.h.in``).  ``None``: the
+            nominal layout, no corrections (the header is unchanged).
 
     Returns:
         The header text.
 
     Raises:
         GfoptError: a normalised layout without an edge, a non-positive edge
-            or rate, a rank-deficient layout, or a bad chip map.
+            or rate, a rank-deficient layout, a bad chip map, a calibration of
+            another layout (or size), or corrections the integer path cannot
+            hold (|bias| >= 16 g, scale-factor error outside (-0.5, 1)).
     """
     import gfopt
 
@@ -310,7 +387,12 @@ def render_c_header(
         raise GfoptError(f"sample rate must be a positive number of hertz, got {sample_rate_hz}",
                          where="--rate")
     metric = metric_layout(layout, edge_m)
-    S, C = layout_coefficients(metric)
+    geometry, k, calibration_block = metric, None, ""
+    if calibration is not None:
+        geometry = calibration.as_built(metric)  # checks the layout hash first
+        bias, k = _checked_corrections(calibration)
+        calibration_block = _calibration_block(calibration, bias, k)
+    S, C = layout_coefficients(geometry)
     channels = chip_channels(layout, chip_map)
     chip_lines = "\n".join(
         f"    {{{ch.chip}u, {ch.axis}u, {ch.sign:+d}}}, /* {sensor} = "
@@ -335,7 +417,8 @@ def render_c_header(
         estimator_rows=_rows(S, _float_literal),
         centripetal_rows=_rows(C, _float_literal),
         chip_map_rows=chip_lines,
-        fixed_point=_fixed_point_block(metric, S, C, sample_rate_hz) if fixed_point else "",
+        fixed_point=_fixed_point_block(geometry, S, C, sample_rate_hz, k) if fixed_point else "",
+        calibration=calibration_block,
     )
 
 

@@ -79,6 +79,8 @@ _ARM = ["-mcpu=cortex-m3", "-mthumb", "-O2", "-ffunction-sections", "-fdata-sect
 #: instructions per update, benchmarks/bench_firmware.py), everything else at -O2 (smaller).
 _HOT = "src/gfopt_estimator.c"
 _HOT_OPT = "-O3"
+#: A header made with a calibration says so; the core then needs GFOPT_CALIBRATED.
+_CALIBRATED_HEADER = "\n#define GFOPT_HAVE_CALIBRATION 1\n"
 _INSTALL_HINT = "install it with .ci/install-firmware-deps.sh (Debian: {pkg})"
 #: The Debian package that provides each tool the builds and the board runners need.
 #: ``libfuzzer`` is clang's libFuzzer runtime, which Debian ships apart from clang
@@ -242,6 +244,8 @@ def build(target: str, header: str, *, defines: dict[str, str] | None = None,
         raise GfoptError(f"unknown target {target!r} (known: {', '.join(TARGETS)})",
                          where="--target")
     defines = dict(defines or {})
+    if _CALIBRATED_HEADER in header:  # the core compiles its corrections in
+        defines["GFOPT_CALIBRATED"] = "1"
     final = cache_root() / f"{target}-{_key(target, header, defines)}"
     if cache and (final / ".complete").exists():
         return _load(target, final)

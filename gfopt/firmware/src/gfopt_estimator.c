@@ -4,6 +4,9 @@
 #include <stddef.h>
 
 static void index_estimator(gfopt_estimator_t *est, const gfopt_config_t *cfg);
+#ifdef GFOPT_CALIBRATED
+static int fold_calibration(gfopt_estimator_t *est, const gfopt_config_t *cfg);
+#endif
 static void index_terms(gfopt_terms_t *set, const gfopt_config_t *cfg, int first,
                         const gfopt_scale_t *scale);
 static gfopt_scale_t reciprocal_scale(float rate, uint32_t d);
@@ -67,6 +70,14 @@ int gfopt_estimator_init(gfopt_estimator_t *est, const gfopt_config_t *config, c
         config->counts_frac_bits > 62) {
         return -1;
     }
+#ifdef GFOPT_CALIBRATED
+    if (config->bias_mps2 == NULL || config->scale_correction == NULL ||
+        config->bias_counts_frac_bits > 30 ||
+        (config->estimator_counts_q != NULL &&
+         (config->bias_counts_q == NULL || config->scale_correction_q == NULL))) {
+        return -1;
+    }
+#endif
     est->config = config;
     est->h = 1.0f / config->sample_rate_hz;
     est->half_h = 0.5f * est->h;
@@ -77,6 +88,11 @@ int gfopt_estimator_init(gfopt_estimator_t *est, const gfopt_config_t *config, c
     }
     index_coupling(est, config->centripetal);
     index_estimator(est, config);
+#ifdef GFOPT_CALIBRATED
+    if (fold_calibration(est, config) != 0) {
+        return -1;
+    }
+#endif
     est->fixed = 0;
     if (config->estimator_counts_q != NULL && config->centripetal_q != NULL) {
         if (config->rate_frac_bits < 1 || config->rate_frac_bits > 30 ||
@@ -187,6 +203,14 @@ void gfopt_estimator_update(gfopt_estimator_t *est, const float *readings, gfopt
     float u[6];
     int r;
     uint16_t i;
+#ifdef GFOPT_CALIBRATED
+    float corrected[GFOPT_MAX_SENSORS];
+    const float *bias = est->config->bias_mps2, *k = est->config->scale_correction;
+    for (i = 0; i < n; ++i) {
+        corrected[i] = (readings[i] - bias[i]) * k[i];
+    }
+    readings = corrected;
+#endif
     for (r = 0; r < 6; ++r) {
         const float *row = S + (size_t)r * n;
         float acc = 0.0f;
@@ -308,6 +332,34 @@ static void index_estimator(gfopt_estimator_t *est, const gfopt_config_t *cfg)
         }
     }
 }
+
+#ifdef GFOPT_CALIBRATED
+/* s_coef becomes S diag(k): each entry times k_i of its column, rounded; and
+ * s_offset[r] = sum over row r of s_coef b_i (b_i in Q(bias_counts_frac_bits),
+ * each product rounded to the Q of s_coef; |s_coef b_i| < 2^62). Returns -1 if
+ * an entry leaves int32 (the generator's Q for S leaves room for k < 2). */
+static int fold_calibration(gfopt_estimator_t *est, const gfopt_config_t *cfg)
+{
+    const unsigned fb = cfg->bias_counts_frac_bits;
+    uint16_t j = 0, e;
+    int r;
+    for (r = 0; r < 6; ++r) {
+        int64_t offset = 0;
+        for (e = 0; e < est->s_count[r]; ++e, ++j) {
+            const uint8_t i = est->s_col[j];
+            const int64_t coef = asr64((int64_t)est->s_coef[j] * cfg->scale_correction_q[i],
+                                       GFOPT_SCALE_CORRECTION_FRAC_BITS);
+            if (coef > 0x7FFFFFFF || coef < -0x7FFFFFFF) {
+                return -1;
+            }
+            est->s_coef[j] = (int32_t)coef;
+            offset += asr64(coef * cfg->bias_counts_q[i], fb);
+        }
+        est->s_offset[r] = offset;
+    }
+    return 0;
+}
+#endif
 
 static const uint8_t pair_a[6] = {0, 1, 2, 0, 0, 1};
 static const uint8_t pair_b[6] = {0, 1, 2, 1, 2, 2};
@@ -550,7 +602,8 @@ static void advance_fixed(gfopt_estimator_t *est, const int64_t u[6], gfopt_outp
 }
 
 /* S a from raw counts: exact integer dot products over the nonzero entries
- * (|coef| < 2^31, |count| < 2^15, N <= 64 fit in 64 bits). */
+ * (|coef| < 2^31, |count| < 2^15, N <= 64 fit in 64 bits); calibrated, each
+ * row starts less its offset (S diag k) b, so the sum is S diag(k) (c - b). */
 static void counts_products(const gfopt_estimator_t *est, const int16_t *counts, int64_t start,
                             int64_t acc[6])
 {
@@ -559,7 +612,11 @@ static void counts_products(const gfopt_estimator_t *est, const int16_t *counts,
     int r;
     for (r = 0; r < 6; ++r) {
         const uint8_t *end = col + est->s_count[r];
+#ifdef GFOPT_CALIBRATED
+        int64_t sum = start - est->s_offset[r];
+#else
         int64_t sum = start;
+#endif
         while (col != end) {
             sum += (int64_t)*coef++ * counts[*col++];
         }

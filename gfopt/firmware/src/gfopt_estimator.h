@@ -15,6 +15,16 @@
  * tables, the whole update runs in integers (the LPC1768 has no FPU): w, S a,
  * wdot, p and the RK4 stages in Q(2W) int64 (w as Q(W) int32 inside the
  * centripetal terms), converted to float only for the output.
+ *
+ * Calibrated unit (compiled with GFOPT_CALIBRATED, which the build defines for a
+ * header with GFOPT_HAVE_CALIBRATION): each reading is corrected first,
+ *   a_i' = (a_i - b_i) k_i,   k_i = 1 / (1 + s_i),
+ * with S and C those of the unit as built. The float path does it reading by
+ * reading (b_i in m/s^2). The raw-count path does it through its integer dot
+ * product, S a' = (S diag k) c - (S diag k) b with b_i in counts: init folds
+ * k_i into its copy of S's nonzero entries and forms the six offsets
+ * (S diag k) b, so an update costs six 64-bit subtractions more. Without
+ * GFOPT_CALIBRATED none of this is compiled (same code, same cycles).
  */
 #ifndef GFOPT_ESTIMATOR_H
 #define GFOPT_ESTIMATOR_H
@@ -23,6 +33,8 @@
 
 /* Upper bound on signals per layout (sizes of the fixed buffers only). */
 #define GFOPT_MAX_SENSORS 64
+/* Fractional bits of the scale corrections k_i on the raw-count path (k_i < 2). */
+#define GFOPT_SCALE_CORRECTION_FRAC_BITS 30
 
 typedef struct {
     uint16_t n_sensors;            /* N, 6..GFOPT_MAX_SENSORS */
@@ -35,6 +47,14 @@ typedef struct {
     const int32_t *centripetal_q;  /* C in Q(centripetal_frac_bits), [6][6]; NULL: float RK4 */
     uint8_t centripetal_frac_bits; /* fractional bits of centripetal_q */
     uint8_t rate_frac_bits;        /* W: w in Q(W), 1..30 (GFOPT_FIXED_RATE_FRAC_BITS) */
+#ifdef GFOPT_CALIBRATED
+    /* Corrections a_i' = (a_i - b_i) k_i, signals in layout order, [N] each. */
+    const float *bias_mps2;            /* b_i, m/s^2 (float path) */
+    const float *scale_correction;     /* k_i = 1 / (1 + s_i), dimensionless */
+    const int32_t *bias_counts_q;      /* b_i in raw counts, Q(bias_counts_frac_bits) */
+    const int32_t *scale_correction_q; /* k_i in Q(GFOPT_SCALE_CORRECTION_FRAC_BITS) */
+    uint8_t bias_counts_frac_bits;     /* 0..30 */
+#endif
 } gfopt_config_t;
 
 typedef struct {
@@ -89,6 +109,10 @@ typedef struct {
     uint8_t s_count[6];
     uint8_t s_col[6 * GFOPT_MAX_SENSORS];
     int32_t s_coef[6 * GFOPT_MAX_SENSORS];
+#ifdef GFOPT_CALIBRATED
+    /* s_coef holds S diag(k) (counts); s_offset[r] = row r of (S diag k) b, same Q. */
+    int64_t s_offset[6];
+#endif
     /* Fixed-point path (raw counts with estimator_counts_q and centripetal_q). */
     uint8_t fixed;
     int8_t counts_shift;       /* 2W - counts_frac_bits */
@@ -105,7 +129,8 @@ typedef struct {
 } gfopt_estimator_t;
 
 /* Returns 0, or -1 for a bad configuration (N out of range, rate <= 0, NULL S
- * or C, or a fixed-point configuration with W out of range or rate <= 1 Hz). */
+ * or C, or a fixed-point configuration with W out of range or rate <= 1 Hz; when
+ * calibrated, a NULL correction table or a folded coefficient outside int32). */
 int gfopt_estimator_init(gfopt_estimator_t *est, const gfopt_config_t *config, const float w0[3]);
 
 /* Reset to sample 0 with initial rate w0 (NULL: zero). */

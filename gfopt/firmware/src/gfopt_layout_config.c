@@ -6,6 +6,18 @@
 #ifndef GFOPT_HAVE_FIXED_POINT
 #error "build the header with fixed_point=True: the firmware uses gfopt_estimator_counts_q"
 #endif
+/* The core's configuration has the correction fields exactly when the header has
+ * a calibration (the build defines GFOPT_CALIBRATED from the header). */
+#if defined(GFOPT_HAVE_CALIBRATION) && !defined(GFOPT_CALIBRATED)
+#error "calibrated header: compile with -DGFOPT_CALIBRATED (gfopt.firmware.build does)"
+#endif
+#if defined(GFOPT_CALIBRATED) && !defined(GFOPT_HAVE_CALIBRATION)
+#error "GFOPT_CALIBRATED needs a header made with a calibration"
+#endif
+#if defined(GFOPT_HAVE_CALIBRATION) && \
+    GFOPT_SCALE_CORRECTION_Q_FRAC_BITS != GFOPT_SCALE_CORRECTION_FRAC_BITS
+#error "the header's scale corrections are not in the core's Q format"
+#endif
 
 const gfopt_config_t gfopt_layout_config = {
     GFOPT_NUM_SENSORS,
@@ -18,6 +30,13 @@ const gfopt_config_t gfopt_layout_config = {
     &gfopt_centripetal_q[0][0],
     GFOPT_CENTRIPETAL_Q_FRAC_BITS,
     GFOPT_FIXED_RATE_FRAC_BITS,
+#ifdef GFOPT_HAVE_CALIBRATION
+    gfopt_bias_mps2,
+    gfopt_scale_correction,
+    gfopt_bias_counts_q,
+    gfopt_scale_correction_q,
+    GFOPT_BIAS_COUNTS_Q_FRAC_BITS,
+#endif
 };
 
 const uint8_t gfopt_layout_hash[8] = GFOPT_GEOMETRY_HASH_BYTES;
