@@ -653,6 +653,14 @@ def _continuous_search(problem: SearchProblem, relaxed: Relaxed, *, starts: int,
     return Found(outcome, relaxed.bounds, exploration.history, exploration.time_limited)
 
 
+def _discrete_search(problem: SearchProblem, *, relaxation: bool, certify: bool, t0: float,
+                     report: Progress) -> Found:
+    """enumerate, then the bounds, for a finite design space."""
+    outcome, exact = enumerate_stage(problem, report)
+    bounds = relax_stage(problem, exact=exact, relaxation=relaxation, certify=certify).bounds
+    return Found(outcome, bounds, ((time.perf_counter() - t0, outcome.starts, math.nan),), False)
+
+
 def check_budget(starts: int, seed: int, time_limit: float | None) -> None:
     if starts < 1:
         raise GfoptError(f"must be at least 1, got {starts}", where="--starts")
@@ -706,13 +714,18 @@ def search(
     weight = problem.weight if weight is None else float(weight)
     report = progress or (lambda *a: None)
     if problem.discrete:
-        outcome, exact = enumerate_stage(problem, report)
-        bounds = relax_stage(problem, exact=exact, relaxation=relaxation, certify=certify).bounds
-        found = Found(outcome, bounds, ((time.perf_counter() - t0, outcome.starts, math.nan),), False)
+        found = _discrete_search(problem, relaxation=relaxation, certify=certify, t0=t0,
+                                 report=report)
     else:
         relaxed = relax_stage(problem, relaxation=relaxation, certify=certify)
         found = _continuous_search(problem, relaxed, starts=starts, seed=seed, batch_size=batch_size,
                                    weight=weight, t0=t0, time_limit=time_limit, report=report)
+    return _verified_result(problem, found, name=name, seed=seed, weight=weight, t0=t0)
+
+
+def _verified_result(problem: SearchProblem, found: Found, *, name: str | None, seed: int,
+                     weight: float, t0: float) -> SearchResult:
+    """verify, then the :class:`SearchResult` of what the stages found."""
     outcome = found.outcome
     options = {**problem.options(), "weight": weight}
     source = {"generator": "gfopt search", "options": options, "seed": seed,
