@@ -10,9 +10,7 @@ whenever it is imported, before or after gfopt: see :mod:`gfopt._jax`.
 
 from __future__ import annotations
 
-import importlib
-
-from gfopt import _jax
+from gfopt import _jax, _lazy
 
 __version__ = "0.1.0"
 
@@ -47,21 +45,4 @@ __all__ = sorted([*_EXPORTS, "catalogue", "interchange", "__version__"])
 _jax.configure_when_imported()
 
 
-def __getattr__(name: str):
-    if name in _EXPORTS:
-        value = getattr(importlib.import_module(_EXPORTS[name]), name)
-    elif name.startswith("_"):
-        raise AttributeError(f"module 'gfopt' has no attribute {name!r}")
-    else:
-        try:
-            value = importlib.import_module(f"gfopt.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"gfopt.{name}":
-                raise
-            raise AttributeError(f"module 'gfopt' has no attribute {name!r}") from None
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_EXPORTS, *_SUBMODULES})
+__getattr__, __dir__ = _lazy.lazy_exports(globals(), _EXPORTS, submodules=_SUBMODULES)

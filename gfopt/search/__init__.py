@@ -17,7 +17,7 @@ the method and the proofs.
 
 from __future__ import annotations
 
-import importlib
+from gfopt import _lazy
 
 _HOMES = {
     "gfopt.search._problem": ("DECOUPLE_MODES", "MIN_CHIPS", "OBJECTIVES", "SearchProblem"),
@@ -30,18 +30,9 @@ _HOMES = {
                              "check_budget", "search"),
     "gfopt.search._pareto": ("PARETO_WEIGHTS", "front_rows", "pareto_front", "write_front"),
 }
-_WHERE = {name: module for module, names in _HOMES.items() for name in names}
+_WHERE = _lazy.exports_by_name(_HOMES)
 
 __all__ = sorted(_WHERE)
 
 
-def __getattr__(name: str):
-    if name not in _WHERE:
-        raise AttributeError(f"module 'gfopt.search' has no attribute {name!r}")
-    value = getattr(importlib.import_module(_WHERE[name]), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return __all__
+__getattr__, __dir__ = _lazy.lazy_exports(globals(), _WHERE)

@@ -19,61 +19,58 @@ without NumPy or JAX, so the command line can list them in its help.
 
 from __future__ import annotations
 
-import importlib
+from gfopt import _lazy
 
-#: Public name -> the private module that defines it.
-_EXPORTS = {
-    **dict.fromkeys(
-        (
-            "augmented_filter",
-            "augmented_observability",
-            "coupled_parts",
-            "Estimate",
-            "estimate",
-            "estimator_matrices",
-            "layout_matrices",
-            "recursion_growth_rate",
-            "recursive_rk4",
-            "trapezoid_rate",
-        ),
-        "gfopt.simulate._estimate",
+#: Private module -> the public names it defines.  The one list of them: each
+#: module's ``__all__`` is its entry here (plus names used inside the package).
+_HOMES = {
+    "gfopt.simulate._estimate": (
+        "Estimate",
+        "augmented_filter",
+        "augmented_observability",
+        "coupled_parts",
+        "estimate",
+        "estimator_matrices",
+        "layout_matrices",
+        "recursion_growth_rate",
+        "recursive_rk4",
+        "trapezoid_rate",
     ),
-    **dict.fromkeys(
-        ("Navigation", "predict_position_error", "rotation_angle", "strapdown"),
-        "gfopt.simulate._navigation",
+    "gfopt.simulate._navigation": (
+        "Navigation",
+        "predict_position_error",
+        "rotation_angle",
+        "strapdown",
     ),
-    **dict.fromkeys(
-        ("ESTIMATORS", "SCENARIO_NAMES", "Estimator", "Scenario", "scenario_options"),
-        "gfopt.simulate._options",
+    "gfopt.simulate._options": (
+        "ESTIMATORS",
+        "SCENARIO_NAMES",
+        "Estimator",
+        "Scenario",
+        "scenario_options",
     ),
-    **dict.fromkeys(
-        ("DEFAULT_DURATION_S", "DEFAULT_EDGE_M", "Run", "error_summary", "layout_in_metres", "sample_times", "simulate"),
-        "gfopt.simulate._run",
+    "gfopt.simulate._run": (
+        "DEFAULT_DURATION_S",
+        "DEFAULT_EDGE_M",
+        "Run",
+        "error_summary",
+        "layout_in_metres",
+        "sample_times",
+        "simulate",
     ),
-    **dict.fromkeys(("ADXL345_LSB", "SensorModel", "chip_axis_index"), "gfopt.simulate._sensor"),
-    **dict.fromkeys(
-        (
-            "GRAVITY",
-            "SCENARIOS",
-            "TRAJECTORY_COLUMNS",
-            "Trajectory",
-            "make_trajectory",
-            "read_trajectory_csv",
-        ),
-        "gfopt.simulate._truth",
+    "gfopt.simulate._sensor": ("ADXL345_LSB", "SensorModel", "chip_axis_index"),
+    "gfopt.simulate._truth": (
+        "GRAVITY",
+        "SCENARIOS",
+        "TRAJECTORY_COLUMNS",
+        "Trajectory",
+        "make_trajectory",
+        "read_trajectory_csv",
     ),
 }
+#: Public name -> the private module that defines it.
+_EXPORTS = _lazy.exports_by_name(_HOMES)
 
 __all__ = sorted(_EXPORTS)
 
-
-def __getattr__(name: str):
-    if name not in _EXPORTS:
-        raise AttributeError(f"module 'gfopt.simulate' has no attribute {name!r}")
-    value = getattr(importlib.import_module(_EXPORTS[name]), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_EXPORTS})
+__getattr__, __dir__ = _lazy.lazy_exports(globals(), _EXPORTS)

@@ -52,21 +52,10 @@ from gfopt.geometry import (
     regression_matrix,
 )
 from gfopt.layout import Layout
+from gfopt.simulate import _HOMES
 from gfopt.simulate._options import ESTIMATORS, check_estimator, check_positive
 
-__all__ = [
-    "ESTIMATORS",
-    "Estimate",
-    "augmented_filter",
-    "augmented_observability",
-    "coupled_parts",
-    "estimate",
-    "estimator_matrices",
-    "layout_matrices",
-    "recursion_growth_rate",
-    "recursive_rk4",
-    "trapezoid_rate",
-]
+__all__ = ["ESTIMATORS", *_HOMES[__name__]]
 
 #: Samples per iteration of the compiled sequential loops (measured: unrolling slows them down).
 UNROLL = 1

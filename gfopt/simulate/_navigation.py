@@ -14,9 +14,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from gfopt.simulate import _HOMES
 from gfopt.simulate._truth import GRAVITY
 
-__all__ = ["Navigation", "predict_position_error", "rotation_angle", "strapdown"]
+__all__ = list(_HOMES[__name__])
 
 
 @dataclasses.dataclass(frozen=True)

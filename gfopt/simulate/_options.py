@@ -14,17 +14,14 @@ from pathlib import Path
 from typing import Literal, get_args
 
 from gfopt.errors import GfoptError
+from gfopt.simulate import _HOMES
 
 __all__ = [
-    "ESTIMATORS",
-    "SCENARIO_NAMES",
-    "Estimator",
-    "Scenario",
+    *_HOMES[__name__],
     "check_estimator",
     "check_nonnegative",
     "check_positive",
     "check_scenario",
-    "scenario_options",
 ]
 
 #: A motion scenario (see docs/simulate.md, "Scenarios").

@@ -11,13 +11,14 @@ import numpy as np
 from gfopt.errors import GfoptError
 from gfopt.geometry import specific_force
 from gfopt.layout import Layout
+from gfopt.simulate import _HOMES
 from gfopt.simulate._estimate import Estimate, _check_layout_in_metres
 from gfopt.simulate._sensor import SensorModel
 from gfopt.simulate._options import check_positive, check_scenario
 from gfopt.simulate._truth import Trajectory, calibration_duration, make_trajectory
 from gfopt.units import metres_per
 
-__all__ = ["DEFAULT_DURATION_S", "DEFAULT_EDGE_M", "Run", "error_summary", "layout_in_metres", "sample_times", "simulate"]
+__all__ = list(_HOMES[__name__])
 
 #: Physical cube edge (m) used when a normalised catalogue layout is simulated
 #: and no edge is given: 5 cm, the size of a small machined block.

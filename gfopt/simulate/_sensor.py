@@ -31,10 +31,11 @@ import math
 import numpy as np
 
 from gfopt.layout import Layout
+from gfopt.simulate import _HOMES
 from gfopt.simulate._options import check_nonnegative, check_positive
 from gfopt.units import g_to_mps2, mg_to_mps2, mm_to_m, mrad_to_rad, ppm_to_fraction, ug_to_mps2
 
-__all__ = ["ADXL345_LSB", "SensorModel", "chip_axis_index"]
+__all__ = list(_HOMES[__name__])
 
 #: ADXL345 full-resolution scale: 3.9 mg per LSB, in m/s^2.
 ADXL345_LSB = mg_to_mps2(3.9)
