@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from gfopt._atomic import write_text_atomic
+from gfopt._csv import parse_row, read_text
 from gfopt.errors import FormatError
 from gfopt.layout import Layout
 
@@ -116,17 +117,43 @@ def read_recording(path: str | Path, layout: Layout) -> Recording:
     """
     path = Path(path)
     where = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise FormatError("no such recording file", where=where) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise FormatError(f"cannot read recording ({exc})", where=where) from None
+    text = read_text(path, missing="no such recording file", unreadable="cannot read recording")
     lines = text.splitlines()
     if not lines or not lines[0].strip():
         raise FormatError("empty recording (no header)", where=where)
     names = [c.strip() for c in lines[0].split(",")]
     expected = recording_columns(layout)
+    _check_header(names, expected, layout, where)
+    body = [(n + 1, line) for n, line in enumerate(lines) if n > 0 and line.strip()]
+    if not body:
+        raise FormatError("the recording has no samples", where=where)
+    data = _parse_body(body, names, where)
+    line_no = np.array([n for n, _ in body])
+    columns = {name: data[:, i] for i, name in enumerate(names)}
+    for name in names:
+        bad = ~np.isfinite(columns[name])
+        if bad.any():
+            raise FormatError(f"column {name}: non-finite values at {_rows(line_no[bad])}", where=where)
+    readings = np.column_stack([columns[c] for c in expected[len(RECORDING_COLUMNS):]])
+    _check_saturation(readings, expected, line_no, where)
+    t = columns["t"]
+    back = np.flatnonzero(np.diff(t) <= 0)
+    if len(back):
+        raise FormatError(f"column t: times must increase strictly ({_rows(line_no[back + 1])})", where=where)
+    segment = columns["segment"]
+    if np.any(segment != np.round(segment)) or np.any(segment < -1):
+        bad = (segment != np.round(segment)) | (segment < -1)
+        raise FormatError(
+            f"column segment: must be -1 or a whole number >= 0 ({_rows(line_no[bad])})", where=where
+        )
+    return Recording(
+        t=t, segment=segment.astype(np.int64), command=columns["command"], readings=readings,
+        source=where,
+    )
+
+
+def _check_header(names: list[str], expected: tuple[str, ...], layout: Layout, where: str) -> None:
+    """Refuse missing, unexpected or duplicate columns (the message names them)."""
     missing = [c for c in expected if c not in names]
     extra = [c for c in names if c not in expected]
     if missing:
@@ -143,35 +170,28 @@ def read_recording(path: str | Path, layout: Layout) -> Recording:
         )
     if len(set(names)) != len(names):
         raise FormatError("duplicate column name", where=f"{where}:1")
-    body = [(n + 1, line) for n, line in enumerate(lines) if n > 0 and line.strip()]
-    if not body:
-        raise FormatError("the recording has no samples", where=where)
+
+
+def _parse_body(body: list[tuple[int, str]], names: list[str], where: str) -> np.ndarray:
+    """The ``(T, columns)`` numbers of the ``(line number, line)`` rows of `body`.
+
+    NumPy parses the whole body at once; only when it fails are the lines read
+    one by one, to name the first bad one.
+    """
     try:
         data = np.loadtxt(io.StringIO("\n".join(line for _, line in body)), delimiter=",", ndmin=2)
     except ValueError:
         data = None
     if data is None or data.shape[1] != len(names):
-        for n, line in body:  # find the first bad line, to name it
-            cells = line.split(",")
-            if len(cells) != len(names):
-                raise FormatError(
-                    f"has {len(cells)} fields, the header has {len(names)}", where=f"{where}:{n}"
-                ) from None
-            for name, cell in zip(names, cells):
-                try:
-                    float(cell)
-                except ValueError:
-                    raise FormatError(
-                        f"column {name}: {cell.strip()!r} is not a number", where=f"{where}:{n}"
-                    ) from None
+        for n, line in body:
+            parse_row(line.split(","), names, f"{where}:{n}")
         raise FormatError("cannot parse the recording", where=where)
-    line_no = np.array([n for n, _ in body])
-    columns = {name: data[:, i] for i, name in enumerate(names)}
-    for name in names:
-        bad = ~np.isfinite(columns[name])
-        if bad.any():
-            raise FormatError(f"column {name}: non-finite values at {_rows(line_no[bad])}", where=where)
-    readings = np.column_stack([columns[c] for c in expected[len(RECORDING_COLUMNS):]])
+    return data
+
+
+def _check_saturation(readings: np.ndarray, expected: tuple[str, ...], line_no: np.ndarray,
+                      where: str) -> None:
+    """Refuse readings at the ADXL345's clip, naming the lines and the first column."""
     saturated = np.abs(readings) >= SATURATION_MPS2 * (1 - 1e-9)
     if saturated.any():
         rows = np.flatnonzero(saturated.any(axis=1))
@@ -182,17 +202,3 @@ def read_recording(path: str | Path, layout: Layout) -> Recording:
             "more gently",
             where=where,
         )
-    t = columns["t"]
-    back = np.flatnonzero(np.diff(t) <= 0)
-    if len(back):
-        raise FormatError(f"column t: times must increase strictly ({_rows(line_no[back + 1])})", where=where)
-    segment = columns["segment"]
-    if np.any(segment != np.round(segment)) or np.any(segment < -1):
-        bad = (segment != np.round(segment)) | (segment < -1)
-        raise FormatError(
-            f"column segment: must be -1 or a whole number >= 0 ({_rows(line_no[bad])})", where=where
-        )
-    return Recording(
-        t=t, segment=segment.astype(np.int64), command=columns["command"], readings=readings,
-        source=where,
-    )

@@ -26,24 +26,21 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from gfopt._csv import parse_row, read_text
 from gfopt.errors import FormatError, GfoptError
 from gfopt.rotations import matrix_to_quaternion, quaternion_to_matrix
-from gfopt.simulate._options import SCENARIO_NAMES, check_scenario
+from gfopt.simulate import _HOMES
+from gfopt.simulate._options import SCENARIO_NAMES, check_positive, check_scenario
 from gfopt.units import G0
 
 __all__ = [
+    *_HOMES[__name__],
     "CALIBRATION_AXES",
-    "GRAVITY",
-    "SCENARIOS",
-    "TRAJECTORY_COLUMNS",
-    "Trajectory",
     "calibration",
     "calibration_duration",
     "calibration_schedule",
     "calibration_up_directions",
     "from_csv",
-    "make_trajectory",
-    "read_trajectory_csv",
     "rotating_table",
     "static",
     "tumble",
@@ -320,12 +317,9 @@ def read_trajectory_csv(path: str | Path) -> dict[str, np.ndarray]:
     """
     path = Path(path)
     where = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise FormatError("no such trajectory file", where=where) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise FormatError(f"cannot read trajectory file ({exc})", where=where) from None
+    text = read_text(
+        path, missing="no such trajectory file", unreadable="cannot read trajectory file"
+    )
     lines = [(i + 1, line) for i, line in enumerate(text.splitlines())]
     lines = [(n, line) for n, line in lines if line.strip() and not line.lstrip().startswith("#")]
     if not lines:
@@ -350,22 +344,7 @@ def read_trajectory_csv(path: str | Path) -> dict[str, np.ndarray]:
         )
     rows = []
     for n, line in lines[1:]:
-        cells = next(csv.reader([line]))
-        if len(cells) != len(names):
-            raise FormatError(
-                f"has {len(cells)} fields, the header has {len(names)}", where=f"{where}:{n}"
-            )
-        row = []
-        for name, cell in zip(names, cells):
-            try:
-                value = float(cell)
-            except ValueError:
-                raise FormatError(
-                    f"column {name}: {cell.strip()!r} is not a number", where=f"{where}:{n}"
-                ) from None
-            if not math.isfinite(value):
-                raise FormatError(f"column {name}: value is not finite", where=f"{where}:{n}")
-            row.append(value)
+        row = parse_row(next(csv.reader([line])), names, f"{where}:{n}", finite=True)
         if rows and row[names.index("t")] <= rows[-1][1][names.index("t")]:
             raise FormatError("column t: times must increase strictly", where=f"{where}:{n}")
         rows.append((n, row))
@@ -500,8 +479,7 @@ def calibration_schedule(
     `rates_dps` is empty); the table axis is `tilt_deg` off the vertical.
     """
     for name, value in (("hold_s", hold_s), ("move_s", move_s), ("spin_s", spin_s), ("ramp_s", ramp_s)):
-        if not (math.isfinite(value) and value > 0):
-            raise GfoptError(f"must be positive, got {value}", where=name)
+        check_positive(value, name)
     rng = np.random.default_rng(seed)
     up = np.array([0.0, 0.0, 1.0])
     table = tilt_matrix(math.radians(tilt_deg)) @ up
