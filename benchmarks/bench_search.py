@@ -1,14 +1,14 @@
 """Benchmark of `gfopt search`: targets of the layout-search issue, in one table.
 
 Run:  .venv/bin/python benchmarks/bench_search.py [--quick]
-      .venv/bin/python benchmarks/bench_search.py --cache-only   (section 2's two runs alone, ~1 min)
+      .venv/bin/python benchmarks/bench_search.py --cache-only   (section 2's default runs alone, ~1.5 min)
 
 Prints and writes (atomically) results/search/bench_search.md, .csv and .json:
 
 1. four triaxial chips reach sqrt(9/8) within 1e-6, decoupled (exact check);
-2. the default `gfopt search --sensors 12` twice, in fresh processes sharing
-   an empty JAX compilation cache (first: compile included; second: loaded
-   from the cache); `--mount interior` with its bounds inside the time limit;
+2. the default `gfopt search --sensors 12` four times, in fresh processes
+   sharing a cache that is empty before the first (first: compiling and the
+   relaxations' solves included; then loaded from the cache); `--mount interior` with its bounds inside the time limit;
    a longer run for the best 12-element layout;
 3. N in {6, 9, 12, 15, 18, 24}: best found against the bound, free and aligned;
 4. baselines on the same objective, constraints and starts, each given exact
@@ -133,13 +133,17 @@ def chips4():
     }
 
 
+#: Runs of the default command: the first with an empty cache, then the warm ones.
+DEFAULT_RUNS = 4
+
+
 def default_runs():
-    """`gfopt search --sensors 12` twice in fresh processes sharing an empty compilation cache."""
+    """`gfopt search --sensors 12` in fresh processes sharing a cache, empty before the first."""
     runs = []
     with tempfile.TemporaryDirectory() as tmp:
         env = {**os.environ, CACHE_ENV: str(Path(tmp) / "jax-cache")}
         exe = Path(sys.executable).with_name("gfopt")
-        for k in range(2):
+        for k in range(DEFAULT_RUNS):
             path = Path(tmp) / f"s12-{k}.json"
             load = os.getloadavg()[0]
             t0 = time.perf_counter()
@@ -157,15 +161,20 @@ def default_runs():
     return runs
 
 
+def _warm_median(runs) -> float:
+    return statistics.median(r["wall"] for r in runs[1:])
+
+
 def cache_table(runs) -> str:
-    """The two default runs as a table: wall, search time, GDOP, load average at the start."""
-    first, second = runs
-    lines = ["| run | compilation cache | wall s | search s | GDOP | load average (1 min) |",
+    """The default runs as a table: wall, search time, GDOP, load average at the start."""
+    first, second = runs[:2]
+    lines = ["| run | cache | wall s | search s | GDOP | load average (1 min) |",
              "|---|---|---:|---:|---:|---:|"]
-    for label, cache, r in (("first", "empty", first), ("second", "filled", second)):
-        lines.append(f"| {label} | {cache} | {r['wall']:.1f} | {r['search_s']:.1f} | {r['gdop']:.7f} | "
-                     f"{r['load_1min']:.2f} |")
-    lines += ["", f"second / first: {second['wall'] / first['wall']:.2f}; target: second <= 10 s wall "
+    for k, r in enumerate(runs):
+        lines.append(f"| {k + 1} | {'empty' if k == 0 else 'filled'} | {r['wall']:.1f} | "
+                     f"{r['search_s']:.1f} | {r['gdop']:.7f} | {r['load_1min']:.2f} |")
+    lines += ["", f"second / first: {second['wall'] / first['wall']:.2f}; median of the "
+              f"{len(runs) - 1} warm runs {_warm_median(runs):.1f} s; target: second <= 10 s wall "
               f"({'met' if second['wall'] <= 10 else 'NOT met'})."]
     return "\n".join(lines) + "\n"
 
@@ -264,7 +273,7 @@ def _cell(v, fmt="{:.1f}"):
 
 
 def report(quick, c4, runs, inner, b, rows, base, total):
-    first, second = runs
+    first, second = runs[:2]
     lines = ["# gfopt search benchmark", "",
              f"Command: `.venv/bin/python benchmarks/bench_search.py{' --quick' if quick else ''}`; "
              f"total {total:.0f} s.", "",
@@ -279,10 +288,11 @@ def report(quick, c4, runs, inner, b, rows, base, total):
              f"{first['wall']:.1f} s, GDOP {first['gdop']:.7f}, coupling {first['coupling']} | "
              f"{'yes' if first['wall'] <= 60 else 'NO'} |",
              f"| the same command again <= 10 s wall (compilation cache filled) | "
-             f"{second['wall']:.1f} s (search {second['search_s']:.1f} s), GDOP {second['gdop']:.7f} | "
+             f"{second['wall']:.1f} s (search {second['search_s']:.1f} s), GDOP {second['gdop']:.7f}; "
+             f"median of {len(runs) - 1} warm runs {_warm_median(runs):.1f} s | "
              f"{'yes' if second['wall'] <= 10 else 'NO'} |",
-             f"| load average (1 min) at the start of the two runs | {first['load_1min']:.2f}, "
-             f"{second['load_1min']:.2f} | reported |",
+             f"| load average (1 min) at the start of the runs | "
+             f"{', '.join(format(r['load_1min'], '.2f') for r in runs)} | reported |",
              f"| `--mount interior`, 12 elements, bounds inside `--time-limit 30` | "
              f"{inner['wall']:.1f} s in all, GDOP {inner['gdop']:.6f}, certified bound "
              f"{inner['certified']:.6f} | {'yes' if inner['wall'] <= 60 else 'NO'} |"]
@@ -337,7 +347,7 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="fewer sizes, starts and seeds")
     ap.add_argument("--only-baseline", action="store_true", help="section 5 alone (no files written)")
     ap.add_argument("--cache-only", action="store_true",
-                    help="the two default runs of section 2 alone (no files written)")
+                    help="the default runs of section 2 alone (no files written)")
     args = ap.parse_args(argv)
     quick = args.quick
     record = provenance.start(argv)
@@ -350,7 +360,7 @@ def main(argv=None):
         return
     print("1. four triaxial chips", flush=True)
     c4 = chips4()
-    print("2. default run, twice (fresh processes, one compilation cache)", flush=True)
+    print("2. default run, four times (fresh processes, one cache)", flush=True)
     runs = default_runs()
     print("   interior mount", flush=True)
     inner = interior(64)

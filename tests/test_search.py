@@ -355,6 +355,32 @@ def test_persistent_jit_loads_the_exported_function_and_survives_a_bad_entry(tmp
     np.testing.assert_allclose(fresh(x)[0], np.cos(np.asarray(x)), rtol=1e-15)
 
 
+def test_cached_relaxation_is_reused_and_its_bound_evaluated_afresh(tmp_path, monkeypatch):
+    from gfopt.search import _cache
+    from gfopt.search._relax import relax
+
+    monkeypatch.setattr(_cache, "_cache_base", lambda: tmp_path)
+    p = SearchProblem(12)
+    fresh = relax(p, criterion="A")
+    (entry,) = (tmp_path / "relaxations").glob("*.npz")
+    again = relax(p, criterion="A")
+    assert not fresh.from_cache and again.from_cache
+    assert again.value == fresh.value and again.status == fresh.status == "optimal"
+    np.testing.assert_array_equal(again.weights, fresh.weights)
+    # What the cache holds is only a dual point: other weights give a weaker bound, still valid.
+    c = len(fresh.weights)
+    other = {"weights": np.full(c, p.n_units / c), "multipliers": np.zeros(36),
+             "status": np.asarray("optimal"), "seconds": np.asarray(0.0)}
+    np.savez(entry, **other)
+    weaker = relax(p, criterion="A")
+    assert weaker.from_cache and weaker.value < fresh.value
+    entry.write_bytes(b"not an npz")
+    recomputed = relax(p, criterion="A")
+    assert not recomputed.from_cache and recomputed.value == fresh.value
+    relax(p, criterion="A", decoupled=False)  # another problem: another entry
+    assert len(list((tmp_path / "relaxations").glob("*.npz"))) == 2
+
+
 def test_batched_kkt_refine_matches_a_loop_over_designs():
     import dataclasses
 

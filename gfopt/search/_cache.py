@@ -1,9 +1,13 @@
-"""JAX's persistent compilation cache for the search, so that a second run skips compiling.
+"""Persistent caches for the search, so that a second run skips compiling and re-solving.
 
 The compiled batch solvers are keyed by JAX on the computation and the
 machine; a second ``gfopt search`` of the same problem shape loads them from
 disk instead of compiling them again, and (:class:`PersistentJit`) loads the
 exported computation instead of tracing the Python code again.
+:func:`cached_arrays` keeps the convex relaxations' solver output (weights
+and multipliers) beside them: the relaxation's bound is then evaluated again
+from those numbers (it is valid for any dual point), so a cached entry can
+only save time, never change what is claimed.
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ from pathlib import Path
 
 from gfopt._atomic import write_bytes_atomic
 
-__all__ = ["CACHE_ENV", "PersistentJit", "cache_dir", "enable_compilation_cache"]
+__all__ = ["CACHE_ENV", "PersistentJit", "cache_dir", "cached_arrays", "enable_compilation_cache"]
 
 #: Environment variable naming the cache directory; set it empty to disable the cache.
 CACHE_ENV = "GFOPT_CACHE_DIR"
@@ -54,12 +58,79 @@ def enable_compilation_cache() -> Path | None:
     return path
 
 
+def _cache_base() -> Path | None:
+    """JAX's compilation cache directory while it is on (JAX imported and configured), else None."""
+    import sys
+
+    jax = sys.modules.get("jax")  # the cache can be configured only once JAX is imported
+    base = jax.config.jax_compilation_cache_dir if jax is not None else None
+    return Path(base) if base else None
+
+
 def exported_dir() -> Path | None:
     """``<compilation cache>/exported`` while JAX's compilation cache is on, else None."""
-    import jax
+    base = _cache_base()
+    return base / "exported" if base is not None else None
 
-    base = jax.config.jax_compilation_cache_dir
-    return Path(base) / "exported" if base else None
+
+def _array_digest(h, value) -> None:
+    """Feed `value` (arrays, numbers, strings, nested tuples) into hash `h`, unambiguously."""
+    import numpy as np
+
+    if isinstance(value, (tuple, list)):
+        h.update(f"({len(value)}".encode())
+        for v in value:
+            _array_digest(h, v)
+        h.update(b")")
+    elif isinstance(value, np.ndarray):
+        a = np.ascontiguousarray(value)
+        h.update(f"a{a.dtype.str}{a.shape}".encode())
+        h.update(a.tobytes())
+    else:
+        h.update(f"v{value!r};".encode())
+
+
+def cached_arrays(name: str, key, compute, *, versions: tuple[str, ...] = ()):
+    """``compute()`` (a dict of NumPy arrays), kept on disk while the compilation cache is on.
+
+    The entry ``<cache>/<name>/<digest>.npz`` is named by the hash of `key`
+    (arrays, numbers and strings), of gfopt's source and of the versions of
+    the `versions` distributions, so another input, an edited gfopt or
+    another solver never reads a stale entry.  With the cache off, or an
+    entry that cannot be read, this is just ``compute()``.  Returns
+    ``(arrays, from_cache)``.
+    """
+    import importlib.metadata
+    import io
+
+    import numpy as np
+
+    base = _cache_base()
+    if base is None:
+        return compute(), False
+    h = hashlib.sha256()
+    _array_digest(h, (name, key, _source_digest()))
+    for dist in versions:
+        try:
+            h.update(f"{dist}={importlib.metadata.version(dist)}".encode())
+        except importlib.metadata.PackageNotFoundError:
+            h.update(dist.encode())
+    path = base / name / f"{h.hexdigest()[:32]}.npz"
+    if path.is_file():
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                return {k: data[k] for k in data.files}, True
+        except (OSError, ValueError, KeyError):  # an unreadable entry is computed again below
+            pass
+    arrays = compute()
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_bytes_atomic(path, buffer.getvalue())
+    except OSError:  # a read-only cache still works, it is just not kept
+        pass
+    return arrays, False
 
 
 @functools.cache

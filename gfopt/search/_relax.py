@@ -70,6 +70,7 @@ import time
 
 import numpy as np
 
+from gfopt.search._cache import cached_arrays
 from gfopt.search._candidates import CandidateSet, chip_candidates, chip_rows, element_candidates
 from gfopt.search._mounts import AXES, MOUNTS, POINT_CAPACITY
 from gfopt.search._problem import SearchProblem
@@ -113,6 +114,9 @@ class Relaxation:
     lower bound on GDOP; E: an upper bound on lambda_min), or ``None`` when
     the solve did not end ``optimal``.  ``duality_gap`` is the relative gap
     between the primal value at the solver's weights and that bound.
+    ``from_cache``: the solver's output was read from the persistent cache
+    (:func:`gfopt.search._cache.cached_arrays`; ``seconds`` is then the
+    original solve's time); the bound is evaluated afresh either way.
     """
 
     criterion: str  # "A" or "E"
@@ -125,6 +129,7 @@ class Relaxation:
     seconds: float
     n_sensors: int
     duality_gap: float | None = None
+    from_cache: bool = False
 
     @property
     def kappa_bound(self) -> float | None:
@@ -227,14 +232,30 @@ def relax(
         decoupled: add ``J^T K = 0``; default: when ``problem.decouple == "full"``.
         per_edge: grid ticks per free coordinate of the mount set.
     """
-    import cvxpy as cp
-
     if criterion not in ("A", "E"):
         raise ValueError(f"criterion must be 'A' or 'E', got {criterion!r}")
     cands = candidates if candidates is not None else candidate_set(problem, per_edge)
     if decoupled is None:
         decoupled = problem.decouple == "full"
     n = problem.n_units
+    key = (criterion, bool(decoupled), n, float(cands.capacity), cands.info, cands.coupling,
+           cands.point_of)
+    solution, cached = cached_arrays("relaxations", key,
+                                     lambda: _solve(cands, n, criterion, bool(decoupled)),
+                                     versions=("cvxpy", "clarabel", "scs"))
+    weights = np.clip(solution["weights"], 0.0, 1.0)
+    info = np.einsum("c,cij->ij", weights, cands.info)
+    nu = solution["multipliers"] if decoupled and solution["multipliers"].size else None
+    status = str(solution["status"])
+    value, gap = _dual_value(status, criterion, cands, n, info, nu, decoupled)
+    return Relaxation(criterion, bool(decoupled), value, weights, cands, info, status,
+                      float(solution["seconds"]), problem.n_sensors, gap, cached)
+
+
+def _solve(cands: CandidateSet, n: int, criterion: str, decoupled: bool) -> dict[str, np.ndarray]:
+    """Solve the relaxation SDP: the solver's weights, coupling multipliers, status and time."""
+    import cvxpy as cp
+
     c = len(cands.info)
     w = cp.Variable(c)
     sum_info = cp.reshape(cands.info.reshape(c, 36).T @ w, (6, 6), order="F")
@@ -257,12 +278,13 @@ def relax(
     except cp.SolverError:
         prob.solve(solver=cp.SCS, eps=1e-9, max_iters=200000)
     seconds = time.perf_counter() - t0
-    weights = np.clip(np.asarray(w.value if w.value is not None else np.zeros(c)), 0.0, 1.0)
-    info = np.einsum("c,cij->ij", weights, cands.info)
-    value, gap = _dual_value(prob.status, criterion, cands, n, info,
-                             coupling.dual_value if decoupled else None, decoupled)
-    return Relaxation(criterion, bool(decoupled), value, weights, cands, info, prob.status, seconds,
-                      problem.n_sensors, gap)
+    nu = coupling.dual_value if decoupled else None
+    return {
+        "weights": np.asarray(w.value if w.value is not None else np.zeros(c), dtype=np.float64),
+        "multipliers": np.zeros(0) if nu is None else np.asarray(nu, dtype=np.float64),
+        "status": np.asarray(str(prob.status)),
+        "seconds": np.asarray(seconds),
+    }
 
 
 def _dual_value(status, criterion, cands, n, info, nu, decoupled):
