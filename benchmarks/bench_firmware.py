@@ -11,7 +11,9 @@ Run:  .venv/bin/python benchmarks/bench_firmware.py [--frames 100000] [--boards 
    instructions).  It measures the firmware's path (raw counts, Q-format S,
    exact int64 dot products) and, as the baseline, the plain float32 path from
    readings in m/s^2.  The count is deterministic; the median of three runs is
-   printed all the same.
+   printed all the same.  The last row is a calibrated unit of hm2017-proposed
+   (the true unit of a simulated typical hand-assembled one, unit seed 0): the
+   as-built S and C are dense and each reading is corrected for bias and scale.
 2. Frames per second over the pseudo-terminal with zero loss (every sample
    answered once, no resend, estimates within tolerance of the Python
    reference), next to what a real 115200-baud 8N1 link can carry.
@@ -56,8 +58,24 @@ BASELINE_REV = "55f3c15"
 CALIBRATION_INSTRUCTIONS = 100_000
 
 
-def instructions_per_update(name: str, runs: int = 3) -> dict[str, float]:
-    header = render_c_header(load(name), edge_m=EDGE, fixed_point=True)
+#: A typical hand-assembled unit (docs/calibration.md), the one the calibrated rows use.
+UNIT_ERRORS = {"bias_mg": 50, "scale_ppm": 10000, "misalign_mrad": 5, "mount_mm": 0.3,
+               "mount_mrad": 3}
+
+
+def unit_calibration(name: str, unit_seed: int = 0):
+    """The true calibration (Calibration.exact) of one simulated unit of `name` at EDGE."""
+    from gfopt.calibrate import Calibration
+    from gfopt.simulate import SensorModel, layout_in_metres, simulate
+
+    model = SensorModel.from_options(**UNIT_ERRORS)
+    run = simulate(layout_in_metres(load(name), EDGE), "static", 0.1, 100.0, 0, model,
+                   unit_seed=unit_seed)
+    return Calibration.exact(run)
+
+
+def instructions_per_update(name: str, runs: int = 3, calibration=None) -> dict[str, float]:
+    header = render_c_header(load(name), edge_m=EDGE, fixed_point=True, calibration=calibration)
     elf = build("qemu-bench", header).program
     qemu = shutil.which("qemu-system-arm")
     results = []
@@ -165,19 +183,23 @@ def main(argv: list[str] | None = None) -> int:
 def section_instructions(report: dict) -> bool:
     ok = True
     print("1. Instructions per estimator update (QEMU mps2-an385 Cortex-M3, -icount shift=0)")
-    print(f"{'layout':<17} {'N':>3} {'coupled':>8} {'counts path':>12} {'float path':>11}"
+    print(f"{'layout':<26} {'N':>3} {'coupled':>8} {'counts path':>12} {'float path':>11}"
           f" {'ratio':>6} {'target':>7}")
-    for name in ("hm2017-proposed", "hm2017-a1", "hm2017-a2", "hm2017-a3"):
-        r = instructions_per_update(name)
-        report["instructions"][name] = r
+    rows = [(name, name, None) for name in ("hm2017-proposed", "hm2017-a1", "hm2017-a2",
+                                             "hm2017-a3")]
+    rows.append(("hm2017-proposed calibrated", "hm2017-proposed",
+                 unit_calibration("hm2017-proposed")))
+    for label_row, name, calibration in rows:
+        r = instructions_per_update(name, calibration=calibration)
+        report["instructions"][label_row] = r
         label = {0: "none", 1: "linear", 2: "angular", 3: "both"}[int(r["coupled"])]
         meets = "-"
         if int(r["n"]) == 12:
             meets = "met" if r["counts"] <= TARGET_INSTRUCTIONS else "missed"
-            if label == "none":
+            if label == "none" or calibration is not None:
                 ok &= r["counts"] <= TARGET_INSTRUCTIONS
-        print(f"{name:<17} {int(r['n']):>3} {label:>8} {r['counts']:>12.0f} {r['float']:>11.0f}"
-              f" {r['counts'] / r['float']:>6.2f} {meets:>7}")
+        print(f"{label_row:<26} {int(r['n']):>3} {label:>8} {r['counts']:>12.0f}"
+              f" {r['float']:>11.0f} {r['counts'] / r['float']:>6.2f} {meets:>7}")
     print(f"(calibration: {r['per_tick']:.2f} instructions per SysTick tick; ratio = counts path"
           " / float path baseline; target <= 2000 for N = 12)")
     return ok
@@ -215,19 +237,25 @@ def section_image(args, report: dict) -> None:
     print("\n3. LPC1768 image (hm2017-proposed, 100 Hz, 115200 baud)")
     image = build_firmware(load("hm2017-proposed"), "lpc1768", edge_m=EDGE)
     report["image"] = {"flash_bytes": image.flash_bytes, "ram_bytes": image.ram_bytes}
+    calibrated = build_firmware(load("hm2017-proposed"), "lpc1768", edge_m=EDGE,
+                                calibration=unit_calibration("hm2017-proposed"))
+    report["image_calibrated"] = {"flash_bytes": calibrated.flash_bytes,
+                                  "ram_bytes": calibrated.ram_bytes}
     before = baseline_image_size(args.baseline_rev)
     if before is not None:
         report["image_before"] = {"rev": args.baseline_rev, "flash_bytes": before[0],
                                   "ram_bytes": before[1]}
-    print(f"{'':<9} {'flash B':>8} {'% of 512K':>10} {'RAM B':>7} {'% of 32K':>9}")
-    for label, size in (("before", before), ("after", (image.flash_bytes, image.ram_bytes))):
+    print(f"{'':<10} {'flash B':>8} {'% of 512K':>10} {'RAM B':>7} {'% of 32K':>9}")
+    for label, size in (("before", before), ("after", (image.flash_bytes, image.ram_bytes)),
+                        ("calibrated", (calibrated.flash_bytes, calibrated.ram_bytes))):
         if size is None:
-            print(f"{label:<9} (could not build {args.baseline_rev})")
+            print(f"{label:<10} (could not build {args.baseline_rev})")
             continue
         flash, ram = size
-        print(f"{label:<9} {flash:>8} {100 * flash / 524288:>10.2f} {ram:>7} "
+        print(f"{label:<10} {flash:>8} {100 * flash / 524288:>10.2f} {ram:>7} "
               f"{100 * ram / 32768:>9.2f}")
-    print(f"(before: the sources and build code of {args.baseline_rev}; after: this tree)")
+    print(f"(before: the sources and build code of {args.baseline_rev}; after: this tree; "
+          "calibrated: this tree with a calibration of one unit, unit seed 0)")
 
 
 def section_faults(args, report: dict) -> bool:

@@ -21,6 +21,8 @@ from gfopt.export.c_header import ADXL345_LSB_MPS2, render_c_header
 from gfopt.firmware import build
 from gfopt.simulate import SensorModel, estimate, simulate
 
+from helpers import run_cli
+
 from test_calibrate import UNIT, _run
 from test_firmware_core import _assert_float32_close, _numpy_reference, _run_vectors
 from test_firmware_header import _parse_matrix
@@ -153,3 +155,62 @@ def test_header_refuses_what_does_not_fit(fitted):
     with pytest.raises(GfoptError, match=f"element {cal.ids[3]}: bias"):
         render_c_header(load("hm2017-proposed"), edge_m=EDGE,
                         calibration=dataclasses.replace(cal, bias=bias))
+
+
+def test_corrections_on_the_nominal_geometry(fitted):
+    """Bias and scale alone (the nominal, sparse and decoupled S): the sparse integer sums."""
+    layout_m, _, cal = fitted
+    cal = dataclasses.replace(cal, positions=layout_m.positions, directions=layout_m.directions)
+    run = _unit_run(layout_m, "rotating-table", seed=6)
+    counts, readings = run.counts, run.counts * run.sensor_model.lsb
+    want = _stacked(estimate(layout_m, readings, RATE, estimator="recursive", calibration=cal))
+    header = render_c_header(load("hm2017-proposed"), edge_m=EDGE, fixed_point=True,
+                             calibration=cal)
+    assert np.count_nonzero(_parse_matrix(header, "gfopt_estimator")) < 6 * 12  # sparse
+    program = build("host-vectors", header).program
+    for mode, samples, rtol in (("counts", counts, RTOL_COUNTS), ("float", readings, RTOL_FLOAT)):
+        _assert_float32_close(_run_vectors(program, mode, samples), want, rtol)
+
+
+def test_cli_export_and_firmware_take_the_calibration(fitted, tmp_path):
+    _, path, cal = fitted
+    out = tmp_path / "unit.h"
+    proc = run_cli("export", "hm2017-proposed", "--format", "c", "--edge", EDGE, "--fixed-point",
+                   "--calibration", path, "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    assert out.read_text() == render_c_header(load("hm2017-proposed"), edge_m=EDGE,
+                                              fixed_point=True, calibration=cal)
+    proc = run_cli("firmware", "hm2017-proposed", "--target", "host", "--edge", EDGE,
+                   "--calibration", path, "-o", tmp_path / "fw")
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "fw" / "gfopt_layout.h").read_text() == render_c_header(
+        load("hm2017-proposed"), edge_m=EDGE, fixed_point=True, calibration=cal)
+
+
+_C = ("--format", "c")
+
+
+@pytest.mark.parametrize("command, args, message", [
+    ("export", ("hm2017-a3", *_C, "--edge", EDGE, "--calibration", "{cal}"), "layout hash"),
+    ("export", ("hm2017-proposed", *_C, "--edge", 0.06, "--calibration", "{cal}"),
+     "another --edge"),
+    ("export", ("hm2017-proposed", *_C, "--edge", EDGE, "--calibration", "{bad}"),
+     "not a gfopt calibration file"),
+    ("export", ("hm2017-proposed", *_C, "--edge", EDGE, "--calibration"), "requires an argument"),
+    ("export", ("hm2017-proposed", "--format", "json", "--calibration", "{cal}"),
+     "--format c only"),
+    ("firmware", ("hm2017-a3", "--edge", EDGE, "--calibration", "{cal}"), "layout hash"),
+    ("firmware", ("hm2017-proposed", "--edge", EDGE, "--calibration", "{bad}"),
+     "not a gfopt calibration file"),
+])
+def test_cli_bad_calibration_writes_nothing(fitted, tmp_path, command, args, message):
+    """Another layout or size, a malformed file, no file: one line, status 2, nothing written."""
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"format": "something else"}')
+    args = [str(a).format(cal=fitted[1], bad=bad) for a in args]
+    out = tmp_path / ("out.h" if command == "export" else "fw")
+    proc = run_cli(command, args[0], "-o", out, *args[1:])
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], proc.stderr
+    assert not out.exists()

@@ -54,6 +54,15 @@ def _naming_file(spec: str):
         raise
 
 
+def read_unit_calibration(path: Path, layout, edge_m: float | None):
+    """The calibration in `path`, checked against `layout` on a cube of `edge_m` metres
+    as the C header puts it (:func:`gfopt.export.c_header.metric_layout`)."""
+    from gfopt.calibrate import read_calibration
+    from gfopt.export.c_header import metric_layout
+
+    return read_calibration(path, metric_layout(layout, edge_m))
+
+
 def _positive(value: float | None, option: str) -> None:
     if value is not None and not value > 0:
         raise GfoptError(f"must be a positive number, got {value}", where=option)
@@ -188,6 +197,11 @@ def export(
     fixed_point: Annotated[
         bool, typer.Option("--fixed-point", help="Add a Q-format int32 variant to a C header.")
     ] = False,
+    calibration: Annotated[
+        Path | None,
+        typer.Option("--calibration",
+                     help="A C header for one calibrated unit, from a gfopt calibrate file."),
+    ] = None,
 ) -> None:
     """Write a layout as a JSON or CSV layout file, or as a C coefficient header."""
     from gfopt.catalogue import resolve
@@ -200,14 +214,17 @@ def export(
     )
     if kind is None:
         raise GfoptError("cannot tell the format from the suffix; give --format", where=str(output))
-    if fixed_point and kind != "c":
-        raise GfoptError("applies to --format c only", where="--fixed-point")
+    for given, option in ((fixed_point, "--fixed-point"), (calibration, "--calibration")):
+        if given and kind != "c":
+            raise GfoptError("applies to --format c only", where=option)
     lay = resolve(layout)
     check_writable(output)
     if kind == "c":
         from gfopt.export.c_header import write_c_header
 
-        write_c_header(lay, output, edge_m=edge, sample_rate_hz=rate, fixed_point=fixed_point)
+        unit = None if calibration is None else read_unit_calibration(calibration, lay, edge)
+        write_c_header(lay, output, edge_m=edge, sample_rate_hz=rate, fixed_point=fixed_point,
+                       calibration=unit)
     else:
         if edge is not None:
             lay = lay.scaled_to(edge, "m")

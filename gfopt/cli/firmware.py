@@ -31,13 +31,18 @@ def firmware(
         "--edge", help="Cube edge in metres (needed for a normalised layout).")] = None,
     rate: Annotated[float, typer.Option("--rate", help="Sample rate in Hz.")] = 100.0,
     baud: Annotated[int, typer.Option("--baud", help="UART baud rate (8N1).")] = 115200,
+    calibration: Annotated[Optional[Path], typer.Option(
+        "--calibration", help="Build for one calibrated unit (a gfopt calibrate file).")] = None,
 ) -> None:
     """Build the firmware image (.elf, .bin, map and size report) for a layout."""
     from gfopt.catalogue import resolve
+    from gfopt.cli.core import read_unit_calibration
     from gfopt.firmware import build_firmware
 
-    built = build_firmware(resolve(layout), target.value, edge_m=edge, sample_rate_hz=rate,
-                           baud=baud, out_dir=output)
+    nominal = resolve(layout)
+    unit = None if calibration is None else read_unit_calibration(calibration, nominal, edge)
+    built = build_firmware(nominal, target.value, edge_m=edge, sample_rate_hz=rate,
+                           baud=baud, out_dir=output, calibration=unit)
     for path in (built.program, built.binary, built.map_file, built.size_report):
         if path is not None:
             typer.echo(f"wrote {path}")

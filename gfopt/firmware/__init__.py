@@ -67,6 +67,7 @@ def build_firmware(
     baud: int = 115200,
     out_dir: str | os.PathLike[str] | None = None,
     chip_map=None,
+    calibration=None,
 ) -> Build:
     """Build the firmware for `layout` on a cube of edge `edge_m` metres.
 
@@ -79,36 +80,55 @@ def build_firmware(
         out_dir: when given, the image files (``.elf``, ``.bin``, ``.map``,
             size report, header) are copied there, each atomically.
         chip_map: optional wiring, see :func:`gfopt.export.c_header.chip_channels`.
+        calibration: optional :class:`gfopt.calibrate.Calibration` of the unit
+            (the firmware then runs the as-built estimator on corrected readings,
+            see :func:`gfopt.export.c_header.render_c_header`).
 
     Returns:
         The :class:`Build` (paths inside `out_dir` when it is given).
     """
-    if not isinstance(baud, int) or not 1200 <= baud <= 4_000_000:
-        raise GfoptError(f"baud rate must be an integer from 1200 to 4000000, got {baud}",
-                         where="--baud")
+    _check_baud(baud)
     header = render_c_header(layout, edge_m=edge_m, sample_rate_hz=sample_rate_hz,
-                             fixed_point=True, chip_map=chip_map)
-    needed = sensor_mode_bits_per_sample(layout.n_sensors) * sample_rate_hz
-    if baud < needed:
-        raise GfoptError(
-            f"{baud} baud cannot carry sensor mode: {layout.n_sensors} signals at "
-            f"{sample_rate_hz:g} Hz need {math.ceil(needed)} baud (a MEASURED and an ESTIMATE "
-            f"frame of {sensor_mode_bits_per_sample(layout.n_sensors) // 10} bytes per sample, "
-            "8N1)", where="--baud")
+                             fixed_point=True, chip_map=chip_map, calibration=calibration)
+    _check_sensor_mode_fits(layout.n_sensors, sample_rate_hz, baud)
     if target == "lpc1768":
-        from gfopt.export.c_header import chip_channels
-
-        n_chips = max(ch.chip for ch in chip_channels(layout, chip_map)) + 1
-        if n_chips > MAX_CHIPS_LPC1768:
-            raise GfoptError(
-                f"layout needs {n_chips} ADXL345 chips; the board wires at most "
-                f"{MAX_CHIPS_LPC1768} (two I2C buses x addresses 0x53, 0x1D)", where=layout.name)
+        _check_board_chips(layout, chip_map)
     # The receive buffer of the main loop holds this layout's signals only.
     defines = {"GFOPT_UART_BAUD": f"{baud}u", "GFOPT_APP_MAX_SENSORS": str(layout.n_sensors)}
     result = build(target, header, defines=defines)
-    if out_dir is None:
-        return result
-    out = Path(out_dir)
+    return result if out_dir is None else _copy_build(result, Path(out_dir))
+
+
+def _check_baud(baud) -> None:
+    if not isinstance(baud, int) or not 1200 <= baud <= 4_000_000:
+        raise GfoptError(f"baud rate must be an integer from 1200 to 4000000, got {baud}",
+                         where="--baud")
+
+
+def _check_sensor_mode_fits(n_sensors: int, sample_rate_hz: float, baud: int) -> None:
+    """Refuse a baud rate too slow for sensor mode's two frames per sample."""
+    needed = sensor_mode_bits_per_sample(n_sensors) * sample_rate_hz
+    if baud < needed:
+        raise GfoptError(
+            f"{baud} baud cannot carry sensor mode: {n_sensors} signals at "
+            f"{sample_rate_hz:g} Hz need {math.ceil(needed)} baud (a MEASURED and an ESTIMATE "
+            f"frame of {sensor_mode_bits_per_sample(n_sensors) // 10} bytes per sample, "
+            "8N1)", where="--baud")
+
+
+def _check_board_chips(layout, chip_map) -> None:
+    """Refuse a layout that needs more ADXL345 chips than the LPC1768 board wires."""
+    from gfopt.export.c_header import chip_channels
+
+    n_chips = max(ch.chip for ch in chip_channels(layout, chip_map)) + 1
+    if n_chips > MAX_CHIPS_LPC1768:
+        raise GfoptError(
+            f"layout needs {n_chips} ADXL345 chips; the board wires at most "
+            f"{MAX_CHIPS_LPC1768} (two I2C buses x addresses 0x53, 0x1D)", where=layout.name)
+
+
+def _copy_build(result: Build, out: Path) -> Build:
+    """`result`'s image files and header copied into `out` (each atomically), as a Build there."""
     if out.exists() and not out.is_dir():
         raise GfoptError("exists and is not a directory", where=str(out))
     copies = {}
@@ -117,7 +137,7 @@ def build_firmware(
         if src is not None:
             write_bytes_atomic(out / src.name, src.read_bytes())
             copies[src] = out / src.name
-    if result.program.suffix == "" :
+    if result.program.suffix == "":
         os.chmod(out / result.program.name, 0o755)
 
     def moved(p: Path | None) -> Path | None:

@@ -115,6 +115,11 @@ int gfopt_estimator_init(gfopt_estimator_t *est, const gfopt_config_t *config, c
         if (est->c_w.shift > 31 || est->c_p.shift > 31 || est->ch_w.shift > 31) {
             return -1; /* |C| >= 2^30 */
         }
+#ifdef GFOPT_CALIBRATED
+        est->c_w.dense = est->c_w.count[0] + est->c_w.count[1] + est->c_w.count[2] == 18;
+        est->c_p.dense = est->c_p.count[0] + est->c_p.count[1] + est->c_p.count[2] == 18;
+        est->ch_w.dense = est->ch_w.count[0] + est->ch_w.count[1] + est->ch_w.count[2] == 18;
+#endif
     }
     gfopt_estimator_reset(est, w0);
     return 0;
@@ -357,6 +362,7 @@ static int fold_calibration(gfopt_estimator_t *est, const gfopt_config_t *cfg)
         }
         est->s_offset[r] = offset;
     }
+    est->s_dense = j == 6u * cfg->n_sensors;
     return 0;
 }
 #endif
@@ -412,16 +418,69 @@ static void index_terms(gfopt_terms_t *set, const gfopt_config_t *cfg, int first
     set->rest = (uint8_t)(set->shift >= 0 ? 31 - set->by : 32 - set->by);
 }
 
+/* out = base - acc 2^shift of a set's row, for |shift| < 32 (see index_terms),
+ * in 32-bit halves (lo, hi: uint32_t scratch); acc started at the rounding
+ * constant of the shift. A macro, so that the sparse and the dense sums below
+ * share it and the sparse one compiles as it did before the dense one existed. */
+#define GFOPT_ROW_OUT(out, base, acc, set, by, rest, lo, hi)                 \
+    do {                                                                     \
+        lo = (uint32_t)(acc);                                                \
+        hi = (uint32_t)((uint64_t)(acc) >> 32);                              \
+        if ((set)->shift >= 0) { /* rest = 31 - by */                        \
+            hi = (hi << (by)) | ((lo >> 1) >> (rest));                       \
+            lo <<= (by);                                                     \
+        } else { /* rest = 32 - by */                                        \
+            lo = (lo >> (by)) | (hi << (rest));                              \
+            hi = (uint32_t)((int32_t)hi >> (by));                            \
+        }                                                                    \
+        (out) = (base) - (int64_t)(((uint64_t)hi << 32) | lo);               \
+    } while (0)
+
+#ifdef GFOPT_CALIBRATED
+/* One term hi32(coef w_a) w_b (see centripetal_fixed). */
+GFOPT_INLINE int64_t term(int32_t coef, int32_t wa, int32_t wb)
+{
+    return (int64_t)(int32_t)(((int64_t)coef * wa) >> 32) * wb;
+}
+
+/* centripetal_fixed (below) for a set with all 18 terms (a unit as built has every
+ * entry of C nonzero): the same sums in the same order (index_terms stores
+ * q_0..q_5 row by row), with w in registers and no index loads. */
+static void centripetal_dense(const gfopt_terms_t *set, const int64_t base[3],
+                              const int32_t w[3], int64_t out[3])
+{
+    const gfopt_term_t *t = set->term;
+    const int32_t w0 = w[0], w1 = w[1], w2 = w[2];
+    const unsigned by = set->by, rest = set->rest;
+    int r;
+    for (r = 0; r < 3; ++r, t += 6) {
+        int64_t acc = set->round;
+        uint32_t lo, hi;
+        acc += term(t[0].coef, w0, w0);
+        acc += term(t[1].coef, w1, w1);
+        acc += term(t[2].coef, w2, w2);
+        acc += term(t[3].coef, w0, w1);
+        acc += term(t[4].coef, w0, w2);
+        acc += term(t[5].coef, w1, w2);
+        GFOPT_ROW_OUT(out[r], base[r], acc, set, by, rest, lo, hi);
+    }
+}
+#endif
+
 /* out[r] = base[r] - sum of the row's terms, Q(2W), for w in Q(W): each term
- * is the high word of coef w_a (C w_a in Q(W), scaled) times w_b. The sum
- * starts at the rounding constant of its shift (|shift| < 32, see
- * index_terms), which is done in 32-bit halves. */
+ * is the high word of coef w_a (C w_a in Q(W), scaled) times w_b. */
 static void centripetal_fixed(const gfopt_terms_t *set, const int64_t base[3],
                               const int32_t w[3], int64_t out[3])
 {
     const gfopt_term_t *t = set->term;
     const unsigned by = set->by, rest = set->rest;
     int r;
+#ifdef GFOPT_CALIBRATED
+    if (set->dense) {
+        centripetal_dense(set, base, w, out);
+        return;
+    }
+#endif
     for (r = 0; r < 3; ++r) {
         const gfopt_term_t *end = t + set->count[r];
         int64_t acc = set->round;
@@ -430,16 +489,7 @@ static void centripetal_fixed(const gfopt_terms_t *set, const int64_t base[3],
             const int32_t cw = (int32_t)(((int64_t)t->coef * w[t->a]) >> 32);
             acc += (int64_t)cw * w[t->b];
         }
-        lo = (uint32_t)acc;
-        hi = (uint32_t)((uint64_t)acc >> 32);
-        if (set->shift >= 0) { /* rest = 31 - by */
-            hi = (hi << by) | ((lo >> 1) >> rest);
-            lo <<= by;
-        } else { /* rest = 32 - by */
-            lo = (lo >> by) | (hi << rest);
-            hi = (uint32_t)((int32_t)hi >> by);
-        }
-        out[r] = base[r] - (int64_t)(((uint64_t)hi << 32) | lo);
+        GFOPT_ROW_OUT(out[r], base[r], acc, set, by, rest, lo, hi);
     }
 }
 
@@ -601,6 +651,32 @@ static void advance_fixed(gfopt_estimator_t *est, const int64_t u[6], gfopt_outp
     }
 }
 
+#ifdef GFOPT_CALIBRATED
+/* counts_products (below) for an S with every entry nonzero (a unit as built): the
+ * coefficients are s_coef row by row, the columns in order. */
+static void dense_products(const gfopt_estimator_t *est, const int16_t *counts, int64_t start,
+                           int64_t acc[6])
+{
+    const int32_t *coef = est->s_coef;
+    const int16_t *end = counts + est->config->n_sensors;
+    int r;
+    for (r = 0; r < 6; ++r) {
+        const int16_t *c = counts;
+        int64_t sum = start - est->s_offset[r];
+        for (; c + 3 < end; c += 4, coef += 4) {
+            sum += (int64_t)coef[0] * c[0];
+            sum += (int64_t)coef[1] * c[1];
+            sum += (int64_t)coef[2] * c[2];
+            sum += (int64_t)coef[3] * c[3];
+        }
+        for (; c != end; ++c) {
+            sum += (int64_t)*coef++ * *c;
+        }
+        acc[r] = sum;
+    }
+}
+#endif
+
 /* S a from raw counts: exact integer dot products over the nonzero entries
  * (|coef| < 2^31, |count| < 2^15, N <= 64 fit in 64 bits); calibrated, each
  * row starts less its offset (S diag k) b, so the sum is S diag(k) (c - b). */
@@ -610,6 +686,12 @@ static void counts_products(const gfopt_estimator_t *est, const int16_t *counts,
     const int32_t *coef = est->s_coef;
     const uint8_t *col = est->s_col;
     int r;
+#ifdef GFOPT_CALIBRATED
+    if (est->s_dense) {
+        dense_products(est, counts, start, acc);
+        return;
+    }
+#endif
     for (r = 0; r < 6; ++r) {
         const uint8_t *end = col + est->s_count[r];
 #ifdef GFOPT_CALIBRATED

@@ -77,6 +77,9 @@ typedef struct {
     int8_t shift;     /* -31..31 */
     uint8_t by, rest; /* |shift|, and 31 - |shift| (shift >= 0) or 32 - |shift| */
     int64_t round;    /* 2^(-shift - 1) for shift < 0, else 0 */
+#ifdef GFOPT_CALIBRATED
+    uint8_t dense;    /* all 18 terms present (a unit as built): the unrolled sums */
+#endif
 } gfopt_terms_t;
 
 /* A positive constant c < 1/2 as m / 2^(31 + s) with 2^30 <= m < 2^31. */
@@ -112,6 +115,7 @@ typedef struct {
 #ifdef GFOPT_CALIBRATED
     /* s_coef holds S diag(k) (counts); s_offset[r] = row r of (S diag k) b, same Q. */
     int64_t s_offset[6];
+    uint8_t s_dense; /* every entry of S nonzero: s_coef is [6][N] */
 #endif
     /* Fixed-point path (raw counts with estimator_counts_q and centripetal_q). */
     uint8_t fixed;
