@@ -88,30 +88,45 @@ def connect(
         GfoptError: a malformed or unreachable scheduler address (named), or
             ``workers < 1``.
     """
-    import dask
-    import distributed
-
     if scheduler is not None:
         if workers is not None:
             raise GfoptError("an external scheduler brings its own workers; give one of the two",
                              where="workers")
-        host, port = _parse_address(scheduler)
-        try:
-            socket.create_connection((host, port), timeout=connect_timeout).close()
-        except OSError as exc:
-            reason = exc.strerror or type(exc).__name__.replace("Error", "").lower() or str(exc)
-            raise GfoptError(f"cannot reach the scheduler ({reason})",
-                             where=f"scheduler {scheduler}") from None
-        try:
-            client = distributed.Client(scheduler, timeout=connect_timeout)
-        except (OSError, TimeoutError) as exc:
-            raise GfoptError(f"cannot reach the scheduler ({' '.join(str(exc).split())})",
-                             where=f"scheduler {scheduler}") from None
-        try:
-            yield client
-        finally:
-            client.close()
-        return
+        cluster, client = None, _external_client(scheduler, connect_timeout)
+    else:
+        cluster, client = _embedded_cluster(workers, memory_limit, allowed_failures)
+    try:
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _external_client(scheduler: str, connect_timeout: float):
+    """A client of the running scheduler at `scheduler`, after checking that it answers."""
+    import distributed
+
+    host, port = _parse_address(scheduler)
+    try:
+        socket.create_connection((host, port), timeout=connect_timeout).close()
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__.replace("Error", "").lower() or str(exc)
+        raise GfoptError(f"cannot reach the scheduler ({reason})",
+                         where=f"scheduler {scheduler}") from None
+    try:
+        return distributed.Client(scheduler, timeout=connect_timeout)
+    except (OSError, TimeoutError) as exc:
+        raise GfoptError(f"cannot reach the scheduler ({' '.join(str(exc).split())})",
+                         where=f"scheduler {scheduler}") from None
+
+
+def _embedded_cluster(workers: int | None, memory_limit: int | str | None,
+                      allowed_failures: int) -> tuple[object, object]:
+    """``(cluster, client)``: a :class:`distributed.LocalCluster` on loopback and its client."""
+    import dask
+    import distributed
+
     n = available_cores() if workers is None else workers
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise GfoptError(f"must be at least 1, got {n}", where="workers")
@@ -137,8 +152,4 @@ def connect(
         except BaseException:
             cluster.close()
             raise
-    try:
-        yield client
-    finally:
-        client.close()
-        cluster.close()
+    return cluster, client

@@ -122,6 +122,39 @@ def run_sweep(
     done = table.done_keys()
     todo = [t for t in tasks if t.key not in done]
     report = progress or (lambda *_: None)
+    record = _provenance_record(spec, table, version, command, n_tasks=len(tasks),
+                                n_todo=len(todo), scheduler=scheduler, workers=workers,
+                                retries=retries, memory_limit=memory_limit)
+    write_provenance(directory, record)
+    counts = {"ok": 0, "error": 0}
+    address, n_workers, status = scheduler, 0, "interrupted"
+    try:
+        report(0, len(todo))
+        if todo:
+            with connect(scheduler=scheduler, workers=workers, memory_limit=memory_limit,
+                         allowed_failures=retries, connect_timeout=connect_timeout) as client:
+                address = client.scheduler.address
+                n_workers = len(client.scheduler_info()["workers"])
+                record["run"]["scheduler"], record["run"]["workers"] = address, n_workers
+                _run_tasks(client, spec.kind, todo, version, table=table, counts=counts,
+                           flush_seconds=flush_seconds, report=report)
+        status = "complete"
+    finally:
+        table.flush()
+        record["run"].update(ok=counts["ok"], errors=counts["error"], status=status,
+                             finished=_now(), wall_seconds=round(time.perf_counter() - t0, 3))
+        write_provenance(directory, record)
+    return SweepReport(directory=directory, table=table.path, total=len(tasks),
+                       skipped=len(tasks) - len(todo), ok=counts["ok"], errors=counts["error"],
+                       wall_seconds=time.perf_counter() - t0, scheduler=address,
+                       workers=n_workers)
+
+
+def _provenance_record(spec: SweepSpec, table: ResultTable, version: str,
+                       command: Sequence[str] | None, *, n_tasks: int, n_todo: int,
+                       scheduler: str | None, workers: int | None, retries: int,
+                       memory_limit: int | str | None) -> dict[str, Any]:
+    """``provenance.json`` as a run starts; its ``run`` entry is updated as it goes."""
     run: dict[str, Any] = {
         "started": _now(),
         "command": list(sys.argv if command is None else command),
@@ -134,54 +167,40 @@ def run_sweep(
         "workers": workers,
         "retries": retries,
         "memory_limit": memory_limit,
-        "tasks": len(tasks),
-        "skipped": len(tasks) - len(todo),
+        "tasks": n_tasks,
+        "skipped": n_tasks - n_todo,
         "ok": 0,
         "errors": 0,
         "status": "running",
     }
-    record = {"format": "gfopt-sweep-provenance", "version": 1, "sweep": spec.name, "kind": spec.kind, "spec_file": spec.source,
-              "spec": spec.as_dict(), "table": table.path.name, "run": run}
-    write_provenance(directory, record)
-    counts = {"ok": 0, "error": 0}
-    n_workers = 0
-    address = scheduler
-    status = "interrupted"
+    return {"format": "gfopt-sweep-provenance", "version": 1, "sweep": spec.name, "kind": spec.kind,
+            "spec_file": spec.source, "spec": spec.as_dict(), "table": table.path.name, "run": run}
+
+
+def _run_tasks(client, kind: str, todo: list, version: str, *, table: ResultTable,
+               counts: dict[str, int], flush_seconds: float, report: Progress) -> None:
+    """Submit `todo` to `client` and add each row to `table` as its task finishes.
+
+    The table is flushed at most every `flush_seconds`; `counts` (rows by
+    status) is updated row by row, so that an interrupted run still records
+    what it wrote.  The tasks left are cancelled on the way out.
+    """
+    futures = [
+        client.submit(run_task, task, version, key=f"gfopt-{kind}-{task.key}", pure=False)
+        for task in todo
+    ]
+    last = time.perf_counter()
     try:
-        report(0, len(todo))
-        if todo:
-            with connect(scheduler=scheduler, workers=workers, memory_limit=memory_limit,
-                         allowed_failures=retries, connect_timeout=connect_timeout) as client:
-                address = client.scheduler.address
-                n_workers = len(client.scheduler_info()["workers"])
-                run["scheduler"], run["workers"] = address, n_workers
-                futures = [
-                    client.submit(run_task, task, version, key=f"gfopt-{spec.kind}-{task.key}",
-                                  pure=False)
-                    for task in todo
-                ]
+        for n, (i, ok, value) in enumerate(_dask_outcomes(client, futures), 1):
+            row = value if ok else _failed_row(todo[i], value, version)
+            counts[row["status"]] += 1
+            table.add(row)
+            if time.perf_counter() - last >= flush_seconds:
+                table.flush()
                 last = time.perf_counter()
-                try:
-                    for n, (i, ok, value) in enumerate(_dask_outcomes(client, futures), 1):
-                        row = value if ok else _failed_row(todo[i], value, version)
-                        counts[row["status"]] += 1
-                        table.add(row)
-                        if time.perf_counter() - last >= flush_seconds:
-                            table.flush()
-                            last = time.perf_counter()
-                        report(n, len(todo))
-                finally:
-                    client.cancel(futures)
-        status = "complete"
+            report(n, len(todo))
     finally:
-        table.flush()
-        run.update(ok=counts["ok"], errors=counts["error"], status=status, finished=_now(),
-                   wall_seconds=round(time.perf_counter() - t0, 3))
-        write_provenance(directory, record)
-    return SweepReport(directory=directory, table=table.path, total=len(tasks),
-                       skipped=len(tasks) - len(todo), ok=counts["ok"], errors=counts["error"],
-                       wall_seconds=time.perf_counter() - t0, scheduler=address,
-                       workers=n_workers)
+        client.cancel(futures)
 
 
 def _failed_row(task, message: str, version: str) -> dict[str, Any]:

@@ -23,6 +23,7 @@ import itertools
 import json
 import re
 import tomllib
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -151,15 +152,7 @@ def load_spec(path: str | Path) -> SweepSpec:
 
 def parse_spec(text: str, *, source: str = "<spec>", base: str | Path = ".") -> SweepSpec:
     """Check the TOML spec `text` (see :func:`load_spec`); `base` is where relative paths start."""
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        match = re.search(r"\(at line (\d+), column \d+\)", str(exc))
-        # An unclosed construct is reported "at end of document": that is the last line.
-        line = match.group(1) if match else max(1, len(text.splitlines()))
-        message = re.sub(r"\s*\(at (line \d+, column \d+|end of document)\)", "", str(exc))
-        where = f"{source}, line {line}"
-        raise GfoptError(f"malformed TOML: {message or exc}", where=where) from None
+    data = _load_toml(text, source)
 
     def at(key: str, line_key: str | None = None) -> str:
         line = _line_of(text, line_key or key)
@@ -179,7 +172,32 @@ def parse_spec(text: str, *, source: str = "<spec>", base: str | Path = ".") -> 
         raise GfoptError(f"unknown task kind {kind_name!r} (known: {', '.join(KINDS)})",
                          where=at("task"))
     kind = KINDS[kind_name]
-    grid_in = data.get("grid")
+    grid = _check_grid(data.get("grid"), kind, source, at)
+    base = Path(base)
+    layouts, hashes = _read_files(grid, kind, base, at)
+    return SweepSpec(name=name, kind=kind_name, grid=grid, source=source, base=base,
+                     layouts=layouts, file_hashes=hashes)
+
+
+def _load_toml(text: str, source: str) -> dict[str, Any]:
+    """The TOML `text` as a dict; a syntax error names the line."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        match = re.search(r"\(at line (\d+), column \d+\)", str(exc))
+        # An unclosed construct is reported "at end of document": that is the last line.
+        line = match.group(1) if match else max(1, len(text.splitlines()))
+        message = re.sub(r"\s*\(at (line \d+, column \d+|end of document)\)", "", str(exc))
+        where = f"{source}, line {line}"
+        raise GfoptError(f"malformed TOML: {message or exc}", where=where) from None
+
+
+def _check_grid(grid_in: Any, kind: TaskKind, source: str,
+                at: Callable[..., str]) -> dict[str, list]:
+    """The checked ``[grid]`` table: each entry a non-empty list of distinct allowed values.
+
+    `at(key, line_key)` says where `key` is written (file and line).
+    """
     if grid_in is None:
         raise GfoptError("missing [grid] table", where=source)
     if not isinstance(grid_in, dict):
@@ -192,33 +210,43 @@ def parse_spec(text: str, *, source: str = "<spec>", base: str | Path = ".") -> 
         param = kind.parameter(key)
         if param is None:
             known = ", ".join(p.name for p in kind.parameters)
-            raise GfoptError(f"unknown parameter of task {kind_name!r} (known: {known})",
+            raise GfoptError(f"unknown parameter of task {kind.name!r} (known: {known})",
                              where=where)
-        if not isinstance(values, list):
-            raise GfoptError(f"must be a list of values, e.g. {key} = [{_example(param.type)}]",
-                             where=where)
-        if not values:
-            raise GfoptError("empty list: the grid gives no task", where=where)
-        allowed = param.allowed()
-        checked = []
-        for i, value in enumerate(values):
-            value = _coerce(value, param.type, f"{where}[{i}]")
-            if allowed is not None and value not in allowed:
-                raise GfoptError(f"unknown value {value!r} (expected one of {', '.join(allowed)})",
-                                 where=f"{where}[{i}]")
-            checked.append(value)
-        if len(set(checked)) != len(checked):
-            raise GfoptError("a value is listed twice (it would run the same task twice)",
-                             where=where)
-        grid[key] = checked
+        grid[key] = _check_values(values, param, key, where)
     for param in kind.parameters:
         if param.default is REQUIRED and param.name not in grid:
-            raise GfoptError(f"task {kind_name!r} needs grid.{param.name}", where=source)
+            raise GfoptError(f"task {kind.name!r} needs grid.{param.name}", where=source)
     try:
         kind.check(grid)
     except GfoptError as exc:
         raise exc.located(source) from None
-    base = Path(base)
+    return grid
+
+
+def _check_values(values: Any, param, key: str, where: str) -> list:
+    """One grid entry: a non-empty list of distinct values of `param`'s type and choices."""
+    if not isinstance(values, list):
+        raise GfoptError(f"must be a list of values, e.g. {key} = [{_example(param.type)}]",
+                         where=where)
+    if not values:
+        raise GfoptError("empty list: the grid gives no task", where=where)
+    allowed = param.allowed()
+    checked = []
+    for i, value in enumerate(values):
+        value = _coerce(value, param.type, f"{where}[{i}]")
+        if allowed is not None and value not in allowed:
+            raise GfoptError(f"unknown value {value!r} (expected one of {', '.join(allowed)})",
+                             where=f"{where}[{i}]")
+        checked.append(value)
+    if len(set(checked)) != len(checked):
+        raise GfoptError("a value is listed twice (it would run the same task twice)",
+                         where=where)
+    return checked
+
+
+def _read_files(grid: dict[str, list], kind: TaskKind, base: Path,
+                at: Callable[..., str]) -> tuple[dict[str, Any], dict[str, str]]:
+    """``(layouts, hashes)``: the layouts the grid names, read; the SHA-256 of its other files."""
     layouts: dict[str, Any] = {}
     hashes: dict[str, str] = {}
     for param in kind.parameters:
@@ -232,8 +260,7 @@ def parse_spec(text: str, *, source: str = "<spec>", base: str | Path = ".") -> 
                 except OSError as exc:
                     raise GfoptError(f"cannot read {value} ({exc.strerror or exc})",
                                      where=where) from None
-    return SweepSpec(name=name, kind=kind_name, grid=grid, source=source, base=base,
-                     layouts=layouts, file_hashes=hashes)
+    return layouts, hashes
 
 
 def _example(typ: type) -> str:
