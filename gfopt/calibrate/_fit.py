@@ -523,27 +523,13 @@ def calibrate(layout: Layout, recording: Recording, *, trim_s: float = 0.1, max_
 
 
 def _result(layout, problem, means, x, J, M, r, converged, steps) -> CalibrationFit:
-    F = J.T @ J
-    vals, vecs = np.linalg.eigh(F)
-    keep = vals > RANK_TOL * vals[-1]
-    cov_y = (vecs[:, keep] / vals[keep]) @ vecs[:, keep].T
-    chi2 = float(r @ r)
-    dof = int(len(r) - np.sum(keep))
-    inflate = max(1.0, chi2 / max(dof, 1))
-    # Reported parameters: everything but the nuisances (poses, spin axes, pbar).
+    """The fit at the solution `x` (:func:`_solve`'s returns: `J` the Jacobian of the
+    residuals `r` in the solver's parameters y, `M` the map y -> x)."""
+    cov_y, null, chi2, dof, inflate = _solver_covariance(J, r)
     b, s, tilt, dr, _, _, _ = problem.unpack(x)
-    names = [f"bias[{i}]" for i in layout.ids] + [f"scale_factor[{i}]" for i in layout.ids]
-    names += [f"tilt_{c}[{i}]" for i in layout.ids for c in "uv"]
-    rows = list(range(problem.slices["tilt"].stop))
-    values = list(b) + list(s) + list(np.asarray(tilt).ravel())
-    if problem.G:
-        names += [f"position_{c}[{g}]" for g in problem.group_names for c in "xyz"]
-        rows += list(range(problem.slices["dr"].start, problem.slices["dr"].stop))
-        group_r0 = np.array([layout.positions[np.flatnonzero(problem.group == g)[0]] for g in range(problem.G)])
-        values += list((group_r0 + np.asarray(dr)).ravel())
+    names, rows, values = _reported(layout, problem, b, s, tilt, dr)
     Mr = M[rows]
     cov = inflate * Mr @ cov_y @ Mr.T
-    null = vecs[:, ~keep]
     leak = np.abs(Mr @ null).max(axis=1) if null.shape[1] else np.zeros(len(rows))
     undetermined = leak > 1e-6 * np.maximum(np.linalg.norm(Mr, axis=1), 1e-300)
     std = np.sqrt(np.clip(np.diag(cov), 0, None))
@@ -551,27 +537,8 @@ def _result(layout, problem, means, x, J, M, r, converged, steps) -> Calibration
     missing = ()
     if not problem.G:
         missing = tuple(f"position_{c}[{g}]" for g in _groups(layout)[0] for c in "xyz")
-    theta = np.asarray(_normalise(problem.theta0 + tilt[:, :1] * problem.U + tilt[:, 1:] * problem.V))
-    positions = np.asarray(layout.positions, dtype=np.float64).copy()
-    if problem.G:
-        positions = positions + np.asarray(dr)[problem.group]
-        bad_groups = {nm.split("[")[1][:-1] for nm, u in zip(names, undetermined) if u and nm.startswith("position")}
-        for g, gname in enumerate(problem.group_names):
-            if gname in bad_groups:
-                positions[problem.group == g] = layout.positions[problem.group == g]
-    cal = Calibration(
-        layout_hash=layout.content_hash(),
-        layout_name=layout.name,
-        ids=tuple(layout.ids),
-        bias=np.asarray(b, dtype=np.float64),
-        scale_factor=np.asarray(s, dtype=np.float64),
-        directions=theta,
-        positions=positions,
-        positions_determined=bool(problem.G) and not any(
-            u for nm, u in zip(names, undetermined) if nm.startswith("position")),
-    )
     return CalibrationFit(
-        calibration=cal,
+        calibration=_calibration(layout, problem, b, s, tilt, dr, names, undetermined),
         names=tuple(names),
         estimate=np.array(values, dtype=np.float64),
         std=std,
@@ -587,6 +554,63 @@ def _result(layout, problem, means, x, J, M, r, converged, steps) -> Calibration
         layout=layout,
         group_names=tuple(_groups(layout)[0]),
         residual_rms=float(np.sqrt(np.mean(r**2))),
+    )
+
+
+def _solver_covariance(J, r) -> tuple[np.ndarray, np.ndarray, float, int, float]:
+    """``(covariance, null space, chi2, dof, inflation)`` of the solver's parameters y.
+
+    The covariance is the pseudo-inverse of the Fisher matrix ``J^T J`` on the
+    directions the data determine (eigenvalues above ``RANK_TOL`` of the
+    largest); the null space holds the others.  The inflation
+    ``max(1, chi2 / dof)`` widens it when the residuals are larger than the
+    noise estimate says.
+    """
+    F = J.T @ J
+    vals, vecs = np.linalg.eigh(F)
+    keep = vals > RANK_TOL * vals[-1]
+    cov_y = (vecs[:, keep] / vals[keep]) @ vecs[:, keep].T
+    chi2 = float(r @ r)
+    dof = int(len(r) - np.sum(keep))
+    inflate = max(1.0, chi2 / max(dof, 1))
+    return cov_y, vecs[:, ~keep], chi2, dof, inflate
+
+
+def _reported(layout, problem, b, s, tilt, dr) -> tuple[list[str], list[int], list]:
+    """``(names, rows of M, values)`` of the reported parameters: everything but the
+    nuisances (poses, spin axes, pbar); positions only when spins determine them."""
+    names = [f"bias[{i}]" for i in layout.ids] + [f"scale_factor[{i}]" for i in layout.ids]
+    names += [f"tilt_{c}[{i}]" for i in layout.ids for c in "uv"]
+    rows = list(range(problem.slices["tilt"].stop))
+    values = list(b) + list(s) + list(np.asarray(tilt).ravel())
+    if problem.G:
+        names += [f"position_{c}[{g}]" for g in problem.group_names for c in "xyz"]
+        rows += list(range(problem.slices["dr"].start, problem.slices["dr"].stop))
+        group_r0 = np.array([layout.positions[np.flatnonzero(problem.group == g)[0]] for g in range(problem.G)])
+        values += list((group_r0 + np.asarray(dr)).ravel())
+    return names, rows, values
+
+
+def _calibration(layout, problem, b, s, tilt, dr, names, undetermined) -> Calibration:
+    """The :class:`Calibration` to apply (a group with an undetermined position stays nominal)."""
+    theta = np.asarray(_normalise(problem.theta0 + tilt[:, :1] * problem.U + tilt[:, 1:] * problem.V))
+    positions = np.asarray(layout.positions, dtype=np.float64).copy()
+    if problem.G:
+        positions = positions + np.asarray(dr)[problem.group]
+        bad_groups = {nm.split("[")[1][:-1] for nm, u in zip(names, undetermined) if u and nm.startswith("position")}
+        for g, gname in enumerate(problem.group_names):
+            if gname in bad_groups:
+                positions[problem.group == g] = layout.positions[problem.group == g]
+    return Calibration(
+        layout_hash=layout.content_hash(),
+        layout_name=layout.name,
+        ids=tuple(layout.ids),
+        bias=np.asarray(b, dtype=np.float64),
+        scale_factor=np.asarray(s, dtype=np.float64),
+        directions=theta,
+        positions=positions,
+        positions_determined=bool(problem.G) and not any(
+            u for nm, u in zip(names, undetermined) if nm.startswith("position")),
     )
 
 

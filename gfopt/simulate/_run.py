@@ -149,17 +149,10 @@ def simulate(
     """
     _check_layout_in_metres(layout)
     check_scenario(scenario)
-    for name, value in [("seed", seed)] + ([] if unit_seed is None else [("unit_seed", unit_seed)]):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-            raise GfoptError(f"must be a non-negative integer, got {value!r}", where=name)
+    _check_seeds(seed, unit_seed)
     model = SensorModel.adxl345() if sensor_model is None else sensor_model
-    if duration is None and scenario == "calibration":
-        try:
-            duration = calibration_duration(**scenario_options)
-        except TypeError as exc:
-            raise GfoptError(f"bad option: {exc}", where="scenario calibration") from None
-    elif duration is None:
-        duration = DEFAULT_DURATION_S
+    if duration is None:
+        duration = _default_duration(scenario, scenario_options)
     t = sample_times(duration, rate_hz)
     if scenario in ("rotating-table", "calibration"):
         scenario_options.setdefault("seed", seed)
@@ -180,6 +173,23 @@ def simulate(
         true_directions=directions, bias=bias, scale_factor=scale, noise_std=noise_std,
         unit_seed=unit_seed,
     )  # fmt: skip
+
+
+def _check_seeds(seed, unit_seed) -> None:
+    """Refuse a seed (or unit seed, when given) that is not a non-negative integer."""
+    for name, value in [("seed", seed)] + ([] if unit_seed is None else [("unit_seed", unit_seed)]):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+            raise GfoptError(f"must be a non-negative integer, got {value!r}", where=name)
+
+
+def _default_duration(scenario: str, scenario_options: dict) -> float:
+    """The calibration scenario's whole schedule, or :data:`DEFAULT_DURATION_S`."""
+    if scenario != "calibration":
+        return DEFAULT_DURATION_S
+    try:
+        return calibration_duration(**scenario_options)
+    except TypeError as exc:
+        raise GfoptError(f"bad option: {exc}", where="scenario calibration") from None
 
 
 def _held(
