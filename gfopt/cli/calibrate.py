@@ -110,6 +110,8 @@ def _pm(value: float, std: float | None, factor: float, width: int = 10) -> str:
 
 def format_fit(fit, recording_name: str) -> str:
     """The human-readable report of a calibration fit."""
+    from gfopt import units
+
     record = fit.to_dict()
     f = record["fit"]
     lines = [
@@ -119,11 +121,11 @@ def format_fit(fit, recording_name: str) -> str:
         f"chi2/dof = {f['chi2']:.1f}/{f['dof']} = {f['reduced_chi2']:.3f}; "
         f"weighted residual rms {f['residual_rms']:.3f}",
         "noise estimated from the static poses (mg): "
-        + " ".join(f"{v / 9.80665e-3:.2f}" for v in f["noise_std_mps2"]),
+        + " ".join(f"{units.mps2_to_mg(v):.2f}" for v in f["noise_std_mps2"]),
         f"{'element':<8} {'bias (mg)':>22} {'scale factor (ppm)':>22} "
         f"{'tilt u (mrad)':>22} {'tilt v (mrad)':>22}",
     ]
-    mg, ppm, mrad = 1 / 9.80665e-3, 1e6, 1e3
+    mg, ppm, mrad = units.mps2_to_mg(1.0), 1e6, 1e3
     for e in record["elements"]:
         lines.append(
             f"{e['id']:<8} {_pm(e['bias_mps2'], e['bias_std'], mg)} "
