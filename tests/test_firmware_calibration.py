@@ -214,3 +214,24 @@ def test_cli_bad_calibration_writes_nothing(fitted, tmp_path, command, args, mes
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], proc.stderr
     assert not out.exists()
+
+
+def test_fil_runs_the_calibrated_unit(fitted):
+    """The host board built with the calibration matches Python's calibrated reference
+    on that unit's samples, and not the nominal one."""
+    from gfopt.fil import run_fil
+    from gfopt.fil.harness import Tolerance, compare, reference_estimates, reference_frames
+
+    layout_m, _, cal = fitted
+    report = run_fil(load("hm2017-proposed"), board="host", frames=FRAMES, edge_m=EDGE,
+                     calibration=cal)
+    assert report.passed, "\n".join(report.lines())
+    counts, _ = reference_frames(layout_m, "rotating-table", FRAMES, RATE, 0, cal)
+    nominal = reference_estimates(layout_m, counts, RATE)
+    assert not compare(report.stream.estimates, nominal, Tolerance())[2]
+
+
+def test_cli_fil_refuses_a_calibration_of_another_layout(fitted):
+    proc = run_cli("fil", "--layout", "hm2017-a3", "--frames", 10, "--calibration", fitted[1])
+    assert proc.returncode == 2
+    assert len(proc.stderr.strip().splitlines()) == 1 and "layout hash" in proc.stderr

@@ -71,21 +71,31 @@ def fil(
         "--window", help="Samples in flight (1-64; at most what the board keeps).")] = 32,
     timeout: Annotated[float, typer.Option(
         "--timeout", help="Seconds of silence after which the board counts as dead.")] = 3.0,
+    calibration: Annotated[Optional[Path], typer.Option(
+        "--calibration", help="Run one calibrated unit (a gfopt calibrate file): the board is "
+        "built with it and Python's reference uses it.")] = None,
 ) -> None:
     """Stream simulated frames through a board and compare its estimates with Python.
 
     Exits 0 when every error is within tolerance, 1 when not, 2 on an error.
     """
     from gfopt.catalogue import resolve
+    from gfopt.cli.core import read_unit_calibration
     from gfopt.fil import parse_faults, run_fil
+    from gfopt.simulate import DEFAULT_EDGE_M
 
     if board is not None and port is not None:
         raise GfoptError("give either --board or --port, not both", where="--port")
     faults = parse_faults(inject)
-    report = run_fil(resolve(layout), board=None if port else (board or BoardKind.host).value,
+    nominal = resolve(layout)
+    unit = None
+    if calibration is not None:  # on the cube run_fil puts the layout on
+        default = DEFAULT_EDGE_M if nominal.length_unit == "normalised" else None
+        unit = read_unit_calibration(calibration, nominal, default if edge is None else edge)
+    report = run_fil(nominal, board=None if port else (board or BoardKind.host).value,
                      port=port, baud=baud, scenario=scenario, frames=frames, rate_hz=rate,
                      edge_m=edge, faults=faults, seed=seed, window=window,
-                     dead_timeout_s=timeout)
+                     dead_timeout_s=timeout, calibration=unit)
     typer.echo("\n".join(report.lines()))
     if not report.passed:
         raise typer.Exit(1)

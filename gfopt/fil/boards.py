@@ -250,14 +250,14 @@ def _open_qemu(elf: Path, baud: int) -> Board:
 
 
 def open_board(kind: str | None, layout, *, edge_m: float | None, sample_rate_hz: float,
-               port: str | None = None, baud: int = 115200) -> Board:
+               port: str | None = None, baud: int = 115200, calibration=None) -> Board:
     """Start (or open) a board running `layout`'s firmware.
 
     Args:
         kind: ``host`` or ``qemu`` (the firmware is built, cached, and started
             here); ``None`` with `port` for a real board already flashed.
         layout: the layout the firmware is built for.
-        edge_m, sample_rate_hz: as for :func:`gfopt.firmware.build_firmware`.
+        edge_m, sample_rate_hz, calibration: as for :func:`gfopt.firmware.build_firmware`.
         port: serial device of a real board.
         baud: its baud rate.
     """
@@ -270,7 +270,8 @@ def open_board(kind: str | None, layout, *, edge_m: float | None, sample_rate_hz
     if kind not in BOARDS:
         raise GfoptError(f"unknown board {kind!r} (known: {', '.join(BOARDS)}, or --port DEV)",
                          where="--board")
-    built = build_firmware(layout, kind, edge_m=edge_m, sample_rate_hz=sample_rate_hz, baud=baud)
+    built = build_firmware(layout, kind, edge_m=edge_m, sample_rate_hz=sample_rate_hz, baud=baud,
+                           calibration=calibration)
     if kind == "qemu":
         return _open_qemu(built.program, baud)
     process, device, reader = _start([str(built.program)], "host board")

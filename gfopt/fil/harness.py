@@ -125,6 +125,7 @@ class FilReport:
     baud: int
     sample_bytes: int
     estimate_bytes: int
+    calibration: str | None = None  # the unit's calibration (its label), None: nominal
 
     @property
     def frames_per_s(self) -> float:
@@ -144,7 +145,8 @@ class FilReport:
             f"v{self.hello.version_max})",
             f"scenario {self.scenario}, {self.frames} frames at {self.hello.sample_rate_hz:g} Hz, "
             f"seed {self.seed}, faults {self.faults}",
-            "error vs Python reference (gfopt.simulate.estimate, recursive):",
+            "error vs Python reference (gfopt.simulate.estimate, recursive"
+            + ("" if self.calibration is None else f", {self.calibration} calibration") + "):",
         ]
         for q in QUANTITIES:
             e = self.errors[q]
@@ -501,21 +503,33 @@ def stream(link: _Link, counts: np.ndarray, *, window: int, retry_s: float,
                             dead_timeout_s=dead_timeout_s).run()
 
 
-def reference_frames(layout_m, scenario: str, frames: int, rate_hz: float, seed: int):
-    """(counts (T, N) int16, reference (T, 9)) from the simulator and its estimator."""
+def reference_frames(layout_m, scenario: str, frames: int, rate_hz: float, seed: int,
+                     calibration=None):
+    """(counts (T, N) int16, reference (T, 9)) from the simulator and its estimator.
+
+    With a `calibration`, the counts are those of the unit it describes (its
+    as-built geometry, bias and scale factor) and the reference is
+    ``estimate(..., calibration=calibration)``.
+    """
     from gfopt.simulate import SensorModel, simulate
 
     if frames < 2:
         raise GfoptError(f"need at least 2 frames, got {frames}", where="--frames")
     model = SensorModel.adxl345()
-    run = simulate(layout_m, scenario=scenario, duration=(frames - 1) / rate_hz,
+    unit = layout_m if calibration is None else calibration.as_built(layout_m)
+    run = simulate(unit, scenario=scenario, duration=(frames - 1) / rate_hz,
                    rate_hz=rate_hz, seed=seed, sensor_model=model)
-    counts = np.asarray(run.counts)[:frames]
+    counts = np.asarray(run.counts)
+    if calibration is not None:  # the unit's own bias and scale factor
+        _, counts = model.finish(run.exact, calibration.bias, calibration.scale_factor,
+                                 run.noise_std, model.hold_times(run.t)[1],
+                                 np.random.default_rng(seed))
+    counts = counts[:frames]
     if counts.shape[0] != frames:
         raise GfoptError(f"simulator gave {counts.shape[0]} samples, expected {frames}",
                          where="--frames")
     counts = counts.astype(np.int16)
-    return counts, reference_estimates(layout_m, counts, rate_hz)
+    return counts, reference_estimates(layout_m, counts, rate_hz, calibration=calibration)
 
 
 #: The board spans at most this many missing samples (GFOPT_APP_MAX_GAP in gfopt_app.h).
@@ -554,7 +568,7 @@ def missing_policy_counts(counts: np.ndarray, whole: np.ndarray) -> list[tuple[i
 
 
 def reference_estimates(layout_m, counts: np.ndarray, rate_hz: float,
-                        whole: np.ndarray | None = None) -> np.ndarray:
+                        whole: np.ndarray | None = None, calibration=None) -> np.ndarray:
     """(T, 9) reference estimates under the missing-sample policy (NaN where missing)."""
     from gfopt.simulate import SensorModel, estimate
 
@@ -563,7 +577,8 @@ def reference_estimates(layout_m, counts: np.ndarray, rate_hz: float,
     out = np.full((len(counts), 9), np.nan)
     w0 = np.zeros(3)
     for start, rows in missing_policy_counts(counts, whole):
-        ref = estimate(layout_m, rows * lsb, rate_hz, estimator="recursive", w0=w0)
+        ref = estimate(layout_m, rows * lsb, rate_hz, estimator="recursive", w0=w0,
+                       calibration=calibration)
         block = np.hstack([ref.wdot, ref.w, ref.p])
         out[start:start + len(rows)] = block
         w0 = block[-1, 3:6]
@@ -641,11 +656,11 @@ def _board_stats(link: _Link) -> Stats | None:
     return parse_stats(frame.payload)
 
 
-def _missing_chips(missing, counts: np.ndarray, layout_m, rate_hz: float):
+def _missing_chips(missing, counts: np.ndarray, layout_m, rate_hz: float, calibration):
     """(chip bitmaps with chip 0 not read where `missing`, reference under the missing policy)."""
     whole = ~np.asarray(missing, dtype=bool)
     chips = np.where(whole, 0xFF, 0xFE).astype(np.uint8)
-    return chips, reference_estimates(layout_m, counts, rate_hz, whole)
+    return chips, reference_estimates(layout_m, counts, rate_hz, whole, calibration)
 
 
 def run_fil(
@@ -664,6 +679,7 @@ def run_fil(
     tolerance: Tolerance | None = None,
     dead_timeout_s: float = 3.0,
     missing=None,
+    calibration=None,
 ) -> FilReport:
     """Run the firmware in the loop and compare it with the Python reference.
 
@@ -683,6 +699,10 @@ def run_fil(
         missing: optional (frames,) bools: samples sent with chip 0 marked
             not read, to check the board's missing-sample policy against
             :func:`reference_estimates`.
+        calibration: a :class:`gfopt.calibrate.Calibration` of one unit of
+            `layout` at this size: the board is built with it, the streamed
+            samples are that unit's (see :func:`reference_frames`) and the
+            reference is ``estimate(..., calibration=calibration)``.
 
     Raises:
         GfoptError: bad options, a board that cannot be started or opened,
@@ -697,13 +717,13 @@ def run_fil(
         edge_m = DEFAULT_EDGE_M
     layout_m = metric_layout(layout, edge_m)
     faults = faults or Faults()
-    counts, reference = reference_frames(layout_m, scenario, frames, rate_hz, seed)
+    counts, reference = reference_frames(layout_m, scenario, frames, rate_hz, seed, calibration)
     chips = None
     if missing is not None:
-        chips, reference = _missing_chips(missing, counts, layout_m, rate_hz)
+        chips, reference = _missing_chips(missing, counts, layout_m, rate_hz, calibration)
     injector = Injector(faults, seed) if faults.any else None
     with open_board(board if port is None else None, layout, edge_m=edge_m,
-                    sample_rate_hz=rate_hz, port=port, baud=baud) as dev:
+                    sample_rate_hz=rate_hz, port=port, baud=baud, calibration=calibration) as dev:
         link = _Link(dev, None)
         hello, rtt = _connect(link, layout, layout_m, rate_hz)
         window = min(window, hello.window)
@@ -719,4 +739,5 @@ def run_fil(
         scenario=scenario, frames=frames, seed=seed, faults=faults, hello=hello,
         errors=errors, limits=limits, passed=passed, stream=result, board_stats=board_stats,
         rtt_s=rtt, injected=dict(injector.counts) if injector else {}, baud=baud,
-        sample_bytes=sample_bytes, estimate_bytes=estimate_bytes)
+        sample_bytes=sample_bytes, estimate_bytes=estimate_bytes,
+        calibration=None if calibration is None else calibration.label)
