@@ -322,7 +322,7 @@ def _calibration_text(calibration: Calibration) -> tuple[str, str]:
     if command:
         text += f", from `{command}`"
     digest = hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
-    return text.replace("*/", "* /"), digest
+    return " ".join(text.split()).replace("*/", "* /"), digest  # one line, inside a comment
 
 
 def _calibration_block(calibration: Calibration, bias: np.ndarray, k: np.ndarray) -> str:
