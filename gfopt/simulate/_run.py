@@ -11,13 +11,14 @@ import numpy as np
 from gfopt.errors import GfoptError
 from gfopt.geometry import specific_force
 from gfopt.layout import Layout
+from gfopt.simulate import _HOMES
 from gfopt.simulate._estimate import Estimate, _check_layout_in_metres
 from gfopt.simulate._sensor import SensorModel
 from gfopt.simulate._options import check_positive, check_scenario
 from gfopt.simulate._truth import Trajectory, calibration_duration, make_trajectory
 from gfopt.units import metres_per
 
-__all__ = ["DEFAULT_DURATION_S", "DEFAULT_EDGE_M", "Run", "error_summary", "layout_in_metres", "sample_times", "simulate"]
+__all__ = list(_HOMES[__name__])
 
 #: Physical cube edge (m) used when a normalised catalogue layout is simulated
 #: and no edge is given: 5 cm, the size of a small machined block.
@@ -148,17 +149,10 @@ def simulate(
     """
     _check_layout_in_metres(layout)
     check_scenario(scenario)
-    for name, value in [("seed", seed)] + ([] if unit_seed is None else [("unit_seed", unit_seed)]):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-            raise GfoptError(f"must be a non-negative integer, got {value!r}", where=name)
+    _check_seeds(seed, unit_seed)
     model = SensorModel.adxl345() if sensor_model is None else sensor_model
-    if duration is None and scenario == "calibration":
-        try:
-            duration = calibration_duration(**scenario_options)
-        except TypeError as exc:
-            raise GfoptError(f"bad option: {exc}", where="scenario calibration") from None
-    elif duration is None:
-        duration = DEFAULT_DURATION_S
+    if duration is None:
+        duration = _default_duration(scenario, scenario_options)
     t = sample_times(duration, rate_hz)
     if scenario in ("rotating-table", "calibration"):
         scenario_options.setdefault("seed", seed)
@@ -179,6 +173,23 @@ def simulate(
         true_directions=directions, bias=bias, scale_factor=scale, noise_std=noise_std,
         unit_seed=unit_seed,
     )  # fmt: skip
+
+
+def _check_seeds(seed, unit_seed) -> None:
+    """Refuse a seed (or unit seed, when given) that is not a non-negative integer."""
+    for name, value in [("seed", seed)] + ([] if unit_seed is None else [("unit_seed", unit_seed)]):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+            raise GfoptError(f"must be a non-negative integer, got {value!r}", where=name)
+
+
+def _default_duration(scenario: str, scenario_options: dict) -> float:
+    """The calibration scenario's whole schedule, or :data:`DEFAULT_DURATION_S`."""
+    if scenario != "calibration":
+        return DEFAULT_DURATION_S
+    try:
+        return calibration_duration(**scenario_options)
+    except TypeError as exc:
+        raise GfoptError(f"bad option: {exc}", where="scenario calibration") from None
 
 
 def _held(

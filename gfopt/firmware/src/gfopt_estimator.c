@@ -4,6 +4,9 @@
 #include <stddef.h>
 
 static void index_estimator(gfopt_estimator_t *est, const gfopt_config_t *cfg);
+#ifdef GFOPT_CALIBRATED
+static int fold_calibration(gfopt_estimator_t *est, const gfopt_config_t *cfg);
+#endif
 static void index_terms(gfopt_terms_t *set, const gfopt_config_t *cfg, int first,
                         const gfopt_scale_t *scale);
 static gfopt_scale_t reciprocal_scale(float rate, uint32_t d);
@@ -67,6 +70,14 @@ int gfopt_estimator_init(gfopt_estimator_t *est, const gfopt_config_t *config, c
         config->counts_frac_bits > 62) {
         return -1;
     }
+#ifdef GFOPT_CALIBRATED
+    if (config->bias_mps2 == NULL || config->scale_correction == NULL ||
+        config->bias_counts_frac_bits > 30 ||
+        (config->estimator_counts_q != NULL &&
+         (config->bias_counts_q == NULL || config->scale_correction_q == NULL))) {
+        return -1;
+    }
+#endif
     est->config = config;
     est->h = 1.0f / config->sample_rate_hz;
     est->half_h = 0.5f * est->h;
@@ -77,6 +88,11 @@ int gfopt_estimator_init(gfopt_estimator_t *est, const gfopt_config_t *config, c
     }
     index_coupling(est, config->centripetal);
     index_estimator(est, config);
+#ifdef GFOPT_CALIBRATED
+    if (fold_calibration(est, config) != 0) {
+        return -1;
+    }
+#endif
     est->fixed = 0;
     if (config->estimator_counts_q != NULL && config->centripetal_q != NULL) {
         if (config->rate_frac_bits < 1 || config->rate_frac_bits > 30 ||
@@ -99,6 +115,11 @@ int gfopt_estimator_init(gfopt_estimator_t *est, const gfopt_config_t *config, c
         if (est->c_w.shift > 31 || est->c_p.shift > 31 || est->ch_w.shift > 31) {
             return -1; /* |C| >= 2^30 */
         }
+#ifdef GFOPT_CALIBRATED
+        est->c_w.dense = est->c_w.count[0] + est->c_w.count[1] + est->c_w.count[2] == 18;
+        est->c_p.dense = est->c_p.count[0] + est->c_p.count[1] + est->c_p.count[2] == 18;
+        est->ch_w.dense = est->ch_w.count[0] + est->ch_w.count[1] + est->ch_w.count[2] == 18;
+#endif
     }
     gfopt_estimator_reset(est, w0);
     return 0;
@@ -187,6 +208,14 @@ void gfopt_estimator_update(gfopt_estimator_t *est, const float *readings, gfopt
     float u[6];
     int r;
     uint16_t i;
+#ifdef GFOPT_CALIBRATED
+    float corrected[GFOPT_MAX_SENSORS];
+    const float *bias = est->config->bias_mps2, *k = est->config->scale_correction;
+    for (i = 0; i < n; ++i) {
+        corrected[i] = (readings[i] - bias[i]) * k[i];
+    }
+    readings = corrected;
+#endif
     for (r = 0; r < 6; ++r) {
         const float *row = S + (size_t)r * n;
         float acc = 0.0f;
@@ -309,6 +338,35 @@ static void index_estimator(gfopt_estimator_t *est, const gfopt_config_t *cfg)
     }
 }
 
+#ifdef GFOPT_CALIBRATED
+/* s_coef becomes S diag(k): each entry times k_i of its column, rounded; and
+ * s_offset[r] = sum over row r of s_coef b_i (b_i in Q(bias_counts_frac_bits),
+ * each product rounded to the Q of s_coef; |s_coef b_i| < 2^62). Returns -1 if
+ * an entry leaves int32 (the generator's Q for S leaves room for k < 2). */
+static int fold_calibration(gfopt_estimator_t *est, const gfopt_config_t *cfg)
+{
+    const unsigned fb = cfg->bias_counts_frac_bits;
+    uint16_t j = 0, e;
+    int r;
+    for (r = 0; r < 6; ++r) {
+        int64_t offset = 0;
+        for (e = 0; e < est->s_count[r]; ++e, ++j) {
+            const uint8_t i = est->s_col[j];
+            const int64_t coef = asr64((int64_t)est->s_coef[j] * cfg->scale_correction_q[i],
+                                       GFOPT_SCALE_CORRECTION_FRAC_BITS);
+            if (coef > 0x7FFFFFFF || coef < -0x7FFFFFFF) {
+                return -1;
+            }
+            est->s_coef[j] = (int32_t)coef;
+            offset += asr64(coef * cfg->bias_counts_q[i], fb);
+        }
+        est->s_offset[r] = offset;
+    }
+    est->s_dense = j == 6u * cfg->n_sensors;
+    return 0;
+}
+#endif
+
 static const uint8_t pair_a[6] = {0, 1, 2, 0, 0, 1};
 static const uint8_t pair_b[6] = {0, 1, 2, 1, 2, 2};
 
@@ -360,16 +418,69 @@ static void index_terms(gfopt_terms_t *set, const gfopt_config_t *cfg, int first
     set->rest = (uint8_t)(set->shift >= 0 ? 31 - set->by : 32 - set->by);
 }
 
+/* out = base - acc 2^shift of a set's row, for |shift| < 32 (see index_terms),
+ * in 32-bit halves (lo, hi: uint32_t scratch); acc started at the rounding
+ * constant of the shift. A macro, so that the sparse and the dense sums below
+ * share it and the sparse one compiles as it did before the dense one existed. */
+#define GFOPT_ROW_OUT(out, base, acc, set, by, rest, lo, hi)                 \
+    do {                                                                     \
+        lo = (uint32_t)(acc);                                                \
+        hi = (uint32_t)((uint64_t)(acc) >> 32);                              \
+        if ((set)->shift >= 0) { /* rest = 31 - by */                        \
+            hi = (hi << (by)) | ((lo >> 1) >> (rest));                       \
+            lo <<= (by);                                                     \
+        } else { /* rest = 32 - by */                                        \
+            lo = (lo >> (by)) | (hi << (rest));                              \
+            hi = (uint32_t)((int32_t)hi >> (by));                            \
+        }                                                                    \
+        (out) = (base) - (int64_t)(((uint64_t)hi << 32) | lo);               \
+    } while (0)
+
+#ifdef GFOPT_CALIBRATED
+/* One term hi32(coef w_a) w_b (see centripetal_fixed). */
+GFOPT_INLINE int64_t term(int32_t coef, int32_t wa, int32_t wb)
+{
+    return (int64_t)(int32_t)(((int64_t)coef * wa) >> 32) * wb;
+}
+
+/* centripetal_fixed (below) for a set with all 18 terms (a unit as built has every
+ * entry of C nonzero): the same sums in the same order (index_terms stores
+ * q_0..q_5 row by row), with w in registers and no index loads. */
+static void centripetal_dense(const gfopt_terms_t *set, const int64_t base[3],
+                              const int32_t w[3], int64_t out[3])
+{
+    const gfopt_term_t *t = set->term;
+    const int32_t w0 = w[0], w1 = w[1], w2 = w[2];
+    const unsigned by = set->by, rest = set->rest;
+    int r;
+    for (r = 0; r < 3; ++r, t += 6) {
+        int64_t acc = set->round;
+        uint32_t lo, hi;
+        acc += term(t[0].coef, w0, w0);
+        acc += term(t[1].coef, w1, w1);
+        acc += term(t[2].coef, w2, w2);
+        acc += term(t[3].coef, w0, w1);
+        acc += term(t[4].coef, w0, w2);
+        acc += term(t[5].coef, w1, w2);
+        GFOPT_ROW_OUT(out[r], base[r], acc, set, by, rest, lo, hi);
+    }
+}
+#endif
+
 /* out[r] = base[r] - sum of the row's terms, Q(2W), for w in Q(W): each term
- * is the high word of coef w_a (C w_a in Q(W), scaled) times w_b. The sum
- * starts at the rounding constant of its shift (|shift| < 32, see
- * index_terms), which is done in 32-bit halves. */
+ * is the high word of coef w_a (C w_a in Q(W), scaled) times w_b. */
 static void centripetal_fixed(const gfopt_terms_t *set, const int64_t base[3],
                               const int32_t w[3], int64_t out[3])
 {
     const gfopt_term_t *t = set->term;
     const unsigned by = set->by, rest = set->rest;
     int r;
+#ifdef GFOPT_CALIBRATED
+    if (set->dense) {
+        centripetal_dense(set, base, w, out);
+        return;
+    }
+#endif
     for (r = 0; r < 3; ++r) {
         const gfopt_term_t *end = t + set->count[r];
         int64_t acc = set->round;
@@ -378,16 +489,7 @@ static void centripetal_fixed(const gfopt_terms_t *set, const int64_t base[3],
             const int32_t cw = (int32_t)(((int64_t)t->coef * w[t->a]) >> 32);
             acc += (int64_t)cw * w[t->b];
         }
-        lo = (uint32_t)acc;
-        hi = (uint32_t)((uint64_t)acc >> 32);
-        if (set->shift >= 0) { /* rest = 31 - by */
-            hi = (hi << by) | ((lo >> 1) >> rest);
-            lo <<= by;
-        } else { /* rest = 32 - by */
-            lo = (lo >> by) | (hi << rest);
-            hi = (uint32_t)((int32_t)hi >> by);
-        }
-        out[r] = base[r] - (int64_t)(((uint64_t)hi << 32) | lo);
+        GFOPT_ROW_OUT(out[r], base[r], acc, set, by, rest, lo, hi);
     }
 }
 
@@ -549,17 +651,54 @@ static void advance_fixed(gfopt_estimator_t *est, const int64_t u[6], gfopt_outp
     }
 }
 
+#ifdef GFOPT_CALIBRATED
+/* counts_products (below) for an S with every entry nonzero (a unit as built): the
+ * coefficients are s_coef row by row, the columns in order. */
+static void dense_products(const gfopt_estimator_t *est, const int16_t *counts, int64_t start,
+                           int64_t acc[6])
+{
+    const int32_t *coef = est->s_coef;
+    const int16_t *end = counts + est->config->n_sensors;
+    int r;
+    for (r = 0; r < 6; ++r) {
+        const int16_t *c = counts;
+        int64_t sum = start - est->s_offset[r];
+        for (; c + 3 < end; c += 4, coef += 4) {
+            sum += (int64_t)coef[0] * c[0];
+            sum += (int64_t)coef[1] * c[1];
+            sum += (int64_t)coef[2] * c[2];
+            sum += (int64_t)coef[3] * c[3];
+        }
+        for (; c != end; ++c) {
+            sum += (int64_t)*coef++ * *c;
+        }
+        acc[r] = sum;
+    }
+}
+#endif
+
 /* S a from raw counts: exact integer dot products over the nonzero entries
- * (|coef| < 2^31, |count| < 2^15, N <= 64 fit in 64 bits). */
+ * (|coef| < 2^31, |count| < 2^15, N <= 64 fit in 64 bits); calibrated, each
+ * row starts less its offset (S diag k) b, so the sum is S diag(k) (c - b). */
 static void counts_products(const gfopt_estimator_t *est, const int16_t *counts, int64_t start,
                             int64_t acc[6])
 {
     const int32_t *coef = est->s_coef;
     const uint8_t *col = est->s_col;
     int r;
+#ifdef GFOPT_CALIBRATED
+    if (est->s_dense) {
+        dense_products(est, counts, start, acc);
+        return;
+    }
+#endif
     for (r = 0; r < 6; ++r) {
         const uint8_t *end = col + est->s_count[r];
+#ifdef GFOPT_CALIBRATED
+        int64_t sum = start - est->s_offset[r];
+#else
         int64_t sum = start;
+#endif
         while (col != end) {
             sum += (int64_t)*coef++ * counts[*col++];
         }
