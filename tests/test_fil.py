@@ -194,13 +194,12 @@ def test_hello_negotiates_the_version_and_reset_refuses_missing_sensors():
             return parse_hello(frame.payload)
 
         ok = hello(hello_payload(1, 9))
-        assert (ok.version, ok.version_min, ok.version_max) == (3, 2, 3)
+        assert (ok.version, ok.version_min, ok.version_max) == (3, 3, 3)
         assert ok.n_chips == 0 and ok.chips_present == 0 and ok.reset_text() == "power-on"
-        assert hello(hello_payload(2, 2)).version == 2  # a version-2 host gets version 2
         # A version-1 host (hello without payload) or one that speaks only
         # versions the board does not: byte 0 names the board's own version.
         assert hello(b"").version == 3 and hello(hello_payload(4, 5)).version == 3
-        assert hello(hello_payload(1, 1)).version == 3
+        assert hello(hello_payload(1, 1)).version == 3 and hello(hello_payload(2, 2)).version == 3
         # No sensors on this board: sensor mode is refused and FIL mode kept.
         assert reset(link, MODE_SENSORS) == 1
         assert hello(hello_payload()).mode == MODE_FIL

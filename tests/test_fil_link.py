@@ -11,7 +11,7 @@ from gfopt.catalogue import load
 from gfopt.fil import open_board
 from gfopt.fil.harness import _Link, handshake, reset, stream
 from gfopt.fil.protocol import (MODE_FIL, MSG, SACK_REQUEST, FrameDecoder, encode_frame,
-                                estimate_request_payload, parse_sack)
+                                estimate_request_payload, parse_sack, sample_payload)
 
 pytestmark = pytest.mark.requires("gcc")
 
@@ -20,28 +20,38 @@ def _board():
     return open_board("host", load("hm2017-proposed"), edge_m=0.05, sample_rate_hz=100.0)
 
 
-def _sacks_answering(link: _Link, rid: int, wait_s: float = 1.0) -> list:
-    sacks, deadline = [], time.monotonic() + wait_s
-    while time.monotonic() < deadline:
+def _answers(link: _Link, rid: int, wait_s: float = 1.0) -> tuple[list[int], list]:
+    """(seqs of the ESTIMATEs, the SACKs answering request `rid`) until two SACKs came."""
+    estimates, sacks, deadline = [], [], time.monotonic() + wait_s
+    while len(sacks) < 2 and time.monotonic() < deadline:
         for frame in link.receive(0.05):
             sack = parse_sack(frame.payload, frame.seq) if frame.type == MSG.SACK else None
             if sack is not None and sack.kind == SACK_REQUEST and sack.trigger == rid:
                 sacks.append(sack)
-    return sacks
+            elif frame.type == MSG.ESTIMATE:
+                estimates.append(frame.seq)
+    return estimates, sacks
 
 
 def test_board_answers_a_probe_and_a_request_with_two_sacks():
-    """Version 3: an empty EST_REQ is a probe; every EST_REQ gets its SACK twice,
-    so that the host, blocked on the answer, loses it only when both are lost."""
+    """Version 3: an empty EST_REQ is a probe; an EST_REQ resends exactly the
+    estimates it names; every EST_REQ gets its SACK twice, so that the host,
+    blocked on the answer, loses it only when both are lost."""
     with _board() as dev:
         link = _Link(dev, None)
         handshake(link, probes=0)
         reset(link, MODE_FIL, seq=0)
         link.send(encode_frame(MSG.EST_REQ, 7))
-        probe = _sacks_answering(link, 7)
-        assert len(probe) == 2 and all(s.next_seq == 0 and s.held == 0 for s in probe)
-        link.send(encode_frame(MSG.EST_REQ, 8, estimate_request_payload(0, 0xFFFFFFFF)))
-        assert len(_sacks_answering(link, 8)) == 2
+        estimates, probe = _answers(link, 7)
+        assert not estimates and len(probe) == 2
+        assert all(s.next_seq == 0 and s.held == 0 for s in probe)
+        for k in range(60):
+            link.send(encode_frame(MSG.SAMPLE, k, sample_payload(np.zeros(12))))
+        assert len(_answers(link, -1, wait_s=0.5)[0]) == 60
+        # Estimates 2, 5 and 34 (bits 2 and 31 after 2), none of the others.
+        link.send(encode_frame(MSG.EST_REQ, 8, estimate_request_payload(2, 1 << 2 | 1 << 31)))
+        estimates, sacks = _answers(link, 8)
+        assert estimates == [2, 5, 34] and len(sacks) == 2 and sacks[0].next_seq == 60
 
 
 class _DropCopies:

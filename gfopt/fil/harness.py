@@ -532,11 +532,11 @@ class _SelectiveRepeat:
         if first is None:
             tick = self.link.send(encode_frame(MSG.EST_REQ, rid))
         else:
-            skip = 0xFFFFFFFF
+            bits = 0
             for j in also:
-                skip &= ~(1 << (j - first - 1))
+                bits |= 1 << (j - first - 1)
             tick = self.link.send(encode_frame(MSG.EST_REQ, rid,
-                                               estimate_request_payload(first, skip)))
+                                               estimate_request_payload(first, bits)))
             for j in (first, *also):
                 self.asked[j] = tick
             self.lost.difference_update((first, *also))

@@ -240,9 +240,9 @@ def sample_payload(counts: np.ndarray, chips: int = 0xFF) -> bytes:
     return bytes([chips & 0xFF]) + np.asarray(counts, dtype="<i2").tobytes()
 
 
-def estimate_request_payload(first: int, held: int) -> bytes:
-    """EST_REQ: `first` is an estimate the host lacks; bit i of `held`: it has first + 1 + i."""
-    return struct.pack("<HI", first & 0xFFFF, held & 0xFFFFFFFF)
+def estimate_request_payload(first: int, also: int) -> bytes:
+    """EST_REQ: the host lacks estimate `first`, and `first + 1 + i` for each bit i of `also`."""
+    return struct.pack("<HI", first & 0xFFFF, also & 0xFFFFFFFF)
 
 
 def parse_hello(payload: bytes) -> Hello | None:

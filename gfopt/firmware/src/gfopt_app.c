@@ -227,29 +227,30 @@ static void on_sample(gfopt_app_t *app, const gfopt_frame_t *f)
     }
 }
 
-/* EST_REQ: first u16 (an estimate the host lacks), held u32 (bit i: the host
- * has estimate first + 1 + i). Resend the rest that the board has processed.
- * An empty EST_REQ (version 3) is a probe: the SACK alone answers it. */
+/* EST_REQ (version 3): first u16, also u32: resend estimate `first` and
+ * `first + 1 + i` for each bit i of `also`, those the ring still holds of the
+ * samples processed; nothing else. An empty EST_REQ is a probe: the SACKs
+ * alone answer it. */
 static void on_estimate_request(gfopt_app_t *app, const gfopt_frame_t *f)
 {
-    uint16_t first, seq;
-    uint32_t held;
+    uint32_t also;
+    uint16_t seq;
+    unsigned off;
     if (f->payload_len != 6u && f->payload_len != 0u) {
         app->stats.good--;
         app->stats.bad++;
         return;
     }
-    first = f->payload_len ? gfopt_get_u16(f->payload) : app->next_seq;
-    held = f->payload_len ? gfopt_get_u32(f->payload + 2) : 0u;
-    for (seq = first; (uint16_t)(app->next_seq - seq) != 0u &&
-                      (uint16_t)(app->next_seq - seq) <= GFOPT_APP_RING;
-         ++seq) {
-        const uint16_t off = (uint16_t)(seq - first);
+    seq = f->payload_len ? gfopt_get_u16(f->payload) : app->next_seq;
+    also = f->payload_len ? gfopt_get_u32(f->payload + 2) : 0u;
+    for (off = 0; off <= 32u; ++off, ++seq) {
         const unsigned slot = seq & (GFOPT_APP_RING - 1u);
-        if (off >= 1u && off <= 32u && (held >> (off - 1u)) & 1u) {
+        const uint16_t behind = (uint16_t)(app->next_seq - seq);
+        if (off > 0u && !((also >> (off - 1u)) & 1u)) {
             continue;
         }
-        if (app->ring_valid[slot] && app->ring_seq[slot] == seq) {
+        if (behind != 0u && behind <= GFOPT_APP_RING && app->ring_valid[slot] &&
+            app->ring_seq[slot] == seq) {
             app->stats.resent++;
             send_estimate(seq, app->ring_flags[slot], &app->ring[slot]);
         }

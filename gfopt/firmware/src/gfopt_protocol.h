@@ -14,16 +14,16 @@
 
 /* The versions this firmware speaks (the hello negotiates one of them). */
 #define GFOPT_PROTOCOL_VERSION 3u
-#define GFOPT_PROTOCOL_VERSION_MIN 2u
+#define GFOPT_PROTOCOL_VERSION_MIN 3u
 
 /* Host -> board */
 #define GFOPT_MSG_HELLO 0x01u     /* payload: lowest u8, highest u8 version the host speaks */
 #define GFOPT_MSG_SAMPLE 0x02u    /* chips u8 (bit k: chip k read) | N x int16 raw counts */
 #define GFOPT_MSG_RESET 0x03u     /* mode u8 (optional); next expected sample seq := seq */
 #define GFOPT_MSG_STATS_REQ 0x04u /* payload: none */
-#define GFOPT_MSG_EST_REQ 0x05u   /* seq = request id; first u16, held u32: estimates the host
-                                     lacks are resent, then a SACK answers, twice; empty
-                                     (version 3): a probe, the SACKs alone answer */
+#define GFOPT_MSG_EST_REQ 0x05u   /* seq = request id; first u16, also u32: estimate first and
+                                     first + 1 + i for each bit i are resent, then a SACK
+                                     answers, twice; empty: a probe, the SACKs alone answer */
 /* Test builds only (GFOPT_TEST_HOOKS): the board faults on purpose. */
 #define GFOPT_MSG_TEST_FAULT 0x7Fu
 /* Board -> host */
