@@ -344,6 +344,21 @@ def _calibration_block(calibration: Calibration, bias: np.ndarray, k: np.ndarray
     )
 
 
+def _check_rate(sample_rate_hz) -> None:
+    if (not isinstance(sample_rate_hz, (int, float)) or not math.isfinite(sample_rate_hz)
+            or sample_rate_hz <= 0):
+        raise GfoptError(f"sample rate must be a positive number of hertz, got {sample_rate_hz}",
+                         where="--rate")
+
+
+def _chip_map_rows(layout: Layout, channels: list[ChipChannel]) -> str:
+    """The rows of ``gfopt_chip_map``: (chip, axis, sign) per sensor, with a comment."""
+    return "\n".join(
+        f"    {{{ch.chip}u, {ch.axis}u, {ch.sign:+d}}}, /* {sensor} = "
+        f"{'+' if ch.sign > 0 else '-'}chip {ch.chip} {_AXES[ch.axis]} */"
+        for sensor, ch in zip(layout.ids, channels))
+
+
 def render_c_header(
     layout: Layout,
     *,
@@ -382,10 +397,7 @@ def render_c_header(
     """
     import gfopt
 
-    if (not isinstance(sample_rate_hz, (int, float)) or not math.isfinite(sample_rate_hz)
-            or sample_rate_hz <= 0):
-        raise GfoptError(f"sample rate must be a positive number of hertz, got {sample_rate_hz}",
-                         where="--rate")
+    _check_rate(sample_rate_hz)
     metric = metric_layout(layout, edge_m)
     geometry, k, calibration_block = metric, None, ""
     if calibration is not None:
@@ -394,10 +406,6 @@ def render_c_header(
         calibration_block = _calibration_block(calibration, bias, k)
     S, C = layout_coefficients(geometry)
     channels = chip_channels(layout, chip_map)
-    chip_lines = "\n".join(
-        f"    {{{ch.chip}u, {ch.axis}u, {ch.sign:+d}}}, /* {sensor} = "
-        f"{'+' if ch.sign > 0 else '-'}chip {ch.chip} {_AXES[ch.axis]} */"
-        for sensor, ch in zip(layout.ids, channels))
     geometry_hash = metric.content_hash()
     return _template("gfopt_layout.h.in").substitute(
         version=gfopt.__version__,
@@ -416,7 +424,7 @@ def render_c_header(
         sensor_ids=", ".join(f'"{sid}"' for sid in layout.ids),
         estimator_rows=_rows(S, _float_literal),
         centripetal_rows=_rows(C, _float_literal),
-        chip_map_rows=chip_lines,
+        chip_map_rows=_chip_map_rows(layout, channels),
         fixed_point=_fixed_point_block(geometry, S, C, sample_rate_hz, k) if fixed_point else "",
         calibration=calibration_block,
     )
