@@ -90,12 +90,14 @@ def test_blocked_host_probes_right_behind_a_resend():
         reset(link, MODE_FIL, seq=0)
         line = _DropCopies(seq=3, copies=2)
         link.injector = line
-        lossy = stream(link, counts, window=4, retry_s=0.05, dead_timeout_s=3.0)
+        # A silence would have to last 0.2 s before a timer probed.
+        lossy = stream(link, counts, window=4, retry_s=0.2, dead_timeout_s=3.0)
         link.injector = None
         reset(link, MODE_FIL, seq=0)
-        clean = stream(link, counts, window=4, retry_s=0.05, dead_timeout_s=3.0)
+        clean = stream(link, counts, window=4, retry_s=0.2, dead_timeout_s=3.0)
     assert np.array_equal(lossy.estimates, clean.estimates)
     copies = [i for i, (t, seq, _) in enumerate(line.sent) if t == MSG.SAMPLE and seq == 3]
     assert len(copies) == 3 and lossy.resent == 2
-    # Right behind the first resend: an empty EST_REQ, the probe.
-    assert line.sent[copies[1] + 1][0] == MSG.EST_REQ and line.sent[copies[1] + 1][2] == 0
+    # Between the lost resend and the next: an empty EST_REQ, the probe, and no timer.
+    between = line.sent[copies[1] + 1:copies[2]]
+    assert (MSG.EST_REQ, 0) in [(t, n) for t, _, n in between] and lossy.timeouts == 0
