@@ -100,6 +100,7 @@ class Injector:
         self.counts = {"dropped": 0, "flipped": 0, "bursts": 0, "stalls": 0}
         self._flips = _ByteEvents(self.rng, faults.flip)
         self._drops = _ByteEvents(self.rng, faults.drop)
+        self._bits: list[int] = []  # which bit each flip inverts, drawn in batches
 
     def _mangle(self, data: bytes) -> bytes:
         flips, drops = self._flips.hits(len(data)), self._drops.hits(len(data))
@@ -107,7 +108,9 @@ class Injector:
             return data
         buf = bytearray(data)
         for i in flips:
-            buf[i] ^= 1 << int(self.rng.integers(0, 8))
+            if not self._bits:
+                self._bits = (1 << self.rng.integers(0, 8, _ByteEvents._BATCH)).tolist()
+            buf[i] ^= self._bits.pop()
         for i in reversed(drops):
             del buf[i]
         self.counts["flipped"] += len(flips)
