@@ -73,6 +73,17 @@ def exported_dir() -> Path | None:
     return base / "exported" if base is not None else None
 
 
+def _versions_digest(h, dists) -> None:
+    """Feed ``name=version`` of each installed distribution in `dists` (the name alone if absent) into `h`."""
+    import importlib.metadata
+
+    for dist in dists:
+        try:
+            h.update(f"{dist}={importlib.metadata.version(dist)}".encode())
+        except importlib.metadata.PackageNotFoundError:
+            h.update(dist.encode())
+
+
 def _array_digest(h, value) -> None:
     """Feed `value` (arrays, numbers, strings, nested tuples) into hash `h`, unambiguously."""
     import numpy as np
@@ -100,7 +111,6 @@ def cached_arrays(name: str, key, compute, *, versions: tuple[str, ...] = ()):
     entry that cannot be read, this is just ``compute()``.  Returns
     ``(arrays, from_cache)``.
     """
-    import importlib.metadata
     import io
 
     import numpy as np
@@ -110,11 +120,7 @@ def cached_arrays(name: str, key, compute, *, versions: tuple[str, ...] = ()):
         return compute(), False
     h = hashlib.sha256()
     _array_digest(h, (name, key, _source_digest()))
-    for dist in versions:
-        try:
-            h.update(f"{dist}={importlib.metadata.version(dist)}".encode())
-        except importlib.metadata.PackageNotFoundError:
-            h.update(dist.encode())
+    _versions_digest(h, versions)
     path = base / name / f"{h.hexdigest()[:32]}.npz"
     if path.is_file():
         try:
@@ -136,18 +142,12 @@ def cached_arrays(name: str, key, compute, *, versions: tuple[str, ...] = ()):
 @functools.cache
 def _source_digest() -> str:
     """Hash of gfopt's own source and the numeric packages' versions: an exported function's validity."""
-    import importlib.metadata
-
     h = hashlib.sha256()
     root = Path(__file__).resolve().parents[1]
     for path in sorted(root.rglob("*.py")):
         h.update(str(path.relative_to(root)).encode())
         h.update(path.read_bytes())
-    for dist in ("jax", "jaxlib", "equinox", "lineax", "optimistix"):
-        try:
-            h.update(f"{dist}={importlib.metadata.version(dist)}".encode())
-        except importlib.metadata.PackageNotFoundError:
-            h.update(dist.encode())
+    _versions_digest(h, ("jax", "jaxlib", "equinox", "lineax", "optimistix"))
     return h.hexdigest()
 
 
