@@ -82,7 +82,7 @@ def fil(
     from gfopt.catalogue import resolve
     from gfopt.cli.core import read_unit_calibration
     from gfopt.fil import parse_faults, run_fil
-    from gfopt.simulate import DEFAULT_EDGE_M
+    from gfopt.fil.harness import fil_edge
 
     if board is not None and port is not None:
         raise GfoptError("give either --board or --port, not both", where="--port")
@@ -90,8 +90,7 @@ def fil(
     nominal = resolve(layout)
     unit = None
     if calibration is not None:  # on the cube run_fil puts the layout on
-        default = DEFAULT_EDGE_M if nominal.length_unit == "normalised" else None
-        unit = read_unit_calibration(calibration, nominal, default if edge is None else edge)
+        unit = read_unit_calibration(calibration, nominal, fil_edge(nominal, edge))
     report = run_fil(nominal, board=None if port else (board or BoardKind.host).value,
                      port=port, baud=baud, scenario=scenario, frames=frames, rate_hz=rate,
                      edge_m=edge, faults=faults, seed=seed, window=window,

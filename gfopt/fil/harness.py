@@ -54,7 +54,7 @@ from gfopt.fil.protocol import (
 )
 
 __all__ = ["FilReport", "Tolerance", "handshake", "stream", "run_fil", "reference_frames",
-           "missing_policy_counts", "compare", "LINK_8N1_BYTES_PER_S", "board_lines"]
+           "missing_policy_counts", "compare", "LINK_8N1_BYTES_PER_S", "board_lines", "fil_edge"]
 
 QUANTITIES = ("wdot", "w", "p")
 UNITS = {"wdot": "rad/s^2", "w": "rad/s", "p": "m/s^2"}
@@ -776,6 +776,14 @@ def _missing_chips(missing, counts: np.ndarray, layout_m, rate_hz: float, calibr
     return chips, reference_estimates(layout_m, counts, rate_hz, whole, calibration)
 
 
+def fil_edge(layout, edge_m: float | None = None) -> float | None:
+    """The cube edge (m) :func:`run_fil` puts `layout` on: `edge_m`, or for a normalised
+    layout without one ``gfopt.simulate.DEFAULT_EDGE_M`` (a calibration must fit that size)."""
+    from gfopt.simulate import DEFAULT_EDGE_M
+
+    return DEFAULT_EDGE_M if edge_m is None and layout.length_unit == "normalised" else edge_m
+
+
 def run_fil(
     layout,
     *,
@@ -823,11 +831,9 @@ def run_fil(
     """
     from gfopt.export.c_header import metric_layout
     from gfopt.fil.boards import open_board
-    from gfopt.simulate import DEFAULT_EDGE_M
 
     _check_run_options(frames, window, dead_timeout_s)
-    if edge_m is None and layout.length_unit == "normalised":
-        edge_m = DEFAULT_EDGE_M
+    edge_m = fil_edge(layout, edge_m)
     layout_m = metric_layout(layout, edge_m)
     faults = faults or Faults()
     counts, reference = reference_frames(layout_m, scenario, frames, rate_hz, seed, calibration)
