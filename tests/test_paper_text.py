@@ -51,6 +51,8 @@ def test_no_hand_typed_decimals(path):
 def test_no_generated_value_typed_by_hand(path):
     body = _body(path)
     body = re.sub(r"\\(label|ref|cite|input|includegraphics)(\[[^]]*\])?\{[^}]*\}", "", body)
+    # Equation numbers of the cited paper, "eqs.~(25)--(26)", are references, not results.
+    body = re.sub(r"\beqs?\.~?\(\d+\)(--\(\d+\))?", "", body)
     words = set(re.findall(r"(?<![\\\w])\d+(?![\w])", body))
     values = {v for v in _numbers().values() if re.fullmatch(r"\d{2,}", v)}
     assert not words & values, f"{path.name} types generated values by hand: {words & values}"
