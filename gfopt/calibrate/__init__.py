@@ -17,6 +17,8 @@ See ``docs/calibration.md`` for the model, the gauge and the file format.
 from gfopt.calibrate._calibration import (
     CALIBRATION_FORMAT,
     CALIBRATION_VERSION,
+    CALIBRATION_VERSION_SELF,
+    CALIBRATION_VERSIONS,
     Calibration,
     calibration_schema,
     read_calibration,
@@ -45,6 +47,8 @@ from gfopt.calibrate._recording import (
 __all__ = [
     "CALIBRATION_FORMAT",
     "CALIBRATION_VERSION",
+    "CALIBRATION_VERSION_SELF",
+    "CALIBRATION_VERSIONS",
     "GAUGE",
     "MIN_POSES",
     "RECORDING_COLUMNS",
