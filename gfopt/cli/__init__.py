@@ -17,6 +17,7 @@ from gfopt.cli import search as _search  # noqa: F401
 from gfopt.cli import simulate as _simulate  # noqa: F401
 from gfopt.cli import firmware as _firmware  # noqa: F401
 from gfopt.cli import calibrate as _calibrate  # noqa: F401
+from gfopt.cli import crb as _crb  # noqa: F401
 from gfopt.cli import study as _study  # noqa: F401
 from gfopt.cli import table as _table  # noqa: F401
 from gfopt.cli import sweep as _sweep  # noqa: F401
