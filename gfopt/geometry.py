@@ -453,7 +453,11 @@ def analyse(layout: Layout) -> LayoutMetrics:
         RankDeficientError: J has rank below 6, counting singular values below
             ``RANK_TOL * sigma_max`` as zero (i.e. κ above :data:`KAPPA_LIMIT`);
             the message names what is not observed.
+
+    A layout with gyros is analysed through its accelerometers
+    (:meth:`Layout.accelerometers`): these are the gyro-free estimator's numbers.
     """
+    layout = layout.accelerometers()
     positions = np.asarray(layout.positions)
     directions = np.asarray(layout.directions)
     J = regression_matrix(positions, directions)  # NumPy in, NumPy out: no compilation

@@ -81,10 +81,12 @@ def layout_to_dict(layout: Layout) -> dict[str, Any]:
         {
             "id": sensor,
             "chip": chip,
+            # the default kind is not written, so layouts of accelerometers read as before
+            **({"kind": kind} if kind != "accelerometer" else {}),
             "position": _vec(layout.positions[i]),
             "direction": _vec(layout.directions[i]),
         }
-        for i, (sensor, chip) in enumerate(zip(layout.ids, layout.chips))
+        for i, (sensor, chip, kind) in enumerate(zip(layout.ids, layout.chips, layout.kinds))
     ]
     if layout.source:
         out["source"] = dict(layout.source)
@@ -239,6 +241,7 @@ def layout_from_dict(data: Any, *, name: str | None = None, validate: bool = Tru
     return Layout(
         ids=tuple(s["id"] for s in sensors),
         chips=tuple(s.get("chip") for s in sensors),
+        kinds=tuple(s.get("kind", "accelerometer") for s in sensors),
         positions=np.array([s["position"] for s in sensors], dtype=np.float64).reshape(-1, 3),
         directions=np.array([s["direction"] for s in sensors], dtype=np.float64).reshape(-1, 3),
         name=data.get("name", name or "layout"),
@@ -258,11 +261,15 @@ def layout_to_csv(layout: Layout) -> str:
     if layout.cube_edge is not None:
         buf.write(f"# cube_edge: {layout.cube_edge!r}\n")
     writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(CSV_COLUMNS)
+    # The kind column is written only when there are gyros, so a layout of
+    # accelerometers reads and writes as it always did.
+    kind = ("kind",) if layout.has_gyros else ()
+    writer.writerow(CSV_COLUMNS + kind)
     for i, (sensor, chip) in enumerate(zip(layout.ids, layout.chips)):
         writer.writerow(
             [sensor, chip or "", *(repr(float(v)) for v in layout.positions[i]),
-             *(repr(float(v)) for v in layout.directions[i])]
+             *(repr(float(v)) for v in layout.directions[i]),
+             *((layout.kinds[i],) if kind else ())]
         )
     return buf.getvalue()
 
@@ -308,7 +315,8 @@ def layout_from_csv(text: str, *, name: str = "layout") -> Layout:
     if missing:
         raise FormatError(f"missing column(s) {', '.join(missing)} in header")
     col = {c: header.index(c) for c in CSV_COLUMNS}
-    ids, chips, numbers = [], [], []
+    kind_col = header.index("kind") if "kind" in header else None
+    ids, chips, kinds, numbers = [], [], [], []
     for row_no, row in enumerate(reader, start=body_start + 2):
         if not row or all(not cell.strip() for cell in row):
             continue
@@ -318,6 +326,7 @@ def layout_from_csv(text: str, *, name: str = "layout") -> Layout:
         numbers.append(_csv_numbers(row, col, f"sensor {sensor}" if sensor else f"line {row_no}"))
         ids.append(sensor)
         chips.append(row[col["chip"]].strip() or None)
+        kinds.append("accelerometer" if kind_col is None else row[kind_col].strip() or "accelerometer")
     edge = None
     if "cube_edge" in meta and meta["cube_edge"] not in ("", "None"):
         try:
@@ -328,6 +337,7 @@ def layout_from_csv(text: str, *, name: str = "layout") -> Layout:
     return Layout(
         ids=tuple(ids),
         chips=tuple(chips),
+        kinds=tuple(kinds),
         positions=numbers[:, :3],
         directions=numbers[:, 3:],
         name=meta.get("name", name),

@@ -4,7 +4,11 @@ A layout is the one data type that flows through gfopt.  Element ``i`` has an
 id, a body-frame position ``r_i``, a unit sensing direction ``theta_i`` and an
 optional chip.  A *chip* groups two or three elements that sit at one point
 with mutually orthogonal axes (a triaxial chip such as the ADXL345 gives three
-right-handed axes).  Ids follow the paper: ``a11``..``a43`` for chip ``i`` axis
+right-handed axes).  An element is an accelerometer (the default) or a gyro
+(``kinds``): an IMU chip holds an accelerometer triad and a gyro triad at one
+point.  κ, GDOP and the decoupling test are those of the accelerometers (the
+gyro-free estimator, :meth:`Layout.accelerometers`); gyros enter the
+Cramér–Rao bound and the estimators of recordings.  Ids follow the paper: ``a11``..``a43`` for chip ``i`` axis
 ``j`` and ``a1``..``aN`` for single-axis sensors, but any identifier that is a
 valid Python name (and not one of the reserved symbols ``L``, ``w_x``,
 ``w_y``, ``w_z``) is accepted.
@@ -28,7 +32,11 @@ import numpy as np
 from gfopt.errors import LayoutError
 from gfopt.units import METRES_PER_UNIT
 
-__all__ = ["LENGTH_UNITS", "MIN_SENSORS", "RESERVED_NAMES", "Layout"]
+__all__ = ["ELEMENT_KINDS", "LENGTH_UNITS", "MIN_SENSORS", "RESERVED_NAMES", "Layout"]
+
+#: What an element measures: specific force along its direction (m/s^2), or
+#: angular rate about it (rad/s).  The first is the default.
+ELEMENT_KINDS = ("accelerometer", "gyro")
 
 #: Length units a layout may be written in.  ``"normalised"`` means the
 #: paper's convention: the cube has half-edge 1 (``L/2 = 1``).
@@ -37,7 +45,7 @@ LENGTH_UNITS: dict[str, float | None] = {"normalised": None, **METRES_PER_UNIT}
 #: Symbols used in equations, which sensor ids may not shadow.
 RESERVED_NAMES = frozenset({"L", "w_x", "w_y", "w_z", "t", "I", "E", "S", "N", "O", "Q"})
 
-#: Six unknowns (angular and linear acceleration) need at least six elements.
+#: Six unknowns (angular and linear acceleration) need at least six accelerometers.
 MIN_SENSORS = 6
 
 _ID_PATTERN = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -63,6 +71,8 @@ class Layout:
         positions: ``(N, 3)`` body-frame positions ``r_i``, in `length_unit`.
         directions: ``(N, 3)`` sensing directions; normalised on construction.
         chips: one chip id (or ``None``) per element; ``None`` for all by default.
+        kinds: one of :data:`ELEMENT_KINDS` per element; all ``"accelerometer"``
+            by default.
         name: a short name (catalogue key or file stem).
         length_unit: one of :data:`LENGTH_UNITS`.
         cube_edge: the edge length of the cube the layout lives on, in
@@ -73,9 +83,10 @@ class Layout:
 
     Raises:
         LayoutError: a non-finite number, a zero direction, duplicate or
-            invalid ids, a chip whose axes are not co-located, orthogonal
-            and right-handed, fewer than six elements, or an element outside
-            the cube.
+            invalid ids, an unknown kind, a chip whose axes are not
+            co-located, or whose axes of one kind are not orthogonal and
+            right-handed, fewer than six accelerometers, or an element
+            outside the cube.
     """
 
     ids: tuple[str, ...]
@@ -88,6 +99,7 @@ class Layout:
     source: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     reported: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     notes: str = ""
+    kinds: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         ids = tuple(str(i) for i in self.ids)
@@ -95,6 +107,7 @@ class Layout:
         positions = np.asarray(self.positions, dtype=np.float64)
         directions = np.asarray(self.directions, dtype=np.float64)
         chips = tuple(self.chips) if len(self.chips) else (None,) * n
+        kinds = tuple(str(k) for k in self.kinds) if len(self.kinds) else ("accelerometer",) * n
         _validate_ids(ids)
         if positions.shape != (n, 3):
             raise LayoutError(f"positions have shape {positions.shape}, expected ({n}, 3)")
@@ -102,6 +115,14 @@ class Layout:
             raise LayoutError(f"directions have shape {directions.shape}, expected ({n}, 3)")
         if len(chips) != n:
             raise LayoutError(f"{len(chips)} chip entries for {n} sensors")
+        if len(kinds) != n:
+            raise LayoutError(f"{len(kinds)} kind entries for {n} sensors")
+        for sensor, kind in zip(ids, kinds):
+            if kind not in ELEMENT_KINDS:
+                raise LayoutError(
+                    f"unknown kind {kind!r} (expected one of {', '.join(ELEMENT_KINDS)})",
+                    where=f"sensor {sensor}",
+                )
         chips = tuple(None if c in (None, "") else str(c) for c in chips)
         for i, sensor in enumerate(ids):
             if not np.all(np.isfinite(positions[i])):
@@ -134,15 +155,18 @@ class Layout:
                         f"{cube_edge:g}",
                         where=f"sensor {sensor}",
                     )
-        _validate_chips(ids, chips, positions, directions, scale)
-        if n < MIN_SENSORS:
+        _validate_chips(ids, chips, kinds, positions, directions, scale)
+        n_acc = kinds.count("accelerometer")
+        if n_acc < MIN_SENSORS:
+            what = "sensors" if n_acc == n else f"accelerometers (and {n - n_acc} gyros)"
             raise LayoutError(
-                f"{n} sensors given; at least {MIN_SENSORS} are needed for the six unknowns"
+                f"{n_acc} {what} given; at least {MIN_SENSORS} are needed for the six unknowns"
             )
         object.__setattr__(self, "ids", ids)
         object.__setattr__(self, "positions", _readonly(positions))
         object.__setattr__(self, "directions", _readonly(directions))
         object.__setattr__(self, "chips", chips)
+        object.__setattr__(self, "kinds", kinds)
         object.__setattr__(self, "cube_edge", cube_edge)
         object.__setattr__(self, "source", dict(self.source))
         object.__setattr__(self, "reported", dict(self.reported))
@@ -152,8 +176,40 @@ class Layout:
     # -- basic facts ------------------------------------------------------
     @property
     def n_sensors(self) -> int:
-        """Number of single-axis elements N."""
+        """Number of single-axis elements N (accelerometers and gyros)."""
         return len(self.ids)
+
+    @property
+    def has_gyros(self) -> bool:
+        """True when some element is a gyro."""
+        return "gyro" in self.kinds
+
+    @property
+    def accelerometer_indices(self) -> tuple[int, ...]:
+        """Indices of the accelerometer elements, in layout order."""
+        return tuple(i for i, k in enumerate(self.kinds) if k == "accelerometer")
+
+    @property
+    def gyro_indices(self) -> tuple[int, ...]:
+        """Indices of the gyro elements, in layout order."""
+        return tuple(i for i, k in enumerate(self.kinds) if k == "gyro")
+
+    def accelerometers(self) -> Layout:
+        """The layout of the accelerometers alone (`self` when there are no gyros).
+
+        Everything about the gyro-free estimator (J, S, C, κ, GDOP, decoupling,
+        the exact equations, the C header's coefficients) is a function of it.
+        """
+        if not self.has_gyros:
+            return self
+        keep = list(self.accelerometer_indices)
+        return self.replace(
+            ids=tuple(self.ids[i] for i in keep),
+            chips=tuple(self.chips[i] for i in keep),
+            kinds=(),
+            positions=self.positions[keep],
+            directions=self.directions[keep],
+        )
 
     @property
     def half_edge(self) -> float | None:
@@ -167,10 +223,11 @@ class Layout:
 
     @property
     def is_triaxial(self) -> bool:
-        """True when every element belongs to a three-axis chip."""
-        if any(c is None for c in self.chips):
+        """True when every accelerometer belongs to a chip of three accelerometer axes."""
+        chips = [c for c, k in zip(self.chips, self.kinds) if k == "accelerometer"]
+        if any(c is None for c in chips):
             return False
-        return all(self.chips.count(c) == 3 for c in self.chip_ids)
+        return all(chips.count(c) == 3 for c in dict.fromkeys(chips))
 
     def chip_members(self, chip: str) -> tuple[int, ...]:
         """Indices of the elements of `chip`, in layout order."""
@@ -221,10 +278,11 @@ class Layout:
 
     # -- identity -----------------------------------------------------------
     def geometry_equal(self, other: Layout) -> bool:
-        """True when ids, chips, positions and directions match exactly."""
+        """True when ids, chips, kinds, positions and directions match exactly."""
         return (
             self.ids == other.ids
             and self.chips == other.chips
+            and self.kinds == other.kinds
             and np.array_equal(self.positions, other.positions)
             and np.array_equal(self.directions, other.directions)
         )
@@ -245,10 +303,12 @@ class Layout:
     __hash__ = None  # type: ignore[assignment]
 
     def content_hash(self) -> str:
-        """SHA-256 (hex) of the geometry: ids, chips, positions, directions, unit, edge.
+        """SHA-256 (hex) of the geometry: ids, chips, kinds, positions, directions, unit, edge.
 
         Floats are hashed by their exact ``repr``, so two layouts share a hash
-        exactly when their geometry is identical.
+        exactly when their geometry is identical.  Kinds enter only when there
+        is a gyro, so a layout of accelerometers keeps the hash it had before
+        elements had kinds (calibration files name their layout by it).
         """
         payload = {
             "ids": list(self.ids),
@@ -258,13 +318,16 @@ class Layout:
             "length_unit": self.length_unit,
             "cube_edge": None if self.cube_edge is None else repr(self.cube_edge),
         }
+        if self.has_gyros:
+            payload["kinds"] = list(self.kinds)
         blob = json.dumps(payload, sort_keys=True, separators=(",", ":")).encode()
         return hashlib.sha256(blob).hexdigest()
 
     def __repr__(self) -> str:
         edge = "" if self.cube_edge is None else f", cube_edge={self.cube_edge:g}"
+        gyros = f", gyros={len(self.gyro_indices)}" if self.has_gyros else ""
         return (
-            f"Layout(name={self.name!r}, n_sensors={self.n_sensors}, "
+            f"Layout(name={self.name!r}, n_sensors={self.n_sensors}{gyros}, "
             f"chips={len(self.chip_ids)}, length_unit={self.length_unit!r}{edge})"
         )
 
@@ -325,40 +388,53 @@ def _validate_ids(ids: tuple[str, ...]) -> None:
 def _validate_chips(
     ids: tuple[str, ...],
     chips: tuple[str | None, ...],
+    kinds: tuple[str, ...],
     positions: np.ndarray,
     directions: np.ndarray,
     scale: float,
 ) -> None:
+    """Each chip's elements co-located; its axes of each kind orthogonal, right-handed when three."""
     members: dict[str, list[int]] = {}
     for i, chip in enumerate(chips):
         if chip is not None:
             members.setdefault(chip, []).append(i)
-    for chip, idx in members.items():
-        if len(idx) > 3:
-            raise LayoutError(f"has {len(idx)} axes; a chip has at most three", where=f"chip {chip}")
-        first = idx[0]
-        for i in idx[1:]:
+    for chip, all_idx in members.items():
+        first = all_idx[0]
+        for i in all_idx[1:]:
             if np.max(np.abs(positions[i] - positions[first])) > POSITION_RTOL * scale:
                 raise LayoutError(
                     f"axes are not co-located ({ids[i]} is at {positions[i].tolist()}, "
                     f"{ids[first]} at {positions[first].tolist()})",
                     where=f"chip {chip}",
                 )
-        for a in range(len(idx)):
-            for b in range(a + 1, len(idx)):
-                dot = float(directions[idx[a]] @ directions[idx[b]])
-                if abs(dot) > ORTHOGONALITY_TOL:
-                    raise LayoutError(
-                        f"axes {ids[idx[a]]} and {ids[idx[b]]} are not orthogonal "
-                        f"(cosine {dot:.3g})",
-                        where=f"chip {chip}",
-                    )
-        if len(idx) == 3:
-            det = float(np.linalg.det(directions[idx]))
-            if det < 0:
+        for kind in ELEMENT_KINDS:
+            idx = [i for i in all_idx if kinds[i] == kind]
+            if idx:
+                _validate_triad(ids, idx, directions, chip, kind)
+
+
+def _validate_triad(
+    ids: tuple[str, ...], idx: list[int], directions: np.ndarray, chip: str, kind: str
+) -> None:
+    """The axes of one kind on one chip: at most three, orthogonal, right-handed when three."""
+    noun = "axes" if kind == "accelerometer" else "gyro axes"
+    if len(idx) > 3:
+        raise LayoutError(f"has {len(idx)} {noun}; a chip has at most three", where=f"chip {chip}")
+    for a in range(len(idx)):
+        for b in range(a + 1, len(idx)):
+            dot = float(directions[idx[a]] @ directions[idx[b]])
+            if abs(dot) > ORTHOGONALITY_TOL:
                 raise LayoutError(
-                    f"axes {', '.join(ids[i] for i in idx)} are left-handed", where=f"chip {chip}"
+                    f"axes {ids[idx[a]]} and {ids[idx[b]]} are not orthogonal "
+                    f"(cosine {dot:.3g})",
+                    where=f"chip {chip}",
                 )
+    if len(idx) == 3:
+        det = float(np.linalg.det(directions[idx]))
+        if det < 0:
+            raise LayoutError(
+                f"axes {', '.join(ids[i] for i in idx)} are left-handed", where=f"chip {chip}"
+            )
 
 
 # -- JAX pytree registration ----------------------------------------------------
@@ -374,13 +450,14 @@ def _flatten(layout: Layout):
         json.dumps(dict(layout.source), sort_keys=True),
         json.dumps(dict(layout.reported), sort_keys=True),
         layout.notes,
+        layout.kinds,
     )
     return (layout.positions, layout.directions), aux
 
 
 def _unflatten(aux, leaves) -> Layout:
     layout = object.__new__(Layout)
-    ids, chips, name, unit, edge, source, reported, notes = aux
+    ids, chips, name, unit, edge, source, reported, notes, kinds = aux
     for field, value in (
         ("ids", ids),
         ("positions", leaves[0]),
@@ -392,6 +469,7 @@ def _unflatten(aux, leaves) -> Layout:
         ("source", json.loads(source)),
         ("reported", json.loads(reported)),
         ("notes", notes),
+        ("kinds", kinds),
     ):
         object.__setattr__(layout, field, value)
     return layout

@@ -163,8 +163,9 @@ def exact_geometry(
         tolerance: largest change snapping may make to a coordinate.
 
     Values that do not snap are kept as the exact rationals of the floats
-    (and then ``snapped`` is False).
+    (and then ``snapped`` is False).  Only the accelerometers enter.
     """
+    layout = layout.accelerometers()
     half = layout.half_edge
     positions = np.asarray(layout.positions) / (half if half else 1.0)
     scale = L / 2 if half else sp.Integer(1)
@@ -493,6 +494,7 @@ def analyse(layout: Layout, *, snap: bool = True, tolerance: float = SNAP_TOL) -
     """
     from gfopt.geometry import analyse as numeric_analyse
 
+    layout = layout.accelerometers()  # the gyro-free estimator's equations
     metrics = numeric_analyse(layout)  # rank check with a clear message
     geom = exact_geometry(layout, snap=snap, tolerance=tolerance)
     if snap and not geom.snapped:

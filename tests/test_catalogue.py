@@ -23,9 +23,13 @@ def _printed_digits(value: float) -> int:
     return len(text.split(".")[1]) if "." in text else 0
 
 
+#: The paper's layouts (the other entries are real boards, in metres).
+PAPER = ("hm2017-proposed", "hm2017-a1", "hm2017-a2", "hm2017-a3")
+
+
 def test_entries_and_sources():
-    assert names() == ("hm2017-proposed", "hm2017-a1", "hm2017-a2", "hm2017-a3")
-    for layout in load_all():
+    assert names() == (*PAPER, "mimu4444-corners", "mimu4444")
+    for layout in map(load, PAPER):
         assert layout.source["paper"].startswith("S. M. Hoseini and A. Moradi")
         assert layout.source["figure"] and layout.source["equations"]
         assert {"kappa", "gdop", "decoupled"} <= set(layout.reported)
@@ -35,7 +39,7 @@ def test_entries_and_sources():
         load("nope")
 
 
-@pytest.mark.parametrize("name", names())
+@pytest.mark.parametrize("name", PAPER)
 def test_metrics_match_the_printed_digits(name):
     layout = load(name)
     metrics = analyse(layout)
@@ -64,7 +68,7 @@ def test_exact_metrics(name, kappa, gdop):
     assert sp.simplify(sp.sqrt(max(eig) / min(eig)) - kappa) == 0
 
 
-@pytest.mark.parametrize("name", names())
+@pytest.mark.parametrize("name", PAPER)
 def test_coupling_pattern_matches_the_paper(name):
     layout = load(name)
     assert symbolic.analyse(layout).decoupled == layout.reported["decoupled"]

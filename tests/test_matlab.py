@@ -20,7 +20,7 @@ def test_catalogue_round_trip_and_matrices(tmp_path, name):
     path = tmp_path / f"{name}.mat"
     write_mat(layout, path)
     back = read_layout(path)  # the interchange entry point every command uses
-    assert back.ids == layout.ids and back.chips == layout.chips
+    assert back.ids == layout.ids and back.chips == layout.chips and back.kinds == layout.kinds
     assert np.array_equal(back.positions, layout.positions)
     assert np.array_equal(back.directions, layout.directions)
     assert (back.name, back.length_unit, back.cube_edge) == (
@@ -29,8 +29,13 @@ def test_catalogue_round_trip_and_matrices(tmp_path, name):
     # What a MATLAB user does: rebuild J from positions and directions, compare.
     m = scipy.io.loadmat(path)
     assert set(MAT_FIELDS) <= set(m)
-    r, th = m["positions"], m["directions"]
-    assert r.shape == (layout.n_sensors, 3)
+    assert m["positions"].shape == (layout.n_sensors, 3)
+    # J, K, S belong to the accelerometers (rows listed, 1-based, in 'accelerometers')
+    kinds = [str(x[0]) for x in m["kinds"].ravel()]
+    acc = m["accelerometers"].ravel().astype(int) - 1
+    assert [i for i, k in enumerate(kinds) if k == "accelerometer"] == acc.tolist()
+    assert (len(acc) < layout.n_sensors) == layout.has_gyros
+    r, th = m["positions"][acc], m["directions"][acc]
     J = np.hstack([np.cross(r, th), th])
     np.testing.assert_allclose(m["J"], J, atol=1e-15)
     np.testing.assert_allclose(m["S"], np.linalg.pinv(J), atol=1e-12)

@@ -34,10 +34,13 @@ def _numeric(layout):
 def test_catalogue_symbolic_equals_numeric(name):
     layout = load(name)
     exact = symbolic.analyse(layout)
-    assert exact.snapped and exact.on_cube
+    # the paper's layouts snap to exact values on the cube; the real boards are in metres
+    assert (exact.snapped and exact.on_cube) == name.startswith("hm2017")
+    layout = layout.accelerometers()
     numeric = _numeric(layout)
     for key in "JKSC":
-        assert np.allclose(exact.numeric(key, edge=layout.cube_edge), numeric[key], atol=1e-12), key
+        got = exact.numeric(key, edge=layout.cube_edge)
+        assert np.allclose(got, numeric[key], atol=1e-12, rtol=1e-12), key
     flags = numeric_analyse(layout).decoupled
     assert exact.decoupled == flags
 

@@ -1,6 +1,5 @@
 """``gfopt calibrate``: the calibration of a built unit (``gfopt crb`` is in :mod:`gfopt.cli.crb`)."""
 
-import json
 import sys
 from typing import Annotated
 

@@ -12,11 +12,13 @@ length_unit     char         ``normalised`` (L/2 = 1), ``m``, ``cm``, ``mm`` or 
 cube_edge       double       edge of the cube in ``length_unit`` (NaN: no cube)
 ids             cell N×1     element ids
 chips           cell N×1     chip id of each element ('' for a single-axis element)
+kinds           cell N×1     ``accelerometer`` or ``gyro``
+accelerometers  double M×1   1-based indices of the accelerometers (the rows of J, K, S')
 positions       double N×3   element positions, body frame, ``length_unit``
 directions      double N×3   unit sensing directions
-J               double N×6   regression matrix, rows ``[(r×θ)', θ']``
-K               double N×6   centripetal matrix, columns ωx² ωy² ωz² ωxωy ωxωz ωyωz
-S               double 6×N   estimator ``(J'J)⁻¹J'``
+J               double M×6   regression matrix, rows ``[(r×θ)', θ']``
+K               double M×6   centripetal matrix, columns ωx² ωy² ωz² ωxωy ωxωz ωyωz
+S               double 6×M   estimator ``(J'J)⁻¹J'``
 C               double 6×6   coupling ``S K``
 kappa           double       condition number of J
 gdop            double       ``sqrt(trace(inv(J'J)))``
@@ -24,7 +26,8 @@ gdop_angular    double       its angular part
 gdop_linear     double       its linear part
 ==============  ===========  =========================================================
 
-All matrices are for the positions as stored (in ``length_unit``), exactly as
+J, K, S, C, κ and GDOP are those of the M accelerometers (gyros, if any, do not
+enter the gyro-free estimator).  All matrices are for the positions as stored (in ``length_unit``), exactly as
 ``gfopt show`` computes them.  In MATLAB::
 
     L = load('layout.mat');
@@ -55,7 +58,8 @@ __all__ = ["MAT_FIELDS", "REQUIRED_FIELDS", "mat_variables", "read_mat", "write_
 
 #: Every variable :func:`write_mat` writes.
 MAT_FIELDS = (
-    "format", "version", "name", "length_unit", "cube_edge", "ids", "chips", "positions",
+    "format", "version", "name", "length_unit", "cube_edge", "ids", "chips", "kinds",
+    "accelerometers", "positions",
     "directions", "J", "K", "S", "C", "kappa", "gdop", "gdop_angular", "gdop_linear",
 )
 #: What :func:`read_mat` needs.
@@ -75,9 +79,10 @@ def mat_variables(layout: Layout) -> dict[str, Any]:
 
     positions = np.asarray(layout.positions, dtype=float)
     directions = np.asarray(layout.directions, dtype=float)
+    acc = list(layout.accelerometer_indices)
     metrics = analyse(layout)
-    J = np.asarray(regression_matrix(positions, directions), dtype=float)
-    K = np.asarray(centripetal_matrix(positions, directions), dtype=float)
+    J = np.asarray(regression_matrix(positions[acc], directions[acc]), dtype=float)
+    K = np.asarray(centripetal_matrix(positions[acc], directions[acc]), dtype=float)
     S = np.asarray(estimator_matrix(J), dtype=float)
     return {
         "format": "gfopt-layout",
@@ -87,6 +92,8 @@ def mat_variables(layout: Layout) -> dict[str, Any]:
         "cube_edge": float("nan") if layout.cube_edge is None else float(layout.cube_edge),
         "ids": _cell(list(layout.ids)),
         "chips": _cell(["" if c is None else c for c in layout.chips]),
+        "kinds": _cell(list(layout.kinds)),
+        "accelerometers": np.array(acc, dtype=float).reshape(-1, 1) + 1.0,
         "positions": positions,
         "directions": directions,
         "J": J,
@@ -171,6 +178,9 @@ def read_mat(path: str | os.PathLike[str]) -> Layout:
         chips = _strings(data["chips"], "chips") if "chips" in data else [""] * n
         if len(chips) != n:
             raise FormatError(f"'chips' must have {n} entries, got {len(chips)}")
+        kinds = _strings(data["kinds"], "kinds") if "kinds" in data else ["accelerometer"] * n
+        if len(kinds) != n:
+            raise FormatError(f"'kinds' must have {n} entries, got {len(kinds)}")
         edge = data.get("cube_edge")
         edge = None if edge is None or not math.isfinite(float(edge)) else float(edge)
         return Layout(
@@ -178,6 +188,7 @@ def read_mat(path: str | os.PathLike[str]) -> Layout:
             positions=positions,
             directions=directions,
             chips=tuple(c or None for c in chips),
+            kinds=tuple(kinds),
             name=_scalar_text(data, "name", p.stem),
             length_unit=_scalar_text(data, "length_unit", "normalised"),
             cube_edge=edge,

@@ -45,7 +45,8 @@ COUPLING_WORDS = {
 def layout_record(layout: Layout, *, equations: bool = False) -> dict[str, Any]:
     """Everything gfopt says about `layout`, as JSON-ready values.
 
-    Keys: ``name``, ``n_sensors``, ``n_chips``, ``kappa``, ``gdop``,
+    Keys: ``name``, ``n_sensors`` (all elements), ``accelerometers``,
+    ``gyros`` (how many of each kind), ``n_chips``, ``kappa``, ``gdop``,
     ``gdop_angular``, ``gdop_linear``, ``gdop_bound``, ``gdop_gap``,
     ``decoupled`` (``{"angular": bool, "linear": bool}``), ``decoupling_check``
     (``"exact"``, ``"snapped"`` or ``"numeric"``, see
@@ -63,6 +64,8 @@ def layout_record(layout: Layout, *, equations: bool = False) -> dict[str, Any]:
     record: dict[str, Any] = {
         "name": layout.name,
         "n_sensors": layout.n_sensors,
+        "accelerometers": len(layout.accelerometer_indices),
+        "gyros": len(layout.gyro_indices),
         "n_chips": len(layout.chip_ids),
         "length_unit": layout.length_unit,
         "cube_edge": layout.cube_edge,
