@@ -58,6 +58,7 @@ _HOMES = {
     ),
     "gfopt.simulate._options": (
         "ESTIMATORS",
+        "RECORDING_SCENARIOS",
         "SCENARIO_NAMES",
         "Estimator",
         "Scenario",

@@ -670,3 +670,26 @@ def simulate_handheld(
               "rate_hz": float(rate_hz)},
     )
     return HandheldRun(recording=recording, truth=truth, exact=exact, counts=counts, layout=layout)
+
+
+def handheld_summary(run: HandheldRun) -> dict:
+    """What a handheld run holds, JSON-ready (SI unless the key says otherwise)."""
+    truth, rec = run.truth, run.recording
+    gyro = np.array([k == "gyro" for k in truth.kinds])
+    drift = truth.bias_knots - truth.bias0
+    span = np.max(np.abs(drift), axis=0) if len(drift) else np.zeros(len(truth.ids))
+    return {
+        "scenario": "handheld", "layout": run.layout.name, "seed": truth.seed,
+        "unit_seed": truth.unit_seed, "duration_s": float(truth.t[-1] - truth.t[0]),
+        "rate_hz": float(truth.spec["rate_hz"]), "samples": len(truth.t),
+        "elements": len(truth.ids), "gyros": int(gyro.sum()), "poses": len(truth.pose_intervals),
+        "pose_intervals_s": [list(iv) for iv in truth.pose_intervals],
+        "dynamic_start_s": float(truth.dynamic_interval[0]),
+        "max_rate_dps": float(np.degrees(np.max(np.linalg.norm(truth.w, axis=1)))),
+        "clipped_samples": int(rec.clipped.any(axis=1).sum()),
+        "clipped_gyro_samples": int(rec.clipped[:, gyro].any(axis=1).sum()) if gyro.any() else 0,
+        "clipped_per_element": {i: int(c) for i, c in zip(truth.ids, rec.clipped.sum(axis=0)) if c},
+        "gravity": truth.gravity, "drift_level": truth.drift_level,
+        "max_accel_drift_mg": float(np.max(span[~gyro]) / G0 * 1e3) if (~gyro).any() else 0.0,
+        "max_gyro_drift_dps": float(np.degrees(np.max(span[gyro]))) if gyro.any() else 0.0,
+    }

@@ -29,6 +29,12 @@ Scenario = Literal["static", "rotating-table", "tumble", "csv", "calibration"]
 #: The scenario names, in the order the documentation lists them.
 SCENARIO_NAMES: tuple[str, ...] = get_args(Scenario)
 
+#: Scenarios that give a recording of a board with gyros and its truth
+#: (:func:`gfopt.simulate.simulate_handheld`) rather than a :class:`Run`.
+RecordingScenario = Literal["handheld"]
+#: Their names.
+RECORDING_SCENARIOS: tuple[str, ...] = get_args(RecordingScenario)
+
 #: An estimator; ``auto`` picks ``linear`` for a decoupled layout, else ``recursive``.
 Estimator = Literal["auto", "linear", "recursive", "augmented"]
 #: Estimator names accepted by :func:`gfopt.simulate.estimate`.
@@ -59,6 +65,10 @@ def _error(message: str, where: str) -> GfoptError:
 
 def check_scenario(scenario: str) -> str:
     """`scenario` after checking it is one of :data:`SCENARIO_NAMES`."""
+    if scenario in RECORDING_SCENARIOS:
+        raise _error(
+            f"scenario {scenario!r} gives a recording with truth: use simulate_handheld", "scenario"
+        )
     if scenario not in SCENARIO_NAMES:
         raise _error(
             f"unknown scenario {scenario!r} (known: {', '.join(SCENARIO_NAMES)})", "scenario"
