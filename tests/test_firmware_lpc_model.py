@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import ctypes
 
+import numpy as np
 import pytest
 
 from gfopt.catalogue import load
@@ -254,3 +255,119 @@ def test_reads_follow_the_chips_sample_clock(board):
     elapsed = (board.model_now_ns() - start) * 1e-9
     assert all(_stats(board, chip).duplicates == 1 for chip in range(4))
     assert 4 * 1.25e-3 <= elapsed <= 4 * 1.25e-3 + 2e-3  # each chip waited 10 ms / 8
+
+
+# ---- the real main loop behind a paced UART: the watchdog during a stream ----
+
+WINDOW = 32  # the harness's default window (gfopt fil --window)
+BAUD = 115200
+
+
+def _app(lib):
+    app = ctypes.create_string_buffer(1 << 16)
+    config = ctypes.c_void_p.in_dll(lib, "gfopt_layout_config")
+    hash_ = ctypes.c_void_p.in_dll(lib, "gfopt_layout_hash")
+    assert lib.gfopt_app_init(app, ctypes.byref(config), ctypes.byref(hash_), 4) == 0
+    return app
+
+
+def _host(lib, frames: list[bytes], preamble: int, window: int = WINDOW, baud: int = BAUD):
+    """Give the model's paced host these frames; returns the buffers (keep them alive)."""
+    data = b"".join(frames)
+    starts = [0]
+    for f in frames:
+        starts.append(starts[-1] + len(f))
+    buf = ctypes.create_string_buffer(data, len(data))
+    idx = (ctypes.c_uint32 * len(starts))(*starts)
+    lib.model_host_stream(buf, idx, len(frames), preamble, window, baud)
+    return buf, idx
+
+
+def _host_counts(lib) -> dict[str, int]:
+    out = (ctypes.c_uint32 * 8)()
+    lib.model_host_counts(out)
+    keys = ("estimates", "measured", "acks", "bad", "other", "rx_overruns", "tx_lost", "sent")
+    return dict(zip(keys, out))
+
+
+def _watchdog(lib) -> dict[str, int]:
+    out = (ctypes.c_uint64 * 7)()
+    lib.model_watchdog(out)
+    keys = ("feeds", "resets", "feed_errors", "unmasked_feeds", "max_gap_ns", "period_ns", "now")
+    return dict(zip(keys, out))
+
+
+def _poll_until(lib, app, done, limit_s: float) -> None:
+    start = lib.model_now_ns()
+    while not done() and lib.model_now_ns() - start < limit_s * 1e9:
+        lib.gfopt_app_poll(app)
+
+
+def _fil_stream(lib, samples: int):
+    """HELLO and RESET (FIL mode), then `samples` SAMPLE frames with the host's window."""
+    from gfopt.fil.protocol import MSG, encode_frame, hello_payload, sample_payload
+
+    rng = np.random.default_rng(7)
+    counts = rng.integers(-2000, 2000, size=(samples, 12))
+    frames = [encode_frame(MSG.HELLO, 0, hello_payload()), encode_frame(MSG.RESET, 0, bytes([1]))]
+    frames += [encode_frame(MSG.SAMPLE, k, sample_payload(counts[k])) for k in range(samples)]
+    return frames
+
+
+@pytest.fixture
+def streaming_board(lib):
+    """The board initialised with four chips that sample on their own 100 Hz clock."""
+    lib.model_reset(1)
+    lib.model_chip_clock.argtypes = [ctypes.c_uint64]
+    lib.model_advance_ns.argtypes = [ctypes.c_uint64]
+    lib.model_chip_clock(10_000_000)
+    lib.board_init()
+    assert lib.board_chips_present() == 0b1111
+    return lib
+
+
+@pytest.mark.timeout(120)
+def test_watchdog_is_fed_during_a_fil_stream_at_115200_baud(streaming_board):
+    """The real main loop, FIL mode, the host's window of 32 samples at 115200 8N1: the
+    board is bound by its transmit (45-byte estimates against 33-byte samples), so its
+    receive ring never empties; the watchdog must still be fed well within its period."""
+    lib = streaming_board
+    samples = 600
+    app = _app(lib)
+    keep = _host(lib, _fil_stream(lib, samples), preamble=2)  # noqa: F841  (kept alive)
+    _poll_until(lib, app, lambda: _host_counts(lib)["estimates"] >= samples, limit_s=20.0)
+    host, wdt = _host_counts(lib), _watchdog(lib)
+    print(f"FIL stream: longest gap between feeds {wdt['max_gap_ns'] / 1e6:.2f} ms of "
+          f"{wdt['period_ns'] / 1e6:.0f} ms; {host}")
+    assert host["estimates"] == samples and host["acks"] == 1
+    assert host["bad"] == 0 and host["rx_overruns"] == 0 and host["tx_lost"] == 0
+    assert wdt["period_ns"] == 250_000_000
+    assert wdt["resets"] == 0 and wdt["feed_errors"] == 0
+    assert wdt["max_gap_ns"] < wdt["period_ns"] / 2
+    dropped = ctypes.c_uint32.in_dll(lib, "lpc_uart_rx_dropped").value
+    assert dropped == 0  # the receive ring holds the whole window
+
+
+@pytest.mark.timeout(120)
+def test_watchdog_is_fed_in_sensor_mode(streaming_board):
+    """Sensor mode: per 10 ms, four chip reads and 78 bytes sent (6.8 ms at 115200)."""
+    lib = streaming_board
+    app = _app(lib)
+    keep = _host(lib, [], preamble=0)  # noqa: F841  (the host only listens)
+    _poll_until(lib, app, lambda: False, limit_s=2.0)
+    host, wdt = _host_counts(lib), _watchdog(lib)
+    print(f"sensor mode: longest gap between feeds {wdt['max_gap_ns'] / 1e6:.2f} ms; {host}")
+    assert 190 <= host["measured"] <= 201 and host["estimates"] == host["measured"]
+    assert host["bad"] == 0 and host["tx_lost"] == 0
+    assert wdt["resets"] == 0 and wdt["feed_errors"] == 0
+    assert wdt["max_gap_ns"] < wdt["period_ns"] / 2
+
+
+def test_watchdog_counts_down_its_period(streaming_board):
+    """A stalled main loop: no reset before 250 ms without a feed, a watchdog reset after."""
+    lib = streaming_board
+    lib.model_advance_ns(200_000_000)
+    assert _watchdog(lib)["resets"] == 0
+    lib.model_advance_ns(60_000_000)
+    assert _watchdog(lib)["resets"] == 1
+    assert lib.model_reg(RSID) & 4  # RSID.WDTR: the next boot says watchdog

@@ -29,6 +29,13 @@
 /* Chips a STATS frame reports (payload room). */
 #define STATS_MAX_CHIPS 7u
 
+/* The watchdog is fed on progress: once per pass of the main loop, whose work
+ * is bounded (GFOPT_APP_POLL_BYTES received bytes, one due sample), and after
+ * each estimate of a long burst (the kept samples a filled gap releases, the
+ * estimates one EST_REQ names), so that no pass runs long enough to starve it
+ * while the receive ring never empties. */
+static void progress(void) { board_watchdog_feed(); }
+
 static void send(uint8_t type, uint16_t seq, const uint8_t *payload, size_t len)
 {
     uint8_t wire[GFOPT_MAX_WIRE];
@@ -188,6 +195,7 @@ static void on_sample(gfopt_app_t *app, const gfopt_frame_t *f)
             }
             app->rx_valid[slot] = 0;
             process_next(app, app->rx_counts[slot], app->rx_chips[slot]);
+            progress();
         }
     } else if (ahead < GFOPT_APP_RX_WINDOW) {
         const unsigned slot = f->seq & (GFOPT_APP_RX_WINDOW - 1u);
@@ -253,6 +261,7 @@ static void on_estimate_request(gfopt_app_t *app, const gfopt_frame_t *f)
             app->ring_seq[slot] == seq) {
             app->stats.resent++;
             send_estimate(seq, app->ring_flags[slot], &app->ring[slot]);
+            progress();
         }
     }
     /* Twice: the host waits on this answer when it can send nothing else, and
@@ -405,7 +414,9 @@ void gfopt_app_poll(gfopt_app_t *app)
 {
     int byte;
     int busy = 0;
-    while ((byte = board_read_byte()) >= 0) {
+    unsigned n;
+    /* Bounded work per pass: the ring need not be empty for the watchdog to be fed. */
+    for (n = 0; n < GFOPT_APP_POLL_BYTES && (byte = board_read_byte()) >= 0; ++n) {
         gfopt_app_byte(app, (uint8_t)byte);
         busy = 1;
     }

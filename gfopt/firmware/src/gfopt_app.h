@@ -17,6 +17,10 @@
 #define GFOPT_APP_SACK_EVERY 4u
 /* Longest gap of missing samples the estimator spans; a longer one restarts it. */
 #define GFOPT_APP_MAX_GAP 64u
+/* Received bytes one pass of the main loop handles at most (then the watchdog
+ * is fed): about two sample frames, at most two estimates sent (7.8 ms at
+ * 115200 baud). */
+#define GFOPT_APP_POLL_BYTES 64u
 /* Signals per sample the receive buffer holds. */
 #ifndef GFOPT_APP_MAX_SENSORS
 #define GFOPT_APP_MAX_SENSORS GFOPT_MAX_SENSORS
@@ -67,8 +71,9 @@ int gfopt_app_init(gfopt_app_t *app, const gfopt_config_t *config, const uint8_t
                    uint8_t n_chips);
 /* Handle one received byte. */
 void gfopt_app_byte(gfopt_app_t *app, uint8_t byte);
-/* Poll the board once: received bytes, then (sensor mode) a due sample, then
- * the watchdog; idle when there was nothing to do. */
+/* Poll the board once: at most GFOPT_APP_POLL_BYTES received bytes, then
+ * (sensor mode) a due sample, then the watchdog; idle when there was nothing
+ * to do. */
 void gfopt_app_poll(gfopt_app_t *app);
 /* One sample with chip bitmap `chips` through the missing-sample policy:
  * a whole sample (every chip's bit set) is processed, spanning any gap before

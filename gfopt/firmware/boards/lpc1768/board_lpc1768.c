@@ -2,6 +2,7 @@
  * ADXL345 on I2C1 and I2C2 (0x53 and 0x1D on each), TIMER0 at the sample rate,
  * TIMER1 as the microsecond clock, the watchdog fed from the main loop.
  * Clocks come from SystemInit (lpc1768_clock.c): CCLK 100 MHz, PCLK 25 MHz. */
+#include "gfopt_app.h"
 #include "gfopt_board.h"
 #include "gfopt_layout.h"
 #include "gfopt_protocol.h"
@@ -43,10 +44,16 @@ typedef char gfopt_baud_carries_the_sample_rate
 #define SYNC_WAIT_FRACTION 8.0f
 
 /* Receive ring: at 115200 baud the host's window of frames arrives while the
- * main loop is busy sending, so reception cannot wait for it. */
-#define RX_RING 1024u
+ * main loop is busy sending, so reception cannot wait for it. It holds a whole
+ * window of sample frames (32 x 33 bytes for N = 12: more than 1 KB) and a
+ * probe (8 bytes) per sample besides. */
+#define RX_RING 2048u
+typedef char gfopt_rx_ring_holds_the_window
+    [(RX_RING >= GFOPT_APP_RX_WINDOW * (WIRE_BYTES(1u + 2u * GFOPT_NUM_SENSORS) + 8u)) ? 1 : -1];
 static volatile uint8_t rx_ring[RX_RING];
 static volatile uint32_t rx_head, rx_tail;
+/* Bytes dropped because the ring was full (the CRC then rejects their frame). */
+volatile uint32_t lpc_uart_rx_dropped;
 static gfopt_reset_info_t reset_info;
 
 void UART0_IRQHandler(void);
@@ -60,6 +67,8 @@ void UART0_IRQHandler(void)
         if (next != rx_tail) { /* on overflow the byte is dropped; CRC catches it */
             rx_ring[rx_head] = byte;
             rx_head = next;
+        } else {
+            lpc_uart_rx_dropped++;
         }
     }
 }
