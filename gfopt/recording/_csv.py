@@ -227,7 +227,7 @@ def _check_header(names, expected, require, layout, where, header_no, layout_wor
         if extra:
             raise FormatError(
                 f"unexpected column{'s' if len(extra) > 1 else ''} {', '.join(extra)} "
-                f"(layout {layout.name if layout is not None else ''} has no such element)".replace("layout  ", "layout "),
+                + (f"(layout {layout.name} has no such element)" if layout is not None else "(not expected)"),
                 where=at,
             )
     else:
