@@ -32,7 +32,7 @@ def test_catalogue_json_and_other_formats():
     table = run_cli("catalogue")
     assert table.returncode == 0 and "hm2017-a3" in table.stdout
     # The other formats render the same records (checked in-process to save start-ups).
-    for fmt, marker in (("csv", "name,n_sensors"), ("markdown", "|---"),
+    for fmt, marker in (("csv", "name,accelerometers,gyros"), ("markdown", "|---"),
                         ("latex", r"\begin{tabular}")):
         assert marker in format_records(entries, fmt), fmt
 

@@ -189,7 +189,12 @@ def test_header_estimator_inverts_J(seed, n, edge):
 
 def test_every_catalogue_entry_renders():
     for name in names():
-        assert "GFOPT_NUM_SENSORS" in render_c_header(load(name), edge_m=EDGE)
+        layout = load(name)
+        edge = EDGE if layout.length_unit == "normalised" else None
+        text = render_c_header(layout, edge_m=edge)
+        # a board with gyros: the gyro-free header holds its accelerometers alone
+        n = len(layout.accelerometer_indices)
+        assert f"#define GFOPT_NUM_SENSORS {n}" in text, name
 
 
 def test_header_decoupling_uses_the_geometry_tolerance():

@@ -374,7 +374,8 @@ def render_c_header(
     ``gfopt_layout_fixed.h.in`` with `fixed_point`), filled in here.
 
     Args:
-        layout: the layout; a normalised one needs `edge_m`.
+        layout: the layout; a normalised one needs `edge_m`.  Its gyro
+            elements, if any, are left out (the firmware is gyro-free).
         edge_m: cube edge in metres, or ``None`` for a layout already in a
             physical length unit.
         sample_rate_hz: the sample rate the firmware runs at (Hz, > 0).
@@ -398,6 +399,15 @@ def render_c_header(
     import gfopt
 
     _check_rate(sample_rate_hz)
+    if layout.has_gyros:
+        # The firmware is gyro-free: it reads the accelerometers alone.
+        if calibration is not None:
+            raise GfoptError(
+                "a calibration of a board with gyros cannot go into the gyro-free header; "
+                "export the accelerometer layout and calibrate it alone",
+                where=layout.name,
+            )
+        layout = layout.accelerometers()
     metric = metric_layout(layout, edge_m)
     geometry, k, calibration_block = metric, None, ""
     if calibration is not None:

@@ -131,7 +131,8 @@ def _left(key: str, header: str, **kw: Any) -> Column:
 #: The catalogue's columns (records from :func:`layout_record`).
 LAYOUT_COLUMNS = (
     _left("name", "layout"),
-    Column("n_sensors", "N"),
+    Column("accelerometers", "N"),
+    Column("gyros", "gyros"),
     Column("kappa", "kappa", "{:.4f}".format),
     Column("gdop", "GDOP", "{:.4f}".format),
     Column("gdop_angular", "GDOP ang", "{:.4f}".format),
