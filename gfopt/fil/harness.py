@@ -18,7 +18,11 @@ lost estimates with an EST_REQ naming exactly those.  When it can send nothing
 new while repairs are under way it probes at once, right behind its last
 frame, instead of waiting on a timer; only a silence on the line (the probe
 or both its answers lost) waits, for about twice the shortest round trip.  A
-board that stays silent for `dead_timeout` seconds is an error, not a hang.
+board that stays silent for `dead_timeout` seconds is an error, not a hang, and
+so is a stream whose oldest unacknowledged sample makes no progress for that
+long: the harness then asks the board for its hello and says which it was (a
+dead board, a board that reset during the stream with its reset cause, or a
+link too poor to carry the stream with the loss measured on it).
 """
 
 from __future__ import annotations
@@ -210,6 +214,7 @@ class _Link:
         self.decoder = FrameDecoder()
         self.last_rx = self.last_tx = time.monotonic()
         self.tx_count = 0
+        self.rx_frames = 0  # good frames received
         self._out = bytearray()
 
     def send(self, frame: bytes) -> int:
@@ -238,7 +243,9 @@ class _Link:
         self.last_rx = time.monotonic()
         if self.injector is not None:
             data = self.injector.incoming(data)
-        return self.decoder.feed(data)
+        frames = self.decoder.feed(data)
+        self.rx_frames += len(frames)
+        return frames
 
 
 def _request(link: _Link, msg: int, seq: int, want: int, *, attempts: int, wait: float,
@@ -330,8 +337,10 @@ class _SelectiveRepeat:
     """
 
     def __init__(self, link: _Link, frames: list[bytes], *, window: int, retry_s: float,
-                 dead_timeout_s: float) -> None:
+                 dead_timeout_s: float, hello: Hello | None = None) -> None:
         total = len(frames)
+        self.hello = hello  # the board's hello before the stream (to tell a reset)
+        self.regressions = 0  # SACKs expecting a sample the board had acknowledged
         self.link, self.frames, self.total = link, frames, total
         self.window, self.retry_s, self.dead_timeout_s = window, retry_s, dead_timeout_s
         self.payloads: list[bytes | None] = [None] * total  # ESTIMATE payloads that arrived
@@ -349,7 +358,7 @@ class _SelectiveRepeat:
         self.sent = self.resent = self.timeouts = self.sacks = self.requests = self.backoff = 0
         self.answered_upto = self.last_request = self.last_resend = _NEVER  # frame numbers
         self.last_loss = -(1 << 30)  # nxt when a loss was last found
-        self.t_start = self.last_progress = time.monotonic()
+        self.t_start = self.last_progress = self.base_progress = time.monotonic()
         self.idle_s = self.timer_wait_s = 0.0
         # A silence that a timer ended is judged by what arrives next: an answer
         # to a frame sent before the probe means the board was only slow (the
@@ -372,6 +381,8 @@ class _SelectiveRepeat:
                     self.on_estimate(frame)
                 elif frame.type == MSG.SACK:
                     self.on_sack(frame)
+                elif frame.type == MSG.MEASURED:  # sensor mode: only a reboot gets it there
+                    self.fail_reset("it sent sensor-mode frames")
             now = time.monotonic()
             self.probe_on_silence(now)
             self.check_alive(now)
@@ -449,12 +460,20 @@ class _SelectiveRepeat:
         self.estimates_lost_before(k, sent_before)
         while self.base < self.total and self.payloads[self.base]:
             self.base += 1
+            self.base_progress = time.monotonic()
 
     def on_sack(self, frame) -> None:
         sack = parse_sack(frame.payload, frame.seq)
         if sack is None:
             return
         self.sacks += 1
+        if (sack.next_seq - self.base) & 0xFFFF >= 0x8000:
+            # The board expects a sample before one it has acknowledged (its
+            # estimates came in order): it lost its state, a reset.
+            self.regressions += 1
+            self.fail_reset(f"it expects sample {sack.next_seq} again after acknowledging "
+                            f"{self.base}", confirm=self.regressions < 3)
+            return
         nxt_board = min(self.index(sack.next_seq), self.nxt)
         if sack.kind == SACK_AHEAD:
             trigger = self.index(sack.trigger)
@@ -584,11 +603,87 @@ class _SelectiveRepeat:
             self.probed_at = self.last_request
 
     def check_alive(self, now: float) -> None:
+        """Bounded time: a silent board, or no progress on the oldest unacknowledged sample."""
         if now - max(self.last_progress, self.link.last_rx) > self.dead_timeout_s:
-            got = sum(p is not None for p in self.payloads)
-            raise GfoptError(f"board stopped answering after {got} of {self.total} frames "
-                             f"({self.dead_timeout_s:g} s without a frame)",
+            hello = self.ask_hello()
+            if hello is None:
+                raise GfoptError(f"board stopped answering after {self.delivered()} of "
+                                 f"{self.total} samples ({self.dead_timeout_s:g} s without a "
+                                 f"frame, and no answer to a hello)", where=self.link.board.device)
+            self.fail_if_reset(hello, "it went silent")
+            self.fail_link(now)
+        if now - self.base_progress > self.dead_timeout_s:
+            hello = self.ask_hello()
+            if hello is None and time.monotonic() - self.link.last_rx < self.dead_timeout_s:
+                self.fail_link(now)  # bytes arrive, but not even a hello gets through
+            if hello is None:
+                raise GfoptError(f"board stopped answering after {self.delivered()} of "
+                                 f"{self.total} samples (no answer to a hello)",
+                                 where=self.link.board.device)
+            self.fail_if_reset(hello, f"sample {self.base} made no progress")
+            self.fail_link(now)
+
+    def delivered(self) -> int:
+        return sum(p is not None for p in self.payloads)
+
+    def ask_hello(self) -> Hello | None:
+        """The board's hello now (a few tries over the faulty link), or None."""
+        offer = hello_payload()
+        for attempt in range(8):
+            rid = 0xFF00 + attempt
+            self.link.send(encode_frame(MSG.HELLO, rid, offer))
+            deadline = time.monotonic() + 0.25
+            while time.monotonic() < deadline:
+                for frame in self.link.receive(deadline - time.monotonic()):
+                    if frame.type == MSG.HELLO_REPLY and frame.seq == rid:
+                        return parse_hello(frame.payload)
+            if not self.link.board.alive():
+                return None
+        return None
+
+    def reset_seen(self, hello: Hello) -> bool:
+        before = self.hello
+        if hello.mode != MODE_FIL:
+            return True
+        return before is not None and (hello.reset_cause, hello.fault, hello.fault_pc) != (
+            before.reset_cause, before.fault, before.fault_pc)
+
+    def fail_if_reset(self, hello: Hello, why: str, *, always: bool = False) -> None:
+        if always or self.reset_seen(hello):
+            raise GfoptError(
+                f"board reset during the stream after {self.delivered()} of {self.total} "
+                f"samples ({why}; last reset: {hello.reset_text()}; now in "
+                f"{MODE_NAMES.get(hello.mode, hello.mode)} mode)", where=self.link.board.device)
+
+    def fail_reset(self, why: str, *, confirm: bool = False) -> None:
+        """Evidence of a reset: report it with the hello's reset cause.
+
+        With `confirm`, only when the hello shows it (a cause, fault or mode
+        that changed), so that one corrupt frame passing the CRC is not taken
+        for a reset."""
+        hello = self.ask_hello()
+        if hello is None:
+            raise GfoptError(f"board stopped answering after {self.delivered()} of "
+                             f"{self.total} samples ({why}; no answer to a hello)",
                              where=self.link.board.device)
+        self.fail_if_reset(hello, why, always=not confirm)
+
+    def fail_link(self, now: float) -> None:
+        """The board answers and did not reset: the link does not carry the stream."""
+        bad, good = self.link.decoder.bad, self.link.rx_frames
+        corrupt = bad / max(bad + good, 1)
+        delivered = self.delivered()
+        per_sample = self.sent / max(delivered, 1)
+        loss = (f"measured loss: {100 * corrupt:.1f} % of the blocks from the board corrupt "
+                f"({bad} of {bad + good}), {self.sent} samples sent for {delivered} delivered "
+                f"({per_sample:.2f} per sample, {self.resent} resent)")
+        stuck = now - self.base_progress
+        if corrupt > 0.01:
+            raise GfoptError(f"link too poor to carry the stream: sample {self.base} made no "
+                             f"progress for {stuck:.1f} s ({loss})", where=self.link.board.device)
+        raise GfoptError(f"board answers but sample {self.base} made no progress for "
+                         f"{stuck:.1f} s on a clean link ({loss}): a protocol fault",
+                         where=self.link.board.device)
 
 
 def _parse_estimates(payloads: list[bytes | None]) -> tuple[np.ndarray, np.ndarray]:
@@ -600,7 +695,8 @@ def _parse_estimates(payloads: list[bytes | None]) -> tuple[np.ndarray, np.ndarr
 
 
 def stream(link: _Link, counts: np.ndarray, *, window: int, retry_s: float,
-           dead_timeout_s: float, chips: np.ndarray | None = None) -> StreamResult:
+           dead_timeout_s: float, chips: np.ndarray | None = None,
+           hello: Hello | None = None) -> StreamResult:
     """Deliver every row of `counts` (chip bitmaps `chips`) and return the board's estimates.
 
     Selective repeat: a sample is sent again only when its last copy is known to
@@ -613,7 +709,7 @@ def stream(link: _Link, counts: np.ndarray, *, window: int, retry_s: float,
     frames = [encode_frame(MSG.SAMPLE, k, sample_payload(counts[k], int(chips[k])))
               for k in range(total)]
     return _SelectiveRepeat(link, frames, window=window, retry_s=retry_s,
-                            dead_timeout_s=dead_timeout_s).run()
+                            dead_timeout_s=dead_timeout_s, hello=hello).run()
 
 
 def reference_frames(layout_m, scenario: str, frames: int, rate_hz: float, seed: int,
@@ -848,6 +944,7 @@ def run_fil(
         window = min(window, hello.window)
         link.injector = injector
         result = stream(link, counts, window=window, dead_timeout_s=dead_timeout_s, chips=chips,
+                        hello=hello,
                         retry_s=_retry_s(rtt, window, layout.n_sensors,
                                          None if port is None else baud))
         board_stats = _board_stats(link)

@@ -167,6 +167,18 @@ static void process_next(gfopt_app_t *app, const int16_t *counts, uint8_t chips)
     app->ring_seq[slot] = seq;
     app->ring_valid[slot] = 1;
     app->next_seq++;
+#ifdef GFOPT_TEST_STALL_AT
+    {   /* test builds: the main loop stalls at this sample after a power-on (the
+         * watchdog must reset the board, and the host must say so) */
+        gfopt_reset_info_t why;
+        board_reset_info(&why);
+        if (seq == GFOPT_TEST_STALL_AT && (why.cause & GFOPT_RESET_POWER_ON)) {
+            volatile int spin = 1;
+            while (spin) {
+            }
+        }
+    }
+#endif
     send_estimate(seq, app->ring_flags[slot], &app->ring[slot]);
 }
 

@@ -3,6 +3,12 @@
  * It opens a pty pair, prints "char device redirected to /dev/pts/N" (the
  * line QEMU prints, so the harness treats both boards alike) and then serves
  * the master side. It exits when its parent dies.
+ *
+ * Its watchdog counts the process's own CPU time (ITIMER_VIRTUAL: a stalled
+ * main loop spins, while a loaded machine that merely delays the process does
+ * not fire it), 250 ms from each feed. On a timeout the board resets as a chip
+ * does: the process executes itself afresh on the same pty (the descriptor is
+ * inherited), all state lost, and its hello reports a watchdog reset.
  */
 #define _XOPEN_SOURCE 700
 #define _DEFAULT_SOURCE
@@ -18,11 +24,36 @@
 #include <signal.h>
 #include <sys/prctl.h>
 #endif
+#include <sys/time.h>
 
 #include "gfopt_board.h"
 #include "gfopt_protocol.h"
 
 static int master_fd = -1;
+static uint8_t reset_cause = GFOPT_RESET_POWER_ON;
+#define WATCHDOG_US 250000
+#define RESET_ENV "GFOPT_HOST_BOARD_RESET"
+static char reset_env[64];
+static char *reset_envp[] = {reset_env, NULL};
+static char *reset_argv[] = {"gfopt-host", NULL};
+
+/* The watchdog fired: start afresh on the same pty (async-signal-safe). */
+static void watchdog_reset(int sig)
+{
+    (void)sig;
+    execve("/proc/self/exe", reset_argv, reset_envp);
+    _exit(3);
+}
+
+static void watchdog_init(void)
+{
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = watchdog_reset;
+    sa.sa_flags = SA_NODEFER; /* the new image must not start with the signal blocked */
+    sigaction(SIGVTALRM, &sa, NULL);
+    snprintf(reset_env, sizeof reset_env, RESET_ENV "=%d", master_fd);
+}
 static uint8_t rx_buf[4096];
 static ssize_t rx_len = 0, rx_pos = 0;
 
@@ -34,6 +65,13 @@ void board_init(void)
 #ifdef __linux__
     prctl(PR_SET_PDEATHSIG, SIGTERM);
 #endif
+    name = getenv(RESET_ENV);
+    if (name != NULL) { /* after a watchdog reset: the pty is still open */
+        master_fd = atoi(name);
+        reset_cause = GFOPT_RESET_WATCHDOG;
+        watchdog_init();
+        return;
+    }
     master_fd = posix_openpt(O_RDWR | O_NOCTTY);
     if (master_fd < 0 || grantpt(master_fd) != 0 || unlockpt(master_fd) != 0) {
         perror("gfopt host board: pty");
@@ -52,6 +90,7 @@ void board_init(void)
     tcsetattr(slave_fd, TCSANOW, &tio);
     printf("char device redirected to %s (label serial0)\n", name);
     fflush(stdout);
+    watchdog_init();
 }
 
 /* What the board sends is queued and written when it has read all that was
@@ -149,8 +188,15 @@ const gfopt_chip_stats_t *board_chip_stats(unsigned chip)
 }
 void board_reset_info(gfopt_reset_info_t *info)
 {
-    info->cause = GFOPT_RESET_POWER_ON; /* a process always starts afresh */
+    info->cause = reset_cause; /* power-on, or watchdog after a reset by it */
     info->fault = GFOPT_FAULT_NONE;
     info->fault_pc = 0;
 }
-void board_watchdog_feed(void) {}
+void board_watchdog_feed(void)
+{
+    struct itimerval t;
+    memset(&t, 0, sizeof t);
+    t.it_value.tv_sec = WATCHDOG_US / 1000000;
+    t.it_value.tv_usec = WATCHDOG_US % 1000000;
+    setitimer(ITIMER_VIRTUAL, &t, NULL);
+}
