@@ -24,6 +24,13 @@ from gfopt import _lazy
 #: Private module -> the public names it defines.  The one list of them: each
 #: module's ``__all__`` is its entry here (plus names used inside the package).
 _HOMES = {
+    "gfopt.simulate._drift": (
+        "DriftRow",
+        "drift_sweep",
+        "drift_table",
+        "format_drift_table",
+        "turn_on_estimator",
+    ),
     "gfopt.simulate._estimate": (
         "Estimate",
         "augmented_filter",
