@@ -1,0 +1,264 @@
+"""``estimate_recording``: angular rate, angular acceleration and specific force from a recording.
+
+Two estimators (``docs/estimate.md`` has the models and the tuning):
+
+``fusion``
+    Maximum-likelihood fusion of gyros and accelerometers per sample
+    (:mod:`gfopt.estimate._fusion`); clipped gyro readings are dropped, so the
+    rate stays measured beyond the gyros' range.  Needs gyros.
+``filter``
+    Gyro-free: an iterated extended Kalman filter and RTS smoother over time
+    (:mod:`gfopt.estimate._filter`) on the accelerometers alone; it reads no
+    gyro column of the recording at all.
+
+``auto`` is ``fusion`` when the layout has gyros and they are used, ``filter``
+otherwise.  Noise: per-element white noise ``sigma_e`` (the calibration's
+static noise, or a robust estimate from the recording's own sample-to-sample
+differences, which the static phase dominates) plus a model-error floor
+proportional to the specific force (``relative_noise`` x |f|): gains,
+positions and timing are known to about that fraction during fast motion.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from gfopt.errors import GfoptError
+from gfopt.layout import Layout
+
+__all__ = [
+    "DEFAULT_Q_JERK",
+    "DEFAULT_RELATIVE_NOISE",
+    "ESTIMATORS",
+    "Estimates",
+    "estimate_recording",
+    "robust_noise",
+]
+
+#: Estimator names for :func:`estimate_recording` and ``gfopt estimate --estimator``.
+ESTIMATORS = ("auto", "fusion", "filter")
+#: Angular-jerk PSD of the filter's process model, rad^2/s^5 (docs/estimate.md: how it was chosen).
+DEFAULT_Q_JERK = 1.0e6
+#: Model-error floor of every reading, as a fraction of the specific force (or of |w| for gyros).
+DEFAULT_RELATIVE_NOISE = 0.01
+#: The filter's initial state: at rest, with this std of w (rad/s) and wdot (rad/s^2).
+INITIAL_STD = (0.01, 0.1)
+
+
+@dataclasses.dataclass(frozen=True)
+class Estimates:
+    """Estimated motion at each kept sample, board axes, SI units (NumPy float64).
+
+    Attributes:
+        sample: ``(K,)`` index of each kept sample in the recording (0-based, file order).
+        t: ``(K,)`` s.  w: ``(K, 3)`` rad/s.  wdot: ``(K, 3)`` rad/s^2.
+        p: ``(K, 3)`` m/s^2, specific force at the board origin.
+        w_sigma, wdot_sigma, p_sigma: ``(K, 3)`` the estimator's own standard
+            deviations (the square roots of its covariance's diagonal).
+        estimator: ``fusion`` or ``filter``.
+        use_gyros: whether any gyro reading was used.
+        info: what the run used and found (noise, tuning, log-likelihood,
+            clipped readings, calibration); JSON-serialisable.
+    """
+
+    sample: np.ndarray
+    t: np.ndarray
+    w: np.ndarray
+    wdot: np.ndarray
+    p: np.ndarray
+    w_sigma: np.ndarray
+    wdot_sigma: np.ndarray
+    p_sigma: np.ndarray
+    estimator: str
+    use_gyros: bool
+    info: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    @property
+    def n_kept(self) -> int:
+        """Number of samples estimated."""
+        return len(self.sample)
+
+
+def robust_noise(x: np.ndarray) -> np.ndarray:
+    """Per-column white-noise std from sample-to-sample differences (median absolute difference).
+
+    ``1.4826 median|x_{k+1} - x_k| / sqrt(2)``: the noise std where more than half
+    of the samples are quiet (a recording with a static phase), an upper bound otherwise.
+    """
+    d = np.abs(np.diff(np.asarray(x, dtype=np.float64), axis=0))
+    if len(d) == 0:
+        return np.full(np.shape(x)[1], 1e-3)
+    return np.maximum(1.4826 * np.median(d, axis=0) / np.sqrt(2.0), 1e-6)
+
+
+def _columns(layout: Layout, recording) -> np.ndarray:
+    """Column of the recording for each layout element, after checking ids and kinds."""
+    where = f"recording {recording.source}"
+    rec_ids = tuple(recording.ids)
+    missing = [i for i in layout.ids if i not in rec_ids]
+    extra = [i for i in rec_ids if i not in layout.ids]
+    if missing or extra:
+        parts = []
+        if missing:
+            parts.append(f"lacks {len(missing)} element(s) of layout {layout.name} ({', '.join(missing[:4])})")
+        if extra:
+            parts.append(f"has {len(extra)} element(s) the layout does not ({', '.join(extra[:4])})")
+        raise GfoptError("; ".join(parts), where=where)
+    cols = np.array([rec_ids.index(i) for i in layout.ids])
+    for i, c in zip(layout.ids, cols):
+        kind = layout.kinds[layout.index(i)]
+        if recording.kinds[c] != kind:
+            raise GfoptError(f"element {i} is a {recording.kinds[c]} here, a {kind} in the layout", where=where)
+    return cols
+
+
+def _calibration_noise(calibration, n: int) -> np.ndarray | None:
+    record = getattr(calibration, "record", None) or {}
+    noise = (record.get("fit") or {}).get("noise_std")
+    if noise is not None and len(noise) == n:
+        return np.asarray(noise, dtype=np.float64)
+    return None
+
+
+def estimate_recording(
+    layout: Layout,
+    recording,
+    *,
+    calibration=None,
+    use_gyros: bool = True,
+    estimator: str = "auto",
+    q_jerk: float = DEFAULT_Q_JERK,
+    relative_noise: float = DEFAULT_RELATIVE_NOISE,
+    remove_drift: bool = False,
+) -> Estimates:
+    """Estimate ``w``, ``wdot`` and ``p`` at every sample of `recording`.
+
+    Args:
+        layout: the nominal layout in metres (accelerometers, and gyros if any),
+            its ids those of the recording's columns.
+        recording: a :class:`gfopt.recording.Recording`.
+        calibration: a :class:`gfopt.calibrate.Calibration` of this unit; readings
+            are corrected with it and the as-built positions and directions are
+            used.  ``None``: raw readings, nominal layout.  One marked failed is refused.
+        use_gyros: ``False``: no gyro reading is read at all (the estimate is then
+            the same whatever the gyro columns hold).
+        estimator: one of :data:`ESTIMATORS`.
+        q_jerk: the filter's angular-jerk PSD, rad^2/s^5.
+        relative_noise: model-error floor as a fraction of |f| (and of |w| for gyros).
+        remove_drift: remove the calibration's fitted bias drift (only right for
+            the recording the calibration was made from).
+
+    Returns:
+        :class:`Estimates` (every sample is kept: the filter predicts through
+        samples with no usable reading; the fusion needs none dropped).
+
+    Raises:
+        GfoptError: the recording does not fit the layout, a failed or foreign
+            calibration, an unknown estimator, fusion without gyros, too few
+            accelerometers.
+    """
+    from gfopt.estimate._normal import recover_p, reduced_normal
+
+    if estimator not in ESTIMATORS:
+        raise GfoptError(f"unknown estimator {estimator!r} (expected one of {', '.join(ESTIMATORS)})",
+                         where="estimator")
+    if layout.length_unit != "m":
+        raise GfoptError(f"layout is in {layout.length_unit!r} units; give it in metres", where=f"layout {layout.name}")
+    if not (q_jerk > 0 and np.isfinite(q_jerk)):
+        raise GfoptError(f"process noise must be a positive number, got {q_jerk}", where="q_jerk")
+    if not (relative_noise >= 0 and np.isfinite(relative_noise)):
+        raise GfoptError(f"relative noise must be >= 0, got {relative_noise}", where="relative_noise")
+    cols = _columns(layout, recording)
+    ai = np.asarray(layout.accelerometer_indices)
+    gi = np.asarray(layout.gyro_indices) if (use_gyros and layout.has_gyros) else np.zeros(0, int)
+    if estimator == "auto":
+        estimator = "fusion" if len(gi) else "filter"
+    if estimator == "fusion" and not len(gi):
+        why = "--no-gyro was asked" if layout.has_gyros else f"layout {layout.name} has no gyros"
+        raise GfoptError(f"the fusion estimator needs gyros ({why}); use the filter", where="estimator fusion")
+    t = np.asarray(recording.t, dtype=np.float64)
+    T = len(t)
+    if T < 2:
+        raise GfoptError("a recording of one sample cannot be estimated", where=f"recording {recording.source}")
+    # Only the columns that are used are read: without gyros, not one gyro value is touched.
+    used = np.concatenate([ai, gi])
+    raw = np.zeros((T, layout.n_sensors))
+    raw[:, used] = np.asarray(recording.readings)[:, cols[used]]
+    clipped = np.zeros((T, layout.n_sensors), dtype=bool)
+    clipped[:, used] = np.asarray(recording.clipped)[:, cols[used]]
+    info: dict[str, Any] = {"calibration": None}
+    if calibration is not None:
+        calibration.check_usable()
+        built, corrected = calibration.apply(layout, raw, t if remove_drift else None)
+        positions, directions = np.asarray(built.positions), np.asarray(built.directions)
+        info["calibration"] = {"layout": calibration.layout_name, "status": calibration.status,
+                               "drift_removed": bool(remove_drift)}
+        noise = _calibration_noise(calibration, layout.n_sensors)
+    else:
+        corrected, positions, directions = raw, np.asarray(layout.positions), np.asarray(layout.directions)
+        noise = None
+    if noise is None:
+        noise = np.zeros(layout.n_sensors)
+        noise[used] = robust_noise(corrected[:, used])
+        info["noise_source"] = "recording (median absolute sample difference)"
+    else:
+        info["noise_source"] = "calibration (static noise)"
+
+    a = corrected[:, ai]
+    ca = clipped[:, ai]
+    scale = np.sqrt(3.0 * np.mean(np.where(ca, 0.0, a) ** 2, axis=1))  # ~ |f| of a triad
+    wa = np.where(ca, 0.0, 1.0 / (noise[ai] ** 2 + (relative_noise * scale[:, None]) ** 2))
+    normal = reduced_normal(positions[ai], directions[ai], a, wa)
+
+    if estimator == "fusion":
+        from gfopt.estimate._fusion import fuse
+
+        y, cg = corrected[:, gi], clipped[:, gi]
+        wmag = np.linalg.norm(np.linalg.lstsq(directions[gi], y.T, rcond=None)[0].T, axis=1)
+        wgt = np.where(cg, 0.0, 1.0 / (noise[gi] ** 2 + (relative_noise * wmag[:, None]) ** 2))
+        x, cov, cost = fuse(normal, directions[gi], y, wgt)
+        info["gyro_readings_clipped"] = int(cg.sum())
+        info["samples_with_clipped_gyro"] = int(cg.any(axis=1).sum())
+    else:
+        import jax.numpy as jnp
+
+        from gfopt.estimate._filter import rate_filter
+
+        dt = np.concatenate([[0.0], np.diff(t)])
+        P0 = np.diag([INITIAL_STD[0] ** 2] * 3 + [INITIAL_STD[1] ** 2] * 3)
+        xs, Ps, _, ll = rate_filter(
+            jnp.asarray(normal.gamma), jnp.asarray(normal.beta), jnp.asarray(normal.c),
+            jnp.asarray(dt), float(q_jerk), jnp.zeros(6), jnp.asarray(P0),
+        )  # fmt: skip
+        x, cov = np.asarray(xs), np.asarray(Ps)
+        info["log_likelihood"] = float(ll)
+        info["q_jerk"] = float(q_jerk)
+    v = np.concatenate([x[:, 3:], _q(x[:, :3])], axis=1)
+    p = recover_p(normal, v)
+    from gfopt.estimate._fusion import v_and_D
+
+    _, D = v_and_D(x)
+    L = np.einsum("tij,tjk->tik", normal.gpp_inv, normal.gpv)
+    LD = np.einsum("tij,tjk->tik", L, D)
+    cov_p = normal.gpp_inv + np.einsum("tij,tjk,tlk->til", LD, cov, LD)
+    sd = np.sqrt(np.maximum(np.diagonal(cov, axis1=1, axis2=2), 0.0))
+    info.update({
+        "samples": T,
+        "accelerometer_readings_clipped": int(ca.sum()),
+        "relative_noise": float(relative_noise),
+        "noise_std": {layout.ids[i]: float(noise[i]) for i in used},
+    })  # fmt: skip
+    return Estimates(
+        sample=np.arange(T), t=t, w=x[:, :3], wdot=x[:, 3:], p=p,
+        w_sigma=sd[:, :3], wdot_sigma=sd[:, 3:],
+        p_sigma=np.sqrt(np.maximum(np.diagonal(cov_p, axis1=1, axis2=2), 0.0)),
+        estimator=estimator, use_gyros=bool(len(gi)), info=info,
+    )  # fmt: skip
+
+
+def _q(w):
+    x, y, z = w[:, 0], w[:, 1], w[:, 2]
+    return np.stack([x * x, y * y, z * z, x * y, x * z, y * z], axis=1)
