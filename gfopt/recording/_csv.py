@@ -316,9 +316,9 @@ def write(recording: Recording, path: str | os.PathLike[str], *, comments: bool 
                 continue
             values = rec.full_scale[idx]
             if np.all(values == values[0]) and len(idx) == sum(k == kind for k in rec.kinds):
-                items.append(f"{short}={values[0]!r}")
+                items.append(f"{short}={float(values[0])!r}")
             else:
-                items += [f"{PREFIX[kind]}{rec.ids[i]}={rec.full_scale[i]!r}" for i in idx]
+                items += [f"{PREFIX[kind]}{rec.ids[i]}={float(rec.full_scale[i])!r}" for i in idx]
         buf.write(f"# full_scale: {' '.join(items)}\n")
     buf.write(",".join(names) + "\n")
     if rec.n_channels:

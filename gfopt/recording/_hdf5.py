@@ -60,7 +60,7 @@ def read(source: Source, *, layout=None) -> Recording:
 
     where = source.where
     try:
-        with h5py.File(source.stream(), "r") as f:
+        with source.stream() as fh, h5py.File(fh, "r") as f:
             if f.attrs.get("format") != "gfopt-recording":
                 raise FormatError("an HDF5 file but not a gfopt recording (attribute format is not "
                                   "'gfopt-recording')", where=where)
