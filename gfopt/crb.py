@@ -26,8 +26,12 @@ unobservable combinations (a basis of the null space of ``F``), and a bound
 only for the components that are estimable (orthogonal to that null space;
 for those ``pinv(F)`` gives the bound); the others have no finite bound.
 
-Several gyro triads of equal noise ``sigma`` carry the information of one of
-noise ``sigma / sqrt(n)``: give that.
+A layout with gyro elements (:attr:`gfopt.Layout.kinds`) brings its own gyro
+rows: gyro ``k`` along ``u_k`` measures ``u_k . w`` with std `gyro_noise`,
+so ``H`` gains rows ``[u_k^T 0 0]``; without `gyro_noise` its gyros are left
+out (the gyro-free bound).  For a layout of accelerometers alone, `gyro_noise`
+adds one ideal triad along the body axes.  Several gyro triads of equal noise
+``sigma`` carry the information of one of noise ``sigma / sqrt(n)``.
 """
 
 from __future__ import annotations
@@ -76,32 +80,41 @@ def omega_products_jacobian(w) -> np.ndarray:
 
 
 def measurement_jacobian(layout: Layout, w, *, gyro: bool = False) -> np.ndarray:
-    """``H = d(mean of the sample) / d(w, wdot, p)``: ``(N, 9)``, or ``(N + 3, 9)`` with a gyro triad."""
-    positions = np.asarray(layout.positions)
-    directions = np.asarray(layout.directions)
+    """``H = d(mean of the sample) / d(w, wdot, p)``: ``(N_acc, 9)``, with `gyro` also the gyro rows.
+
+    The gyro rows are the layout's gyro elements (``(N_acc + N_gyro, 9)``), or
+    an ideal triad along the body axes for a layout without gyros (``N_acc + 3``).
+    """
+    acc = layout.accelerometers()
+    positions = np.asarray(acc.positions)
+    directions = np.asarray(acc.directions)
     J = regression_matrix(positions, directions)
     K = centripetal_matrix(positions, directions)
     H = np.hstack([K @ omega_products_jacobian(w), J])
     if gyro:
-        H = np.vstack([H, np.hstack([np.eye(3), np.zeros((3, 6))])])
+        axes = (np.asarray(layout.directions)[list(layout.gyro_indices)] if layout.has_gyros
+                else np.eye(3))
+        H = np.vstack([H, np.hstack([axes, np.zeros((len(axes), 6))])])
     return H
 
 
 def _noise_std(layout: Layout, noise, gyro_noise) -> np.ndarray:
+    n_acc = len(layout.accelerometer_indices)
     sigma = np.asarray(noise, dtype=np.float64)
-    if sigma.ndim > 1 or (sigma.ndim == 1 and sigma.shape[0] != layout.n_sensors):
+    if sigma.ndim > 1 or (sigma.ndim == 1 and sigma.shape[0] != n_acc):
         raise GfoptError(
-            f"give one value or {layout.n_sensors} (one per element), got shape {sigma.shape}",
+            f"give one value or {n_acc} (one per accelerometer), got shape {sigma.shape}",
             where="noise",
         )
-    sigma = np.broadcast_to(sigma, (layout.n_sensors,))
+    sigma = np.broadcast_to(sigma, (n_acc,))
     if not np.all(np.isfinite(sigma) & (sigma > 0)):
         raise GfoptError("must be positive and finite (m/s^2)", where="noise")
     if gyro_noise is None:
         return sigma
     if not (math.isfinite(gyro_noise) and gyro_noise > 0):
         raise GfoptError(f"must be positive and finite (rad/s), got {gyro_noise}", where="gyro noise")
-    return np.concatenate([sigma, np.full(3, float(gyro_noise))])
+    n_gyro = len(layout.gyro_indices) if layout.has_gyros else 3
+    return np.concatenate([sigma, np.full(n_gyro, float(gyro_noise))])
 
 
 def fisher_information(layout: Layout, w, noise, *, gyro_noise: float | None = None) -> np.ndarray:
@@ -111,8 +124,9 @@ def fisher_information(layout: Layout, w, noise, *, gyro_noise: float | None = N
         layout: in metres (``gfopt.simulate.layout_in_metres``).
         w: ``(3,)`` angular rate, rad/s.  ``wdot`` and ``p`` enter the mean
             linearly, so ``F`` does not depend on them.
-        noise: accelerometer noise std, m/s^2: one value or one per element.
-        gyro_noise: std of a gyro triad measuring ``w`` (rad/s), or ``None``.
+        noise: accelerometer noise std, m/s^2: one value or one per accelerometer.
+        gyro_noise: std of each of the layout's gyro elements (rad/s); for a
+            layout without gyros, of an ideal gyro triad; ``None``: no gyro.
     """
     H, _ = _whitened(layout, w, noise, gyro_noise)
     return H.T @ H
@@ -250,7 +264,7 @@ def cramer_rao_bound(
         covariance=cov,
         rank=rank,
         unobservable=unobservable,
-        noise_std=sigma[: layout.n_sensors].copy(),
+        noise_std=sigma[: len(layout.accelerometer_indices)].copy(),
         gyro_noise=None if gyro_noise is None else float(gyro_noise),
     )
 

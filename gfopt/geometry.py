@@ -52,9 +52,11 @@ __all__ = [
     "KAPPA_LIMIT",
     "OMEGA_PRODUCTS",
     "RANK_TOL",
+    "SAMPLE_UNKNOWNS",
     "UNKNOWNS",
     "DecouplingCheck",
     "LayoutMetrics",
+    "SampleObservability",
     "analyse",
     "centripetal_matrix",
     "check_rank",
@@ -73,6 +75,7 @@ __all__ = [
     "numeric_check",
     "omega_products",
     "regression_matrix",
+    "sample_observability",
     "specific_force",
 ]
 
@@ -482,3 +485,80 @@ def analyse(layout: Layout) -> LayoutMetrics:
         decoupled_angular=decoupled_angular,
         decoupled_linear=decoupled_linear,
     )
+
+
+# -- what one sample determines ----------------------------------------------------
+#: Relative singular value of the scaled one-sample design below which a
+#: combination counts as undetermined (as :data:`gfopt.crb.RANK_TOL`).
+SAMPLE_RANK_TOL = 1e-9
+#: The unknowns of one gyro-free sample, in order: J's six, then q(w).
+SAMPLE_UNKNOWNS = UNKNOWNS + OMEGA_PRODUCTS
+
+
+@dataclasses.dataclass(frozen=True)
+class SampleObservability:
+    """What one sample of the accelerometers (and gyros) determines.
+
+    One gyro-free sample is linear in 12 unknowns, ``a = [J K] (wdot, p, q(w))``
+    (:data:`SAMPLE_UNKNOWNS`).  The design is scaled so that every column has
+    the units of specific force per unit of (layout scale x unknown): the
+    angular and centripetal columns are divided by :func:`layout_scale`.
+
+    Attributes:
+        rank: rank of the scaled ``[J K]`` (12 when one sample separates all).
+        undetermined: the null space as combinations of :data:`SAMPLE_UNKNOWNS`.
+        weakest: the three weakest combinations, ``(relative singular value,
+            combination)``, weakest first.
+        gyro_rank: rank of the gyro directions (3: the gyros measure w alone,
+            and q(w) is known); 0 without gyros.
+    """
+
+    rank: int
+    undetermined: tuple[str, ...]
+    weakest: tuple[tuple[float, str], ...]
+    gyro_rank: int
+
+    def describe(self) -> list[str]:
+        """Lines for ``gfopt show``."""
+        lines = [f"one sample, gyro-free: rank {self.rank} of 12 in (wdot, a, w products)"]
+        lines += [f"  undetermined: {c}" for c in self.undetermined]
+        lines += [f"  weak ({s:.3g} of the strongest): {c}" for s, c in self.weakest]
+        lines.append("  w itself only up to its sign: w and -w give the same products")
+        if self.gyro_rank:
+            lines.append(f"with the gyros: w measured directly (rank {self.gyro_rank} of 3), "
+                         "then J alone gives wdot and a")
+        return lines
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "rank": self.rank,
+            "unknowns": list(SAMPLE_UNKNOWNS),
+            "undetermined": list(self.undetermined),
+            "weakest": [{"relative_singular_value": s, "combination": c} for s, c in self.weakest],
+            "gyro_rank": self.gyro_rank,
+        }
+
+
+def _sample_combination(v: np.ndarray) -> str:
+    v = v * np.sign(v[int(np.argmax(np.abs(v)))])
+    terms = [(c, n) for c, n in zip(v, SAMPLE_UNKNOWNS) if abs(c) > 0.05]
+    return " + ".join(f"{c:.2f}*{n}" for c, n in terms).replace("+ -", "- ")
+
+
+def sample_observability(layout: Layout) -> SampleObservability:
+    """What one sample of `layout` leaves undetermined (see :class:`SampleObservability`)."""
+    acc = layout.accelerometers()
+    positions, directions = np.asarray(acc.positions), np.asarray(acc.directions)
+    J = regression_matrix(positions, directions)
+    K = centripetal_matrix(positions, directions)
+    scale = layout_scale(positions)
+    A = np.hstack([J[:, :3] / scale, J[:, 3:], K / scale])
+    _, s, vt = np.linalg.svd(A, full_matrices=True)
+    s = np.concatenate([s, np.zeros(12 - len(s))])
+    rel = s / s[0]
+    rank = int(np.sum(rel > SAMPLE_RANK_TOL))
+    undetermined = tuple(_sample_combination(v) for v in vt[rank:])
+    weakest = tuple((float(rel[k]), _sample_combination(vt[k])) for k in range(rank - 1, max(rank - 4, 0), -1))
+    gyro = np.asarray(layout.directions)[list(layout.gyro_indices)]
+    gyro_rank = int(np.linalg.matrix_rank(gyro)) if len(gyro) else 0
+    return SampleObservability(rank, undetermined, weakest, gyro_rank)

@@ -110,7 +110,7 @@ def test_input_errors():
         cramer_rao_bound(catalogue.load("hm2017-proposed"), (1, 0, 0), 0.02)
     with pytest.raises(GfoptError, match="noise"):
         cramer_rao_bound(PROPOSED, (1, 0, 0), -1.0)
-    with pytest.raises(GfoptError, match="per element"):
+    with pytest.raises(GfoptError, match="one per accelerometer"):
         cramer_rao_bound(PROPOSED, (1, 0, 0), [0.1, 0.2])
 
 
@@ -141,3 +141,59 @@ def test_cli_bad_input(args, message):
     out = run_cli("crb", "hm2017-proposed", "--rate-dps", "60", *args)
     assert out.returncode == 2
     assert message in out.stderr and len(out.stderr.strip().splitlines()) == 1
+
+
+# -- boards with gyro elements, and what one sample determines ----------------------
+MIMU = catalogue.load("mimu4444-corners")
+
+
+def test_gyro_elements_enter_as_rows_of_their_directions():
+    """The board's 24 gyros (8 along each board axis, either sign) carry the information
+    of one ideal triad of noise sigma / sqrt(8): the documented equivalence, computed
+    through the two different paths (the layout's own rows against the ideal triad)."""
+    sigma_g, w = 0.003, (4.0, -2.0, 7.0)
+    with_gyros = cramer_rao_bound(MIMU, w, 0.02, gyro_noise=sigma_g)
+    triad = cramer_rao_bound(MIMU.accelerometers(), w, 0.02, gyro_noise=sigma_g / np.sqrt(8))
+    np.testing.assert_allclose(with_gyros.covariance, triad.covariance, rtol=1e-9,
+                               atol=1e-12 * np.abs(triad.covariance).max())
+    gyro_free = cramer_rao_bound(MIMU, w, 0.02)
+    assert np.all(with_gyros.std_w < gyro_free.std_w / 5)
+    assert measurement_jacobian(MIMU, w, gyro=True).shape == (48, 9)
+    with pytest.raises(Exception, match="one per accelerometer"):
+        cramer_rao_bound(MIMU, w, np.full(48, 0.02))
+
+
+def _one_sample_design(layout):
+    """[J K] written out from a_i = theta.(p + wdot x r) + theta^T (w w^T - |w|^2 I) r."""
+    rows = []
+    for r, t in zip(layout.positions, layout.directions):
+        ang = np.cross(r, t)
+        # theta^T (w w^T - |w|^2 I) r on (wx^2, wy^2, wz^2, wx wy, wx wz, wy wz)
+        q = [t[0] * r[0] - t @ r, t[1] * r[1] - t @ r, t[2] * r[2] - t @ r,
+             t[0] * r[1] + t[1] * r[0], t[0] * r[2] + t[2] * r[0], t[1] * r[2] + t[2] * r[1]]
+        rows.append([*ang, *t, *q])
+    return np.array(rows)
+
+
+def test_a_planar_board_leaves_three_combinations_undetermined():
+    from gfopt.geometry import SAMPLE_UNKNOWNS, layout_scale, sample_observability
+
+    flat = MIMU.replace(positions=MIMU.positions * [1, 1, 0])
+    one = sample_observability(flat)
+    assert one.rank == 9 and len(one.undetermined) == 3 and one.gyro_rank == 3
+    acc = flat.accelerometers()
+    A = _one_sample_design(acc)
+    scale = layout_scale(acc.positions)
+    A[:, :3] /= scale
+    A[:, 6:] /= scale
+    for text in one.undetermined:  # each printed combination is (to its 2 digits) a null vector
+        v = np.zeros(12)
+        for term in text.replace("- ", "+ -").split(" + "):
+            c, name = term.split("*", 1)
+            v[SAMPLE_UNKNOWNS.index(name)] = float(c)
+        assert np.linalg.norm(A @ v) < 0.02 * np.linalg.norm(A, 2) * np.linalg.norm(v)
+    # the real board, 2 mm thick: rank 12, but wdot_x against w_y w_z is among the weakest
+    real = sample_observability(MIMU)
+    assert real.rank == 12 and real.weakest[0][0] < 0.1
+    assert any("wdot_x" in c and "w_y*w_z" in c for _, c in real.weakest)
+    assert sample_observability(catalogue.load("hm2017-a1")).rank == 6

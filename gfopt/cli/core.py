@@ -98,8 +98,10 @@ def _check_phrase(record: dict) -> str:
 
 def _show_text(record: dict, equations: str) -> str:
     bound = record["gdop_bound"]
+    kinds = (f": {record['accelerometers']} accelerometers, {record['gyros']} gyros"
+             if record["gyros"] else "")
     lines = [
-        f"layout      {record['name']}  ({record['n_sensors']} elements, "
+        f"layout      {record['name']}  ({record['n_sensors']} elements{kinds}, "
         f"{record['n_chips']} chips, unit {record['length_unit']}"
         + (f", cube edge {record['cube_edge']:g})" if record["cube_edge"] else ")"),
         f"kappa       {record['kappa']:.6f}",
@@ -119,9 +121,20 @@ def _show_text(record: dict, equations: str) -> str:
         rep = ", ".join(f"{k} {v}" for k, v in record["reported"].items() if k != "decoupled")
         lines.append(f"reported    {rep}")
     if record["source"].get("figure"):
-        lines.append(f"source      {record['source'].get('figure')}, eqs {record['source'].get('equations', '')}")
+        eqs = record["source"].get("equations")
+        lines.append(f"source      {record['source'].get('figure')}" + (f", eqs {eqs}" if eqs else ""))
+    lines += ["", *_one_sample_lines(record["one_sample"])]
     lines += ["", "equations", *("  " + e for e in equations.splitlines())]
     return "\n".join(lines) + "\n"
+
+
+def _one_sample_lines(one: dict) -> list[str]:
+    """What one sample determines, from :meth:`gfopt.geometry.SampleObservability.to_dict`."""
+    from gfopt.geometry import SampleObservability
+
+    weakest = tuple((w["relative_singular_value"], w["combination"]) for w in one["weakest"])
+    return SampleObservability(one["rank"], tuple(one["undetermined"]), weakest,
+                               one["gyro_rank"]).describe()
 
 
 @app.command()

@@ -28,11 +28,13 @@ def _format_bound(layout, edge_m: float, rate_dps: float, axis, bound) -> str:
     from gfopt.crb import PARAMETERS
 
     units = ["rad/s"] * 3 + ["rad/s^2"] * 3 + ["m/s^2"] * 3
-    gyro = "" if bound.gyro_noise is None else f", gyro triad {bound.gyro_noise:g} rad/s"
+    what = f"{len(layout.gyro_indices)} gyros" if layout.has_gyros else "gyro triad"
+    gyro = "" if bound.gyro_noise is None else f", {what} {bound.gyro_noise:g} rad/s"
     sigma = bound.noise_std
     noise = f"{sigma[0]:g}" if (sigma == sigma[0]).all() else "per element"
     lines = [
-        f"{layout.name}: Cramér–Rao bound from one sample, {edge_m:g} m cube, "
+        f"{layout.name}: Cramér–Rao bound from one sample, "
+        + (f"{edge_m:g} m cube, " if edge_m == edge_m else "positions in m, ") +
         f"w = {rate_dps:g} deg/s about ({', '.join(f'{v:.4g}' for v in axis)}), "
         f"accelerometer noise {noise} m/s^2{gyro}",
         f"Fisher information rank {bound.rank} of 9",
@@ -43,6 +45,9 @@ def _format_bound(layout, edge_m: float, rate_dps: float, axis, bound) -> str:
         lines.append(f"{name:<9} {unit:<8} {text}")
     if bound.unobservable:
         lines.append("unobservable: " + "; ".join(bound.unobservable))
+    from gfopt.geometry import sample_observability
+
+    lines += ["", *sample_observability(layout).describe()]
     return "\n".join(lines)
 
 
@@ -56,7 +61,9 @@ def crb(
     ],
     gyro_noise: Annotated[
         float | None,
-        typer.Option("--gyro-noise", help="Noise std of a gyro triad in the array, rad/s."),
+        typer.Option("--gyro-noise",
+                     help="Noise std of each gyro of the layout (or, where it has none, of an "
+                          "ideal gyro triad), rad/s. Without it the bound is gyro-free."),
     ] = None,
     edge: Annotated[
         float | None,
@@ -75,6 +82,7 @@ def crb(
     from gfopt.catalogue import resolve
     from gfopt.crb import cramer_rao_bound
     from gfopt.errors import GfoptError
+    from gfopt.geometry import sample_observability
     from gfopt.simulate import layout_in_metres
 
     if not math.isfinite(rate_dps):
@@ -96,6 +104,7 @@ def crb(
             "rate_dps": rate_dps,
             "axis": direction,
             **bound.to_dict(),
+            "one_sample": sample_observability(nominal).to_dict(),
         }
         sys.stdout.write(json.dumps(record, indent=2) + "\n")
     else:

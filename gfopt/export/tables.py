@@ -18,7 +18,7 @@ import json
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Literal
 
-from gfopt.geometry import UNKNOWNS, analyse
+from gfopt.geometry import UNKNOWNS, analyse, sample_observability
 from gfopt.layout import Layout
 
 __all__ = [
@@ -53,7 +53,9 @@ def layout_record(layout: Layout, *, equations: bool = False) -> dict[str, Any]:
     :class:`gfopt.geometry.DecouplingCheck`), ``coupling`` (a word),
     ``coupling_residual`` (largest float |C| entry per part of the stored
     layout), ``max_snap_distance`` (how far snapping moved it; 0 when exact,
-    null when numeric), ``offending_terms``, ``reported``, ``source``; with
+    null when numeric), ``offending_terms``, ``reported``, ``source``,
+    ``one_sample`` (what one sample leaves undetermined,
+    :func:`gfopt.geometry.sample_observability`); with
     `equations`, also ``equations`` (sympy-parsable strings).
     """
     from gfopt import symbolic
@@ -85,6 +87,7 @@ def layout_record(layout: Layout, *, equations: bool = False) -> dict[str, Any]:
         "reported": dict(layout.reported),
         "source": dict(layout.source),
         "hash": layout.content_hash(),
+        "one_sample": sample_observability(layout).to_dict(),
     }
     if equations:
         record["equations"] = symbolic.equations_json(exact)
