@@ -310,5 +310,6 @@ def test_qemu_fault_is_recorded_and_reported_after_the_reset():
             link.send(encode_frame(MSG.TEST_FAULT, 1))
             time.sleep(0.3)
             after, _ = handshake(link, timeout=15.0, probes=0)
-        assert after.reset_cause == 0x10 and FAULTS[after.fault] in ("hard fault", "usage fault")
+        # SHCSR enables UsageFault: the undefined instruction is reported as itself
+        assert after.reset_cause == 0x10 and FAULTS[after.fault] == "usage fault"
         assert after.fault_pc != 0 and "fault handler" in after.reset_text()

@@ -146,3 +146,31 @@ def test_a_link_too_poor_is_reported_with_its_measured_loss():
     assert "link too poor to carry the stream" in msg, msg
     corrupt = float(re.search(r"measured loss: ([0-9.]+) %", msg).group(1))
     assert corrupt > 50
+
+
+@pytest.mark.timeout(60)
+def test_board_refuses_commands_with_extra_bytes():
+    """RESET is exactly its mode byte, HELLO none or two bytes, STATS_REQ none: anything else
+    is malformed (one byte longer is what a corrupt delimiter that passes the CRC gives; an
+    empty RESET so lengthened once passed for 'mode 0')."""
+    from gfopt.fil.harness import _request
+    from gfopt.fil.protocol import parse_hello, parse_stats
+
+    with _host_board() as dev:
+        link = _Link(dev, None)
+        handshake(link, probes=0)
+        reset(link, MODE_FIL, seq=5)
+        bad = [encode_frame(MSG.RESET, 6), encode_frame(MSG.RESET, 7, b"\x01\x00"),
+               encode_frame(MSG.RESET, 8, b"\x00\x00"), encode_frame(MSG.HELLO, 9, b"\x03"),
+               encode_frame(MSG.HELLO, 10, b"\x03\x03\x00"), encode_frame(MSG.STATS_REQ, 11, b"\x00"),
+               encode_frame(MSG.RESET, 12, b"\x02")]
+        for frame in bad:
+            link.send(frame)
+        answered, deadline = [], time.monotonic() + 0.5
+        while time.monotonic() < deadline:
+            answered += [(f.type, f.seq) for f in link.receive(0.05)]
+        assert answered == []
+        frame = _request(link, MSG.STATS_REQ, 13, MSG.STATS, attempts=10, wait=0.25, what="stats")
+        stats = parse_stats(frame.payload)
+        assert stats.bad == len(bad) and stats.good == 1
+    assert parse_hello(bytes(28)) is None and parse_hello(bytes(26)) is None

@@ -371,3 +371,71 @@ def test_watchdog_counts_down_its_period(streaming_board):
     lib.model_advance_ns(60_000_000)
     assert _watchdog(lib)["resets"] == 1
     assert lib.model_reg(RSID) & 4  # RSID.WDTR: the next boot says watchdog
+
+
+# ---- the model is strict where the chip is ----
+
+STRETCH, BUSY = 8, 9
+SC_PCONP, PCONP_I2C1 = 0x400FC0C4, 1 << 19
+
+
+def test_rsid_is_write_one_to_clear(lib):
+    lib.model_reset(1 | 4)
+    lib.board_init()
+    info = ResetInfo()
+    lib.board_reset_info(ctypes.byref(info))
+    assert info.cause == 5
+    assert lib.model_reg(RSID) == 0  # cleared by writing ones: the next boot starts clean
+    lib.gfopt_mmio_write.argtypes = [ctypes.c_uint32, ctypes.c_uint32]
+    lib.model_reset(4)
+    lib.gfopt_mmio_write(RSID, 0)  # writing zeros clears nothing
+    assert lib.model_reg(RSID) == 4
+
+
+def test_clock_stretching_is_waited_for_within_the_timeout(board):
+    board.model_fault(0, STRETCH, 100, 20)  # 100 us after each byte
+    start = board.model_now_ns()
+    r, data = _read(board, n=6)
+    assert r == 0 and data[0] == 0xE5
+    assert board.model_now_ns() - start >= 9 * 100_000  # 9 bytes on the bus, each stretched
+    board.model_fault(0, STRETCH, 2000, 1)  # 2 ms: beyond the driver's 1 ms wait
+    assert _read(board)[0] == TIMEOUT
+    assert _read(board) == (0, b"\xe5")
+
+
+def test_start_on_a_busy_bus_waits_for_it(board):
+    board.model_fault(0, BUSY, 300, 0)  # another master holds bus 0 for 300 us
+    start = board.model_now_ns()
+    assert _read(board) == (0, b"\xe5")
+    assert board.model_now_ns() - start >= 300_000
+    board.model_fault(0, BUSY, 5000, 0)  # 5 ms: the START times out
+    assert _read(board)[0] == TIMEOUT
+
+
+def test_a_powered_down_peripheral_does_not_answer(board):
+    board.gfopt_mmio_write.argtypes = [ctypes.c_uint32, ctypes.c_uint32]
+    board.gfopt_mmio_write(SC_PCONP, board.model_reg(SC_PCONP) & ~PCONP_I2C1)
+    assert _read(board)[0] == TIMEOUT
+    assert _read(board, bus=1) == (0, b"\xe5")  # I2C2 is still powered
+
+
+def test_memmanage_bus_and_usage_faults_are_enabled(board):
+    """SHCSR: each of the three faults reaches its own handler (and its own code in the
+    hello), instead of escalating to HardFault."""
+    assert board.model_reg(0xE000ED24) & (7 << 16) == 7 << 16
+
+
+@pytest.mark.timeout(60)
+def test_a_sample_period_that_overruns_is_counted(streaming_board):
+    """Sensor mode: four chips that stretch SCL 150 us per byte add 5.4 ms of I2C to the
+    6.8 ms sent per sample and the DATA_READY waits: periods overrun, and are counted."""
+    lib = streaming_board
+    overruns = ctypes.c_uint32.in_dll(lib, "gfopt_board_sample_overruns")
+    app = _app(lib)
+    keep = _host(lib, [], preamble=0)  # noqa: F841
+    _poll_until(lib, app, lambda: False, limit_s=0.5)
+    assert overruns.value == 0
+    for chip in range(4):
+        lib.model_fault(chip, STRETCH, 150, 1 << 30)
+    _poll_until(lib, app, lambda: False, limit_s=0.5)
+    assert overruns.value >= 10

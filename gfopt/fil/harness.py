@@ -45,6 +45,7 @@ from gfopt.fil.protocol import (
     PROTOCOL_VERSION,
     PROTOCOL_VERSION_MIN,
     SACK_AHEAD,
+    HELLO_REPLY_LENGTHS,
     FrameDecoder,
     Hello,
     Stats,
@@ -249,14 +250,20 @@ class _Link:
 
 
 def _request(link: _Link, msg: int, seq: int, want: int, *, attempts: int, wait: float,
-             payload: bytes = b"", what: str):
-    """Send a command until a reply of type `want` with the same seq comes back."""
+             payload: bytes = b"", what: str, valid=None):
+    """Send a command until a reply of type `want` with the same seq comes back.
+
+    `valid(payload)` says whether the reply's payload has a length the message has;
+    one that does not is malformed and ignored (as a corrupt block)."""
     for _ in range(attempts):
         link.send(encode_frame(msg, seq, payload))
         deadline = time.monotonic() + wait
         while time.monotonic() < deadline:
             for frame in link.receive(deadline - time.monotonic()):
                 if frame.type == want and frame.seq == seq:
+                    if valid is not None and not valid(frame.payload):
+                        link.decoder.bad += 1
+                        continue
                     return frame
         if not link.board.alive():
             raise GfoptError("board process exited", where=link.board.device)
@@ -267,8 +274,8 @@ def _request(link: _Link, msg: int, seq: int, want: int, *, attempts: int, wait:
 def reset(link: _Link, mode: int, seq: int = 0) -> int:
     """RESET into `mode`; returns the board's ACK status (0 done, 1 refused: no sensors)."""
     frame = _request(link, MSG.RESET, seq, MSG.ACK, attempts=20, wait=0.25, payload=bytes([mode]),
-                     what="reset")
-    status = frame.payload[0] if frame.payload else 0
+                     what="reset", valid=lambda p: len(p) == 1)
+    status = frame.payload[0]
     if mode == MODE_FIL and status != 0:
         raise GfoptError(f"board refused FIL mode ({ACK_STATUS.get(status, status)})",
                          where=link.board.device)
@@ -284,7 +291,8 @@ def handshake(link: _Link, *, timeout: float = 5.0, probes: int = 20) -> tuple[H
     attempts = max(1, int(timeout / 0.25))
     offer = hello_payload()
     frame = _request(link, MSG.HELLO, 0, MSG.HELLO_REPLY, attempts=attempts, wait=0.25,
-                     payload=offer, what="hello")
+                     payload=offer, what="hello",
+                     valid=lambda p: len(p) in HELLO_REPLY_LENGTHS)
     hello = parse_hello(frame.payload)
     if hello is None:
         raise GfoptError("malformed hello reply", where=link.board.device)

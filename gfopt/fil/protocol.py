@@ -245,13 +245,18 @@ def estimate_request_payload(first: int, also: int) -> bytes:
     return struct.pack("<HI", first & 0xFFFF, also & 0xFFFFFFFF)
 
 
+#: HELLO_REPLY payload lengths: version 1 (17 bytes) and versions 2-3 (27); any other
+#: length is malformed (one byte longer: a corrupt delimiter that passed the CRC).
+HELLO_REPLY_LENGTHS = (17, 27)
+
+
 def parse_hello(payload: bytes) -> Hello | None:
-    if len(payload) < 17:
+    if len(payload) not in HELLO_REPLY_LENGTHS:
         return None
     version, n, mode, board = payload[:4]
     rate, = struct.unpack_from("<f", payload, 4)
     extra = {}
-    if len(payload) >= 27:
+    if len(payload) == 27:
         lo, hi, chips, present, cause, fault = payload[17:23]
         pc, = struct.unpack_from("<I", payload, 23)
         extra = dict(version_min=lo, version_max=hi, n_chips=chips, chips_present=present,

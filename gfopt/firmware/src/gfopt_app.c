@@ -282,10 +282,22 @@ static void on_estimate_request(gfopt_app_t *app, const gfopt_frame_t *f)
     send_sack(app, GFOPT_SACK_REQUEST, f->seq);
 }
 
+/* A frame whose payload length is not one the message has is malformed. */
+static int malformed(gfopt_app_t *app)
+{
+    app->stats.good--;
+    app->stats.bad++;
+    return 1;
+}
+
 static void on_hello(gfopt_app_t *app, const gfopt_frame_t *f)
 {
     uint8_t payload[HELLO_PAYLOAD];
     gfopt_reset_info_t reset;
+    if (f->payload_len != 0u && f->payload_len != 2u) {
+        (void)malformed(app); /* (one byte longer: a corrupt frame that passed the CRC) */
+        return;
+    }
     /* A hello without payload comes from a version-1 host. */
     const uint8_t lo = f->payload_len >= 2u ? f->payload[0] : 1u;
     const uint8_t hi = f->payload_len >= 2u ? f->payload[1] : 1u;
@@ -316,7 +328,13 @@ static void on_hello(gfopt_app_t *app, const gfopt_frame_t *f)
 static void on_reset(gfopt_app_t *app, const gfopt_frame_t *f)
 {
     uint8_t status = GFOPT_ACK_DONE;
-    if (f->payload_len >= 1u && f->payload[0] == GFOPT_MODE_SENSORS) {
+    /* Exactly the mode byte: an empty RESET made one byte longer by a corrupt
+     * delimiter (the CRC's high byte as payload) must not pass for a mode. */
+    if (f->payload_len != 1u || f->payload[0] > GFOPT_MODE_FIL) {
+        (void)malformed(app);
+        return;
+    }
+    if (f->payload[0] == GFOPT_MODE_SENSORS) {
         if (board_chip_count() == 0 || board_chips_present() != app->all_chips) {
             status = GFOPT_ACK_NO_SENSORS; /* refused: the mode stays as it was */
         } else {
@@ -340,6 +358,10 @@ static void on_stats_request(gfopt_app_t *app, const gfopt_frame_t *f)
     };
     unsigned i, chips = board_chip_count();
     uint8_t *p = payload + 4u * STATS_LINK_WORDS + 1u;
+    if (f->payload_len != 0u) {
+        (void)malformed(app);
+        return;
+    }
     if (chips > STATS_MAX_CHIPS) {
         chips = STATS_MAX_CHIPS;
     }

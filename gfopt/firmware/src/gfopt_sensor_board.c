@@ -6,6 +6,7 @@
 
 gfopt_sensors_t gfopt_board_sensors;
 volatile uint8_t gfopt_board_sample_due;
+volatile uint32_t gfopt_board_sample_overruns;
 
 uint8_t board_chip_count(void) { return gfopt_board_sensors.n_chips; }
 uint8_t board_chips_present(void) { return gfopt_board_sensors.present; }

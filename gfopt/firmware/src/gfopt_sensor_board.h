@@ -11,5 +11,8 @@
 
 extern gfopt_sensors_t gfopt_board_sensors;
 extern volatile uint8_t gfopt_board_sample_due;
+/* Sample periods whose tick came before the previous sample was taken (the
+ * work of a period overran it: that sample is lost, and counted here). */
+extern volatile uint32_t gfopt_board_sample_overruns;
 
 #endif

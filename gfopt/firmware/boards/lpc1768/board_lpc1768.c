@@ -76,6 +76,9 @@ void UART0_IRQHandler(void)
 void TIMER0_IRQHandler(void)
 {
     MMIO_WRITE(TIMER_IR(T0_BASE), IR_MR0);
+    if (gfopt_board_sample_due) {
+        gfopt_board_sample_overruns++; /* the last period's sample is not taken yet */
+    }
     gfopt_board_sample_due = 1u;
 }
 
@@ -145,6 +148,7 @@ static const adxl345_bus_t buses[2] = {
 
 void board_init(void)
 {
+    MMIO_SET(SCB_SHCSR, SHCSR_FAULTS_ENABLE);
     read_reset_cause();
     watchdog_init();
     lpc_time_init();

@@ -33,6 +33,9 @@ void SysTick_Handler(void);
 void SysTick_Handler(void)
 {
     adxl345_sim_tick();
+    if (gfopt_board_sample_due) {
+        gfopt_board_sample_overruns++; /* the last period's sample is not taken yet */
+    }
     gfopt_board_sample_due = 1u;
 }
 #endif
@@ -63,6 +66,7 @@ static gfopt_reset_info_t reset_info;
 void board_init(void)
 {
     cortexm_fault_record_t fault;
+    *(volatile uint32_t *)SCB_SHCSR |= SHCSR_FAULTS_ENABLE;
     if (cortexm_take_fault_record(&fault)) {
         reset_info.cause = GFOPT_RESET_FAULT;
         reset_info.fault = (uint8_t)fault.code;
