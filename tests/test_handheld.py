@@ -262,3 +262,13 @@ def test_drift_sweep_rate_error_grows_with_drift():
     perfect = drift_sweep(BOARD, levels=(1.0,), seeds=[2], duration=30.0, motion=motion,
                           estimator_fn=lambda run: run.truth.w)
     assert perfect[0].rms_w_error == 0 and perfect[0].rms_w == rows[0].rms_w
+
+
+def test_table_scenarios_and_their_estimators_refuse_a_board_with_gyros():
+    from gfopt.simulate import estimate, simulate
+
+    with pytest.raises(GfoptError, match="48|24 gyro elements") as err:
+        simulate(BOARD, "tumble", 1.0)
+    assert err.value.where == "layout mimu4444-corners"
+    with pytest.raises(GfoptError, match="gyro elements"):
+        estimate(BOARD, np.zeros((5, BOARD.n_sensors)), 62.5)

@@ -27,7 +27,8 @@ from gfopt.simulate import (
 from gfopt.simulate._truth import rotating_table, static, tumble
 
 EDGE = 0.05
-LAYOUTS = [n for n in catalogue.names()]
+#: The gyro-free catalogue entries (boards with gyros: tests/test_handheld.py).
+LAYOUTS = [n for n in catalogue.names() if not catalogue.load(n).has_gyros]
 
 
 def metres(name: str):

@@ -29,6 +29,7 @@ _HOMES = {
         "drift_sweep",
         "drift_table",
         "format_drift_table",
+        "recording_estimator",
         "turn_on_estimator",
     ),
     "gfopt.simulate._estimate": (

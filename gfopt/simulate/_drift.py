@@ -49,6 +49,28 @@ def turn_on_estimator(run, *, estimator: str = "augmented") -> np.ndarray:
     return np.asarray(estimate(as_built, readings, rate, estimator=estimator, noise_std=noise).w)
 
 
+def recording_estimator(*, use_gyros: bool = False, estimator: str = "auto") -> Callable:
+    """``fn(run) -> (T, 3)``: :func:`gfopt.estimate.estimate_recording` with the exact turn-on calibration.
+
+    The recording is estimated as a user would estimate a real one, with
+    :meth:`HandheldRun.exact_calibration` (true turn-on biases, gains,
+    directions and positions; no drift) as its calibration.  Raises
+    GfoptError when :mod:`gfopt.estimate` is not available.
+    """
+    try:
+        from gfopt.estimate import estimate_recording
+    except ImportError:  # pragma: no cover - gfopt.estimate ships with gfopt
+        raise GfoptError("gfopt.estimate is not available", where="estimator_fn") from None
+
+    def fn(run):
+        est = estimate_recording(run.layout, run.recording, calibration=run.exact_calibration(),
+                                 use_gyros=use_gyros, estimator=estimator)
+        return np.asarray(est.w)
+
+    fn.__name__ = f"gfopt.estimate {estimator}{'' if use_gyros else ' gyro-free'}"
+    return fn
+
+
 @dataclasses.dataclass(frozen=True)
 class DriftRow:
     """One recording of a drift sweep (SI; "rms" over the hand-turned phase).
@@ -60,6 +82,7 @@ class DriftRow:
         relative: ``rms_w_error / rms_w``.
         final_w_error: ``|w_est - w|`` at the last sample (rad/s; the board is at rest).
         accel_drift_mg: the largest accelerometer bias change over the recording (mg).
+        estimator: the estimator's name.
     """
 
     level: float
@@ -69,6 +92,7 @@ class DriftRow:
     relative: float
     final_w_error: float
     accel_drift_mg: float
+    estimator: str = ""
 
 
 def drift_sweep(
@@ -86,8 +110,8 @@ def drift_sweep(
         layout: in metres, with at least 6 accelerometers (gyros optional).
         levels: drift levels (0: constant biases; 1: the default realistic level).
         estimator_fn: ``fn(run) -> (T, 3)`` rate estimate (rad/s) or an
-            object with ``.w``; default :func:`turn_on_estimator`.  Pass one of
-            :mod:`gfopt.estimate`'s estimators wrapped the same way to study it.
+            object with ``.w``; default :func:`turn_on_estimator`.
+            :func:`recording_estimator` runs :mod:`gfopt.estimate` instead.
         seeds: recording seeds; each seed's recordings share motion, unit and noise.
         unit_seed: one unit for every seed (default: the unit of each seed).
         handheld_options: passed to :func:`gfopt.simulate.simulate_handheld`
@@ -100,6 +124,7 @@ def drift_sweep(
     from gfopt.simulate._handheld import simulate_handheld
 
     fn = turn_on_estimator if estimator_fn is None else estimator_fn
+    name = getattr(fn, "__name__", type(fn).__name__)
     levels = [float(v) for v in levels]
     if not levels:
         raise GfoptError("give at least one drift level", where="levels")
@@ -125,6 +150,7 @@ def drift_sweep(
                 relative=rms_err / rms_w if rms_w > 0 else math.inf,
                 final_w_error=float(err[-1]),
                 accel_drift_mg=float(np.max(change) / 9.80665 * 1e3) if change.size else 0.0,
+                estimator=name,
             ))
     return rows
 

@@ -328,6 +328,18 @@ def _check_layout_in_metres(layout: Layout) -> None:
         )
 
 
+def _check_gyro_free(layout: Layout) -> None:
+    """Refuse a layout with gyro elements (the table scenarios and these estimators are gyro-free)."""
+    gyros = sum(k == "gyro" for k in getattr(layout, "kinds", ()))
+    if gyros:
+        raise GfoptError(
+            f"has {gyros} gyro elements; the table scenarios and gfopt.simulate.estimate treat "
+            "every element as an accelerometer: simulate it with the handheld scenario "
+            "(simulate_handheld) and estimate with gfopt.estimate",
+            where=f"layout {layout.name}",
+        )
+
+
 def _checked_readings(layout: Layout, readings) -> np.ndarray:
     """`readings` as a ``(T, N)`` finite float64 array, after checking its shape."""
     a = np.asarray(readings, dtype=np.float64)
@@ -412,6 +424,7 @@ def estimate(
             observe ``w`` for ``augmented``.
     """
     _check_layout_in_metres(layout)
+    _check_gyro_free(layout)
     check_estimator(estimator)
     check_positive(rate_hz, "rate")
     if calibration is not None:

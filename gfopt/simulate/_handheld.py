@@ -536,6 +536,25 @@ class HandheldRun:
     counts: np.ndarray | None
     layout: Layout
 
+    def exact_calibration(self, *, drift: bool = False):
+        """The unit's true turn-on state as a :class:`gfopt.calibrate.Calibration` (the oracle).
+
+        Biases at t = 0, scale factors ``|s_i| - 1``, true directions and
+        positions, the lab gravity, ``label == "exact"``.  With `drift`, the
+        true linear drift rates too (the random walk cannot be given).
+        """
+        from gfopt.calibrate import Calibration
+
+        truth = self.truth
+        return Calibration(
+            layout_hash=self.layout.content_hash(), layout_name=self.layout.name,
+            ids=tuple(truth.ids), bias=truth.bias0.copy(), scale_factor=truth.gain - 1.0,
+            directions=truth.directions, positions=truth.positions.copy(), label="exact",
+            kinds=tuple(truth.kinds),
+            bias_drift=truth.drift_rate.copy() if drift else np.zeros(len(truth.ids)),
+            t_ref=float(truth.t[0]), gravity=truth.gravity,
+        )
+
 
 def _model_readings(kinds, sensitivity, positions, w, wdot, p) -> np.ndarray:
     """``(T, N)``: ``s.(p + wdot x r + w x (w x r))`` for accelerometers, ``s.w`` for gyros."""

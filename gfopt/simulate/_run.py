@@ -12,7 +12,7 @@ from gfopt.errors import GfoptError
 from gfopt.geometry import specific_force
 from gfopt.layout import Layout
 from gfopt.simulate import _HOMES
-from gfopt.simulate._estimate import Estimate, _check_layout_in_metres
+from gfopt.simulate._estimate import Estimate, _check_gyro_free, _check_layout_in_metres
 from gfopt.simulate._sensor import SensorModel
 from gfopt.simulate._options import check_positive, check_scenario
 from gfopt.simulate._truth import Trajectory, calibration_duration, make_trajectory
@@ -149,6 +149,7 @@ def simulate(
     """
     _check_layout_in_metres(layout)
     check_scenario(scenario)
+    _check_gyro_free(layout)
     _check_seeds(seed, unit_seed)
     model = SensorModel.adxl345() if sensor_model is None else sensor_model
     if duration is None:

@@ -1,0 +1,70 @@
+"""`gfopt simulate --scenario handheld` end to end (the real console script)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+GFOPT = str(Path(sys.executable).with_name("gfopt"))
+HANDHELD = ("simulate", "mimu4444-corners", "--scenario", "handheld", "--duration", "50",
+            "--poses", "3", "--seed", "1", "--unit-seed", "2")
+
+
+def gfopt(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([GFOPT, *args], cwd=cwd, capture_output=True, text=True, timeout=120,
+                          check=False)
+
+
+def test_writes_the_recording_and_its_truth(tmp_path):
+    from gfopt import catalogue
+    from gfopt.recording import read_recording
+    from gfopt.simulate import HandheldMotion, simulate_handheld
+
+    res = gfopt(*HANDHELD, "--gravity", "9.8123", "-o", "rec.h5", "--truth", "truth.json", "--json",
+                cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    summary = json.loads(res.stdout)
+    assert summary["poses"] == 3 and summary["gravity"] == 9.8123 and summary["drift_level"] == 1.0
+    board = catalogue.load("mimu4444-corners")
+    rec = read_recording(tmp_path / "rec.h5", layout=board)
+    run = simulate_handheld(board, seed=1, unit_seed=2, duration=50.0, gravity=9.8123,
+                            motion=HandheldMotion(poses=3))
+    np.testing.assert_array_equal(rec.readings, run.recording.readings)
+    np.testing.assert_array_equal(rec.clipped, run.recording.clipped)
+    assert summary["clipped_samples"] == int(run.recording.clipped.any(axis=1).sum())
+    truth = json.loads((tmp_path / "truth.json").read_text())
+    assert truth["unit_seed"] == 2 and truth["gravity"] == 9.8123
+    np.testing.assert_array_equal(np.array(truth["p"]), run.truth.p)
+
+
+def test_text_summary_and_no_drift(tmp_path):
+    res = gfopt(*HANDHELD, "--drift", "0", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert "3 static poses" in res.stdout and "drift level 0" in res.stdout
+    assert "largest accelerometer drift 0.00 mg" in res.stdout
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (("--tilt-deg", "3"), "--tilt-deg: does not apply to --scenario handheld"),
+        (("--calibration", "cal.json"), "--calibration:"),
+        (("--poses", "30"), "--duration:"),
+        (("--drift", "-1"), "--drift: must be zero or positive"),
+    ],
+)
+def test_bad_options_exit_2_in_one_line(tmp_path, extra, message):
+    res = gfopt(*HANDHELD, *extra, "-o", "rec.csv", cwd=tmp_path)
+    assert res.returncode == 2
+    assert message in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "rec.csv").exists()
+
+
+def test_handheld_options_refused_for_table_scenarios(tmp_path):
+    res = gfopt("simulate", "hm2017-proposed", "--scenario", "tumble", "--drift", "1", cwd=tmp_path)
+    assert res.returncode == 2 and "--drift: applies to --scenario handheld only" in res.stderr
