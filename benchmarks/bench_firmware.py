@@ -27,6 +27,15 @@ Run:  .venv/bin/python benchmarks/bench_firmware.py [--frames 100000] [--boards 
    goodput in samples/s, the ratio of the faulty to the clean median over the
    seeds (target >= 0.30) and the worst seed's ratio, the share of the faulty
    runs spent waiting on a timer, stalls (target 0).
+5. The link under heavier faults (``drop=P,flip=P`` for P in ``--heavy-rates``,
+   default 1, 2, 3 and 5 %): for each rate and board, ``--heavy-runs`` seeds of
+   ``--heavy-frames`` frames: how many runs passed, how many the harness
+   stopped with its reason (dead board, reset, link too poor, each a one-line
+   message), goodput and frames sent per sample of those that finished, and
+   the corrupt frames expected to have passed CRC-16.  The harness adapts to
+   the measured loss (copies of each estimate request, no back-off while
+   corrupt blocks arrive); there is no target beyond "fails loudly, in
+   bounded time, or delivers".
 """
 
 from __future__ import annotations
@@ -137,7 +146,7 @@ def link_under_faults(board: str, runs: int, frames: int) -> tuple[dict, bool]:
             rep = run_fil(layout, board=board, frames=frames, seed=seed,
                           faults=parse_faults(FAULTS))
         except GfoptError as exc:
-            if "stopped answering" not in str(exc):
+            if _stop_reason(str(exc)) is None:
                 raise
             stalls += 1
             continue
@@ -163,16 +172,58 @@ def link_under_faults(board: str, runs: int, frames: int) -> tuple[dict, bool]:
     return row, ok
 
 
+#: The harness's one-line reasons for stopping a run (gfopt.fil.harness).
+STOP_REASONS = {"stopped answering": "dead", "reset during the stream": "reset",
+                "link too poor": "poor link", "made no progress": "no progress"}
+HEAVY_RATES = "0.01,0.02,0.03,0.05"
+
+
+def _stop_reason(message: str) -> str | None:
+    return next((v for k, v in STOP_REASONS.items() if k in message), None)
+
+
+def link_under_heavy_faults(board: str, rate: float, runs: int, frames: int) -> dict:
+    """`runs` seeds of `frames` frames at drop = flip = `rate`: outcomes and figures."""
+    layout = load("hm2017-proposed")
+    goodput, per_sample, undetected, stops = [], [], [], {}
+    passed = out_of_tolerance = 0
+    for seed in range(runs):
+        try:
+            rep = run_fil(layout, board=board, frames=frames, seed=seed,
+                          faults=parse_faults(f"drop={rate:g},flip={rate:g}"))
+        except GfoptError as exc:
+            reason = _stop_reason(str(exc))
+            if reason is None:
+                raise
+            stops[reason] = stops.get(reason, 0) + 1
+            continue
+        passed += rep.passed
+        out_of_tolerance += not rep.passed
+        goodput.append(rep.frames_per_s)
+        per_sample.append(rep.stream.frames_per_sample)
+        undetected.append(rep.undetected_expected)
+    nan = float("nan")
+    return {"board": board, "rate": rate, "runs": runs, "frames": frames, "passed": passed,
+            "out_of_tolerance": out_of_tolerance, "stopped": stops,
+            "goodput_median": statistics.median(goodput) if goodput else nan,
+            "per_sample_median": statistics.median(per_sample) if per_sample else nan,
+            "undetected_expected_median": statistics.median(undetected) if undetected else nan}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=100_000)
     parser.add_argument("--boards", default="host,qemu")
     parser.add_argument("--window", type=int, default=32)
-    parser.add_argument("--sections", default="1,2,3,4", help="which tables (1-4) to measure")
+    parser.add_argument("--sections", default="1,2,3,4,5", help="which tables (1-5) to measure")
     parser.add_argument("--runs", type=int, default=20)
     parser.add_argument("--fault-frames", type=int, default=2000)
     parser.add_argument("--fault-boards", default="qemu,host")
     parser.add_argument("--baseline-rev", default=BASELINE_REV)
+    parser.add_argument("--heavy-rates", default=HEAVY_RATES)
+    parser.add_argument("--heavy-runs", type=int, default=5)
+    parser.add_argument("--heavy-frames", type=int, default=1000)
+    parser.add_argument("--heavy-boards", default="host,qemu")
     args = parser.parse_args(argv)
     sections = set(args.sections.split(","))
     record = provenance.start(argv)
@@ -186,7 +237,9 @@ def main(argv: list[str] | None = None) -> int:
         section_image(args, report)
     if "4" in sections:
         ok &= section_faults(args, report)
-    if sections >= {"1", "2", "3", "4"}:  # only a whole run replaces the results
+    if "5" in sections:
+        section_heavy_faults(args, report)
+    if sections >= {"1", "2", "3", "4", "5"}:  # only a whole run replaces the results
         out = Path(__file__).resolve().parents[1] / "results" / "firmware"
         write_text_atomic(out / "bench_firmware.json", json.dumps(report, indent=2) + "\n")
         record.write(out, seeds=list(range(max(args.runs, 1))))
@@ -295,6 +348,25 @@ def section_faults(args, report: dict) -> bool:
           f" frames/sample <= {TARGET_FRAMES_PER_SAMPLE:g}, ratio >= {TARGET_GOODPUT_RATIO:.2f},"
           " no stall, every run within tolerance)")
     return ok
+
+
+def section_heavy_faults(args, report: dict) -> None:
+    print(f"\n5. Link under heavier faults (drop = flip = P), hm2017-proposed, rotating-table, "
+          f"{args.heavy_runs} seeds of {args.heavy_frames} frames per rate and board")
+    print(f"{'board':<6} {'P':>5} {'passed':>7} {'out of tol':>10} {'stopped':<22} "
+          f"{'goodput/s':>10} {'frames/sample':>14} {'CRC misses':>11}")
+    report["heavy_faults"] = []
+    for board in args.heavy_boards.split(","):
+        for rate in (float(r) for r in args.heavy_rates.split(",")):
+            row = link_under_heavy_faults(board, rate, args.heavy_runs, args.heavy_frames)
+            report["heavy_faults"].append(row)
+            stopped = ", ".join(f"{k} {v}" for k, v in row["stopped"].items()) or "none"
+            print(f"{board:<6} {100 * rate:>4.0f}% {row['passed']:>7} {row['out_of_tolerance']:>10} "
+                  f"{stopped:<22} {row['goodput_median']:>10.0f} "
+                  f"{row['per_sample_median']:>14.2f} {row['undetected_expected_median']:>11.2f}")
+    print("(medians over the runs that finished; stopped = runs the harness ended with its "
+          "one-line reason; CRC misses = corrupt frames expected to have passed CRC-16, "
+          "bad blocks / 65536)")
 
 
 if __name__ == "__main__":

@@ -112,7 +112,8 @@ def test_a_board_that_answers_but_never_delivers_fails_in_bounded_time():
     t0 = time.monotonic()
     with pytest.raises(GfoptError, match=r"board answers but sample 0 made no progress .* "
                        r"a protocol fault"):
-        stream(link, _counts(200), window=32, retry_s=0.002, dead_timeout_s=1.0, hello=hello)
+        stream(link, _counts(200), window=32, retry_s=0.002, dead_timeout_s=1.0, hello=hello,
+               progress_timeout_s=1.0)
     assert time.monotonic() - t0 < 6
 
 
@@ -140,7 +141,7 @@ def test_a_link_too_poor_is_reported_with_its_measured_loss():
         t0 = time.monotonic()
         with pytest.raises(GfoptError) as info:
             stream(link, _counts(300), window=32, retry_s=0.002, dead_timeout_s=1.0,
-                   hello=hello)
+                   hello=hello, progress_timeout_s=1.0)
         assert time.monotonic() - t0 < 8
     msg = str(info.value)
     assert "link too poor to carry the stream" in msg, msg

@@ -27,6 +27,7 @@ link too poor to carry the stream with the loss measured on it).
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import math
 import struct
@@ -140,6 +141,15 @@ class FilReport:
         return self.frames / self.stream.seconds if self.stream.seconds > 0 else math.inf
 
     @property
+    def undetected_expected(self) -> float:
+        """Corrupt frames expected to have passed the CRC in this run.
+
+        CRC-16 passes about one corrupt block in 65536 (the length and type
+        checks catch most of those): bad blocks at both ends / 65536."""
+        board_bad = self.board_stats.bad if self.board_stats is not None else 0
+        return (self.stream.bad_at_host + board_bad) / CRC16_PASS
+
+    @property
     def link_limit_frames_per_s(self) -> float:
         """Frames/s a real 8N1 link at this baud carries (the larger frame bounds it)."""
         return LINK_8N1_BYTES_PER_S(self.baud) / max(self.sample_bytes, self.estimate_bytes)
@@ -179,6 +189,13 @@ class FilReport:
             f"(a real {self.baud}-baud 8N1 link: {self.link_limit_frames_per_s:.0f} frames/s)",
             "result: " + ("PASS" if self.passed else "FAIL (error out of tolerance)"),
         ]
+        if self.undetected_expected >= 0.01:
+            out.insert(-1, f"corrupt blocks: {s.bad_at_host} at the host, "
+                           f"{self.board_stats.bad if self.board_stats else 0} at the board; "
+                           f"CRC-16 passes about 1 in {CRC16_PASS}: "
+                           f"{self.undetected_expected:.2f} expected to have passed"
+                           + ("" if self.passed else " (a corrupt frame accepted can put the "
+                              "run out of tolerance: the link is too poor for CRC-16)"))
         return out
 
 
@@ -308,6 +325,13 @@ def handshake(link: _Link, *, timeout: float = 5.0, probes: int = 20) -> tuple[H
     return hello, float(np.median(times)) if times else math.nan
 
 
+#: The oldest unacknowledged sample is given this many dead-board timeouts to be
+#: delivered (a lossy link repairs it meanwhile); then the run fails with the reason.
+PROGRESS_TIMEOUTS = 3
+
+#: A corrupt block passes CRC-16 about once in this many.
+CRC16_PASS = 65536
+
 #: Estimates the board keeps for resends (GFOPT_APP_RING in gfopt_app.h).
 ESTIMATE_RING = 64
 
@@ -321,6 +345,14 @@ _NO_ESTIMATE = bytes([0]) + struct.pack("<9f", *[math.nan] * 9)
 #: full window or the stream is at its end, otherwise when this many are known lost
 #: or the oldest has waited half a round trip.
 _REQUEST_BATCH = 8
+
+#: Graceful degradation: the share of requests that went unanswered is measured over
+#: the last _LOSS_WINDOW (less the newest _IN_FLIGHT); above _ONE_COPY_LOSS each request
+#: goes out in as many copies (at most _MAX_COPIES) as make losing all of them 1 in 10.
+_LOSS_WINDOW = 64
+_IN_FLIGHT = 4
+_ONE_COPY_LOSS = 0.3
+_MAX_COPIES = 8
 
 
 class _SelectiveRepeat:
@@ -345,9 +377,13 @@ class _SelectiveRepeat:
     """
 
     def __init__(self, link: _Link, frames: list[bytes], *, window: int, retry_s: float,
-                 dead_timeout_s: float, hello: Hello | None = None) -> None:
+                 dead_timeout_s: float, hello: Hello | None = None,
+                 progress_timeout_s: float | None = None) -> None:
         total = len(frames)
         self.hello = hello  # the board's hello before the stream (to tell a reset)
+        # The oldest unacknowledged sample must be delivered within this long.
+        self.progress_timeout_s = (PROGRESS_TIMEOUTS * dead_timeout_s
+                                   if progress_timeout_s is None else progress_timeout_s)
         self.regressions = 0  # SACKs expecting a sample the board had acknowledged
         self.link, self.frames, self.total = link, frames, total
         self.window, self.retry_s, self.dead_timeout_s = window, retry_s, dead_timeout_s
@@ -364,6 +400,9 @@ class _SelectiveRepeat:
         self.shortest = math.inf  # the shortest round trip seen
         self.base = self.nxt = self.held_base = 0
         self.sent = self.resent = self.timeouts = self.sacks = self.requests = self.backoff = 0
+        self.bad_at_probe = 0  # corrupt blocks at the host when the last timer probe went
+        self.rid = 0  # request ids (one per request, whatever its copies)
+        self.request_log: collections.deque[int] = collections.deque(maxlen=_LOSS_WINDOW)
         self.answered_upto = self.last_request = self.last_resend = _NEVER  # frame numbers
         self.last_loss = -(1 << 30)  # nxt when a loss was last found
         self.t_start = self.last_progress = self.base_progress = time.monotonic()
@@ -554,22 +593,51 @@ class _SelectiveRepeat:
             wanted = wanted[len(batch):]
 
     def request(self, first: int | None, also: list[int]) -> None:
-        """One EST_REQ naming `first` and `also` (each within 33 after it); None: a probe."""
-        rid = self.requests & 0xFFFF
+        """One EST_REQ naming `first` and `also` (each within 33 after it); None: a probe.
+
+        Sent `copies()` times (the same request id: the board answers each copy,
+        resending what it names; the first answer counts) when the link loses
+        most requests or their answers."""
+        rid = self.rid & 0xFFFF
+        self.rid += 1
         if first is None:
-            tick = self.link.send(encode_frame(MSG.EST_REQ, rid))
+            frame = encode_frame(MSG.EST_REQ, rid)
         else:
             bits = 0
             for j in also:
                 bits |= 1 << (j - first - 1)
-            tick = self.link.send(encode_frame(MSG.EST_REQ, rid,
-                                               estimate_request_payload(first, bits)))
+            frame = encode_frame(MSG.EST_REQ, rid, estimate_request_payload(first, bits))
+        copies = self.copies()
+        for _ in range(copies):
+            tick = self.link.send(frame)
+        if first is not None:
             for j in (first, *also):
                 self.asked[j] = tick
             self.lost.difference_update((first, *also))
         self.request_sent[rid] = (tick, time.monotonic())
-        self.requests += 1
+        self.request_log.append(rid)
+        self.requests += copies
         self.last_request = tick
+
+    def request_loss(self) -> float:
+        """Share of the recent requests (all copies of one) that got no answer.
+
+        Over the last _LOSS_WINDOW requests but the newest few, whose answers
+        may still be on their way."""
+        done = list(self.request_log)[:-_IN_FLIGHT]
+        if len(done) < 8:
+            return 0.0
+        return sum(rid in self.request_sent for rid in done) / len(done)
+
+    def copies(self) -> int:
+        """Copies of a request so that all are lost at most 1 time in 10, from the measured
+        loss (one copy while at most _ONE_COPY_LOSS of requests go unanswered)."""
+        loss = self.request_loss()
+        if loss <= _ONE_COPY_LOSS:
+            return 1
+        if loss >= 0.75:  # (0.75 ** 8 = 0.1)
+            return _MAX_COPIES
+        return min(_MAX_COPIES, math.ceil(math.log(0.1) / math.log(loss)))
 
     def probe(self) -> None:
         """An empty EST_REQ: the board answers with its SACK alone."""
@@ -606,7 +674,11 @@ class _SelectiveRepeat:
         if self.base < self.total and quiet >= self.silence():
             self.timeouts += 1
             self.timer_wait_s += quiet
-            self.backoff = min(self.backoff + 1, 40)
+            # Corrupt blocks since the last probe: the board answers, the link
+            # loses; only a line that stayed clean and quiet backs off.
+            if self.link.decoder.bad == self.bad_at_probe:
+                self.backoff = min(self.backoff + 1, 40)
+            self.bad_at_probe = self.link.decoder.bad
             self.probe()
             self.probed_at = self.last_request
 
@@ -620,7 +692,7 @@ class _SelectiveRepeat:
                                  f"frame, and no answer to a hello)", where=self.link.board.device)
             self.fail_if_reset(hello, "it went silent")
             self.fail_link(now)
-        if now - self.base_progress > self.dead_timeout_s:
+        if now - self.base_progress > self.progress_timeout_s:
             hello = self.ask_hello()
             if hello is None and time.monotonic() - self.link.last_rx < self.dead_timeout_s:
                 self.fail_link(now)  # bytes arrive, but not even a hello gets through
@@ -704,7 +776,7 @@ def _parse_estimates(payloads: list[bytes | None]) -> tuple[np.ndarray, np.ndarr
 
 def stream(link: _Link, counts: np.ndarray, *, window: int, retry_s: float,
            dead_timeout_s: float, chips: np.ndarray | None = None,
-           hello: Hello | None = None) -> StreamResult:
+           hello: Hello | None = None, progress_timeout_s: float | None = None) -> StreamResult:
     """Deliver every row of `counts` (chip bitmaps `chips`) and return the board's estimates.
 
     Selective repeat: a sample is sent again only when its last copy is known to
@@ -717,7 +789,8 @@ def stream(link: _Link, counts: np.ndarray, *, window: int, retry_s: float,
     frames = [encode_frame(MSG.SAMPLE, k, sample_payload(counts[k], int(chips[k])))
               for k in range(total)]
     return _SelectiveRepeat(link, frames, window=window, retry_s=retry_s,
-                            dead_timeout_s=dead_timeout_s, hello=hello).run()
+                            dead_timeout_s=dead_timeout_s, hello=hello,
+                            progress_timeout_s=progress_timeout_s).run()
 
 
 def reference_frames(layout_m, scenario: str, frames: int, rate_hz: float, seed: int,
