@@ -125,8 +125,8 @@ def test_drift_present_absent_and_paired():
 def test_drift_has_the_stated_size():
     """Linear rates and walk steps over 192 elements: their stds are those of DriftSpec."""
     board = catalogue.load("mimu4444")
-    spec = DriftSpec()
-    run = simulate_handheld(board, seed=1, duration=20.0, motion=SHORT, **EXACT)
+    spec = DriftSpec(knot_s=0.25)
+    run = simulate_handheld(board, seed=1, duration=20.0, motion=SHORT, drift_spec=spec, **EXACT)
     gyro = np.array([k == "gyro" for k in run.truth.kinds])
     rate = run.truth.drift_rate
     for mask, std in ((gyro, spec.gyro_rate_std), (~gyro, spec.accel_rate_std)):
@@ -262,6 +262,10 @@ def test_drift_sweep_rate_error_grows_with_drift():
     perfect = drift_sweep(BOARD, levels=(1.0,), seeds=[2], duration=30.0, motion=motion,
                           estimator_fn=lambda run: run.truth.w)
     assert perfect[0].rms_w_error == 0 and perfect[0].rms_w == rows[0].rms_w
+    # The measure is over the hand-turned phase.
+    run = simulate_handheld(BOARD, seed=2, duration=30.0, motion=motion)
+    dyn = run.truth.t >= run.truth.dynamic_interval[0]
+    assert perfect[0].rms_w == pytest.approx(np.sqrt(np.mean(np.sum(run.truth.w[dyn] ** 2, axis=1))), rel=1e-12)
 
 
 def test_table_scenarios_and_their_estimators_refuse_a_board_with_gyros():

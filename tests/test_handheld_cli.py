@@ -68,3 +68,41 @@ def test_bad_options_exit_2_in_one_line(tmp_path, extra, message):
 def test_handheld_options_refused_for_table_scenarios(tmp_path):
     res = gfopt("simulate", "hm2017-proposed", "--scenario", "tumble", "--drift", "1", cwd=tmp_path)
     assert res.returncode == 2 and "--drift: applies to --scenario handheld only" in res.stderr
+
+
+def _calibration_file(path: Path, status: str) -> None:
+    """A version-2 calibration of hm2017-proposed (5 cm) as ``gfopt calibrate [--force]`` writes one."""
+    from gfopt import catalogue
+    from gfopt.calibrate import write_calibration
+    from gfopt.simulate import layout_in_metres
+
+    layout = layout_in_metres(catalogue.load("hm2017-proposed"), 0.05)
+    elements = [{
+        "id": sensor, "kind": "accelerometer", "group": layout.chips[i] or sensor,
+        "bias": 0.01, "bias_std": 0.001, "bias_unit": "m/s^2", "bias_drift": 0.0,
+        "bias_drift_std": None, "scale_factor": 0.001, "scale_factor_std": 1e-4,
+        "direction": layout.directions[i].tolist(), "gain": (1.001 * layout.directions[i]).tolist(),
+        "gain_std": [1e-4] * 3, "nominal_direction": layout.directions[i].tolist(),
+        "position_m": layout.positions[i].tolist(), "position_std": [1e-4] * 3,
+        "nominal_position_m": layout.positions[i].tolist(),
+    } for i, sensor in enumerate(layout.ids)]
+    write_calibration({
+        "format": "gfopt-calibration", "version": 2, "status": status,
+        "failures": [] if status == "ok" else ["reduced chi2 7.3 outside [0.5, 2]"],
+        "layout": {"name": layout.name, "content_hash": layout.content_hash(), "length_unit": "m",
+                   "cube_edge": layout.cube_edge, "n_sensors": layout.n_sensors},
+        "gauge": "test", "gravity": {"value_mps2": 9.81, "std": None, "fitted": False},
+        "t_ref_s": 0.0, "elements": elements, "parameters": [], "estimate": [], "covariance": [],
+        "undetermined": [], "fit": {"converged": True, "chi2": 7.3, "dof": 1, "reduced_chi2": 7.3},
+        "static_intervals": [], "report": {},
+    }, path)
+
+
+def test_simulate_refuses_a_calibration_marked_failed(tmp_path):
+    args = ("simulate", "hm2017-proposed", "--scenario", "static", "--duration", "1", "--json")
+    _calibration_file(tmp_path / "ok.json", "ok")
+    assert gfopt(*args, "--calibration", "ok.json", cwd=tmp_path).returncode == 0
+    _calibration_file(tmp_path / "failed.json", "failed")
+    res = gfopt(*args, "--calibration", "failed.json", "-o", "run.csv", cwd=tmp_path)
+    assert res.returncode == 2 and "marked failed" in res.stderr and "chi2 7.3" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and not (tmp_path / "run.csv").exists()
