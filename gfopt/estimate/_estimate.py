@@ -30,6 +30,7 @@ from gfopt.errors import GfoptError
 from gfopt.layout import Layout
 
 __all__ = [
+    "at_rest",
     "DEFAULT_Q_JERK",
     "DEFAULT_RELATIVE_NOISE",
     "ESTIMATORS",
@@ -42,6 +43,13 @@ __all__ = [
 ESTIMATORS = ("auto", "fusion", "filter")
 #: Angular-jerk PSD of the filter's process model, rad^2/s^5 (docs/estimate.md: how it was chosen).
 DEFAULT_Q_JERK = 1.0e6
+#: Time constants (s) of the filter's pull of w and wdot towards rest (docs/estimate.md).
+DEFAULT_TAU_W = 2.0
+DEFAULT_TAU_WDOT = 0.5
+#: Std (rad/s) of the zero-rate pseudo-reading at rest, and the rest test's window and threshold.
+REST_STD = 0.002
+REST_WINDOW = 31
+REST_THRESHOLD = 3.0
 #: Model-error floor of every reading, as a fraction of the specific force (or of |w| for gyros).
 DEFAULT_RELATIVE_NOISE = 0.01
 #: The filter's initial state: at rest, with this std of w (rad/s) and wdot (rad/s^2).
@@ -82,16 +90,53 @@ class Estimates:
         return len(self.sample)
 
 
-def robust_noise(x: np.ndarray) -> np.ndarray:
-    """Per-column white-noise std from sample-to-sample differences (median absolute difference).
+def robust_noise(x: np.ndarray, *, window: int = 32, quiet_fraction: float = 0.2) -> np.ndarray:
+    """Per-column white-noise std from the quietest stretches of the recording.
 
-    ``1.4826 median|x_{k+1} - x_k| / sqrt(2)``: the noise std where more than half
-    of the samples are quiet (a recording with a static phase), an upper bound otherwise.
+    The recording is cut into windows of `window` samples; the `quiet_fraction`
+    of windows with the least sample-to-sample change (summed over all columns,
+    each scaled by its median) are taken as quiet, and each column's std is
+    the RMS of ``(x_{k+1} - x_k) / sqrt(2)`` over them (quantisation included).
+    The static poses of a recording are such stretches; where there are none,
+    this is an upper bound.
     """
-    d = np.abs(np.diff(np.asarray(x, dtype=np.float64), axis=0))
-    if len(d) == 0:
-        return np.full(np.shape(x)[1], 1e-3)
-    return np.maximum(1.4826 * np.median(d, axis=0) / np.sqrt(2.0), 1e-6)
+    x = np.asarray(x, dtype=np.float64)
+    d = np.abs(np.diff(x, axis=0))
+    n = d.shape[0] // window
+    if n == 0:
+        return np.full(x.shape[1], 1e-3)
+    blocks = d[: n * window].reshape(n, window, -1)
+    scale = np.maximum(np.median(d, axis=0), 1e-12)
+    activity = np.sum(np.median(blocks, axis=1) / scale, axis=1)
+    quiet = blocks[np.argsort(activity)[: max(1, int(np.ceil(quiet_fraction * n)))]].reshape(-1, x.shape[1])
+    return np.maximum(np.sqrt(np.mean(quiet**2, axis=0) / 2.0), 1e-9)
+
+
+def at_rest(a: np.ndarray, noise: np.ndarray, clipped: np.ndarray | None = None, *,
+            window: int = REST_WINDOW, threshold: float = REST_THRESHOLD) -> np.ndarray:
+    """``(T,)`` bool: the accelerometers show the board at rest around each sample.
+
+    At rest when, over the `window` samples centred on it, every accelerometer
+    reading's std is below `threshold` times its white-noise std and none is
+    clipped.  Accelerometers alone: gyros play no part.
+    """
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    a = np.asarray(a, dtype=np.float64)
+    T = a.shape[0]
+    if T < window:
+        return np.zeros(T, dtype=bool)
+    half = window // 2
+    padded = np.pad(a, ((half, window - 1 - half), (0, 0)), mode="edge")
+    c1 = np.cumsum(np.vstack([np.zeros((1, a.shape[1])), padded]), axis=0)
+    c2 = np.cumsum(np.vstack([np.zeros((1, a.shape[1])), padded**2]), axis=0)
+    m = (c1[window:] - c1[:-window]) / window
+    var = np.maximum((c2[window:] - c2[:-window]) / window - m * m, 0.0)
+    still = np.all(var < (threshold * noise) ** 2, axis=1)
+    if clipped is not None and np.any(clipped):
+        still &= ~np.any(sliding_window_view(np.pad(clipped, ((half, window - 1 - half), (0, 0))), window, axis=0)
+                         .any(axis=2), axis=1)
+    return still
 
 
 def _columns(layout: Layout, recording) -> np.ndarray:
@@ -132,6 +177,8 @@ def estimate_recording(
     estimator: str = "auto",
     q_jerk: float = DEFAULT_Q_JERK,
     relative_noise: float = DEFAULT_RELATIVE_NOISE,
+    tau_w: float = DEFAULT_TAU_W,
+    tau_wdot: float = DEFAULT_TAU_WDOT,
     remove_drift: bool = False,
 ) -> Estimates:
     """Estimate ``w``, ``wdot`` and ``p`` at every sample of `recording`.
@@ -147,6 +194,7 @@ def estimate_recording(
             the same whatever the gyro columns hold).
         estimator: one of :data:`ESTIMATORS`.
         q_jerk: the filter's angular-jerk PSD, rad^2/s^5.
+        tau_w, tau_wdot: the filter's pull of w and wdot towards rest, s (``inf``: none).
         relative_noise: model-error floor as a fraction of |f| (and of |w| for gyros).
         remove_drift: remove the calibration's fitted bias drift (only right for
             the recording the calibration was made from).
@@ -169,6 +217,8 @@ def estimate_recording(
         raise GfoptError(f"layout is in {layout.length_unit!r} units; give it in metres", where=f"layout {layout.name}")
     if not (q_jerk > 0 and np.isfinite(q_jerk)):
         raise GfoptError(f"process noise must be a positive number, got {q_jerk}", where="q_jerk")
+    if not (tau_w > 0 and tau_wdot > 0):
+        raise GfoptError(f"time constants must be > 0, got {tau_w}, {tau_wdot}", where="tau")
     if not (relative_noise >= 0 and np.isfinite(relative_noise)):
         raise GfoptError(f"relative noise must be >= 0, got {relative_noise}", where="relative_noise")
     cols = _columns(layout, recording)
@@ -228,14 +278,18 @@ def estimate_recording(
         from gfopt.estimate._filter import rate_filter
 
         dt = np.concatenate([[0.0], np.diff(t)])
+        rest = at_rest(a, noise[ai], ca)
+        info["samples_at_rest"] = int(rest.sum())
         P0 = np.diag([INITIAL_STD[0] ** 2] * 3 + [INITIAL_STD[1] ** 2] * 3)
         xs, Ps, _, ll = rate_filter(
             jnp.asarray(normal.gamma), jnp.asarray(normal.beta), jnp.asarray(normal.c),
-            jnp.asarray(dt), float(q_jerk), jnp.zeros(6), jnp.asarray(P0),
+            jnp.asarray(dt), float(q_jerk), float(tau_w), float(tau_wdot),
+            jnp.asarray(rest / REST_STD**2), jnp.zeros(6), jnp.asarray(P0),
         )  # fmt: skip
         x, cov = np.asarray(xs), np.asarray(Ps)
         info["log_likelihood"] = float(ll)
         info["q_jerk"] = float(q_jerk)
+        info["tau_w_s"], info["tau_wdot_s"] = float(tau_w), float(tau_wdot)
     v = np.concatenate([x[:, 3:], _q(x[:, :3])], axis=1)
     p = recover_p(normal, v)
     from gfopt.estimate._fusion import v_and_D
