@@ -22,6 +22,7 @@ from gfopt.cli import study as _study  # noqa: F401
 from gfopt.cli import table as _table  # noqa: F401
 from gfopt.cli import sweep as _sweep  # noqa: F401
 from gfopt.cli import recording as _recording  # noqa: F401
+from gfopt.cli import estimate as _estimate  # noqa: F401
 
 # isort: on
 
