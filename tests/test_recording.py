@@ -157,6 +157,24 @@ def test_a_flipped_byte_costs_one_packet_and_one_resync(tmp_path):
     assert np.isclose(rec.t[100] - rec.t[99], 0.032)
 
 
+def _fix_checksum(buf: np.ndarray, start: int) -> None:
+    total = int(buf[start:start + 104].astype(np.int64).sum()) & 0xFFFF
+    buf[start + 104:start + 106] = [total >> 8, total & 0xFF]
+
+
+def test_a_packet_look_alike_across_two_packets_is_not_taken(tmp_path):
+    """Header, size and a good checksum that start inside packet 40 and end inside packet 41."""
+    buf = np.frombuffer(encode_packets(_counts()), np.uint8).copy()
+    k, off = 40 * 106, 20
+    buf[k + off], buf[k + off + 3] = 0xAA, 100
+    _fix_checksum(buf, k)
+    fake = int(buf[k + off:k + off + 104].astype(np.int64).sum()) & 0xFFFF
+    buf[k + off + 104:k + off + 106] = [fake >> 8, fake & 0xFF]  # inside packet 41's counts
+    _fix_checksum(buf, k + 106)
+    rec = read_recording(_write(tmp_path, buf.tobytes()))
+    assert rec.meta["packets"] == 300 and rec.meta["resyncs"] == 0 and rec.n_dropped == 0
+
+
 def test_lost_bytes_resync_on_the_next_header(tmp_path):
     data = encode_packets(_counts())
     cut = data[: 50 * 106 + 40] + data[53 * 106 + 7:]  # the middle of packet 50 to inside packet 53
@@ -238,3 +256,27 @@ def test_no_static_pose_and_no_motion_are_errors(real):
     assert find_static_intervals(rec.slice(0, 3000), acc_threshold=0.08) == []
     with pytest.raises(FormatError, match="--static-acc-threshold: must be > 0"):
         find_static_intervals(rec, acc_threshold=0)
+
+
+def test_poses_are_found_without_gyros_and_despite_a_gyro_bias(real):
+    rec = real["exp_4"]
+    part = rec.slice(0, 12000)  # the first eight poses
+    expected = [(p.start, p.stop) for p in find_static_intervals(part)]
+    assert len(expected) == 8
+    # Accelerometers alone: the spread test separates every pose (every move exceeds 2 m/s^2).
+    for name in ("exp_2", "exp_4"):
+        both = find_static_intervals(real[name])
+        alone = find_static_intervals(real[name].accelerometers())
+        assert len(alone) == len(both) == REAL[name]["static"]
+        assert all(abs(a.start - b.start) < 40 and abs(a.stop - b.stop) < 40 for a, b in zip(alone, both))
+    # A turn-on bias of 5 deg/s on every gyro axis (above the 2.9 deg/s threshold) changes nothing.
+    gyr = list(part.gyro_indices)
+    biased = part.readings.copy()
+    biased[:, gyr] += np.deg2rad(5.0)
+    found = find_static_intervals(part.replace(readings=biased))
+    assert [(p.start, p.stop) for p in found] == expected
+    assert max(p.gyro_rate for p in found) < 0.002
+    # A clipped sample is never still: it splits the pose around it.
+    clipped = part.clipped.copy()
+    clipped[(expected[2][0] + expected[2][1]) // 2, 5] = True
+    assert len(find_static_intervals(part.replace(clipped=clipped))) == 9

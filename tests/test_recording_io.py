@@ -131,16 +131,26 @@ def test_csv_of_another_layout_and_a_huge_header_line(tmp_path):
     with pytest.raises(FormatError, match=r"rec\.csv:2: missing columns a_a11, a_a12"):
         read_recording(tmp_path / "rec.csv", layout=catalogue.load("hm2017-proposed"))
     # 64 MiB without a line break: refused after reading 1 MiB of it.
+    import tracemalloc
+
     path = tmp_path / "long.csv"
     with open(path, "wb") as fh:
         fh.write(b"t," + b"a_x," * (16 << 20))
-    with pytest.raises(FormatError, match=r"long\.csv: line 1 is longer than 1048576 bytes"):
-        read_recording(path, format="csv")
+    tracemalloc.start()
+    try:
+        with pytest.raises(FormatError, match=r"long\.csv: line 1 is longer than 1048576 bytes"):
+            read_recording(path, format="csv")
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 8 << 20, peak
 
 
 def test_hdf5_round_trip_is_exact(tmp_path):
     rec = _recording(segment=np.arange(200) // 50 - 1, command=np.linspace(0, 1, 200))
-    rec = rec.with_annotations(static_intervals=[{"start": 1, "stop": 5}])
+    clipped = rec.clipped.copy()
+    clipped[100, 0] = True  # flagged by a reader below the nominal full scale
+    rec = rec.replace(clipped=clipped).with_annotations(static_intervals=[{"start": 1, "stop": 5}])
     write_recording(rec, tmp_path / "rec.h5")
     assert (tmp_path / "rec.h5").read_bytes()[:8] == b"\x89HDF\r\n\x1a\n"
     (tmp_path / "rec.csv").write_bytes((tmp_path / "rec.h5").read_bytes())  # the name does not matter
@@ -193,6 +203,9 @@ def test_compat_writer_keeps_the_rate_table_format(tmp_path):
     assert (tmp_path / "rec.csv").read_text().splitlines()[0] == ",".join(recording_columns(layout))
     rec = recording_from_run(run)
     assert rec.format == "simulation" and rec.segment is not None and not rec.clipped.any()
+    from gfopt.calibrate import SATURATION_MPS2
+
+    assert np.all(rec.full_scale == SATURATION_MPS2)  # the ADXL345's clip, as the table fit refuses
     back = read_recording(tmp_path / "rec.csv", layout=layout)
     np.testing.assert_array_equal(back.segment, rec.segment)
 

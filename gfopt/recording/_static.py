@@ -126,13 +126,14 @@ def _moving(x: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray]:
     out_s = np.full(x.shape, np.nan)
     if t < w:
         return out_m, out_s
-    x = x - x.mean(axis=0)
+    centre = x.mean(axis=0)  # sums of centred values keep the variance accurate
+    x = x - centre
     c = np.vstack([np.zeros((1, x.shape[1])), np.cumsum(x, axis=0)])
     c2 = np.vstack([np.zeros((1, x.shape[1])), np.cumsum(x * x, axis=0)])
     h = w // 2
     m = (c[w:] - c[:-w]) / w
     v = (c2[w:] - c2[:-w]) / w - m * m
-    out_m[h:t - h] = m
+    out_m[h:t - h] = m + centre
     out_s[h:t - h] = np.sqrt(np.maximum(v, 0.0) * w / (w - 1))
     return out_m, out_s
 
