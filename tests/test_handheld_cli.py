@@ -1,4 +1,5 @@
-"""`gfopt simulate --scenario handheld` end to end (the real console script)."""
+"""`gfopt simulate --scenario handheld`: end to end through the real console script once, then
+in this process (:func:`gfopt.cli.run`, the same parsing and exit statuses) to keep the tests quick."""
 
 from __future__ import annotations
 
@@ -18,6 +19,17 @@ HANDHELD = ("simulate", "mimu4444-corners", "--scenario", "handheld", "--duratio
 def gfopt(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     return subprocess.run([GFOPT, *args], cwd=cwd, capture_output=True, text=True, timeout=120,
                           check=False)
+
+
+def in_process(capsys, monkeypatch, cwd: Path, *args: str) -> tuple[int, str, str]:
+    """(exit status, stdout, stderr) of ``gfopt ARGS`` run by :func:`gfopt.cli.run` in `cwd`."""
+    from gfopt.cli import run
+
+    monkeypatch.chdir(cwd)
+    capsys.readouterr()
+    status = run(list(args))
+    out = capsys.readouterr()
+    return status, out.out, out.err
 
 
 def test_writes_the_recording_and_its_truth(tmp_path):
@@ -42,11 +54,11 @@ def test_writes_the_recording_and_its_truth(tmp_path):
     np.testing.assert_array_equal(np.array(truth["p"]), run.truth.p)
 
 
-def test_text_summary_and_no_drift(tmp_path):
-    res = gfopt(*HANDHELD, "--drift", "0", cwd=tmp_path)
-    assert res.returncode == 0, res.stderr
-    assert "3 static poses" in res.stdout and "drift level 0" in res.stdout
-    assert "largest accelerometer drift 0.00 mg" in res.stdout
+def test_text_summary_and_no_drift(tmp_path, capsys, monkeypatch):
+    status, out, err = in_process(capsys, monkeypatch, tmp_path, *HANDHELD, "--drift", "0")
+    assert status == 0, err
+    assert "3 static poses" in out and "drift level 0" in out
+    assert "largest accelerometer drift 0.00 mg" in out
 
 
 @pytest.mark.parametrize(
@@ -58,16 +70,17 @@ def test_text_summary_and_no_drift(tmp_path):
         (("--drift", "-1"), "--drift: must be zero or positive"),
     ],
 )
-def test_bad_options_exit_2_in_one_line(tmp_path, extra, message):
-    res = gfopt(*HANDHELD, *extra, "-o", "rec.csv", cwd=tmp_path)
-    assert res.returncode == 2
-    assert message in res.stderr and len(res.stderr.strip().splitlines()) == 1
+def test_bad_options_exit_2_in_one_line(tmp_path, capsys, monkeypatch, extra, message):
+    status, _, err = in_process(capsys, monkeypatch, tmp_path, *HANDHELD, *extra, "-o", "rec.csv")
+    assert status == 2
+    assert message in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "rec.csv").exists()
 
 
-def test_handheld_options_refused_for_table_scenarios(tmp_path):
-    res = gfopt("simulate", "hm2017-proposed", "--scenario", "tumble", "--drift", "1", cwd=tmp_path)
-    assert res.returncode == 2 and "--drift: applies to --scenario handheld only" in res.stderr
+def test_handheld_options_refused_for_table_scenarios(tmp_path, capsys, monkeypatch):
+    status, _, err = in_process(capsys, monkeypatch, tmp_path, "simulate", "hm2017-proposed",
+                                "--scenario", "tumble", "--drift", "1")
+    assert status == 2 and "--drift: applies to --scenario handheld only" in err
 
 
 def _calibration_file(path: Path, status: str) -> None:
@@ -98,11 +111,13 @@ def _calibration_file(path: Path, status: str) -> None:
     }, path)
 
 
-def test_simulate_refuses_a_calibration_marked_failed(tmp_path):
+def test_simulate_refuses_a_calibration_marked_failed(tmp_path, capsys, monkeypatch):
     args = ("simulate", "hm2017-proposed", "--scenario", "static", "--duration", "1", "--json")
     _calibration_file(tmp_path / "ok.json", "ok")
-    assert gfopt(*args, "--calibration", "ok.json", cwd=tmp_path).returncode == 0
+    status, _, err = in_process(capsys, monkeypatch, tmp_path, *args, "--calibration", "ok.json")
+    assert status == 0, err
     _calibration_file(tmp_path / "failed.json", "failed")
-    res = gfopt(*args, "--calibration", "failed.json", "-o", "run.csv", cwd=tmp_path)
-    assert res.returncode == 2 and "marked failed" in res.stderr and "chi2 7.3" in res.stderr
-    assert len(res.stderr.strip().splitlines()) == 1 and not (tmp_path / "run.csv").exists()
+    status, _, err = in_process(capsys, monkeypatch, tmp_path, *args, "--calibration", "failed.json",
+                                "-o", "run.csv")
+    assert status == 2 and "marked failed" in err and "chi2 7.3" in err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "run.csv").exists()
