@@ -34,6 +34,15 @@ from gfopt.calibrate._fit import (
     gauge_fixed_truth,
     segment_means,
 )
+from gfopt.calibrate._limits import SENSOR_LIMITS, SensorLimits, sensor_limits
+from gfopt.calibrate._selfcal import (
+    GAUGE_SELF,
+    MIN_STATIC_POSES,
+    QualityGate,
+    SelfCalibrationFit,
+    self_calibrate,
+    self_calibration_truth,
+)
 from gfopt.calibrate._recording import (
     RECORDING_COLUMNS,
     SATURATION_MPS2,
@@ -45,6 +54,15 @@ from gfopt.calibrate._recording import (
 )
 
 __all__ = [
+    "GAUGE_SELF",
+    "MIN_STATIC_POSES",
+    "SENSOR_LIMITS",
+    "QualityGate",
+    "SelfCalibrationFit",
+    "SensorLimits",
+    "self_calibrate",
+    "self_calibration_truth",
+    "sensor_limits",
     "CALIBRATION_FORMAT",
     "CALIBRATION_VERSION",
     "CALIBRATION_VERSION_SELF",
