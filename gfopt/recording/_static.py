@@ -20,8 +20,8 @@ Defaults (:data:`DEFAULT_STATIC`): 1 s window, 0.25 m/s^2, 0.05 rad/s
 (2.9 deg/s), 2 s, 10 s.  On the four MIMU4444 recordings of ``data/mimu4444``
 the still accelerometers vary by 0.11-0.14 m/s^2 (the largest of the 24
 columns' standard deviations over a pose) and the bias-removed gyro RMS of a
-pose is below 0.001 rad/s, while every move between poses (about 1.4 s, about
-40 degrees) exceeds 2 m/s^2 and 0.39 rad/s.  These defaults find the 20 poses
+pose is below 0.001 rad/s, while every move between poses (1.3-2.0 s, 40-44
+degrees) exceeds 2.3 m/s^2 and 0.41 rad/s.  These defaults find the 20 poses
 before the fast part of each recording, plus the rest after it where it lasts
 2 s (exp_2: 11 s, exp_3: 2.6 s), and nothing else: 20, 21, 21, 20 intervals.
 """
