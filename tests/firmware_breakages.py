@@ -98,6 +98,12 @@ BREAKAGES = {
         "        if False:",
         f"{FAIL_TESTS}::test_a_watchdog_reset_during_the_stream_is_reported_as_a_reset",
         "a board that rebooted is reported as a poor link or out of tolerance"),
+    "harness-never-copies-requests": (
+        "gfopt/fil/harness.py",
+        "        if loss <= _ONE_COPY_LOSS:\n            return 1",
+        "        if True:\n            return 1",
+        f"{FAIL_TESTS}::test_requests_are_copied_to_the_measured_loss",
+        "under heavy loss every lost request costs a silence"),
 }
 
 

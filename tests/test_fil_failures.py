@@ -95,10 +95,12 @@ def test_a_watchdog_reset_during_the_stream_is_reported_as_a_reset():
         reset(link, MODE_FIL)
         t0 = time.monotonic()
         with pytest.raises(GfoptError, match=r"board reset during the stream after \d+ of 1000 "
-                           r"samples .*last reset: watchdog"):
+                           r"samples \(it expects sample 0 again after acknowledging \d+; "
+                           r"last reset: watchdog; now in FIL mode\)"):
             stream(link, _counts(1000), window=32, retry_s=0.002, dead_timeout_s=3.0,
                    hello=hello)
-        assert time.monotonic() - t0 < 10
+        # At once (the board's first SACK after its reset), not at the progress deadline (9 s).
+        assert time.monotonic() - t0 < 4
 
 
 @pytest.mark.timeout(60)
@@ -175,3 +177,30 @@ def test_board_refuses_commands_with_extra_bytes():
         stats = parse_stats(frame.payload)
         assert stats.bad == len(bad) and stats.good == 1
     assert parse_hello(bytes(28)) is None and parse_hello(bytes(26)) is None
+
+
+def test_requests_are_copied_to_the_measured_loss():
+    """Graceful degradation: one copy while most requests are answered; as many as make
+    losing them all 1 in 10 when most are not (at most 8)."""
+    from gfopt.fil.harness import _SelectiveRepeat
+
+    board = _FakeBoard(b"", sacks=False)
+    sr = _SelectiveRepeat(_Link(board, None), [b""] * 10, window=32, retry_s=0.01,
+                          dead_timeout_s=1.0)
+    assert sr.copies() == 1  # nothing measured yet
+    for lost_share, copies in ((0.0, 1), (0.25, 1), (0.5, 4), (0.7, 7), (0.9, 8), (1.0, 8)):
+        # 20 requests in flight: an answer to the last settles the earlier ones unanswered.
+        sr.request_log.clear()
+        sr.request_log.extend(range(20))
+        sr.settled.clear()
+        sr.settle(19)
+        assert list(sr.settled) == [False] * 19 + [True] and not sr.request_log
+        sr.settled.clear()
+        sr.settled.extend([False] * round(64 * lost_share) + [True] * round(64 * (1 - lost_share)))
+        assert sr.copies() == copies, lost_share
+    sr.settled.clear()
+    sr.request_log.extend(range(100))  # unanswered but unsettled: not counted as lost
+    assert sr.request_loss() == 0.0 and sr.copies() == 1
+    sr.settled.extend([False] * 64)
+    sr.request(None, [])
+    assert sr.requests == 8 and board.decoder.feed(b"") == []  # 8 copies sent of one probe

@@ -347,10 +347,9 @@ _NO_ESTIMATE = bytes([0]) + struct.pack("<9f", *[math.nan] * 9)
 _REQUEST_BATCH = 8
 
 #: Graceful degradation: the share of requests that went unanswered is measured over
-#: the last _LOSS_WINDOW (less the newest _IN_FLIGHT); above _ONE_COPY_LOSS each request
-#: goes out in as many copies (at most _MAX_COPIES) as make losing all of them 1 in 10.
+#: the last _LOSS_WINDOW settled ones; above _ONE_COPY_LOSS each request goes out in as
+#: many copies (at most _MAX_COPIES) as make losing all of them 1 in 10.
 _LOSS_WINDOW = 64
-_IN_FLIGHT = 4
 _ONE_COPY_LOSS = 0.3
 _MAX_COPIES = 8
 
@@ -402,7 +401,11 @@ class _SelectiveRepeat:
         self.sent = self.resent = self.timeouts = self.sacks = self.requests = self.backoff = 0
         self.bad_at_probe = 0  # corrupt blocks at the host when the last timer probe went
         self.rid = 0  # request ids (one per request, whatever its copies)
-        self.request_log: collections.deque[int] = collections.deque(maxlen=_LOSS_WINDOW)
+        # Requests in the order sent, not yet settled; the outcome of the last
+        # _LOSS_WINDOW settled ones (True: answered).  The link keeps order, so an
+        # answer settles every earlier request still unanswered as lost.
+        self.request_log: collections.deque[int] = collections.deque()
+        self.settled: collections.deque[bool] = collections.deque(maxlen=_LOSS_WINDOW)
         self.answered_upto = self.last_request = self.last_resend = _NEVER  # frame numbers
         self.last_loss = -(1 << 30)  # nxt when a loss was last found
         self.t_start = self.last_progress = self.base_progress = time.monotonic()
@@ -531,6 +534,7 @@ class _SelectiveRepeat:
             if sack.trigger not in self.request_sent:
                 return
             sent_before, at = self.request_sent.pop(sack.trigger)
+            self.settle(sack.trigger)
             self.rtt_sample(time.monotonic() - at)
         self.answered(sent_before)
         if nxt_board > self.held_base:
@@ -619,15 +623,24 @@ class _SelectiveRepeat:
         self.requests += copies
         self.last_request = tick
 
-    def request_loss(self) -> float:
-        """Share of the recent requests (all copies of one) that got no answer.
+    def settle(self, rid: int) -> None:
+        """Request `rid` was answered: it, and every earlier one still unanswered (lost)."""
+        if rid not in self.request_log:
+            return
+        while self.request_log:
+            earlier = self.request_log.popleft()
+            self.settled.append(earlier == rid)
+            if earlier == rid:
+                return
 
-        Over the last _LOSS_WINDOW requests but the newest few, whose answers
-        may still be on their way."""
-        done = list(self.request_log)[:-_IN_FLIGHT]
-        if len(done) < 8:
+    def request_loss(self) -> float:
+        """Share of the last settled requests (all copies of one) that got no answer.
+
+        A request is settled when it, or a later one, is answered (in order), so
+        a slow board's answers on their way never count as lost."""
+        if len(self.settled) < 8:
             return 0.0
-        return sum(rid in self.request_sent for rid in done) / len(done)
+        return 1.0 - sum(self.settled) / len(self.settled)
 
     def copies(self) -> int:
         """Copies of a request so that all are lost at most 1 time in 10, from the measured
