@@ -3,7 +3,7 @@
 Run:  gfopt study paper          (or .venv/bin/python studies/paper/run.py [--out results/paper])
 
 Reads the other studies' results (section5, gdop_vs_error, mounting_tolerance,
-and calibration when present), the search benchmark (results/search) and the
+calibration and mimu4444 when present), the search benchmark (results/search) and the
 firmware benchmark (results/firmware); recomputes what the paper states about the
 catalogue with gfopt itself; and writes under the output folder:
 
@@ -32,7 +32,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from gfopt import catalogue
-from gfopt._atomic import write_text_atomic
+from gfopt._atomic import atomic_open, write_text_atomic
 from gfopt.export.layout_table import layout_table
 from gfopt.export.plot import plot_layout, save_figure
 from gfopt.export.style import figure_size, print_style
@@ -40,7 +40,7 @@ from gfopt.export.tables import Column, format_table
 from gfopt.interchange import read_layout
 from gfopt.study import provenance
 
-REQUIRES = ("section5", "gdop_vs_error", "mounting_tolerance")
+REQUIRES = ("section5", "gdop_vs_error", "mounting_tolerance", "mimu4444")
 ROOT = Path(__file__).resolve().parents[2]
 RESULTS = ROOT / "results"
 BEST12 = RESULTS / "search" / "best-n12.json"
@@ -343,6 +343,52 @@ def calibration_part(num: Numbers) -> None:
     num.add("CalCoverageMax", 100 * max(within), "{:.0f}")
 
 
+def mimu4444_part(num: Numbers, out: Path) -> None:
+    """The real array's numbers and figures (studies/mimu4444), when its results exist (else a 0 flag)."""
+    path = RESULTS / "mimu4444" / "summary.json"
+    num.add("MimuHaveResults", "1" if path.is_file() else "0")
+    if not path.is_file():
+        return
+    for name in ("dynamic", "error_vs_rate"):
+        with atomic_open(out / f"fig_mimu_{name}.pdf", "wb") as f:
+            f.write((RESULTS / "mimu4444" / f"fig_{name}.pdf").read_bytes())
+    summary = _read(path)
+    recs = summary["recordings"]
+    layout = catalogue.load(summary["layout"])
+    num.add("MimuHalfSpan", 1000 * float(np.max(np.abs(layout.positions[:, 0]))), "{:.2f}")
+    num.add("MimuSampleRate", np.median([r["rate_hz"] for r in recs.values()]), "{:.1f}")
+    num.add("MimuDuration", np.median([r["duration_s"] for r in recs.values()]), "{:.0f}")
+    num.add("MimuClipFraction", summary["clip_fraction"], "{:g}")
+    tags = {"exp_1": "One", "exp_2": "Two", "exp_3": "Three", "exp_4": "Four"}
+    own, cross, clip, triad, spread = [], [], [], [], []
+    for name, tag in tags.items():
+        r = recs[name]
+        own.append(r["gyro_free"]["rms_error_percent"])
+        cross.append(r["cross"]["rms_error_percent"])
+        clip.append(100 * r["gyro_free"]["clip_agreement_all"])
+        triad.append(max(r["static_triad_rms_mg"].values()))
+        spread.append(r["reference_quality"]["chip_spread_percent"])
+        num.add(f"MimuErr{tag}", own[-1], "{:.1f}")
+        num.add(f"MimuCross{tag}", cross[-1], "{:.1f}")
+        num.add(f"MimuClip{tag}", clip[-1], "{:.0f}")
+        num.add(f"MimuPoses{tag}", r["static_poses"], "{:d}")
+        num.add(f"MimuGravity{tag}", r["calibration"]["gravity"], "{:.4f}")
+        num.add(f"MimuFused{tag}", r["fused"]["rms_error_percent"], "{:.1f}")
+    num.add("MimuErrMax", max(own), "{:.1f}")
+    num.add("MimuCrossMax", max(cross), "{:.1f}")
+    num.add("MimuClipMin", min(clip), "{:.0f}")
+    num.add("MimuTriadMax", max(triad), "{:.2f}")
+    num.add("MimuSpreadMax", max(spread), "{:.1f}")
+    num.add("MimuRate", _read(path)["min_rate_dps"], "{:.0f}")
+    first = recs["exp_1"]
+    num.add("MimuCrbMedian", first["error_vs_rate"]["crb_median_dps"], "{:.2f}")
+    num.add("MimuWall", max(r["calibrate_s"] + r["estimate_s"] for r in recs.values()), "{:.0f}")
+    from gfopt.geometry import sample_observability
+
+    weak = sample_observability(catalogue.load("mimu4444-corners")).weakest
+    num.add("MimuWeakest", max(sv for sv, _ in weak), "{:.2f}")
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("results/paper"))
@@ -365,6 +411,7 @@ def main(argv=None) -> None:
     section5_part(num, out)
     model_part(num)
     calibration_part(num)
+    mimu4444_part(num, out)
     firmware_part(num)
     write_text_atomic(out / "numbers.tex", num.text())
     record.write(out, seeds=range(SECTION5_SEEDS))
