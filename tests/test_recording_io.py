@@ -239,3 +239,15 @@ def test_cli_bad_input_exits_2_in_one_line(tmp_path):
         out = run_cli("recording", "info", *args)
         assert out.returncode == 2, (args, out.stdout)
         assert message in out.stderr and len(out.stderr.strip().splitlines()) == 1, out.stderr
+
+
+def test_cli_defaults_are_the_library_defaults():
+    import inspect
+
+    from gfopt.cli.recording import info
+    from gfopt.recording import DEFAULT_STATIC
+
+    params = inspect.signature(info).parameters
+    given = {"window_s": "window", "acc_threshold": "acc_threshold", "gyro_threshold": "gyro_threshold",
+             "min_duration_s": "min_duration"}
+    assert {k: params[v].default for k, v in given.items()} == {k: DEFAULT_STATIC[k] for k in given}
