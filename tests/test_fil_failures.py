@@ -204,3 +204,27 @@ def test_requests_are_copied_to_the_measured_loss():
     sr.settled.extend([False] * 64)
     sr.request(None, [])
     assert sr.requests == 8 and board.decoder.feed(b"") == []  # 8 copies sent of one probe
+
+
+@pytest.mark.requires("arm-none-eabi-gcc", "qemu-system-arm")
+@pytest.mark.timeout(90)
+def test_a_qemu_watchdog_reset_during_the_stream_is_reported_as_a_reset():
+    """The QEMU board's CMSDK watchdog (2 s): a test build stalls at sample 300; the
+    watchdog's NMI resets the core, the next boot reports a watchdog reset, and the harness
+    says so at the board's first SACK after it."""
+    from gfopt.fil.boards import _open_qemu
+    from gfopt.firmware import build
+
+    header = render_c_header(load(LAYOUT), edge_m=0.05, fixed_point=True)
+    elf = build("qemu", header, defines={"GFOPT_UART_BAUD": "115200u",
+                                          "GFOPT_APP_MAX_SENSORS": "12",
+                                          "GFOPT_TEST_STALL_AT": "300u"}).program
+    with _open_qemu(elf, 115200) as dev:
+        link = _Link(dev, None)
+        hello, _ = handshake(link, timeout=15.0, probes=0)
+        assert hello.reset_cause == 0  # the AN385 cannot tell a power-on
+        reset(link, MODE_FIL)
+        with pytest.raises(GfoptError, match=r"board reset during the stream after \d+ of 1000 "
+                           r"samples \(it expects sample 0 again .*last reset: watchdog"):
+            stream(link, _counts(1000), window=32, retry_s=0.005, dead_timeout_s=3.0,
+                   hello=hello)

@@ -168,11 +168,11 @@ static void process_next(gfopt_app_t *app, const int16_t *counts, uint8_t chips)
     app->ring_valid[slot] = 1;
     app->next_seq++;
 #ifdef GFOPT_TEST_STALL_AT
-    {   /* test builds: the main loop stalls at this sample after a power-on (the
-         * watchdog must reset the board, and the host must say so) */
+    {   /* test builds: the main loop stalls at this sample unless the watchdog
+         * reset the board (it must, and the host must say so) */
         gfopt_reset_info_t why;
         board_reset_info(&why);
-        if (seq == GFOPT_TEST_STALL_AT && (why.cause & GFOPT_RESET_POWER_ON)) {
+        if (seq == GFOPT_TEST_STALL_AT && !(why.cause & GFOPT_RESET_WATCHDOG)) {
             volatile int spin = 1;
             while (spin) {
             }

@@ -6,16 +6,25 @@
  * Built with GFOPT_QEMU_SENSORS, it also has four simulated ADXL345
  * (adxl345_sim.c) read through the real ADXL345 driver and chip layer at a
  * SysTick sample clock, with a scripted fault: a sensor fault reported through
- * the real protocol. */
+ * the real protocol.
+ *
+ * The watchdog is the AN385's CMSDK APB watchdog (0x40008000, its interrupt on
+ * NMI): 2 s (QEMU runs its clock in host time, which a loaded machine stalls),
+ * fed by the main loop like the LPC1768's. Its timeout raises NMI, whose
+ * handler records it and resets the core; NMI has no other source on this
+ * board, so the next boot reports a recorded NMI as a watchdog reset. SysTick
+ * runs at the sample rate in every build, so that an idle main loop wakes and
+ * feeds it. */
 #include "cortexm_handlers.h"
 #include "cortexm_scb.h"
 #include "gfopt_board.h"
 #include "gfopt_protocol.h"
 #include "gfopt_sensor_board.h"
 
+#include "gfopt_layout.h"
 #ifdef GFOPT_QEMU_SENSORS
 #include "adxl345_sim.h"
-#include "gfopt_layout.h"
+#endif
 
 #define SYST_CSR (*(volatile uint32_t *)0xE000E010u)
 #define SYST_RVR (*(volatile uint32_t *)0xE000E014u)
@@ -25,20 +34,31 @@
 #define SYST_CPU_CLOCK (1u << 2)
 #define CPU_CLOCK_HZ 25000000u
 
-#if GFOPT_NUM_CHIPS > ADXL345_SIM_CHIPS
+#if defined(GFOPT_QEMU_SENSORS) && GFOPT_NUM_CHIPS > ADXL345_SIM_CHIPS
 #error "the simulated sensors are four ADXL345 on two buses"
 #endif
+
+#define WDOG_BASE 0x40008000u
+#define WDOG_LOAD (*(volatile uint32_t *)(WDOG_BASE + 0x000u))
+#define WDOG_CTRL (*(volatile uint32_t *)(WDOG_BASE + 0x008u))
+#define WDOG_INTCLR (*(volatile uint32_t *)(WDOG_BASE + 0x00Cu))
+#define WDOG_LOCK (*(volatile uint32_t *)(WDOG_BASE + 0xC00u))
+#define WDOG_UNLOCK 0x1ACCE551u
+#define WDOG_INTEN 1u
+#define WDOG_RESEN 2u
+#define WATCHDOG_S 2u
 
 void SysTick_Handler(void);
 void SysTick_Handler(void)
 {
+#ifdef GFOPT_QEMU_SENSORS
     adxl345_sim_tick();
+#endif
     if (gfopt_board_sample_due) {
         gfopt_board_sample_overruns++; /* the last period's sample is not taken yet */
     }
     gfopt_board_sample_due = 1u;
 }
-#endif
 
 #define UART0_BASE 0x40004000u
 #define UART_DATA (*(volatile uint32_t *)(UART0_BASE + 0x00u))
@@ -67,11 +87,18 @@ void board_init(void)
 {
     cortexm_fault_record_t fault;
     *(volatile uint32_t *)SCB_SHCSR |= SHCSR_FAULTS_ENABLE;
-    if (cortexm_take_fault_record(&fault)) {
+    const int had_fault = cortexm_take_fault_record(&fault);
+    if (had_fault && fault.code == GFOPT_FAULT_NMI) {
+        reset_info.cause = GFOPT_RESET_WATCHDOG; /* the watchdog is the only NMI source */
+    } else if (had_fault) {
         reset_info.cause = GFOPT_RESET_FAULT;
         reset_info.fault = (uint8_t)fault.code;
         reset_info.fault_pc = fault.pc;
     }
+    WDOG_LOCK = WDOG_UNLOCK;
+    WDOG_LOAD = APB_CLOCK_HZ * WATCHDOG_S;
+    WDOG_CTRL = WDOG_INTEN | WDOG_RESEN;
+    WDOG_LOCK = 0u;
     UART_BAUDDIV = APB_CLOCK_HZ / GFOPT_UART_BAUD;
     /* The receive interrupt only wakes the core from WFI (board_idle): the
      * main loop reads the byte. */
@@ -81,10 +108,10 @@ void board_init(void)
     adxl345_sim_init();
     (void)gfopt_sensors_init(&gfopt_board_sensors, GFOPT_NUM_CHIPS, adxl345_sim_buses,
                              adxl345_rate_code(GFOPT_SAMPLE_RATE_HZ));
+#endif
     SYST_RVR = (uint32_t)((float)CPU_CLOCK_HZ / GFOPT_SAMPLE_RATE_HZ + 0.5f) - 1u;
     SYST_CVR = 0u;
     SYST_CSR = SYST_ENABLE | SYST_TICKINT | SYST_CPU_CLOCK;
-#endif
 }
 
 int board_read_byte(void)
@@ -123,4 +150,9 @@ void board_idle(void)
 uint8_t board_id(void) { return GFOPT_BOARD_QEMU; }
 
 void board_reset_info(gfopt_reset_info_t *info) { *info = reset_info; }
-void board_watchdog_feed(void) {}
+void board_watchdog_feed(void)
+{
+    WDOG_LOCK = WDOG_UNLOCK;
+    WDOG_INTCLR = 1u; /* clears the interrupt and reloads the counter */
+    WDOG_LOCK = 0u;
+}
