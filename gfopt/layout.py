@@ -323,13 +323,8 @@ class Layout:
         blob = json.dumps(payload, sort_keys=True, separators=(",", ":")).encode()
         return hashlib.sha256(blob).hexdigest()
 
-    def __repr__(self) -> str:
-        edge = "" if self.cube_edge is None else f", cube_edge={self.cube_edge:g}"
-        gyros = f", gyros={len(self.gyro_indices)}" if self.has_gyros else ""
-        return (
-            f"Layout(name={self.name!r}, n_sensors={self.n_sensors}{gyros}, "
-            f"chips={len(self.chip_ids)}, length_unit={self.length_unit!r}{edge})"
-        )
+    # Display (gfopt/_display.py): an HTML table and picture, and plain text saying the same.
+    from gfopt._display import html_repr as _repr_html_, text_repr as __repr__
 
     @classmethod
     def from_chips(
