@@ -206,6 +206,20 @@ def test_timestamp_wraps_are_unwrapped(tmp_path):
         read_recording(_write(tmp_path, encode_packets(_counts(), ticks=stuck)))
 
 
+def test_a_gap_longer_than_a_timestamp_period_and_a_repeated_packet(tmp_path):
+    counts = _counts(40)
+    numbers = np.r_[np.arange(20), 20 + 5000 + np.arange(20)]  # 5000 packets (80 s) lost after 19
+    ticks = (numbers * 1_024_000 + 7).astype(np.int64)
+    rec = read_recording(_write(tmp_path, encode_packets(counts, numbers=numbers, ticks=ticks)))
+    assert rec.meta["dropped_packets"] == 5000 and rec.meta["timestamp_wraps"] == 1
+    np.testing.assert_allclose(rec.t, numbers * 0.016, atol=1e-9)
+    twice = np.r_[np.arange(21), 20, np.arange(21, 40)]
+    data = encode_packets(np.r_[counts[:21], counts[20:21], counts[21:]], numbers=twice, ticks=twice * 1_024_000)
+    rec = read_recording(_write(tmp_path, data))
+    assert rec.meta["duplicate_packets"] == 1 and rec.n_samples == 40 and rec.n_dropped == 0
+    np.testing.assert_array_equal(rec.readings[:, 0], counts[:, 0] * ACC_SCALE)
+
+
 def test_truncated_last_packet_and_leading_bytes(tmp_path):
     data = b"\x00\x01\xaa" + encode_packets(_counts())[:-30]
     rec = read_recording(_write(tmp_path, data), layout=CORNERS)

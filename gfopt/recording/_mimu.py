@@ -20,7 +20,8 @@ one the reader has *resynchronised* (counted in ``meta["resyncs"]``, the
 skipped bytes in ``meta["skipped_bytes"]``); a header at that place whose
 checksum fails is a *bad checksum*.  Packet-number gaps (uint16, wrap aware) are
 dropped packets, marked on the next packet that arrived; timestamps are
-unwrapped (``meta["timestamp_wraps"]``).  Leading bytes before the first good
+unwrapped (``meta["timestamp_wraps"]``), and across a gap longer than one
+timestamp period (67.1 s) the packet numbers tell how many periods were missed.  Leading bytes before the first good
 packet and a truncated last packet are counted, not refused.
 
 Clipping.  The counts are the sensors' int16 output: the four real recordings
@@ -182,6 +183,14 @@ def read(source: Source, *, layout=None) -> Recording:
             where=where,
         )
     dropped = np.concatenate([[0], step - 1])
+    # A gap longer than one timestamp period (67.1 s) hides whole wraps: the packet
+    # numbers say how long the gap was, so add the periods they imply.
+    single = dticks[step == 1]
+    nominal = float(np.median(single)) if len(single) else 0.0
+    hidden = np.zeros(len(dticks), np.int64)
+    if nominal > 0:
+        hidden = np.maximum(np.round((step * nominal - dticks) / (1 << 32)), 0).astype(np.int64)
+        dticks = dticks + hidden * (1 << 32)
     t = np.concatenate([[0.0], np.cumsum(dticks) / TICK_HZ])
 
     scale = np.tile(np.r_[np.full(3, ACC_SCALE), np.full(3, GYRO_SCALE)], n_imu)
@@ -196,7 +205,7 @@ def read(source: Source, *, layout=None) -> Recording:
         readings, clipped, full_scale = readings[:, keep], clipped[:, keep], full_scale[keep]
         kinds = [kinds[c] for c in keep]
 
-    median = float(np.median(dticks)) if len(dticks) else 0.0
+    median = nominal
     meta = {
         "packets": int(len(starts)),
         "imus": n_imu,
@@ -211,7 +220,7 @@ def read(source: Source, *, layout=None) -> Recording:
         "dropped_packets": int(dropped.sum()),
         "drop_events": int(np.sum(dropped > 0)),
         "duplicate_packets": int(len(duplicates)),
-        "timestamp_wraps": int(np.sum(np.diff(ticks) < 0)),
+        "timestamp_wraps": int(np.sum(np.diff(ticks) < 0) + hidden.sum()),
         "first_packet_number": int(number[0]),
         "first_timestamp_ticks": int(ticks[0]),
         "median_interval_s": median / TICK_HZ,
