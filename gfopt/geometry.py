@@ -400,6 +400,9 @@ class LayoutMetrics:
     decoupled_angular: bool
     decoupled_linear: bool
 
+    # Display (gfopt/_display.py): an HTML table, and plain text saying the same.
+    from gfopt._display import html_repr as _repr_html_, text_repr as __repr__
+
     @property
     def decoupled(self) -> dict[str, bool]:
         """``{"angular": ..., "linear": ...}`` (True = free of w terms)."""
