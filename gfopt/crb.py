@@ -171,6 +171,9 @@ class CramerRaoBound:
     noise_std: np.ndarray
     gyro_noise: float | None
 
+    # Display (gfopt/_display.py): an HTML table, and plain text saying the same.
+    from gfopt._display import html_repr as _repr_html_, text_repr as __repr__
+
     @property
     def std(self) -> np.ndarray:
         """``(9,)`` square roots of the diagonal of :attr:`covariance`."""
