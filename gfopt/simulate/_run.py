@@ -101,6 +101,9 @@ class Run:
     noise_std: np.ndarray
     unit_seed: int | None = None
 
+    # Display (gfopt/_display.py): an HTML table, and plain text saying the same.
+    from gfopt._display import html_repr as _repr_html_, text_repr as __repr__
+
 
 def sample_times(duration: float, rate_hz: float) -> np.ndarray:
     """``k / rate_hz`` for ``k = 0 .. floor(duration * rate_hz)`` (both ends included)."""
