@@ -148,6 +148,9 @@ class SearchResult:
     history: tuple[tuple[float, int, float], ...]
     check: DecouplingCheck
 
+    # Display (gfopt/_display.py): an HTML table, and plain text saying the same.
+    from gfopt._display import html_repr as _repr_html_, text_repr as __repr__
+
     @property
     def gdop(self) -> float:
         return self.metrics.gdop
