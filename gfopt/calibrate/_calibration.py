@@ -107,6 +107,9 @@ class Calibration:
     status: str = "ok"
     failures: tuple[str, ...] = ()
 
+    # Display (gfopt/_display.py): an HTML table, and plain text saying the same.
+    from gfopt._display import html_repr as _repr_html_, text_repr as __repr__
+
     def __post_init__(self) -> None:
         n = len(self.ids)
         if not self.kinds:
