@@ -32,7 +32,7 @@ def _g(value: float | None, digits: int = 4) -> str:
     """A number in `digits` significant figures; ``none`` for None, ``unbounded`` for inf/nan."""
     if value is None:
         return "none"
-    value = float(value)
+    value = float(value) + 0.0  # no "-0"
     if not math.isfinite(value):
         return "unbounded"
     return f"{value:.{digits}g}"
