@@ -276,3 +276,18 @@ def test_table_scenarios_and_their_estimators_refuse_a_board_with_gyros():
     assert err.value.where == "layout mimu4444-corners"
     with pytest.raises(GfoptError, match="gyro elements"):
         estimate(BOARD, np.zeros((5, BOARD.n_sensors)), 62.5)
+
+
+def test_the_table_scenarios_can_use_the_mimu4444_accelerometers():
+    from gfopt.simulate import SensorModel, layout_in_metres, simulate
+
+    model = SensorModel.from_options(sensor="mimu4444")
+    assert model == SensorModel.mimu4444() and model.lsb == 9.80665 / 2048 and model.count_bits == 16
+    assert SensorModel.from_options() == SensorModel.adxl345()  # the default stays the ADXL345
+    layout = layout_in_metres(catalogue.load("hm2017-proposed"))
+    run = simulate(layout, "tumble", 2.0, seed=1, sensor_model=model)
+    np.testing.assert_array_equal(run.readings, run.counts * model.lsb)
+    np.testing.assert_allclose(run.noise_std, 400e-6 * 9.80665 * math.sqrt(50.0))
+    with pytest.raises(GfoptError, match="unknown sensor") as err:
+        SensorModel.from_options(sensor="bmi160")
+    assert err.value.where == "sensor"

@@ -91,6 +91,10 @@ def simulate(
     mount_mrad: Annotated[
         float, typer.Option("--mount-mrad", help="Chip orientation error std, mrad.")
     ] = 0.0,
+    sensor: Annotated[
+        str,
+        typer.Option("--sensor", help="Accelerometer model: adxl345 or mimu4444 (16-bit, 2048 LSB/g)."),
+    ] = "adxl345",
     truth: Annotated[
         Path | None,
         typer.Option("--truth", help="handheld: write the truth behind the recording (JSON)."),
@@ -118,7 +122,8 @@ def simulate(
             _handheld(layout, duration=duration, seed=seed, unit_seed=unit_seed,
                       calibration=calibration, as_json=as_json, rate=rate, edge=edge,
                       output=output, truth=truth, drift=drift, gravity=gravity, poses=poses,
-                      refused={"--plot": plot, "--trajectory": trajectory, "--tilt-deg": tilt_deg,
+                      refused={"--sensor": None if sensor == "adxl345" else sensor,
+                               "--plot": plot, "--trajectory": trajectory, "--tilt-deg": tilt_deg,
                                "--table-rate-dps": table_rate_dps})
         return
     handheld_only = {"--truth": truth, "--drift": drift, "--gravity": gravity, "--poses": poses}
@@ -144,7 +149,7 @@ def simulate(
         model = SensorModel.from_options(
             ideal=ideal, noise=noise, quantise=quantise, odr=odr, bias_mg=bias_mg,
             scale_ppm=scale_ppm, misalign_mrad=misalign_mrad, mount_mm=mount_mm,
-            mount_mrad=mount_mrad,
+            mount_mrad=mount_mrad, sensor=sensor,
         )  # fmt: skip
         options = scenario_options(
             scenario, trajectory=trajectory, tilt_deg=tilt_deg, table_rate_dps=table_rate_dps
@@ -164,7 +169,10 @@ def simulate(
             from gfopt.calibrate import Calibration
 
             cal = Calibration.exact(run)
-        est = estimate(nominal, run.readings, rate, estimator=estimator, calibration=cal)
+        # The augmented filter weights by the ADXL345's noise unless another chip is simulated.
+        noise_std = None if sensor == "adxl345" else run.noise_std
+        est = estimate(nominal, run.readings, rate, estimator=estimator, calibration=cal,
+                       noise_std=noise_std)
     if plot is not None:
         plot_run(run, est, plot)
     if output is not None and scenario == "calibration":

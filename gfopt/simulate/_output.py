@@ -72,6 +72,14 @@ def write_run_csv(run: Run, est: Estimate, path: str | Path) -> None:
     write_text_atomic(path, buf.getvalue())  # an unwritable path is a GfoptError naming it
 
 
+def _model_label(model) -> str:
+    from gfopt.simulate._sensor import ADXL345_LSB
+
+    if model.is_ideal:
+        return "ideal sensors"
+    return "ADXL345 model" if model.lsb == ADXL345_LSB else "MIMU4444 accelerometer model"
+
+
 def format_summary(run: Run, est: Estimate, summary: dict[str, dict[str, float]]) -> str:
     """A plain-text table of RMS and maximum error per component."""
     units = {"wdot": "rad/s^2", "w": "rad/s", "p": "m/s^2"}
@@ -79,7 +87,7 @@ def format_summary(run: Run, est: Estimate, summary: dict[str, dict[str, float]]
         (
             f"{run.layout.name}: {run.scenario}, {run.t[-1]:g} s at {run.rate_hz:g} Hz, "
             f"{run.layout.n_sensors} signals, seed {run.seed}, "
-            f"{'ideal sensors' if run.sensor_model.is_ideal else 'ADXL345 model'}, "
+            f"{_model_label(run.sensor_model)}, "
             f"estimator {est.estimator}"
         ),
         f"{'quantity':<10}{'unit':<10}{'rms error':>14}{'max error':>14}",

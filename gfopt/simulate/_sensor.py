@@ -30,15 +30,18 @@ import math
 
 import numpy as np
 
+from gfopt.errors import GfoptError
 from gfopt.layout import Layout
 from gfopt.simulate import _HOMES
 from gfopt.simulate._options import check_nonnegative, check_positive
 from gfopt.units import g_to_mps2, mg_to_mps2, mm_to_m, mrad_to_rad, ppm_to_fraction, ug_to_mps2
 
-__all__ = list(_HOMES[__name__])
+__all__ = [*_HOMES[__name__], "SENSOR_NAMES"]
 
 #: ADXL345 full-resolution scale: 3.9 mg per LSB, in m/s^2.
 ADXL345_LSB = mg_to_mps2(3.9)
+#: The accelerometer models :meth:`SensorModel.named` knows.
+SENSOR_NAMES = ("adxl345", "mimu4444")
 
 
 def chip_axis_index(layout: Layout) -> np.ndarray:
@@ -113,6 +116,27 @@ class SensorModel:
         return cls(**changes)
 
     @classmethod
+    def mimu4444(cls, **changes) -> SensorModel:
+        """The MIMU4444's accelerometers: +/-16 g at 2048 LSB/g (16-bit), 400 ug/sqrt(Hz), no hold.
+
+        As :meth:`adxl345`, the unit's errors are zero unless given.  (The
+        handheld scenario has its own output stages with gyros:
+        :class:`gfopt.simulate.AccelerometerModel`, :class:`gfopt.simulate.GyroModel`.)
+        """
+        base = dict(lsb=g_to_mps2(1.0) / 2048.0, range_g=16.0, count_bits=16,
+                    noise_density_ug=(400.0, 400.0, 400.0), odr_hz=None)
+        base.update(changes)
+        return cls(**base)
+
+    @classmethod
+    def named(cls, name: str, **changes) -> SensorModel:
+        """The model called `name` (one of :data:`SENSOR_NAMES`) with `changes`."""
+        if name not in SENSOR_NAMES:
+            raise GfoptError(f"unknown sensor {name!r} (known: {', '.join(SENSOR_NAMES)})",
+                             where="sensor")
+        return getattr(cls, name)(**changes)
+
+    @classmethod
     def from_options(
         cls,
         *,
@@ -125,6 +149,7 @@ class SensorModel:
         misalign_mrad: float = 0.0,
         mount_mm: float = 0.0,
         mount_mrad: float = 0.0,
+        sensor: str = "adxl345",
     ) -> SensorModel:
         """The model from options in datasheet units, checked (what ``gfopt simulate`` takes).
 
@@ -136,12 +161,17 @@ class SensorModel:
                 (mg), scale-factor error (ppm) and axis misalignment (mrad).
             mount_mm, mount_mrad: std of each chip's position (mm) and
                 orientation (mrad) error.
+            sensor: the chip (:data:`SENSOR_NAMES`): ``adxl345`` (default) or
+                ``mimu4444`` (its `odr` is ignored: that chip is read at the host's rate).
 
         Raises:
             GfoptError: a non-positive `odr` or a negative or non-finite std,
                 naming the keyword.
         """
         odr = check_positive(odr, "odr")
+        if sensor not in SENSOR_NAMES:
+            raise GfoptError(f"unknown sensor {sensor!r} (known: {', '.join(SENSOR_NAMES)})",
+                             where="sensor")
         stds = {
             name: check_nonnegative(value, name)
             for name, value in (
@@ -154,11 +184,12 @@ class SensorModel:
         }
         if ideal:
             return cls.ideal()
-        return cls.adxl345(
+        return cls.named(
+            sensor,
             noise=noise,
             quantise=quantise,
             saturate=quantise,
-            odr_hz=odr,
+            odr_hz=odr if sensor == "adxl345" else None,
             bias_std=mg_to_mps2(stds["bias_mg"]),
             scale_factor_std=ppm_to_fraction(stds["scale_ppm"]),
             misalignment_std_rad=mrad_to_rad(stds["misalign_mrad"]),
