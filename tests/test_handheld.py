@@ -287,7 +287,7 @@ def test_the_table_scenarios_can_use_the_mimu4444_accelerometers():
     layout = layout_in_metres(catalogue.load("hm2017-proposed"))
     run = simulate(layout, "tumble", 2.0, seed=1, sensor_model=model)
     np.testing.assert_array_equal(run.readings, run.counts * model.lsb)
-    np.testing.assert_allclose(run.noise_std, 400e-6 * 9.80665 * math.sqrt(50.0))
+    np.testing.assert_allclose(run.noise_std, 790e-6 * 9.80665 * math.sqrt(50.0))
     with pytest.raises(GfoptError, match="unknown sensor") as err:
         SensorModel.from_options(sensor="bmi160")
     assert err.value.where == "sensor"

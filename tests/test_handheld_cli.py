@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 GFOPT = str(Path(sys.executable).with_name("gfopt"))
-HANDHELD = ("simulate", "mimu4444-corners", "--scenario", "handheld", "--duration", "50",
-            "--poses", "3", "--seed", "1", "--unit-seed", "2")
+HANDHELD = ("simulate", "mimu4444-corners", "--scenario", "handheld", "--duration", "80",
+            "--poses", "2", "--seed", "1", "--unit-seed", "2")
 
 
 def gfopt(*args: str, cwd: Path) -> subprocess.CompletedProcess:
@@ -41,11 +41,11 @@ def test_writes_the_recording_and_its_truth(tmp_path):
                 cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     summary = json.loads(res.stdout)
-    assert summary["poses"] == 3 and summary["gravity"] == 9.8123 and summary["drift_level"] == 1.0
+    assert summary["poses"] == 2 and summary["gravity"] == 9.8123 and summary["drift_level"] == 1.0
     board = catalogue.load("mimu4444-corners")
     rec = read_recording(tmp_path / "rec.h5", layout=board)
-    run = simulate_handheld(board, seed=1, unit_seed=2, duration=50.0, gravity=9.8123,
-                            motion=HandheldMotion(poses=3))
+    run = simulate_handheld(board, seed=1, unit_seed=2, duration=80.0, gravity=9.8123,
+                            motion=HandheldMotion(poses=2))
     np.testing.assert_array_equal(rec.readings, run.recording.readings)
     np.testing.assert_array_equal(rec.clipped, run.recording.clipped)
     assert summary["clipped_samples"] == int(run.recording.clipped.any(axis=1).sum())
@@ -57,7 +57,7 @@ def test_writes_the_recording_and_its_truth(tmp_path):
 def test_text_summary_and_no_drift(tmp_path, capsys, monkeypatch):
     status, out, err = in_process(capsys, monkeypatch, tmp_path, *HANDHELD, "--drift", "0")
     assert status == 0, err
-    assert "3 static poses" in out and "drift level 0" in out
+    assert "2 static poses" in out and "drift level 0" in out
     assert "largest accelerometer drift 0.00 mg" in out
 
 
@@ -66,7 +66,7 @@ def test_text_summary_and_no_drift(tmp_path, capsys, monkeypatch):
     [
         (("--tilt-deg", "3"), "--tilt-deg: does not apply to --scenario handheld"),
         (("--calibration", "cal.json"), "--calibration:"),
-        (("--poses", "30"), "--duration:"),
+        (("--poses", "4"), "--duration:"),
         (("--drift", "-1"), "--drift: must be zero or positive"),
     ],
 )

@@ -65,14 +65,15 @@ class GyroModel:
     Args:
         lsb: rad/s per count (16.4 LSB per deg/s).
         count_bits: two's-complement width; the rails are ``+/-(2^(bits-1) - 1)``.
-        noise_density: rad/s/sqrt(Hz) (0.005 deg/s/sqrt(Hz)).
+        noise_density: rad/s/sqrt(Hz) (0.036 deg/s/sqrt(Hz): 0.20 deg/s rms at
+            62.5 Hz, what the MIMU4444's gyros show at rest in its recordings).
         bandwidth_hz: noise bandwidth; ``None``: half the sampling rate.
         noise, saturate, quantise: switch each stage.
     """
 
     lsb: float = math.radians(1.0 / 16.4)
     count_bits: int = 16
-    noise_density: float = math.radians(0.005)
+    noise_density: float = math.radians(0.036)
     bandwidth_hz: float | None = None
     noise: bool = True
     saturate: bool = True
@@ -98,14 +99,15 @@ class AccelerometerModel:
     Args:
         lsb: m/s^2 per count (2048 LSB per g, g = 9.80665).
         count_bits: two's-complement width; the rails are ``+/-(2^(bits-1) - 1)``.
-        noise_density: m/s^2/sqrt(Hz) (400 ug/sqrt(Hz)).
+        noise_density: m/s^2/sqrt(Hz) (790 ug/sqrt(Hz): 4.4 mg rms at 62.5 Hz,
+            what the MIMU4444's accelerometers show at rest in its recordings).
         bandwidth_hz: noise bandwidth; ``None``: half the sampling rate.
         noise, saturate, quantise: switch each stage.
     """
 
     lsb: float = G0 / 2048.0
     count_bits: int = 16
-    noise_density: float = 400e-6 * G0
+    noise_density: float = 790e-6 * G0
     bandwidth_hz: float | None = None
     noise: bool = True
     saturate: bool = True
@@ -116,7 +118,7 @@ class AccelerometerModel:
 
 
 def accelerometer_model_mimu4444(**changes) -> AccelerometerModel:
-    """The MIMU4444's accelerometers: +/-16 g, 2048 LSB/g, 16-bit, 400 ug/sqrt(Hz)."""
+    """The MIMU4444's accelerometers: +/-16 g, 2048 LSB/g, 16-bit, 790 ug/sqrt(Hz)."""
     return AccelerometerModel(**changes)
 
 
@@ -251,8 +253,8 @@ class HandheldMotion:
             cosine rate profile and a lift of up to `lift_m` and back.
         lift_m: std of the hand's displacement during a move, per axis (m).
         rate_rms_dps: per-axis RMS body rate of the dynamic phase (deg/s);
-            800 deg/s per axis reaches beyond 2000 deg/s on some axis in a
-            few % of the samples.
+            1000 deg/s per axis reaches beyond 2000 deg/s on some axis in
+            about 10 % of its samples.
         band_hz: the dynamic phase's frequencies, drawn uniform in this band.
         tones: sinusoids per axis of the dynamic rate and of the translation.
         shake_m: per-axis RMS of the hand's translation in the dynamic phase (m).
@@ -260,10 +262,10 @@ class HandheldMotion:
     """
 
     poses: int = 20
-    hold_s: float = 8.0
+    hold_s: float = 22.0
     move_s: float = 2.5
     lift_m: float = 0.05
-    rate_rms_dps: float = 800.0
+    rate_rms_dps: float = 1000.0
     band_hz: tuple[float, float] = (0.2, 2.0)
     tones: int = 6
     shake_m: float = 0.03

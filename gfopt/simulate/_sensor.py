@@ -117,14 +117,14 @@ class SensorModel:
 
     @classmethod
     def mimu4444(cls, **changes) -> SensorModel:
-        """The MIMU4444's accelerometers: +/-16 g at 2048 LSB/g (16-bit), 400 ug/sqrt(Hz), no hold.
+        """The MIMU4444's accelerometers: +/-16 g at 2048 LSB/g (16-bit), 790 ug/sqrt(Hz), no hold.
 
         As :meth:`adxl345`, the unit's errors are zero unless given.  (The
         handheld scenario has its own output stages with gyros:
         :class:`gfopt.simulate.AccelerometerModel`, :class:`gfopt.simulate.GyroModel`.)
         """
         base = dict(lsb=g_to_mps2(1.0) / 2048.0, range_g=16.0, count_bits=16,
-                    noise_density_ug=(400.0, 400.0, 400.0), odr_hz=None)
+                    noise_density_ug=(790.0, 790.0, 790.0), odr_hz=None)
         base.update(changes)
         return cls(**base)
 
