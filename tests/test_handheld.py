@@ -23,14 +23,14 @@ from gfopt.simulate import (
 BOARD = catalogue.load("mimu4444-corners")
 #: A short recording: 4 poses, then about 9 s of fast turning.
 SHORT = HandheldMotion(poses=4, hold_s=2.0, move_s=1.0, ramp_s=1.0, rate_rms_dps=1200.0)
-EXACT = dict(
-    accelerometer=AccelerometerModel(noise=False, saturate=False, quantise=False),
-    gyro=GyroModel(noise=False, saturate=False, quantise=False),
-)
+EXACT = {
+    "accelerometer": AccelerometerModel(noise=False, saturate=False, quantise=False),
+    "gyro": GyroModel(noise=False, saturate=False, quantise=False),
+}
 
 
 def _run(**changes):
-    options = dict(seed=3, unit_seed=7, duration=20.0, motion=SHORT)
+    options = {"seed": 3, "unit_seed": 7, "duration": 20.0, "motion": SHORT}
     options.update(changes)
     return simulate_handheld(BOARD, **options)
 
@@ -41,7 +41,7 @@ def run():
 
 
 def _rigid_body(truth) -> np.ndarray:
-    """The readings the truth implies, written out from the rigid-body formula element by element."""
+    """The readings the truth implies: the rigid-body formula, element by element."""
     out = np.empty((len(truth.t), len(truth.ids)))
     for i, kind in enumerate(truth.kinds):
         s, r = truth.sensitivity[i], truth.positions[i]
@@ -50,21 +50,31 @@ def _rigid_body(truth) -> np.ndarray:
         else:
             f = truth.p + np.cross(truth.wdot, r) + np.cross(truth.w, np.cross(truth.w, r))
             out[:, i] = f @ s
-    bias = np.stack([np.interp(truth.t, truth.bias_knot_t, truth.bias_knots[:, i])
-                     for i in range(len(truth.ids))], axis=1)
+    bias = np.stack(
+        [
+            np.interp(truth.t, truth.bias_knot_t, truth.bias_knots[:, i])
+            for i in range(len(truth.ids))
+        ],
+        axis=1,
+    )
     return out + bias
 
 
 def test_noise_free_readings_are_the_model_of_the_truth():
     exact = _run(**EXACT)
-    np.testing.assert_allclose(exact.recording.readings, _rigid_body(exact.truth), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        exact.recording.readings, _rigid_body(exact.truth), rtol=0, atol=1e-12
+    )
     np.testing.assert_array_equal(exact.recording.readings, exact.exact)
     assert not exact.recording.clipped.any()
     # The readings hold what the layout declares: ids, kinds, units (gyros in rad/s).
     assert exact.recording.ids == BOARD.ids and exact.recording.kinds == BOARD.kinds
     gyro = list(BOARD.gyro_indices)
-    np.testing.assert_allclose(exact.recording.readings[:, gyro], exact.truth.w @ exact.truth.sensitivity[gyro].T
-                               + exact.truth.bias()[:, gyro], atol=1e-12)
+    np.testing.assert_allclose(
+        exact.recording.readings[:, gyro],
+        exact.truth.w @ exact.truth.sensitivity[gyro].T + exact.truth.bias()[:, gyro],
+        atol=1e-12,
+    )
 
 
 def test_same_seeds_same_recording_and_the_unit_follows_its_seed(run):
@@ -101,25 +111,39 @@ def test_clipped_exactly_where_beyond_full_scale(run):
     beyond = np.abs(np.rint(quiet.exact / quiet.truth.lsb)) >= 32767
     np.testing.assert_array_equal(quiet.recording.clipped, beyond)
     inside = ~beyond
-    assert np.max(np.abs(quiet.recording.readings - quiet.exact)[inside] / quiet.truth.lsb[None].repeat(
-        len(quiet.truth.t), 0)[inside]) <= 0.5 + 1e-9
-    np.testing.assert_array_equal(quiet.recording.readings[beyond],
-                                  (np.sign(quiet.exact) * quiet.truth.full_scale)[beyond])
+    assert (
+        np.max(
+            np.abs(quiet.recording.readings - quiet.exact)[inside]
+            / quiet.truth.lsb[None].repeat(len(quiet.truth.t), 0)[inside]
+        )
+        <= 0.5 + 1e-9
+    )
+    np.testing.assert_array_equal(
+        quiet.recording.readings[beyond], (np.sign(quiet.exact) * quiet.truth.full_scale)[beyond]
+    )
 
 
 def test_drift_present_absent_and_paired():
     drifting = _run(drift=1.0, **EXACT)
     steady = _run(drift=0.0, **EXACT)
-    np.testing.assert_array_equal(steady.truth.bias(), np.broadcast_to(steady.truth.bias0, steady.truth.bias().shape))
+    np.testing.assert_array_equal(
+        steady.truth.bias(), np.broadcast_to(steady.truth.bias0, steady.truth.bias().shape)
+    )
     np.testing.assert_array_equal(drifting.truth.bias0, steady.truth.bias0)
     change = drifting.truth.bias() - drifting.truth.bias0
     assert np.all(np.abs(change[-1]) > 0) and np.all(change[0] == 0)
     # Only the bias differs: the motion and the rest of the model are drawn alike.
-    np.testing.assert_allclose(drifting.exact - drifting.truth.bias(), steady.exact - steady.truth.bias(),
-                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        drifting.exact - drifting.truth.bias(),
+        steady.exact - steady.truth.bias(),
+        rtol=0,
+        atol=1e-12,
+    )
     np.testing.assert_allclose(drifting.exact - steady.exact, change, rtol=0, atol=1e-12)
     double = _run(drift=2.0, **EXACT)
-    np.testing.assert_allclose(double.truth.bias() - double.truth.bias0, 2 * change, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(
+        double.truth.bias() - double.truth.bias0, 2 * change, rtol=1e-12, atol=1e-15
+    )
 
 
 def test_drift_has_the_stated_size():
@@ -153,7 +177,9 @@ def test_unit_errors_have_the_stated_size():
     shift = unit.positions - board.positions
     for chip in board.chip_ids:
         members = list(board.chip_members(chip))
-        np.testing.assert_array_equal(shift[members], np.broadcast_to(shift[members[0]], (len(members), 3)))
+        np.testing.assert_array_equal(
+            shift[members], np.broadcast_to(shift[members[0]], (len(members), 3))
+        )
     assert 0.7 < np.std(shift[list(board.accelerometer_indices)[::3]]) / spec.position_std < 1.4
     assert spec.gravity_range[0] <= unit.gravity <= spec.gravity_range[1]
     assert unit.gravity != 9.80665
@@ -169,7 +195,9 @@ def test_poses_are_static_distinct_and_feel_gravity(run):
         inside = (truth.t >= start) & (truth.t < end)
         assert inside.sum() > 50 and np.all(truth.pose[inside] == k)
         assert np.all(truth.w[inside] == 0) and np.all(truth.wdot[inside] == 0)
-        np.testing.assert_allclose(np.linalg.norm(truth.p[inside], axis=1), truth.gravity, rtol=1e-13)
+        np.testing.assert_allclose(
+            np.linalg.norm(truth.p[inside], axis=1), truth.gravity, rtol=1e-13
+        )
         ups.append(truth.p[inside][0] / truth.gravity)
     assert np.all(truth.pose[truth.t >= truth.dynamic_interval[0]] == -1)
     cos = np.array(ups) @ np.array(ups).T
@@ -259,13 +287,21 @@ def test_drift_sweep_rate_error_grows_with_drift():
     table = drift_table(rows)
     assert [r["level"] for r in table] == [0.0, 30.0] and "drift level" in format_drift_table(rows)
     # Another estimator: the truth itself has no error.
-    perfect = drift_sweep(BOARD, levels=(1.0,), seeds=[2], duration=30.0, motion=motion,
-                          estimator_fn=lambda run: run.truth.w)
+    perfect = drift_sweep(
+        BOARD,
+        levels=(1.0,),
+        seeds=[2],
+        duration=30.0,
+        motion=motion,
+        estimator_fn=lambda run: run.truth.w,
+    )
     assert perfect[0].rms_w_error == 0 and perfect[0].rms_w == rows[0].rms_w
     # The measure is over the hand-turned phase.
     run = simulate_handheld(BOARD, seed=2, duration=30.0, motion=motion)
     dyn = run.truth.t >= run.truth.dynamic_interval[0]
-    assert perfect[0].rms_w == pytest.approx(np.sqrt(np.mean(np.sum(run.truth.w[dyn] ** 2, axis=1))), rel=1e-12)
+    assert perfect[0].rms_w == pytest.approx(
+        np.sqrt(np.mean(np.sum(run.truth.w[dyn] ** 2, axis=1))), rel=1e-12
+    )
 
 
 def test_table_scenarios_and_their_estimators_refuse_a_board_with_gyros():
@@ -282,7 +318,9 @@ def test_the_table_scenarios_can_use_the_mimu4444_accelerometers():
     from gfopt.simulate import SensorModel, layout_in_metres, simulate
 
     model = SensorModel.from_options(sensor="mimu4444")
-    assert model == SensorModel.mimu4444() and model.lsb == 9.80665 / 2048 and model.count_bits == 16
+    assert (
+        model == SensorModel.mimu4444() and model.lsb == 9.80665 / 2048 and model.count_bits == 16
+    )
     assert SensorModel.from_options() == SensorModel.adxl345()  # the default stays the ADXL345
     layout = layout_in_metres(catalogue.load("hm2017-proposed"))
     run = simulate(layout, "tumble", 2.0, seed=1, sensor_model=model)

@@ -17,7 +17,10 @@ from gfopt.simulate._options import ESTIMATORS, RECORDING_SCENARIOS, SCENARIO_NA
 def simulate(
     layout: Annotated[str, typer.Argument(help="Catalogue name or layout file (.json/.csv).")],
     scenario: Annotated[
-        str, typer.Option("--scenario", help=f"One of: {', '.join(SCENARIO_NAMES + RECORDING_SCENARIOS)}.")
+        str,
+        typer.Option(
+            "--scenario", help=f"One of: {', '.join(SCENARIO_NAMES + RECORDING_SCENARIOS)}."
+        ),
     ] = "rotating-table",
     duration: Annotated[
         float | None,
@@ -93,7 +96,9 @@ def simulate(
     ] = 0.0,
     sensor: Annotated[
         str,
-        typer.Option("--sensor", help="Accelerometer model: adxl345 or mimu4444 (16-bit, 2048 LSB/g)."),
+        typer.Option(
+            "--sensor", help="Accelerometer model: adxl345 or mimu4444 (16-bit, 2048 LSB/g)."
+        ),
     ] = "adxl345",
     truth: Annotated[
         Path | None,
@@ -132,8 +137,13 @@ def simulate(
             raise GfoptError("applies to --scenario handheld only", where=flag)
     rate = 100.0 if rate is None else rate
     from gfopt.catalogue import resolve
-    from gfopt.simulate import SensorModel, error_summary, estimate, layout_in_metres
-    from gfopt.simulate import scenario_options
+    from gfopt.simulate import (
+        SensorModel,
+        error_summary,
+        estimate,
+        layout_in_metres,
+        scenario_options,
+    )
     from gfopt.simulate import simulate as run_simulation
     from gfopt.simulate._output import (
         check_plot_path,
@@ -227,7 +237,8 @@ def _handheld(layout, *, duration, seed, unit_seed, calibration, as_json, rate, 
             f"{nominal.name}: handheld, {summary['duration_s']:g} s at {summary['rate_hz']:g} Hz, "
             f"{summary['samples']} samples, {summary['elements']} elements "
             f"({summary['gyros']} gyros), seed {seed}, unit seed {summary['unit_seed']}\n"
-            f"{summary['poses']} static poses, dynamic phase from {summary['dynamic_start_s']:.1f} s, "
+            f"{summary['poses']} static poses, "
+            f"dynamic phase from {summary['dynamic_start_s']:.1f} s, "
             f"max |w| {summary['max_rate_dps']:.0f} deg/s\n"
             f"clipped samples: {summary['clipped_samples']} (any element), "
             f"{summary['clipped_gyro_samples']} with a gyro clipped\n"

@@ -1,4 +1,4 @@
-"""Simulation and estimation: truth trajectories, the ADXL345 model, estimators, navigation.
+"""Simulation and estimation: truth, sensor models, estimators, navigation, handheld recordings.
 
 Typical use::
 
@@ -9,6 +9,15 @@ Typical use::
     run = simulate(layout, scenario="rotating-table", duration=30.0, rate_hz=100.0, seed=0,
                    sensor_model=SensorModel.adxl345())
     est = estimate(layout, run.readings, run.rate_hz, estimator="auto")
+
+A board with gyros recorded by hand as a real one is (unknown static poses,
+fast turning that clips the gyros, bias drift), with the truth behind it::
+
+    from gfopt.simulate import simulate_handheld
+
+    run = simulate_handheld(catalogue.load("mimu4444-corners"), seed=1, unit_seed=2)
+    run.recording          # a gfopt.recording.Recording
+    run.truth              # HandheldTruth: w, wdot, p, biases and their drift, gains, positions
 
 See ``docs/simulate.md`` for the models and the estimator definitions.
 

@@ -37,11 +37,16 @@ def turn_on_estimator(run, *, estimator: str = "augmented") -> np.ndarray:
     truth = run.truth
     acc = [i for i, k in enumerate(truth.kinds) if k == "accelerometer"]
     if len(acc) < 6:
-        raise GfoptError(f"{len(acc)} accelerometers; the gyro-free estimate needs at least 6",
-                         where=f"layout {run.layout.name}")
+        raise GfoptError(
+            f"{len(acc)} accelerometers; the gyro-free estimate needs at least 6",
+            where=f"layout {run.layout.name}",
+        )
     as_built = Layout(
-        ids=tuple(truth.ids[i] for i in acc), positions=truth.positions[acc],
-        directions=truth.directions[acc], name=f"{run.layout.name} as built", length_unit="m",
+        ids=tuple(truth.ids[i] for i in acc),
+        positions=truth.positions[acc],
+        directions=truth.directions[acc],
+        name=f"{run.layout.name} as built",
+        length_unit="m",
     )
     readings = (run.recording.readings[:, acc] - truth.bias0[acc]) / truth.gain[acc]
     rate = 1.0 / float(np.median(np.diff(truth.t)))
@@ -50,7 +55,7 @@ def turn_on_estimator(run, *, estimator: str = "augmented") -> np.ndarray:
 
 
 def recording_estimator(*, use_gyros: bool = False, estimator: str = "auto") -> Callable:
-    """``fn(run) -> (T, 3)``: :func:`gfopt.estimate.estimate_recording` with the exact turn-on calibration.
+    """``fn(run) -> (T, 3)``: :func:`gfopt.estimate.estimate_recording`, exact turn-on calibration.
 
     The recording is estimated as a user would estimate a real one, with
     :meth:`HandheldRun.exact_calibration` (true turn-on biases, gains,
@@ -63,8 +68,13 @@ def recording_estimator(*, use_gyros: bool = False, estimator: str = "auto") -> 
         raise GfoptError("gfopt.estimate is not available", where="estimator_fn") from None
 
     def fn(run):
-        est = estimate_recording(run.layout, run.recording, calibration=run.exact_calibration(),
-                                 use_gyros=use_gyros, estimator=estimator)
+        est = estimate_recording(
+            run.layout,
+            run.recording,
+            calibration=run.exact_calibration(),
+            use_gyros=use_gyros,
+            estimator=estimator,
+        )
         return np.asarray(est.w)
 
     fn.__name__ = f"gfopt.estimate {estimator}{'' if use_gyros else ' gyro-free'}"
@@ -131,27 +141,35 @@ def drift_sweep(
     rows = []
     for seed in seeds:
         for level in levels:
-            run = simulate_handheld(layout, seed=seed, unit_seed=unit_seed, drift=level,
-                                    **handheld_options)
+            run = simulate_handheld(
+                layout, seed=seed, unit_seed=unit_seed, drift=level, **handheld_options
+            )
             w_est = fn(run)
             w_est = np.asarray(getattr(w_est, "w", w_est), dtype=np.float64)
             truth = run.truth
             if w_est.shape != truth.w.shape:
-                raise GfoptError(f"the estimator returned shape {w_est.shape}, expected {truth.w.shape}",
-                                 where="estimator_fn")
+                raise GfoptError(
+                    f"the estimator returned shape {w_est.shape}, expected {truth.w.shape}",
+                    where="estimator_fn",
+                )
             dyn = truth.t >= truth.dynamic_interval[0]
             err = np.linalg.norm(w_est - truth.w, axis=1)
             rms_err = float(np.sqrt(np.mean(err[dyn] ** 2)))
             rms_w = float(np.sqrt(np.mean(np.sum(truth.w[dyn] ** 2, axis=1))))
             acc = np.array([k == "accelerometer" for k in truth.kinds])
             change = np.abs(truth.bias_knots - truth.bias0)[:, acc]
-            rows.append(DriftRow(
-                level=level, seed=int(seed), rms_w_error=rms_err, rms_w=rms_w,
-                relative=rms_err / rms_w if rms_w > 0 else math.inf,
-                final_w_error=float(err[-1]),
-                accel_drift_mg=float(np.max(change) / 9.80665 * 1e3) if change.size else 0.0,
-                estimator=name,
-            ))
+            rows.append(
+                DriftRow(
+                    level=level,
+                    seed=int(seed),
+                    rms_w_error=rms_err,
+                    rms_w=rms_w,
+                    relative=rms_err / rms_w if rms_w > 0 else math.inf,
+                    final_w_error=float(err[-1]),
+                    accel_drift_mg=float(np.max(change) / 9.80665 * 1e3) if change.size else 0.0,
+                    estimator=name,
+                )
+            )
     return rows
 
 
@@ -160,22 +178,30 @@ def drift_table(rows: Sequence[DriftRow]) -> list[dict]:
     out = []
     for level in sorted({r.level for r in rows}):
         mine = [r for r in rows if r.level == level]
-        out.append({
-            "level": level, "seeds": len(mine),
-            "rms_w_error_mean": float(np.mean([r.rms_w_error for r in mine])),
-            "relative_mean": float(np.mean([r.relative for r in mine])),
-            "relative_max": float(np.max([r.relative for r in mine])),
-            "final_w_error_mean": float(np.mean([r.final_w_error for r in mine])),
-            "accel_drift_mg_mean": float(np.mean([r.accel_drift_mg for r in mine])),
-        })
+        out.append(
+            {
+                "level": level,
+                "seeds": len(mine),
+                "rms_w_error_mean": float(np.mean([r.rms_w_error for r in mine])),
+                "relative_mean": float(np.mean([r.relative for r in mine])),
+                "relative_max": float(np.max([r.relative for r in mine])),
+                "final_w_error_mean": float(np.mean([r.final_w_error for r in mine])),
+                "accel_drift_mg_mean": float(np.mean([r.accel_drift_mg for r in mine])),
+            }
+        )
     return out
 
 
 def format_drift_table(rows: Sequence[DriftRow]) -> str:
     """:func:`drift_table` as plain text."""
-    lines = [f"{'drift level':>11} {'seeds':>5} {'accel drift mg':>14} {'rms |w err| rad/s':>18} "
-             f"{'relative':>9} {'worst':>9}"]
+    header = (
+        f"{'drift level':>11} {'seeds':>5} {'accel drift mg':>14} "
+        f"{'rms |w err| rad/s':>18} {'relative':>9} {'worst':>9}"
+    )
+    lines = [header]
     for r in drift_table(rows):
-        lines.append(f"{r['level']:>11g} {r['seeds']:>5d} {r['accel_drift_mg_mean']:>14.2f} "
-                     f"{r['rms_w_error_mean']:>18.4g} {r['relative_mean']:>9.2%} {r['relative_max']:>9.2%}")
+        lines.append(
+            f"{r['level']:>11g} {r['seeds']:>5d} {r['accel_drift_mg_mean']:>14.2f} "
+            f"{r['rms_w_error_mean']:>18.4g} {r['relative_mean']:>9.2%} {r['relative_max']:>9.2%}"
+        )
     return "\n".join(lines)

@@ -329,7 +329,7 @@ def _check_layout_in_metres(layout: Layout) -> None:
 
 
 def _check_gyro_free(layout: Layout) -> None:
-    """Refuse a layout with gyro elements (the table scenarios and these estimators are gyro-free)."""
+    """Refuse a layout with gyro elements (the table scenarios and these estimators have none)."""
     gyros = sum(k == "gyro" for k in getattr(layout, "kinds", ()))
     if gyros:
         raise GfoptError(

@@ -182,7 +182,7 @@ def _kinds(layout: Layout) -> tuple[str, ...]:
 
 
 def _tilted(directions: np.ndarray, tilt: np.ndarray) -> np.ndarray:
-    """Each unit direction tilted by ``tilt[:, 0]``, ``tilt[:, 1]`` rad towards two perpendiculars."""
+    """Each unit direction tilted by ``tilt[:, 0]``, ``tilt[:, 1]`` rad towards two normals."""
     helper = np.where(np.abs(directions[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]])
     u = np.cross(directions, helper)
     u /= np.linalg.norm(u, axis=1, keepdims=True)
@@ -191,8 +191,9 @@ def _tilted(directions: np.ndarray, tilt: np.ndarray) -> np.ndarray:
     return out / np.linalg.norm(out, axis=1, keepdims=True)
 
 
-def draw_unit(layout: Layout, unit_seed: int, spec: UnitSpec | None = None,
-              gravity: float | None = None) -> Unit:
+def draw_unit(
+    layout: Layout, unit_seed: int, spec: UnitSpec | None = None, gravity: float | None = None
+) -> Unit:
     """The unit of `unit_seed`: its constant errors drawn from `spec` (see :class:`UnitSpec`).
 
     Draw order (one ``numpy.random.default_rng([unit_seed, 0])``): for every
@@ -207,7 +208,9 @@ def draw_unit(layout: Layout, unit_seed: int, spec: UnitSpec | None = None,
     z = rng.standard_normal((n, 4))
     bias = z[:, 0] * np.where(gyro, spec.gyro_bias_std, spec.accel_bias_std)
     scale = z[:, 1] * np.where(gyro, spec.gyro_scale_std, spec.accel_scale_std)
-    tilt = z[:, 2:] * np.where(gyro, spec.gyro_misalignment_std, spec.accel_misalignment_std)[:, None]
+    tilt = (
+        z[:, 2:] * np.where(gyro, spec.gyro_misalignment_std, spec.accel_misalignment_std)[:, None]
+    )
     directions = _tilted(np.array(layout.directions, dtype=np.float64), tilt)
     groups = [list(layout.chip_members(c)) for c in layout.chip_ids]
     groups += [[i] for i, c in enumerate(layout.chips) if c is None]
@@ -217,8 +220,9 @@ def draw_unit(layout: Layout, unit_seed: int, spec: UnitSpec | None = None,
         positions[members] += shift[g]
     drawn = float(rng.uniform(*spec.gravity_range))
     g = drawn if gravity is None else check_positive(gravity, "gravity")
-    return Unit(bias0=bias, sensitivity=directions * (1.0 + scale)[:, None], positions=positions,
-                gravity=g)
+    return Unit(
+        bias0=bias, sensitivity=directions * (1.0 + scale)[:, None], positions=positions, gravity=g
+    )
 
 
 # -- drift ----------------------------------------------------------------------------
@@ -272,7 +276,11 @@ class HandheldMotion:
     ramp_s: float = 3.0
 
     def check(self) -> None:
-        if isinstance(self.poses, bool) or not isinstance(self.poses, (int, np.integer)) or self.poses < 1:
+        if (
+            isinstance(self.poses, bool)
+            or not isinstance(self.poses, (int, np.integer))
+            or self.poses < 1
+        ):
             raise GfoptError(f"must be a positive integer, got {self.poses!r}", where="poses")
         for name in ("hold_s", "move_s", "ramp_s"):
             check_positive(getattr(self, name), name)
@@ -281,23 +289,33 @@ class HandheldMotion:
         lo, hi = self.band_hz
         if not (0 < lo <= hi):
             raise GfoptError(f"must be 0 < low <= high, got {self.band_hz}", where="band_hz")
-        if isinstance(self.tones, bool) or not isinstance(self.tones, (int, np.integer)) or self.tones < 1:
+        if (
+            isinstance(self.tones, bool)
+            or not isinstance(self.tones, (int, np.integer))
+            or self.tones < 1
+        ):
             raise GfoptError(f"must be a positive integer, got {self.tones!r}", where="tones")
 
 
 def _smoothstep(x):
     """Quintic step 0 -> 1 on [0, 1] and its first two derivatives (value, d/dx, d2/dx2)."""
     x = np.clip(x, 0.0, 1.0)
-    return (x**3 * (10 - 15 * x + 6 * x * x), 30 * x * x * (1 - x) ** 2,
-            60 * x * (1 - x) * (1 - 2 * x))
+    return (
+        x**3 * (10 - 15 * x + 6 * x * x),
+        30 * x * x * (1 - x) ** 2,
+        60 * x * (1 - x) * (1 - 2 * x),
+    )
 
 
 def _envelope(tau, length, ramp):
     """(e, e', e'') of the dynamic phase's envelope: up over `ramp`, down over the last `ramp`."""
     u, du, ddu = _smoothstep(tau / ramp)
     d, dd, ddd = _smoothstep((length - tau) / ramp)
-    return (u * d, du / ramp * d - u * dd / ramp,
-            ddu / ramp**2 * d - 2 * du * dd / ramp**2 + u * ddd / ramp**2)
+    return (
+        u * d,
+        du / ramp * d - u * dd / ramp,
+        ddu / ramp**2 * d - 2 * du * dd / ramp**2 + u * ddd / ramp**2,
+    )
 
 
 def _dynamic_rate(s, params):
@@ -323,7 +341,7 @@ def _random_rotation(rng: np.random.Generator) -> np.ndarray:
 
 
 def _tones(rng, count, rms, band, shape):
-    """Amplitudes, angular frequencies and phases ``shape + (count,)`` of a sum of sines of RMS `rms`."""
+    """Amplitudes, angular frequencies, phases ``shape + (count,)``: sum of sines of RMS `rms`."""
     weights = rng.uniform(0.5, 1.5, shape + (count,))
     amp = weights * rms * np.sqrt(2.0 / np.sum(weights**2, axis=-1, keepdims=True))
     omega = 2 * np.pi * rng.uniform(band[0], band[1], shape + (count,))
@@ -331,7 +349,9 @@ def _tones(rng, count, rms, band, shape):
     return amp, omega, phase
 
 
-def _motion(t: np.ndarray, motion: HandheldMotion, gravity: float, rng: np.random.Generator) -> dict:
+def _motion(
+    t: np.ndarray, motion: HandheldMotion, gravity: float, rng: np.random.Generator
+) -> dict:
     """The truth of the motion at the times `t` (see :class:`HandheldTruth`)."""
     from gfopt.simulate._truth import _axis_angle, integrate_attitude
 
@@ -374,8 +394,12 @@ def _motion(t: np.ndarray, motion: HandheldMotion, gravity: float, rng: np.rando
         raise GfoptError(
             f"the {motion.poses} poses take {static_end - t[0]:.1f} s, leaving "
             f"{max(length, 0):.1f} s for the dynamic phase (needs more than 2 x ramp_s = "
-            f"{2 * motion.ramp_s:g} s): give a longer duration or fewer poses", where="duration")
-    amp, omega, phase = _tones(rng, motion.tones, math.radians(motion.rate_rms_dps), motion.band_hz, (3,))
+            f"{2 * motion.ramp_s:g} s): give a longer duration or fewer poses",
+            where="duration",
+        )
+    amp, omega, phase = _tones(
+        rng, motion.tones, math.radians(motion.rate_rms_dps), motion.band_hz, (3,)
+    )
     tamp, tomega, tphase = _tones(rng, motion.tones, motion.shake_m, motion.band_hz, (3,))
     dyn = t >= static_end
     tau = t[dyn] - static_end
@@ -394,14 +418,27 @@ def _motion(t: np.ndarray, motion: HandheldMotion, gravity: float, rng: np.rando
     acc[dyn] = dde[:, None] * s_r + 2 * de[:, None] * ds_r + e[:, None] * dds_r
     R_last = attitudes[-1]
     times = np.concatenate([[0.0], tau]) if tau[0] > 0 else tau
-    R_dyn = integrate_attitude(_dynamic_rate, times, R_last,
-                               (amp, omega, phase, np.float64(length), np.float64(motion.ramp_s)),
-                               substeps=16)
-    R[dyn] = R_dyn[len(times) - len(tau):]
+    R_dyn = integrate_attitude(
+        _dynamic_rate,
+        times,
+        R_last,
+        (amp, omega, phase, np.float64(length), np.float64(motion.ramp_s)),
+        substeps=16,
+    )
+    R[dyn] = R_dyn[len(times) - len(tau) :]
     g_n = np.array([0.0, 0.0, -gravity])
     p = np.einsum("tji,tj->ti", R, acc - g_n)
-    return dict(w=w, wdot=wdot, p=p, attitude=R, position=pos, velocity=vel, pose=pose,
-                pose_intervals=intervals, dynamic_interval=(static_end, float(t[-1])))
+    return {
+        "w": w,
+        "wdot": wdot,
+        "p": p,
+        "attitude": R,
+        "position": pos,
+        "velocity": vel,
+        "pose": pose,
+        "pose_intervals": intervals,
+        "dynamic_interval": (static_end, float(t[-1])),
+    }
 
 
 # -- truth and run ---------------------------------------------------------------------
@@ -475,40 +512,66 @@ class HandheldTruth:
 
     def model(self) -> np.ndarray:
         """``(T, N)`` the noise-free, unclipped, unquantised readings this truth implies."""
-        return _model_readings(self.kinds, self.sensitivity, self.positions, self.w, self.wdot,
-                               self.p) + self.bias()
+        return (
+            _model_readings(self.kinds, self.sensitivity, self.positions, self.w, self.wdot, self.p)
+            + self.bias()
+        )
 
     def triad(self, chip: str, layout: Layout, kind: str = "accelerometer") -> dict:
         """One IMU's `kind` triad: ``{"gain": (3, 3) rows = sensitivity vectors, "bias0": (3,),
         "position": (3,)}`` in the chip's element order."""
         kinds = self.kinds
         members = [i for i in layout.chip_members(chip) if kinds[i] == kind]
-        return {"gain": self.sensitivity[members], "bias0": self.bias0[members],
-                "position": self.positions[members].mean(axis=0)}
+        return {
+            "gain": self.sensitivity[members],
+            "bias0": self.bias0[members],
+            "position": self.positions[members].mean(axis=0),
+        }
 
     def to_dict(self) -> dict:
         """JSON-ready: everything above but attitude, position and velocity (lists, SI)."""
-        lists = lambda a: np.asarray(a).tolist()  # noqa: E731
+
+        def lists(a):
+            return np.asarray(a).tolist()
+
         return {
-            "format": "gfopt-handheld-truth", "version": 1,
-            "units": {"t": "s", "w": "rad/s", "wdot": "rad/s^2", "p": "m/s^2",
-                      "bias": "m/s^2 (accelerometer), rad/s (gyro)", "positions": "m",
-                      "gravity": "m/s^2"},
+            "format": "gfopt-handheld-truth",
+            "version": 1,
+            "units": {
+                "t": "s",
+                "w": "rad/s",
+                "wdot": "rad/s^2",
+                "p": "m/s^2",
+                "bias": "m/s^2 (accelerometer), rad/s (gyro)",
+                "positions": "m",
+                "gravity": "m/s^2",
+            },
             "frame": "board axes of the nominal layout",
-            "seed": self.seed, "unit_seed": self.unit_seed, "gravity": self.gravity,
-            "drift_level": self.drift_level, "spec": self.spec,
-            "ids": list(self.ids), "kinds": list(self.kinds),
+            "seed": self.seed,
+            "unit_seed": self.unit_seed,
+            "gravity": self.gravity,
+            "drift_level": self.drift_level,
+            "spec": self.spec,
+            "ids": list(self.ids),
+            "kinds": list(self.kinds),
             "pose_intervals": [list(iv) for iv in self.pose_intervals],
             "dynamic_interval": list(self.dynamic_interval),
             "elements": {
-                "bias0": lists(self.bias0), "drift_rate": lists(self.drift_rate),
-                "gain": lists(self.gain), "direction": lists(self.directions),
-                "sensitivity": lists(self.sensitivity), "position": lists(self.positions),
-                "noise_std": lists(self.noise_std), "lsb": lists(self.lsb),
+                "bias0": lists(self.bias0),
+                "drift_rate": lists(self.drift_rate),
+                "gain": lists(self.gain),
+                "direction": lists(self.directions),
+                "sensitivity": lists(self.sensitivity),
+                "position": lists(self.positions),
+                "noise_std": lists(self.noise_std),
+                "lsb": lists(self.lsb),
                 "full_scale": lists(self.full_scale),
             },
             "bias_knots": {"t": lists(self.bias_knot_t), "bias": lists(self.bias_knots)},
-            "t": lists(self.t), "w": lists(self.w), "wdot": lists(self.wdot), "p": lists(self.p),
+            "t": lists(self.t),
+            "w": lists(self.w),
+            "wdot": lists(self.wdot),
+            "p": lists(self.p),
             "pose": lists(self.pose),
         }
 
@@ -549,12 +612,18 @@ class HandheldRun:
 
         truth = self.truth
         return Calibration(
-            layout_hash=self.layout.content_hash(), layout_name=self.layout.name,
-            ids=tuple(truth.ids), bias=truth.bias0.copy(), scale_factor=truth.gain - 1.0,
-            directions=truth.directions, positions=truth.positions.copy(), label="exact",
+            layout_hash=self.layout.content_hash(),
+            layout_name=self.layout.name,
+            ids=tuple(truth.ids),
+            bias=truth.bias0.copy(),
+            scale_factor=truth.gain - 1.0,
+            directions=truth.directions,
+            positions=truth.positions.copy(),
+            label="exact",
             kinds=tuple(truth.kinds),
             bias_drift=truth.drift_rate.copy() if drift else np.zeros(len(truth.ids)),
-            t_ref=float(truth.t[0]), gravity=truth.gravity,
+            t_ref=float(truth.t[0]),
+            gravity=truth.gravity,
         )
 
 
@@ -570,7 +639,7 @@ def _model_readings(kinds, sensitivity, positions, w, wdot, p) -> np.ndarray:
 
 
 def _finish(values: np.ndarray, lsb, rails, saturate, quantise):
-    """(readings, clipped, counts or None) of noisy values ``(T, N)``: rails are ``+/-rails * lsb``."""
+    """(readings, clipped, counts or None) of noisy values ``(T, N)``; rails ``+/-rails * lsb``."""
     full = rails * lsb
     if quantise:
         raw = np.rint(values / lsb)
@@ -647,30 +716,60 @@ def simulate_handheld(
     rate_std = np.where(is_gyro, drift_spec.gyro_rate_std, drift_spec.accel_rate_std)
     walk_std = np.where(is_gyro, drift_spec.gyro_walk_std, drift_spec.accel_walk_std)
     drift_rate = drift_rng.standard_normal(n) * rate_std * drift
-    knot_t = np.arange(math.ceil((t[-1] - t[0]) / drift_spec.knot_s + 1e-9) + 1) * drift_spec.knot_s + t[0]
-    steps = drift_rng.standard_normal((len(knot_t) - 1, n)) * walk_std * math.sqrt(drift_spec.knot_s)
+    knot_t = (
+        np.arange(math.ceil((t[-1] - t[0]) / drift_spec.knot_s + 1e-9) + 1) * drift_spec.knot_s
+        + t[0]
+    )
+    steps = (
+        drift_rng.standard_normal((len(knot_t) - 1, n)) * walk_std * math.sqrt(drift_spec.knot_s)
+    )
     walk = np.concatenate([np.zeros((1, n)), np.cumsum(steps, axis=0)]) * drift
     knots = unit.bias0 + drift_rate * (knot_t - t[0])[:, None] + walk
 
     lsb = np.where(is_gyro, gyro_model.lsb, acc_model.lsb)
-    rails = np.where(is_gyro, 2 ** (gyro_model.count_bits - 1) - 1, 2 ** (acc_model.count_bits - 1) - 1)
+    rails = np.where(
+        is_gyro, 2 ** (gyro_model.count_bits - 1) - 1, 2 ** (acc_model.count_bits - 1) - 1
+    )
     noise_std = np.where(is_gyro, gyro_model.noise_std(rate_hz), acc_model.noise_std(rate_hz))
     saturate = np.where(is_gyro, gyro_model.saturate, acc_model.saturate)
     full_scale = np.where(saturate, rails * lsb, np.inf)
 
     truth = HandheldTruth(
-        ids=tuple(layout.ids), kinds=kinds, t=t, w=truth_motion["w"], wdot=truth_motion["wdot"],
-        p=truth_motion["p"], attitude=truth_motion["attitude"], position=truth_motion["position"],
-        velocity=truth_motion["velocity"], gravity=unit.gravity, pose=truth_motion["pose"],
+        ids=tuple(layout.ids),
+        kinds=kinds,
+        t=t,
+        w=truth_motion["w"],
+        wdot=truth_motion["wdot"],
+        p=truth_motion["p"],
+        attitude=truth_motion["attitude"],
+        position=truth_motion["position"],
+        velocity=truth_motion["velocity"],
+        gravity=unit.gravity,
+        pose=truth_motion["pose"],
         pose_intervals=tuple(truth_motion["pose_intervals"]),
-        dynamic_interval=truth_motion["dynamic_interval"], bias0=unit.bias0,
-        drift_rate=drift_rate, bias_knot_t=knot_t, bias_knots=knots, drift_level=drift,
-        sensitivity=unit.sensitivity, positions=unit.positions, noise_std=noise_std, lsb=lsb,
-        full_scale=full_scale, seed=int(seed), unit_seed=unit_seed,
-        spec={"unit": dataclasses.asdict(unit_spec), "drift": dataclasses.asdict(drift_spec),
-              "motion": dataclasses.asdict(motion), "accelerometer": dataclasses.asdict(acc_model),
-              "gyro": dataclasses.asdict(gyro_model), "duration": float(duration),
-              "rate_hz": float(rate_hz), "gravity_given": gravity is not None},
+        dynamic_interval=truth_motion["dynamic_interval"],
+        bias0=unit.bias0,
+        drift_rate=drift_rate,
+        bias_knot_t=knot_t,
+        bias_knots=knots,
+        drift_level=drift,
+        sensitivity=unit.sensitivity,
+        positions=unit.positions,
+        noise_std=noise_std,
+        lsb=lsb,
+        full_scale=full_scale,
+        seed=int(seed),
+        unit_seed=unit_seed,
+        spec={
+            "unit": dataclasses.asdict(unit_spec),
+            "drift": dataclasses.asdict(drift_spec),
+            "motion": dataclasses.asdict(motion),
+            "accelerometer": dataclasses.asdict(acc_model),
+            "gyro": dataclasses.asdict(gyro_model),
+            "duration": float(duration),
+            "rate_hz": float(rate_hz),
+            "gravity_given": gravity is not None,
+        },
     )
     exact = truth.model()
     noise_rng = np.random.default_rng([int(seed), 3])
@@ -681,14 +780,28 @@ def simulate_handheld(
         readings, clipped, counts = _finish(values, lsb, rails, saturate, bool(quantise.all()))
     else:
         for mask in (quantise, ~quantise):
-            r, c, _ = _finish(values[:, mask], lsb[mask], rails[mask], saturate[mask], bool(quantise[mask][0]))
+            r, c, _ = _finish(
+                values[:, mask], lsb[mask], rails[mask], saturate[mask], bool(quantise[mask][0])
+            )
             readings[:, mask], clipped[:, mask] = r, c
     recording = Recording(
-        t=t, ids=tuple(layout.ids), kinds=kinds, readings=readings, clipped=clipped,
-        full_scale=full_scale, source="simulation", format="simulation",
-        meta={"scenario": "handheld", "layout": layout.name, "seed": int(seed),
-              "unit_seed": unit_seed, "drift": drift, "gravity": unit.gravity,
-              "rate_hz": float(rate_hz)},
+        t=t,
+        ids=tuple(layout.ids),
+        kinds=kinds,
+        readings=readings,
+        clipped=clipped,
+        full_scale=full_scale,
+        source="simulation",
+        format="simulation",
+        meta={
+            "scenario": "handheld",
+            "layout": layout.name,
+            "seed": int(seed),
+            "unit_seed": unit_seed,
+            "drift": drift,
+            "gravity": unit.gravity,
+            "rate_hz": float(rate_hz),
+        },
     )
     return HandheldRun(recording=recording, truth=truth, exact=exact, counts=counts, layout=layout)
 
@@ -700,17 +813,24 @@ def handheld_summary(run: HandheldRun) -> dict:
     drift = truth.bias_knots - truth.bias0
     span = np.max(np.abs(drift), axis=0) if len(drift) else np.zeros(len(truth.ids))
     return {
-        "scenario": "handheld", "layout": run.layout.name, "seed": truth.seed,
-        "unit_seed": truth.unit_seed, "duration_s": float(truth.t[-1] - truth.t[0]),
-        "rate_hz": float(truth.spec["rate_hz"]), "samples": len(truth.t),
-        "elements": len(truth.ids), "gyros": int(gyro.sum()), "poses": len(truth.pose_intervals),
+        "scenario": "handheld",
+        "layout": run.layout.name,
+        "seed": truth.seed,
+        "unit_seed": truth.unit_seed,
+        "duration_s": float(truth.t[-1] - truth.t[0]),
+        "rate_hz": float(truth.spec["rate_hz"]),
+        "samples": len(truth.t),
+        "elements": len(truth.ids),
+        "gyros": int(gyro.sum()),
+        "poses": len(truth.pose_intervals),
         "pose_intervals_s": [list(iv) for iv in truth.pose_intervals],
         "dynamic_start_s": float(truth.dynamic_interval[0]),
         "max_rate_dps": float(np.degrees(np.max(np.linalg.norm(truth.w, axis=1)))),
         "clipped_samples": int(rec.clipped.any(axis=1).sum()),
         "clipped_gyro_samples": int(rec.clipped[:, gyro].any(axis=1).sum()) if gyro.any() else 0,
         "clipped_per_element": {i: int(c) for i, c in zip(truth.ids, rec.clipped.sum(axis=0)) if c},
-        "gravity": truth.gravity, "drift_level": truth.drift_level,
+        "gravity": truth.gravity,
+        "drift_level": truth.drift_level,
         "max_accel_drift_mg": float(np.max(span[~gyro]) / G0 * 1e3) if (~gyro).any() else 0.0,
         "max_gyro_drift_dps": float(np.degrees(np.max(span[gyro]))) if gyro.any() else 0.0,
     }

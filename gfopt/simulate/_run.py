@@ -13,8 +13,8 @@ from gfopt.geometry import specific_force
 from gfopt.layout import Layout
 from gfopt.simulate import _HOMES
 from gfopt.simulate._estimate import Estimate, _check_gyro_free, _check_layout_in_metres
-from gfopt.simulate._sensor import SensorModel
 from gfopt.simulate._options import check_positive, check_scenario
+from gfopt.simulate._sensor import SensorModel
 from gfopt.simulate._truth import Trajectory, calibration_duration, make_trajectory
 from gfopt.units import metres_per
 
@@ -102,7 +102,8 @@ class Run:
     unit_seed: int | None = None
 
     # Display (gfopt/_display.py): an HTML table, and plain text saying the same.
-    from gfopt._display import html_repr as _repr_html_, text_repr as __repr__
+    from gfopt._display import html_repr as _repr_html_
+    from gfopt._display import text_repr as __repr__
 
 
 def sample_times(duration: float, rate_hz: float) -> np.ndarray:

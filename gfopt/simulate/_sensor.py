@@ -123,10 +123,14 @@ class SensorModel:
         handheld scenario has its own output stages with gyros:
         :class:`gfopt.simulate.AccelerometerModel`, :class:`gfopt.simulate.GyroModel`.)
         """
-        base = dict(lsb=g_to_mps2(1.0) / 2048.0, range_g=16.0, count_bits=16,
-                    noise_density_ug=(790.0, 790.0, 790.0), odr_hz=None)
-        base.update(changes)
-        return cls(**base)
+        base = {
+            "lsb": g_to_mps2(1.0) / 2048.0,
+            "range_g": 16.0,
+            "count_bits": 16,
+            "noise_density_ug": (790.0, 790.0, 790.0),
+            "odr_hz": None,
+        }
+        return cls(**(base | changes))
 
     @classmethod
     def named(cls, name: str, **changes) -> SensorModel:
