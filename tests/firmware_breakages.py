@@ -49,10 +49,10 @@ BREAKAGES = {
         "the pins drive high against the chips' acknowledge"),
     "watchdog-fed-with-interrupts-on": (
         f"{LPC}/board_lpc1768.c",
-        "    CPU_IRQ_OFF(); /* the feed sequence must not be split by another APB access */\n"
-        "    MMIO_WRITE(WDT_FEED, WDT_FEED_FIRST);\n"
-        "    MMIO_WRITE(WDT_FEED, WDT_FEED_SECOND);\n"
-        "    CPU_IRQ_ON();",
+        ("    CPU_IRQ_OFF(); /* the feed sequence must not be split by another APB access */\n"
+         "    MMIO_WRITE(WDT_FEED, WDT_FEED_FIRST);\n"
+         "    MMIO_WRITE(WDT_FEED, WDT_FEED_SECOND);\n"
+         "    CPU_IRQ_ON();"),
         "    MMIO_WRITE(WDT_FEED, WDT_FEED_FIRST);\n    MMIO_WRITE(WDT_FEED, WDT_FEED_SECOND);",
         f"{MODEL_TESTS}::test_watchdog_is_fed_during_a_fil_stream_at_115200_baud",
         "a UART interrupt between 0xAA and 0x55 is a feed error: an immediate reset"),
@@ -129,9 +129,10 @@ def run_one(name: str, timeout_s: float) -> int:
         env = dict(os.environ, PYTHONPATH=str(dest), GFOPT_CACHE_DIR=str(dest / "cache"))
         cmd = [sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:xdist", "-p", "no:cacheprovider",
                f"--timeout={timeout_s:g}", test]
-        proc = subprocess.run(cmd, cwd=dest, env=env, capture_output=True, text=True)
+        proc = subprocess.run(cmd, cwd=dest, env=env, capture_output=True, text=True,
+                              check=False)
         check = subprocess.run([sys.executable, "-c", "import gfopt; print(gfopt.__file__)"],
-                               cwd=dest, env=env, capture_output=True, text=True)
+                               cwd=dest, env=env, capture_output=True, text=True, check=False)
         if not check.stdout.startswith(str(dest)):
             print(f"{name}: the copy was not the gfopt imported ({check.stdout.strip()})")
             return 2

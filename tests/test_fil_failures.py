@@ -15,8 +15,7 @@ from gfopt.errors import GfoptError
 from gfopt.export.c_header import render_c_header
 from gfopt.fil.harness import _Link, handshake, reset, stream
 from gfopt.fil.inject import Faults, Injector
-from gfopt.fil.protocol import (MODE_FIL, MSG, FrameDecoder, encode_frame, hello_payload,
-                                parse_hello)
+from gfopt.fil.protocol import MODE_FIL, MSG, FrameDecoder, encode_frame, hello_payload, parse_hello
 
 pytestmark = pytest.mark.requires("gcc")
 
@@ -157,7 +156,7 @@ def test_board_refuses_commands_with_extra_bytes():
     is malformed (one byte longer is what a corrupt delimiter that passes the CRC gives; an
     empty RESET so lengthened once passed for 'mode 0')."""
     from gfopt.fil.harness import _request
-    from gfopt.fil.protocol import parse_hello, parse_stats
+    from gfopt.fil.protocol import parse_stats
 
     with _host_board() as dev:
         link = _Link(dev, None)

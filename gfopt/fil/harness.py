@@ -40,13 +40,13 @@ from gfopt.fil.boards import Board
 from gfopt.fil.inject import Faults, Injector
 from gfopt.fil.protocol import (
     ACK_STATUS,
+    HELLO_REPLY_LENGTHS,
     MODE_FIL,
     MODE_NAMES,
     MSG,
     PROTOCOL_VERSION,
     PROTOCOL_VERSION_MIN,
     SACK_AHEAD,
-    HELLO_REPLY_LENGTHS,
     FrameDecoder,
     Hello,
     Stats,
