@@ -41,6 +41,7 @@ import math
 
 import numpy as np
 
+from gfopt import _display
 from gfopt.errors import GfoptError
 from gfopt.geometry import centripetal_matrix, regression_matrix
 from gfopt.layout import Layout
@@ -172,7 +173,8 @@ class CramerRaoBound:
     gyro_noise: float | None
 
     # Display (gfopt/_display.py): an HTML table, and plain text saying the same.
-    from gfopt._display import html_repr as _repr_html_, text_repr as __repr__
+    __repr__ = _display.text_repr
+    _repr_html_ = _display.html_repr
 
     @property
     def std(self) -> np.ndarray:

@@ -40,6 +40,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from gfopt import _display
 from gfopt.errors import RankDeficientError
 from gfopt.layout import Layout
 
@@ -401,7 +402,8 @@ class LayoutMetrics:
     decoupled_linear: bool
 
     # Display (gfopt/_display.py): an HTML table, and plain text saying the same.
-    from gfopt._display import html_repr as _repr_html_, text_repr as __repr__
+    __repr__ = _display.text_repr
+    _repr_html_ = _display.html_repr
 
     @property
     def decoupled(self) -> dict[str, bool]:

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from gfopt import _display
 from gfopt.errors import LayoutError
 from gfopt.units import METRES_PER_UNIT
 
@@ -324,7 +325,8 @@ class Layout:
         return hashlib.sha256(blob).hexdigest()
 
     # Display (gfopt/_display.py): an HTML table and picture, and plain text saying the same.
-    from gfopt._display import html_repr as _repr_html_, text_repr as __repr__
+    __repr__ = _display.text_repr
+    _repr_html_ = _display.html_repr
 
     @classmethod
     def from_chips(

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gfopt import _display
 from gfopt._atomic import write_text_atomic
 from gfopt.errors import FormatError, GfoptError
 from gfopt.layout import Layout
@@ -108,7 +109,8 @@ class Calibration:
     failures: tuple[str, ...] = ()
 
     # Display (gfopt/_display.py): an HTML table, and plain text saying the same.
-    from gfopt._display import html_repr as _repr_html_, text_repr as __repr__
+    __repr__ = _display.text_repr
+    _repr_html_ = _display.html_repr
 
     def __post_init__(self) -> None:
         n = len(self.ids)

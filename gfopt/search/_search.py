@@ -25,6 +25,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from gfopt import _display
 from gfopt.errors import GfoptError
 from gfopt.geometry import COUPLING_TOL, DecouplingCheck, LayoutMetrics, analyse, coupling_matrix
 from gfopt.layout import Layout
@@ -149,7 +150,8 @@ class SearchResult:
     check: DecouplingCheck
 
     # Display (gfopt/_display.py): an HTML table, and plain text saying the same.
-    from gfopt._display import html_repr as _repr_html_, text_repr as __repr__
+    __repr__ = _display.text_repr
+    _repr_html_ = _display.html_repr
 
     @property
     def gdop(self) -> float:

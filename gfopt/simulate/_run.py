@@ -8,6 +8,7 @@ import math
 import jax
 import numpy as np
 
+from gfopt import _display
 from gfopt.errors import GfoptError
 from gfopt.geometry import specific_force
 from gfopt.layout import Layout
@@ -102,8 +103,8 @@ class Run:
     unit_seed: int | None = None
 
     # Display (gfopt/_display.py): an HTML table, and plain text saying the same.
-    from gfopt._display import html_repr as _repr_html_
-    from gfopt._display import text_repr as __repr__
+    __repr__ = _display.text_repr
+    _repr_html_ = _display.html_repr
 
 
 def sample_times(duration: float, rate_hz: float) -> np.ndarray:
