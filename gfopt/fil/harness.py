@@ -698,23 +698,22 @@ class _SelectiveRepeat:
     def check_alive(self, now: float) -> None:
         """Bounded time: a silent board, or no progress on the oldest unacknowledged sample."""
         if now - max(self.last_progress, self.link.last_rx) > self.dead_timeout_s:
-            hello = self.ask_hello()
-            if hello is None:
-                raise GfoptError(f"board stopped answering after {self.delivered()} of "
-                                 f"{self.total} samples ({self.dead_timeout_s:g} s without a "
-                                 f"frame, and no answer to a hello)", where=self.link.board.device)
-            self.fail_if_reset(hello, "it went silent")
-            self.fail_link(now)
+            self.diagnose(now, "it went silent")
         if now - self.base_progress > self.progress_timeout_s:
-            hello = self.ask_hello()
-            if hello is None and time.monotonic() - self.link.last_rx < self.dead_timeout_s:
-                self.fail_link(now)  # bytes arrive, but not even a hello gets through
-            if hello is None:
-                raise GfoptError(f"board stopped answering after {self.delivered()} of "
-                                 f"{self.total} samples (no answer to a hello)",
-                                 where=self.link.board.device)
-            self.fail_if_reset(hello, f"sample {self.base} made no progress")
+            self.diagnose(now, f"sample {self.base} made no progress")
+
+    def diagnose(self, now: float, why: str) -> None:
+        """Ask for the hello and raise the true reason: dead, reset, or the link."""
+        heard_before = self.link.last_rx
+        hello = self.ask_hello()
+        if hello is not None:
+            self.fail_if_reset(hello, why)
             self.fail_link(now)
+        if self.link.last_rx > heard_before or now - heard_before < self.dead_timeout_s:
+            self.fail_link(now)  # bytes arrive, but not even a hello gets through
+        raise GfoptError(f"board stopped answering after {self.delivered()} of {self.total} "
+                         f"samples ({why}; nothing arrived for {now - heard_before:.1f} s, "
+                         f"and no answer to a hello)", where=self.link.board.device)
 
     def delivered(self) -> int:
         return sum(p is not None for p in self.payloads)
@@ -766,10 +765,10 @@ class _SelectiveRepeat:
         bad, good = self.link.decoder.bad, self.link.rx_frames
         corrupt = bad / max(bad + good, 1)
         delivered = self.delivered()
-        per_sample = self.sent / max(delivered, 1)
+        per_sample = f"{self.sent / delivered:.2f} per sample, " if delivered else ""
         loss = (f"measured loss: {100 * corrupt:.1f} % of the blocks from the board corrupt "
                 f"({bad} of {bad + good}), {self.sent} samples sent for {delivered} delivered "
-                f"({per_sample:.2f} per sample, {self.resent} resent)")
+                f"({per_sample}{self.resent} resent)")
         stuck = now - self.base_progress
         if corrupt > 0.01:
             raise GfoptError(f"link too poor to carry the stream: sample {self.base} made no "
