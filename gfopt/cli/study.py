@@ -19,9 +19,18 @@ def study(
         bool,
         typer.Option(
             "--check",
-            help="List results whose code or inputs changed since they were made; "
-            "exit 1 when one is stale or missing.",
+            help="Say of each result whether it is current, and if not why, in one line; "
+            "exit 1 when one is stale, missing, without provenance or made in another "
+            "environment than requirements.lock.",
         ),
+    ] = False,
+    verbose: Annotated[
+        bool, typer.Option("--verbose", "-v", help="With --check: every change, one a line.")
+    ] = False,
+    unlocked: Annotated[
+        bool,
+        typer.Option("--unlocked", help="Run although this environment differs from "
+                     "requirements.lock (the result is then stale for --check)."),
     ] = False,
 ) -> None:
     """Run studies/NAME into results/NAME (atomically, with provenance.json)."""
@@ -42,9 +51,11 @@ def study(
         if name is not None:
             lib.study_script(root, name)  # an unknown NAME fails before anything runs
         names = [name] if name is not None else lib.study_order(root)
+        if not unlocked:
+            lib.check_environment(root)  # before anything runs
         for each in names:
             typer.echo(f"running studies/{each} ...", err=True)
-            folder = lib.run_study(each, root)
+            folder = lib.run_study(each, root, unlocked=unlocked)
             typer.echo(f"wrote {folder.relative_to(root)}/ ({lib.FILE_NAME} included)", err=True)
         return
     statuses = {s.name: s for s in lib.check(root)}
@@ -55,10 +66,13 @@ def study(
         return
     failing = False
     for status in statuses.values():
-        typer.echo(f"{status.name:22s} {status.state}")
-        for change in status.changes:
-            typer.echo(f"    {change}")
+        why = status.line()
+        typer.echo(f"{status.name:22s} {status.state}" + (f": {why}" if why else ""))
+        if verbose:
+            for change in status.changes:
+                typer.echo(f"    {change}")
         failing |= status.failing
     if failing:
-        typer.echo("stale or missing results: rerun them with 'gfopt study NAME'", err=True)
+        typer.echo("results not current: remake them with 'gfopt study NAME' (or their "
+                   "benchmark) in the locked environment", err=True)
         raise typer.Exit(1)

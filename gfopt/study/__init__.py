@@ -6,7 +6,18 @@
   (in :mod:`gfopt.study.runner`): what ``gfopt study`` calls.
 """
 
-from gfopt.study.provenance import FILE_NAME, Recorder, find_root, read_provenance, staleness, start
+from gfopt.study.provenance import (
+    FILE_NAME,
+    LOCK_FILE,
+    Recorder,
+    check_environment,
+    find_root,
+    read_lock,
+    read_provenance,
+    staleness,
+    start,
+    summary,
+)
 from gfopt.study.runner import (
     Status,
     check,
@@ -20,11 +31,14 @@ from gfopt.study.runner import (
 
 __all__ = [
     "FILE_NAME",
+    "LOCK_FILE",
     "Recorder",
+    "check_environment",
     "Status",
     "check",
     "description",
     "find_root",
+    "read_lock",
     "read_provenance",
     "run_all",
     "run_study",
@@ -33,4 +47,5 @@ __all__ = [
     "study_names",
     "study_order",
     "study_script",
+    "summary",
 ]

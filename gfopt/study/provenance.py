@@ -9,7 +9,11 @@ study module the run has imported.  The file holds:
 ``format`` / ``version``
     ``"gfopt-provenance"``, 1.
 ``gfopt_version``, ``python``, ``packages``
-    versions of gfopt, Python and the main packages (numpy, scipy, jax, ...).
+    versions of gfopt, Python and every installed distribution (normalised
+    names), compared by :func:`staleness` with the lock file.
+``lock``
+    the lock file of exact versions (``requirements.lock`` at the root) and its
+    hash, or ``None`` when the root has none.
 ``git``
     ``commit`` (the checked-out commit) and ``dirty`` (tracked files outside
     ``results/`` differ from it), with the ``dirty_paths``.
@@ -19,7 +23,8 @@ study module the run has imported.  The file holds:
     when it ran and how long it took.
 ``code``
     path -> hash of each Python module the run imported from gfopt or the
-    repository (and of the data files shipped in those packages).  Comments,
+    repository, of each Python file it read (a script loaded by path, through
+    its cached byte code too), and of the data files shipped in those packages.  Comments,
     blank lines and trailing spaces do not count: an edit that only touches
     them leaves the result current.
 ``inputs``
@@ -29,7 +34,7 @@ study module the run has imported.  The file holds:
     path -> hash of each file of the result folder (``provenance.json`` aside).
 
 :func:`staleness` compares a folder's provenance with the files as they are
-now.
+now and with the lock file; :func:`summary` puts its findings on one line.
 """
 
 from __future__ import annotations
@@ -39,6 +44,7 @@ import hashlib
 import io
 import json
 import os
+import re
 import subprocess
 import sys
 import time
@@ -55,15 +61,23 @@ __all__ = [
     "FILE_NAME",
     "PACKAGES",
     "Recorder",
+    "LOCK_FILE",
+    "check_environment",
     "code_hash",
+    "environment_differences",
     "file_hash",
     "find_root",
+    "installed_versions",
+    "read_lock",
     "read_provenance",
     "staleness",
     "start",
+    "summary",
 ]
 
 FILE_NAME = "provenance.json"
+#: The lock file of exact package versions, at the repository root.
+LOCK_FILE = "requirements.lock"
 FORMAT_NAME = "gfopt-provenance"
 #: Distributions whose versions every provenance records (those installed).
 PACKAGES = (
@@ -164,14 +178,72 @@ def git_state(root: Path) -> dict[str, Any]:
     }
 
 
-def package_versions() -> dict[str, str]:
+def normalise(name: str) -> str:
+    """A distribution name as PEP 503 compares it (``Jinja2`` -> ``jinja2``, ``a_b`` -> ``a-b``)."""
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+def installed_versions() -> dict[str, str]:
+    """Every distribution installed in this environment: normalised name -> version."""
     out = {}
-    for name in PACKAGES:
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            continue
+    for dist in metadata.distributions():
+        name = dist.metadata.get("Name") if dist.metadata else None
+        if name:
+            out.setdefault(normalise(name), dist.version)
+    return dict(sorted(out.items()))
+
+
+def package_versions() -> dict[str, str]:
+    """What a provenance records: every installed distribution (gfopt itself aside)."""
+    return {k: v for k, v in installed_versions().items() if k != "gfopt"}
+
+
+_LOCK_LINE = re.compile(r"^([A-Za-z0-9][A-Za-z0-9._-]*)(\[[^\]]*\])?==([^\s;\\]+)")
+
+
+def read_lock(root: Path) -> dict[str, str] | None:
+    """The lock file's ``name==version`` pins (normalised names), or ``None`` without one.
+
+    Raises:
+        GfoptError: the file exists but pins nothing.
+    """
+    path = Path(root) / LOCK_FILE
+    if not path.is_file():
+        return None
+    pins = {}
+    for line in path.read_text(encoding="utf-8").splitlines():
+        match = _LOCK_LINE.match(line.strip())
+        if match:
+            pins[normalise(match.group(1))] = match.group(3)
+    if not pins:
+        raise GfoptError("pins no package (expected lines NAME==VERSION)", where=str(path))
+    return pins
+
+
+def environment_differences(recorded: dict[str, str], lock: dict[str, str]) -> list[str]:
+    """One phrase per locked package whose `recorded` version differs from the lock's."""
+    have = {normalise(k): v for k, v in (recorded or {}).items()}
+    out = []
+    for name, version in sorted(lock.items()):
+        if name not in have:
+            out.append(f"{name} not recorded (locked {version})")
+        elif have[name] != version:
+            out.append(f"{name} {have[name]} (locked {version})")
     return out
+
+
+def check_environment(root: Path) -> None:
+    """Refuse to run in an environment other than the lock's (a one-line GfoptError)."""
+    lock = read_lock(root)
+    where = str(Path(root) / LOCK_FILE)
+    if lock is None:
+        raise GfoptError("missing: results must be made in the locked environment "
+                         "(see README, Set-up)", where=where)
+    diff = environment_differences(installed_versions(), lock)
+    if diff:
+        raise GfoptError(f"this environment differs from the lock in {len(diff)} packages "
+                         f"({', '.join(diff[:3])}{', ...' if len(diff) > 3 else ''}); install "
+                         "it with the README's test command", where=where)
 
 
 class Recorder:
@@ -188,6 +260,7 @@ class Recorder:
         self.read: set[Path] = set()
         self.listed: set[Path] = set()
         self.extra_code: set[Path] = set()
+        self.code_read: set[Path] = set()
         self.written: list[Path] = []
         self.study: str | None = None
 
@@ -212,7 +285,11 @@ class Recorder:
                 return
             if isinstance(flags, int) and flags & (os.O_WRONLY | os.O_RDWR | os.O_CREAT):
                 return
-            rec.read.add(Path(os.fsdecode(path)).absolute())
+            file = Path(os.fsdecode(path)).absolute()
+            if file.suffix in (".py", ".pyc"):
+                rec.code_read.add(file)
+            else:
+                rec.read.add(file)
         elif event == "os.scandir" or event == "os.listdir":
             path = args[0] if args else None
             if isinstance(path, (str, bytes, os.PathLike)) and not isinstance(path, int):
@@ -242,6 +319,16 @@ class Recorder:
             files.add(path)
             if path.name == "__init__.py":
                 packages.add(path.parent)
+        for read in self.code_read:
+            path = _source_of(read)
+            if path is None or _inside(path, self.root / ".venv"):
+                continue
+            key = _key(path, self.root)
+            if key is None or key.startswith(("gfopt/cli/", "gfopt/study/")):
+                continue
+            if key.split("/")[0] in _IGNORED_TOP:
+                continue
+            files.add(path)
         for package in packages:
             files.update(_package_data(package))
         out = {}
@@ -306,6 +393,7 @@ class Recorder:
             "seeds": None if seeds is None else [int(s) for s in seeds],
             "python": sys.version.split()[0],
             "packages": package_versions(),
+            "lock": _lock_record(self.root),
             "started_utc": _dt.datetime.fromtimestamp(self.started, _dt.timezone.utc)
             .isoformat(timespec="seconds"),
             "wall_s": round(time.time() - self.started, 3),
@@ -319,6 +407,19 @@ class Recorder:
         write_text_atomic(target, json.dumps(record, indent=2) + "\n")
         self.written.append(target)
         return target
+
+
+def _source_of(path: Path) -> Path | None:
+    """The Python source of a file the run read: itself, or the source of cached byte code."""
+    if path.suffix == ".pyc":
+        import importlib.util
+
+        try:
+            path = Path(importlib.util.source_from_cache(path))
+        except ValueError:
+            return None
+    path = path.resolve()
+    return path if path.is_file() else None
 
 
 def _inside(path: Path, folder: Path) -> bool:
@@ -341,6 +442,11 @@ def _package_data(package: Path) -> list[Path]:
         elif entry.suffix not in (".py", ".pyc"):
             out.append(entry)
     return out
+
+
+def _lock_record(root: Path) -> dict[str, str] | None:
+    path = Path(root) / LOCK_FILE
+    return {"file": LOCK_FILE, "hash": file_hash(path)} if path.is_file() else None
 
 
 def _outputs(out_dir: Path) -> dict[str, str]:
@@ -392,13 +498,21 @@ def read_provenance(folder: Path) -> dict[str, Any]:
     return data
 
 
-def staleness(folder: Path, root: Path) -> list[str]:
-    """What changed since `folder` was made: one phrase per changed code file, input or output.
+def staleness(folder: Path, root: Path, lock: dict[str, str] | None = None) -> list[str]:
+    """What changed since `folder` was made: one phrase per changed code file, input or
+    output, and one per package whose recorded version differs from the lock file's
+    (`lock`: :func:`read_lock` of `root` unless given; no lock file is itself a change).
 
     Empty when the folder is current.
     """
     data = read_provenance(folder)
     changes = []
+    lock = read_lock(root) if lock is None else lock
+    if lock is None:
+        changes.append(f"environment: no {LOCK_FILE} to compare it with")
+    else:
+        changes.extend(f"environment: {d}"
+                       for d in environment_differences(data.get("packages") or {}, lock))
     for section, hasher in (("code", code_hash), ("inputs", None)):
         for key, recorded in data.get(section, {}).items():
             if key.endswith("/"):
@@ -420,3 +534,39 @@ def staleness(folder: Path, root: Path) -> list[str]:
     for key in sorted(set(outputs) - set(data.get("outputs", {}))):
         changes.append(f"output {key} was not made by the recorded run")
     return changes
+
+
+def summary(changes: Iterable[str], *, shown: int = 3) -> str:
+    """`changes` (from :func:`staleness`) on one line: environment, code, inputs, outputs."""
+    changes = list(changes)
+    env = [c[len("environment: "):] for c in changes if c.startswith("environment: ")]
+    parts = []
+    if env:
+        differ = [i for i in env if " not recorded " not in i]
+        unrecorded = len(env) - len(differ)
+        bits = [", ".join(differ[:shown]) + (f", {len(differ) - shown} more"
+                                             if len(differ) > shown else "")] if differ else []
+        if unrecorded:
+            bits.append(f"{unrecorded} locked packages not recorded")
+        parts.append(f"made in another environment than {LOCK_FILE} ({'; '.join(bits)})")
+    groups: dict[str, list[str]] = {}
+    for change in changes:
+        if change.startswith("environment: "):
+            continue
+        group = ("code" if change.startswith("code ") else "inputs" if change.startswith("input ")
+                 else "outputs" if change.startswith("output ") else "other")
+        groups.setdefault(group, []).append(change)
+    words = {"code": "code files changed", "inputs": "inputs changed",
+             "outputs": "outputs differ", "other": "files gone"}
+    for group in ("code", "inputs", "outputs", "other"):
+        items = groups.get(group, [])
+        if len(items) == 1:
+            parts.append(items[0])
+        elif items:
+            names = [i.split(" ", 1)[1].rsplit(" ", 1)[0] if group != "other" else
+                     i.removesuffix(" is gone") for i in items]
+            if group == "outputs":
+                names = [i.split(" ", 1)[1].split(" ", 1)[0] for i in items]
+            more = f", {len(items) - shown} more" if len(items) > shown else ""
+            parts.append(f"{len(items)} {words[group]} ({', '.join(names[:shown])}{more})")
+    return "; ".join(parts)

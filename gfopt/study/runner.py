@@ -7,6 +7,10 @@ in this process into a fresh folder beside ``results/NAME/``, adds the
 folder in place of ``results/NAME/``: a study that fails leaves the old results
 as they were.  A study may set ``REQUIRES = ("other", ...)`` at module level:
 ``--all`` runs those first.
+
+A study runs only in the locked environment (``requirements.lock``), and its
+results are put in place only when every result folder it read is current:
+a stale or unrecorded input would otherwise pass into it unnoticed.
 """
 
 from __future__ import annotations
@@ -104,13 +108,22 @@ def _cwd(path: Path):
         os.chdir(before)
 
 
-def run_study(name: str, root: Path, *, results: Path | None = None) -> Path:
+def run_study(name: str, root: Path, *, results: Path | None = None,
+              unlocked: bool = False) -> Path:
     """Run ``studies/NAME`` into ``results/NAME`` (or ``results/NAME`` under `results`).
 
     The study runs with the repository root as working directory.  Returns the
     result folder.
+
+    Raises:
+        GfoptError: the environment differs from ``requirements.lock`` (unless
+            `unlocked`: the result is then stale for :func:`check`), or the
+            study read a result folder that is not current (its old results
+            are then kept).
     """
     script = study_script(root, name)
+    if not unlocked:
+        provenance.check_environment(root)
     results = (results or root / "results").resolve()
     target = results / name
     results.mkdir(parents=True, exist_ok=True)
@@ -131,6 +144,7 @@ def run_study(name: str, root: Path, *, results: Path | None = None) -> Path:
         written = [p.resolve() for p in rec.written]
         if (fresh / provenance.FILE_NAME).resolve() not in written:
             rec.write(fresh)  # a study that does not write its own provenance
+        _check_result_inputs(name, fresh, root, results)
     except BaseException:
         shutil.rmtree(fresh, ignore_errors=True)
         raise
@@ -140,6 +154,27 @@ def run_study(name: str, root: Path, *, results: Path | None = None) -> Path:
             provenance.Recorder._active = None
     _swap_in(fresh, target)
     return target
+
+
+def _check_result_inputs(name: str, fresh: Path, root: Path, results: Path) -> None:
+    """Refuse a run that read a result folder without provenance or a stale one."""
+    data = provenance.read_provenance(fresh)
+    try:
+        prefix = results.relative_to(root.resolve()).as_posix() + "/"
+    except ValueError:
+        return
+    read = sorted({k[len(prefix):].split("/")[0] for k in data.get("inputs", {})
+                   if k.startswith(prefix) and "/" in k[len(prefix):]})
+    for other in read:
+        if other == name:
+            continue
+        status = _status(other, results / other, root, known=True)
+        if status.state != "current":
+            raise GfoptError(
+                f"read results/{other}/, which is {status.state} "
+                f"({provenance.summary(status.changes) or status.state}); "
+                f"remake it first (gfopt study {other}, or its benchmark)",
+                where=f"study {name}")
 
 
 def _swap_in(fresh: Path, target: Path) -> None:
@@ -174,17 +209,43 @@ class Status:
 
     @property
     def failing(self) -> bool:
-        return self.state in ("stale", "missing")
+        return self.state != "current"
+
+    def line(self) -> str:
+        """Why, on one line (empty when current)."""
+        if self.state == "current":
+            return ""
+        if self.state == "stale":
+            return provenance.summary(self.changes)
+        return "; ".join(self.changes)
+
+
+def _status(name: str, folder: Path, root: Path, *, known: bool,
+            lock: dict[str, str] | None = None) -> Status:
+    if not (folder / provenance.FILE_NAME).is_file():
+        if not folder.is_dir():
+            return Status(name, "missing", ("no results",))
+        if known:
+            return Status(name, "missing", ("no provenance.json",))
+        return Status(name, "no provenance",
+                      ("no provenance.json: nothing says what made these files",))
+    return _from_changes(name, provenance.staleness(folder, root, lock))
+
+
+def _from_changes(name: str, changes: list[str]) -> Status:
+    return Status(name, "stale" if changes else "current", tuple(changes))
 
 
 def check(root: Path, *, results: Path | None = None) -> list[Status]:
-    """The state of every study's results and of every other result folder with a provenance.
+    """The state of every study's results and of every other result folder.
 
     A study's results are ``missing`` when ``results/NAME`` or its provenance is
     absent, ``stale`` when a code file, an input or an output differs from what
-    the provenance records.  Result folders that no study makes (a benchmark's)
-    are checked when they carry a provenance and reported as ``no provenance``
-    otherwise.
+    the provenance records, or when the provenance's package versions differ
+    from the lock file's (``requirements.lock``; no lock file makes every
+    result stale).  Result folders that no study makes (a benchmark's) are
+    checked alike, and are ``no provenance`` without one.  Every state but
+    ``current`` fails ``gfopt study --check``.
     """
     results = (results or root / "results").resolve()
     out = []
@@ -192,15 +253,7 @@ def check(root: Path, *, results: Path | None = None) -> list[Status]:
     others = sorted(
         p.name for p in results.iterdir() if p.is_dir() and not p.name.startswith(".")
     ) if results.is_dir() else []
+    lock = provenance.read_lock(root)
     for name in sorted(set(studies) | set(others)):
-        folder = results / name
-        if not (folder / provenance.FILE_NAME).is_file():
-            if name in studies:
-                why = "no results" if not folder.is_dir() else "no provenance.json"
-                out.append(Status(name, "missing", (why,)))
-            else:
-                out.append(Status(name, "no provenance"))
-            continue
-        changes = provenance.staleness(folder, root)
-        out.append(Status(name, "stale" if changes else "current", tuple(changes)))
+        out.append(_status(name, results / name, root, known=name in studies, lock=lock))
     return out
