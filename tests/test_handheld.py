@@ -84,8 +84,15 @@ def test_same_seeds_same_recording_and_the_unit_follows_its_seed(run):
     other = _run(seed=4)
     assert not np.array_equal(other.recording.readings, run.recording.readings)
     assert not np.array_equal(other.truth.w, run.truth.w)
-    # Same unit seed, another recording: the same unit (biases, gains, positions, lab gravity).
-    np.testing.assert_array_equal(other.truth.bias0, run.truth.bias0)
+    # Same unit seed, another recording: the same unit (biases, gains, positions, lab gravity),
+    # turned on afresh (the turn-on offsets differ, by the stated amounts).
+    unit_bias = run.truth.bias0 - run.truth.turn_on_offset
+    np.testing.assert_allclose(other.truth.bias0 - other.truth.turn_on_offset, unit_bias, atol=1e-15)
+    spec = DriftSpec()
+    gyro = np.array([k == "gyro" for k in run.truth.kinds])
+    change = other.truth.bias0 - run.truth.bias0
+    assert 0.5 < np.std(change[gyro]) / (np.sqrt(2) * spec.gyro_turn_on_std) < 1.6
+    assert 0.5 < np.std(change[~gyro]) / (np.sqrt(2) * spec.accel_turn_on_std) < 1.6
     np.testing.assert_array_equal(other.truth.sensitivity, run.truth.sensitivity)
     np.testing.assert_array_equal(other.truth.positions, run.truth.positions)
     assert other.truth.gravity == run.truth.gravity

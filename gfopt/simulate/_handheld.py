@@ -16,7 +16,8 @@ the others' draws as they were:
 * the **motion** (`seed`): pose orientations, hold and move times, the hand's
   translation, the dynamic phase;
 * the **drift** (`seed`): per element a linear drift rate and a random walk;
-* the **noise** (`seed`): white noise per sample.
+* the **noise** (`seed`): white noise per sample;
+* the **turn-on** (`seed`): each recording's offset of every bias from the unit's.
 
 The reading of element ``i`` at sample ``k`` before noise, clipping and
 quantisation is (board axes, SI)::
@@ -236,6 +237,13 @@ class DriftSpec:
     At level 1 over 600 s: accelerometers 1 mg linear and 0.3 mg walk (std),
     gyros 0.1 deg/s linear and 0.05 deg/s walk: the warm-up of MEMS parts
     after turn-on, small beside their turn-on biases.
+
+    Besides, each recording turns the unit on afresh: ``b0_i`` is the unit's
+    bias (:func:`draw_unit`) plus a turn-on offset of std `*_turn_on_std`
+    (not scaled by the level; 0 makes every recording of a unit start
+    alike).  The gyros' 0.07 deg/s is what the MIMU4444's recordings show
+    (first-pose gyro biases of exp_2..4 differ from exp_1's by 0.06-0.09 deg/s
+    rms); the accelerometers' 1 mg is assumed.
     """
 
     accel_rate_std: float = mg_to_mps2(1.0) / 600.0
@@ -243,6 +251,8 @@ class DriftSpec:
     gyro_rate_std: float = deg_to_rad(0.1) / 600.0
     gyro_walk_std: float = deg_to_rad(0.05) / math.sqrt(600.0)
     knot_s: float = 1.0
+    accel_turn_on_std: float = mg_to_mps2(1.0)
+    gyro_turn_on_std: float = deg_to_rad(0.07)
 
 
 # -- the motion -----------------------------------------------------------------------
@@ -457,7 +467,8 @@ class HandheldTruth:
         pose: ``(T,)`` int: the static pose of each sample, ``-1`` while moving.
         pose_intervals: ``[(start, end), ...]`` s of each static pose (end excluded).
         dynamic_interval: ``(start, end)`` s of the hand-turned phase.
-        bias0: ``(N,)`` each element's bias at t = 0 (turn-on bias).
+        bias0: ``(N,)`` each element's bias at t = 0 (turn-on bias of this recording).
+        turn_on_offset: ``(N,)`` ``bias0`` minus the unit's bias (this turn-on's share).
         drift_rate: ``(N,)`` the linear drift (per s) times the drift level.
         bias_knot_t, bias_knots: ``(K,)`` s and ``(K, N)`` the bias on the knots
             (bias0 + drift); the bias at any time is the linear interpolation.
@@ -483,6 +494,7 @@ class HandheldTruth:
     pose_intervals: tuple[tuple[float, float], ...]
     dynamic_interval: tuple[float, float]
     bias0: np.ndarray
+    turn_on_offset: np.ndarray
     drift_rate: np.ndarray
     bias_knot_t: np.ndarray
     bias_knots: np.ndarray
@@ -558,6 +570,7 @@ class HandheldTruth:
             "dynamic_interval": list(self.dynamic_interval),
             "elements": {
                 "bias0": lists(self.bias0),
+                "turn_on_offset": lists(self.turn_on_offset),
                 "drift_rate": lists(self.drift_rate),
                 "gain": lists(self.gain),
                 "direction": lists(self.directions),
@@ -724,7 +737,10 @@ def simulate_handheld(
         drift_rng.standard_normal((len(knot_t) - 1, n)) * walk_std * math.sqrt(drift_spec.knot_s)
     )
     walk = np.concatenate([np.zeros((1, n)), np.cumsum(steps, axis=0)]) * drift
-    knots = unit.bias0 + drift_rate * (knot_t - t[0])[:, None] + walk
+    turn_on_std = np.where(is_gyro, drift_spec.gyro_turn_on_std, drift_spec.accel_turn_on_std)
+    turn_on = np.random.default_rng([int(seed), 4]).standard_normal(n) * turn_on_std
+    bias0 = unit.bias0 + turn_on
+    knots = bias0 + drift_rate * (knot_t - t[0])[:, None] + walk
 
     lsb = np.where(is_gyro, gyro_model.lsb, acc_model.lsb)
     rails = np.where(
@@ -748,7 +764,8 @@ def simulate_handheld(
         pose=truth_motion["pose"],
         pose_intervals=tuple(truth_motion["pose_intervals"]),
         dynamic_interval=truth_motion["dynamic_interval"],
-        bias0=unit.bias0,
+        bias0=bias0,
+        turn_on_offset=turn_on,
         drift_rate=drift_rate,
         bias_knot_t=knot_t,
         bias_knots=knots,
