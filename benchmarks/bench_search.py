@@ -256,7 +256,7 @@ def baseline(seeds, starts, target, cap):
                            "ratio": None if reached is None else reached / t_gf,
                            "ratio_lower": (reached if reached is not None else spent) / t_gf}
             print(f"  seed {seed}: gfopt {t_gf:.1f}s -> {r.gdop:.6f}; {method} "
-                  f"{'reached in %.1fs' % reached if reached else 'not reached in %.0fs' % spent} "
+                  f"{f'reached in {reached:.1f}s' if reached else f'not reached in {spent:.0f}s'} "
                   f"(best {best:.6f}, {used} starts)", flush=True)
         out.append(row)
     return out

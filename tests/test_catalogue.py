@@ -7,7 +7,7 @@ import pytest
 import sympy as sp
 
 from gfopt import analyse, symbolic
-from gfopt.catalogue import load, load_all, names
+from gfopt.catalogue import load, names
 from gfopt.errors import GfoptError
 
 L = symbolic.L

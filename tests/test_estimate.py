@@ -16,7 +16,6 @@ from gfopt.cli import run
 from gfopt.errors import GfoptError
 from gfopt.estimate import (
     ESTIMATE_COLUMNS,
-    compare_to_reference,
     estimate_recording,
     gyro_reference,
     robust_noise,

@@ -30,7 +30,7 @@ def test_every_lazy_name_is_the_object_its_module_defines(package):
 def test_an_unknown_name_is_an_attribute_error_naming_the_package(package):
     module = importlib.import_module(package)
     with pytest.raises(AttributeError, match=rf"^module '{package}' has no attribute 'no_such_name'$"):
-        module.no_such_name
+        module.no_such_name  # noqa: B018
     assert not hasattr(module, "_no_such_private_name")
 
 
@@ -40,5 +40,5 @@ def test_gfopt_finds_its_submodules_and_lists_them():
         assert getattr(gfopt, name) is importlib.import_module(f"gfopt.{name}")
     # Private names are never tried as sub-modules.
     with pytest.raises(AttributeError, match="has no attribute '_lazy_nothing'"):
-        gfopt._lazy_nothing
+        gfopt._lazy_nothing  # noqa: B018
 

@@ -183,7 +183,7 @@ def test_writers_are_atomic(tmp_path):
     (tmp_path / "rec.csv").write_text("old")
     bad = rec.replace(full_scale=None)
     object.__setattr__(bad, "readings", None)  # a writer that fails half way
-    with pytest.raises(Exception):
+    with pytest.raises(ValueError):
         write_recording(bad, tmp_path / "rec.csv")
     assert (tmp_path / "rec.csv").read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rec.csv"]

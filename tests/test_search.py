@@ -398,7 +398,7 @@ def test_batched_kkt_refine_matches_a_loop_over_designs():
     step, score = _kkt_step(dataclasses.replace(p, weight=0.0)), scorer(p)
     for i in range(3):
         # One design at a time, in Python: the selection rule of kkt_refine.
-        def fv(y):
+        def fv(y, i=i):
             sc = score(y, s[i], a[i], w[i])
             return float(sc.objective), float(sc.violation)
 

@@ -491,7 +491,6 @@ def calibrate(layout: Layout, recording: Recording, *, trim_s: float = 0.1, max_
             where=recording.source,
         )
     means = segment_means(recording, trim_s=trim_s)
-    n = layout.n_sensors
     w_static = np.sqrt(means.static_count)[:, None] / means.noise_std[None, :]
     u0 = _initial_up(layout, means.static)
     e1, e2 = _perpendicular(u0)

@@ -9,7 +9,7 @@ every discrepancy found in the source and how it was resolved.
 from __future__ import annotations
 
 import json
-from functools import cache, lru_cache
+from functools import cache
 from importlib import resources
 from pathlib import Path
 

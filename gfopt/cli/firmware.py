@@ -2,7 +2,7 @@
 
 from enum import Enum
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -27,11 +27,11 @@ def firmware(
                                           help="A catalogue name or a .json/.csv layout file.")],
     output: Annotated[Path, typer.Option("--output", "-o", help="Directory for the image files.")],
     target: Annotated[Target, typer.Option("--target", help="Board to build for.")] = Target.lpc1768,
-    edge: Annotated[Optional[float], typer.Option(
+    edge: Annotated[float | None, typer.Option(
         "--edge", help="Cube edge in metres (needed for a normalised layout).")] = None,
     rate: Annotated[float, typer.Option("--rate", help="Sample rate in Hz.")] = 100.0,
     baud: Annotated[int, typer.Option("--baud", help="UART baud rate (8N1).")] = 115200,
-    calibration: Annotated[Optional[Path], typer.Option(
+    calibration: Annotated[Path | None, typer.Option(
         "--calibration", help="Build for one calibrated unit (a gfopt calibrate file).")] = None,
 ) -> None:
     """Build the firmware image (.elf, .bin, map and size report) for a layout."""
@@ -53,25 +53,25 @@ def firmware(
 @app.command()
 def fil(
     layout: Annotated[str, typer.Option("--layout", help="A catalogue name or a layout file.")],
-    board: Annotated[Optional[BoardKind], typer.Option(
+    board: Annotated[BoardKind | None, typer.Option(
         "--board", help="Emulated board (default host unless --port is given).")] = None,
-    port: Annotated[Optional[str], typer.Option(
+    port: Annotated[str | None, typer.Option(
         "--port", help="Serial device of a real board (e.g. /dev/ttyACM0).")] = None,
     baud: Annotated[int, typer.Option("--baud", help="Baud rate of --port.")] = 115200,
     scenario: Annotated[str, typer.Option("--scenario", help="Simulator scenario.")] =
         "rotating-table",
     frames: Annotated[int, typer.Option("--frames", help="Samples to stream.")] = 1000,
-    inject: Annotated[Optional[str], typer.Option(
+    inject: Annotated[str | None, typer.Option(
         "--inject", help="Link faults, e.g. drop=0.01,flip=0.01,burst=0.01,stall=0.001.")] = None,
     seed: Annotated[int, typer.Option("--seed", help="Seed of simulation and faults.")] = 0,
-    edge: Annotated[Optional[float], typer.Option(
+    edge: Annotated[float | None, typer.Option(
         "--edge", help="Cube edge in metres (default 0.05 for a normalised layout).")] = None,
     rate: Annotated[float, typer.Option("--rate", help="Sample rate in Hz.")] = 100.0,
     window: Annotated[int, typer.Option(
         "--window", help="Samples in flight (1-64; at most what the board keeps).")] = 32,
     timeout: Annotated[float, typer.Option(
         "--timeout", help="Seconds of silence after which the board counts as dead.")] = 3.0,
-    calibration: Annotated[Optional[Path], typer.Option(
+    calibration: Annotated[Path | None, typer.Option(
         "--calibration", help="Run one calibrated unit (a gfopt calibrate file): the board is "
         "built with it and Python's reference uses it.")] = None,
 ) -> None:

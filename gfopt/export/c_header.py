@@ -79,7 +79,7 @@ class ChipChannel(tuple):
 
     __slots__ = ()
 
-    def __new__(cls, chip: int, axis: int, sign: int) -> "ChipChannel":
+    def __new__(cls, chip: int, axis: int, sign: int) -> ChipChannel:
         return super().__new__(cls, (int(chip), int(axis), int(sign)))
 
     @property

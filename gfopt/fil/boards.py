@@ -44,7 +44,7 @@ class Board:
 
     def __init__(self, name: str, port: serial.Serial, device: str,
                  process: subprocess.Popen | None = None, cleanup=None,
-                 reader: "_OutputReader | None" = None) -> None:
+                 reader: _OutputReader | None = None) -> None:
         self.name = name
         self.reader = reader
         self._pending = bytearray()
@@ -122,7 +122,7 @@ class Board:
             if self.process.stdout is not None:
                 self.process.stdout.close()
 
-    def __enter__(self) -> "Board":
+    def __enter__(self) -> Board:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -47,7 +47,7 @@ class SweepReport:
 
 
 def _now() -> str:
-    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    return datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
 
 
 def _dask_outcomes(client, futures: list) -> Iterator[tuple[int, bool, Any]]:
