@@ -71,11 +71,20 @@ def test_fusion_error_is_within_its_sigma_on_simulated_truth(layout, sim, exact)
     assert est.estimator == "fusion" and est.use_gyros
     tr, sel = sim.truth, _fast(sim)
     assert sel.sum() > 300
-    for got, true, sigma in ((est.w, tr.w, est.w_sigma), (est.wdot, tr.wdot, est.wdot_sigma),
-                             (est.p, tr.p, est.p_sigma)):
+    for got, true, sigma in (
+        (est.w, tr.w, est.w_sigma),
+        (est.wdot, tr.wdot, est.wdot_sigma),
+        (est.p, tr.p, est.p_sigma),
+    ):
         z = _zrms(got[sel] - true[sel], sigma[sel])
         assert np.all(z > 0.75) and np.all(z < 1.35), z
-    nees = np.mean(np.einsum("ti,ti->t", (est.w - tr.w)[sel] / est.w_sigma[sel], (est.w - tr.w)[sel] / est.w_sigma[sel]))
+    nees = np.mean(
+        np.einsum(
+            "ti,ti->t",
+            (est.w - tr.w)[sel] / est.w_sigma[sel],
+            (est.w - tr.w)[sel] / est.w_sigma[sel],
+        )
+    )
     assert 2.0 < nees < 4.5  # chi2 with 3 dof: mean 3
 
 
@@ -90,15 +99,21 @@ def test_fusion_drops_clipped_gyros_and_keeps_the_rate(layout, sim, exact):
     assert np.sqrt(np.mean(err**2)) / np.sqrt(np.mean(rate**2)) < 0.005
     assert est.info["samples_with_clipped_gyro"] == int(clipped.sum())
     # ... and the reported sigma grows there: the clipped axes rest on the centripetal terms.
-    assert np.median(est.w_sigma[clipped].max(axis=1)) > 3 * np.median(est.w_sigma[~clipped].max(axis=1))
+    assert np.median(est.w_sigma[clipped].max(axis=1)) > 3 * np.median(
+        est.w_sigma[~clipped].max(axis=1)
+    )
 
 
 def test_gyro_free_filter_on_simulated_truth(layout, sim, exact):
-    est = estimate_recording(layout, sim.recording, calibration=exact, use_gyros=False, relative_noise=0.0)
+    est = estimate_recording(
+        layout, sim.recording, calibration=exact, use_gyros=False, relative_noise=0.0
+    )
     assert est.estimator == "filter" and not est.use_gyros
     tr, sel = sim.truth, _fast(sim)
     err = est.w[sel] - tr.w[sel]
-    rel = np.sqrt(np.mean(np.sum(err**2, axis=1))) / np.sqrt(np.mean(np.sum(tr.w[sel] ** 2, axis=1)))
+    rel = np.sqrt(np.mean(np.sum(err**2, axis=1))) / np.sqrt(
+        np.mean(np.sum(tr.w[sel] ** 2, axis=1))
+    )
     assert rel < 0.02, rel
     z = _zrms(err, est.w_sigma[sel])
     assert np.all(z > 0.5) and np.all(z < 2.0), z
@@ -122,7 +137,11 @@ def _packets(raw: bytes) -> list[int]:
     """Offsets of the packets with a good checksum (resynchronising on the header)."""
     out, i = [], 0
     while i + PACKET <= len(raw):
-        if raw[i] == 0xAA and raw[i + 3] == 100 and sum(raw[i : i + 104]) % 65536 == int.from_bytes(raw[i + 104 : i + 106], "big"):
+        if (
+            raw[i] == 0xAA
+            and raw[i + 3] == 100
+            and sum(raw[i : i + 104]) % 65536 == int.from_bytes(raw[i + 104 : i + 106], "big")
+        ):
             out.append(i)
             i += PACKET
         else:
@@ -201,7 +220,9 @@ def test_recording_of_another_layout_is_refused(layout, real_logs, tmp_path, cap
     assert err.count("\n") == 1 and "error" in err
     assert not (tmp_path / "x.csv").exists()
     rec = read_recording(real_logs[0], layout=layout)
-    other = Recording(t=rec.t, ids=tuple(f"z{i}" for i in rec.ids), kinds=rec.kinds, readings=rec.readings)
+    other = Recording(
+        t=rec.t, ids=tuple(f"z{i}" for i in rec.ids), kinds=rec.kinds, readings=rec.readings
+    )
     with pytest.raises(GfoptError, match="lacks 48 element"):
         estimate_recording(layout, other)
 
@@ -210,13 +231,20 @@ def test_failed_calibration_is_refused(layout, sim, exact, tmp_path, capsys):
     from gfopt.calibrate._selfcal import self_calibrate
 
     t = np.asarray(sim.recording.t)
-    poses = [(int(np.searchsorted(t, a)), int(np.searchsorted(t, b))) for a, b in sim.truth.pose_intervals]
+    poses = [
+        (int(np.searchsorted(t, a)), int(np.searchsorted(t, b)))
+        for a, b in sim.truth.pose_intervals
+    ]
     record = self_calibrate(layout, sim.recording, poses, dynamic=False, drift=False).to_dict()
     rec_path = tmp_path / "sim.csv"
     write_recording(sim.recording, rec_path)
     good, bad = tmp_path / "good.json", tmp_path / "bad.json"
     good.write_text(json.dumps(record))
-    bad.write_text(json.dumps({**record, "status": "failed", "failures": ["static chi2/dof = 9 outside [0.25, 4]"]}))
+    bad.write_text(
+        json.dumps(
+            {**record, "status": "failed", "failures": ["static chi2/dof = 9 outside [0.25, 4]"]}
+        )
+    )
     assert run(["estimate", "mimu4444-corners", str(rec_path), "--calibration", str(good),
                 "--no-gyro", "-o", str(tmp_path / "g.csv")]) == 0  # fmt: skip
     assert run(["estimate", "mimu4444-corners", str(rec_path), "--calibration", str(bad),
@@ -224,7 +252,9 @@ def test_failed_calibration_is_refused(layout, sim, exact, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "failed" in err and not (tmp_path / "b.csv").exists()
     with pytest.raises(GfoptError, match="marked failed"):
-        estimate_recording(layout, sim.recording, calibration=dataclasses.replace(exact, status="failed"))
+        estimate_recording(
+            layout, sim.recording, calibration=dataclasses.replace(exact, status="failed")
+        )
 
 
 @pytest.mark.parametrize(
@@ -236,6 +266,18 @@ def test_failed_calibration_is_refused(layout, sim, exact, tmp_path, capsys):
     ],
 )
 def test_bad_options_exit_2(real_logs, tmp_path, capsys, args, message):
-    assert run(["estimate", "mimu4444-corners", str(real_logs[0]), "-o", str(tmp_path / "x.csv"), *args]) == 2
+    assert (
+        run(
+            [
+                "estimate",
+                "mimu4444-corners",
+                str(real_logs[0]),
+                "-o",
+                str(tmp_path / "x.csv"),
+                *args,
+            ]
+        )
+        == 2
+    )
     assert message in capsys.readouterr().err
     assert not (tmp_path / "x.csv").exists()

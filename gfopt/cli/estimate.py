@@ -13,29 +13,43 @@ _ESTIMATORS = ("auto", "fusion", "filter")
 
 @app.command()
 def estimate(
-    layout: Annotated[str, typer.Argument(help="Catalogue name or layout file (.json/.csv), in metres.")],
-    recording: Annotated[str, typer.Argument(help="Recording (MIMU log, gfopt CSV or HDF5; .xz fine).")],
+    layout: Annotated[
+        str, typer.Argument(help="Catalogue name or layout file (.json/.csv), in metres.")
+    ],
+    recording: Annotated[
+        str, typer.Argument(help="Recording (MIMU log, gfopt CSV or HDF5; .xz fine).")
+    ],
     output: Annotated[Path, typer.Option("-o", "--output", help="Write the estimates here (CSV).")],
     calibration: Annotated[
-        Path | None, typer.Option("--calibration", help="CAL.json of this unit (one marked failed is refused).")
+        Path | None,
+        typer.Option("--calibration", help="CAL.json of this unit (one marked failed is refused)."),
     ] = None,
     no_gyro: Annotated[
         bool, typer.Option("--no-gyro", help="Use no gyro reading at all (the gyro-free filter).")
     ] = False,
     estimator: Annotated[
-        str, typer.Option("--estimator", help=f"One of: {', '.join(_ESTIMATORS)} (auto: fusion with gyros, else filter).")
+        str,
+        typer.Option(
+            "--estimator",
+            help=f"One of: {', '.join(_ESTIMATORS)} (auto: fusion with gyros, else filter).",
+        ),
     ] = "auto",
     fmt: Annotated[
         str | None, typer.Option("--format", help="Force the recording format (mimu, csv, hdf5).")
     ] = None,
     q_jerk: Annotated[
-        float | None, typer.Option("--q-jerk", help="Filter: angular-jerk PSD, rad^2/s^5 (docs/estimate.md).")
+        float | None,
+        typer.Option("--q-jerk", help="Filter: angular-jerk PSD, rad^2/s^5 (docs/estimate.md)."),
     ] = None,
     relative_noise: Annotated[
-        float | None, typer.Option("--relative-noise", help="Model-error floor, fraction of |f| (and |w|).")
+        float | None,
+        typer.Option("--relative-noise", help="Model-error floor, fraction of |f| (and |w|)."),
     ] = None,
     remove_drift: Annotated[
-        bool, typer.Option("--remove-drift", help="Remove the calibration's bias drift (same recording only).")
+        bool,
+        typer.Option(
+            "--remove-drift", help="Remove the calibration's bias drift (same recording only)."
+        ),
     ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
@@ -88,10 +102,17 @@ def estimate(
     if as_json:
         typer.echo(json.dumps(summary, indent=2))
         return
+    used = "gyros and accelerometers" if est.use_gyros else "accelerometers only"
+    calibrated = (
+        f"calibration {calibration}"
+        if cal is not None
+        else "uncalibrated: raw readings, nominal layout"
+    )
     lines = [
-        f"{nominal.name}: {summary['estimator']} on {rec.source} "
-        f"({'gyros and accelerometers' if est.use_gyros else 'accelerometers only'}): "
-        f"{summary['kept']} of {summary['samples']} samples -> {output}",
+        (
+            f"{nominal.name}: {summary['estimator']} on {rec.source} ({used}; {calibrated}): "
+            f"{summary['kept']} of {summary['samples']} samples -> {output}"
+        )
     ]
     if comparison and "rms_error_percent" in comparison:
         c = comparison
@@ -100,7 +121,10 @@ def estimate(
             f"against the gyro reference (|w| > {c['min_rate_dps']:.0f} deg/s, no gyro clipped, "
             f"{c['samples_compared']} samples): rms error {c['rms_error_dps']:.1f} deg/s = "
             f"{c['rms_error_percent']:.2f} % of {c['rms_reference_dps']:.0f} deg/s"
-            + (f"; while a gyro axis clips, beyond 0.9 x full scale with its sign in {100 * agree:.1f} %"
-               if agree is not None else "")
+            + (
+                f"; while a gyro axis clips, beyond 0.9 x full scale with its sign in {100 * agree:.1f} %"
+                if agree is not None
+                else ""
+            )
         )
     typer.echo("\n".join(lines))

@@ -55,7 +55,9 @@ class GyroReference:
         return {
             "samples": int(sel.sum()),
             "chip_spread_dps_rms": spread,
-            "chip_spread_percent": float(100 * spread * DEG / np.sqrt(np.mean(np.sum(ref**2, axis=1)))),
+            "chip_spread_percent": float(
+                100 * spread * DEG / np.sqrt(np.mean(np.sum(ref**2, axis=1)))
+            ),
             "chip_scale_vs_mean_percent": scale,
         }
 
@@ -82,11 +84,19 @@ def gyro_reference(layout: Layout, recording, *, intervals=None) -> GyroReferenc
         from gfopt.recording import find_static_intervals
 
         intervals = find_static_intervals(recording)
-    spans = [(int(getattr(iv, "start", iv[0] if isinstance(iv, tuple) else 0)),
-              int(getattr(iv, "stop", iv[1] if isinstance(iv, tuple) else 0))) for iv in intervals]
+    spans = [
+        (
+            int(getattr(iv, "start", iv[0] if isinstance(iv, tuple) else 0)),
+            int(getattr(iv, "stop", iv[1] if isinstance(iv, tuple) else 0)),
+        )
+        for iv in intervals
+    ]
     idx = np.concatenate([np.arange(a, b) for a, b in spans]) if spans else np.zeros(0, int)
     if not len(idx):
-        raise GfoptError("no static interval: the gyro biases cannot be found", where=f"recording {recording.source}")
+        raise GfoptError(
+            "no static interval: the gyro biases cannot be found",
+            where=f"recording {recording.source}",
+        )
     bias = y[idx].mean(axis=0)
     th = np.asarray(layout.directions)[gi]
     yc = y - bias
@@ -109,8 +119,9 @@ def gyro_reference(layout: Layout, recording, *, intervals=None) -> GyroReferenc
     )  # fmt: skip
 
 
-def compare_to_reference(estimates, reference: GyroReference, *, min_rate: float = 300 * DEG,
-                         clip_fraction: float = 0.9) -> dict:
+def compare_to_reference(
+    estimates, reference: GyroReference, *, min_rate: float = 300 * DEG, clip_fraction: float = 0.9
+) -> dict:
     """An estimate's error against the gyro reference (the issue's measures).
 
     Returns a dict: ``rms_error_percent`` = RMS |w_est - w_ref| / RMS |w_ref| x 100
@@ -129,7 +140,9 @@ def compare_to_reference(estimates, reference: GyroReference, *, min_rate: float
         out["rms_reference_dps"] = float(den / DEG)
         out["rms_error_dps"] = float(np.sqrt(np.mean(np.sum(err**2, axis=1))) / DEG)
         out["rms_error_percent"] = float(100 * out["rms_error_dps"] * DEG / den)
-        out["per_axis_percent"] = [float(100 * np.sqrt(np.mean(err[:, j] ** 2)) / den) for j in range(3)]
+        out["per_axis_percent"] = [
+            float(100 * np.sqrt(np.mean(err[:, j] ** 2)) / den) for j in range(3)
+        ]
         rel = np.linalg.norm(err, axis=1) / np.linalg.norm(wr[sel], axis=1)
         out["median_relative_error_percent"] = float(100 * np.median(rel))
     agree, counts = [], []
@@ -138,13 +151,16 @@ def compare_to_reference(estimates, reference: GyroReference, *, min_rate: float
         counts.append(int(c.sum()))
         if c.any():
             wj = estimates.w[c, j]
-            ok = (np.abs(wj) > clip_fraction * reference.full_scale) & (np.sign(wj) == reference.axis_sign[s][c, j])
+            ok = (np.abs(wj) > clip_fraction * reference.full_scale) & (
+                np.sign(wj) == reference.axis_sign[s][c, j]
+            )
             agree.append(float(ok.mean()))
         else:
             agree.append(None)
     out["clipped_samples_per_axis"] = counts
     out["clip_agreement"] = agree
     tot = sum(counts)
-    out["clip_agreement_all"] = (float(sum(a * n for a, n in zip(agree, counts) if a is not None) / tot)
-                                 if tot else None)
+    out["clip_agreement_all"] = (
+        float(sum(a * n for a, n in zip(agree, counts) if a is not None) / tot) if tot else None
+    )
     return out

@@ -30,11 +30,11 @@ from gfopt.errors import GfoptError
 from gfopt.layout import Layout
 
 __all__ = [
-    "at_rest",
     "DEFAULT_Q_JERK",
     "DEFAULT_RELATIVE_NOISE",
     "ESTIMATORS",
     "Estimates",
+    "at_rest",
     "estimate_recording",
     "robust_noise",
 ]
@@ -108,12 +108,20 @@ def robust_noise(x: np.ndarray, *, window: int = 32, quiet_fraction: float = 0.2
     blocks = d[: n * window].reshape(n, window, -1)
     scale = np.maximum(np.median(d, axis=0), 1e-12)
     activity = np.sum(np.median(blocks, axis=1) / scale, axis=1)
-    quiet = blocks[np.argsort(activity)[: max(1, int(np.ceil(quiet_fraction * n)))]].reshape(-1, x.shape[1])
+    quiet = blocks[np.argsort(activity)[: max(1, int(np.ceil(quiet_fraction * n)))]].reshape(
+        -1, x.shape[1]
+    )
     return np.maximum(np.sqrt(np.mean(quiet**2, axis=0) / 2.0), 1e-9)
 
 
-def at_rest(a: np.ndarray, noise: np.ndarray, clipped: np.ndarray | None = None, *,
-            window: int = REST_WINDOW, threshold: float = REST_THRESHOLD) -> np.ndarray:
+def at_rest(
+    a: np.ndarray,
+    noise: np.ndarray,
+    clipped: np.ndarray | None = None,
+    *,
+    window: int = REST_WINDOW,
+    threshold: float = REST_THRESHOLD,
+) -> np.ndarray:
     """``(T,)`` bool: the accelerometers show the board at rest around each sample.
 
     At rest when, over the `window` samples centred on it, every accelerometer
@@ -134,8 +142,12 @@ def at_rest(a: np.ndarray, noise: np.ndarray, clipped: np.ndarray | None = None,
     var = np.maximum((c2[window:] - c2[:-window]) / window - m * m, 0.0)
     still = np.all(var < (threshold * noise) ** 2, axis=1)
     if clipped is not None and np.any(clipped):
-        still &= ~np.any(sliding_window_view(np.pad(clipped, ((half, window - 1 - half), (0, 0))), window, axis=0)
-                         .any(axis=2), axis=1)
+        still &= ~np.any(
+            sliding_window_view(
+                np.pad(clipped, ((half, window - 1 - half), (0, 0))), window, axis=0
+            ).any(axis=2),
+            axis=1,
+        )
     return still
 
 
@@ -148,15 +160,21 @@ def _columns(layout: Layout, recording) -> np.ndarray:
     if missing or extra:
         parts = []
         if missing:
-            parts.append(f"lacks {len(missing)} element(s) of layout {layout.name} ({', '.join(missing[:4])})")
+            parts.append(
+                f"lacks {len(missing)} element(s) of layout {layout.name} ({', '.join(missing[:4])})"
+            )
         if extra:
-            parts.append(f"has {len(extra)} element(s) the layout does not ({', '.join(extra[:4])})")
+            parts.append(
+                f"has {len(extra)} element(s) the layout does not ({', '.join(extra[:4])})"
+            )
         raise GfoptError("; ".join(parts), where=where)
     cols = np.array([rec_ids.index(i) for i in layout.ids])
     for i, c in zip(layout.ids, cols):
         kind = layout.kinds[layout.index(i)]
         if recording.kinds[c] != kind:
-            raise GfoptError(f"element {i} is a {recording.kinds[c]} here, a {kind} in the layout", where=where)
+            raise GfoptError(
+                f"element {i} is a {recording.kinds[c]} here, a {kind} in the layout", where=where
+            )
     return cols
 
 
@@ -211,16 +229,23 @@ def estimate_recording(
     from gfopt.estimate._normal import recover_p, reduced_normal
 
     if estimator not in ESTIMATORS:
-        raise GfoptError(f"unknown estimator {estimator!r} (expected one of {', '.join(ESTIMATORS)})",
-                         where="estimator")
+        raise GfoptError(
+            f"unknown estimator {estimator!r} (expected one of {', '.join(ESTIMATORS)})",
+            where="estimator",
+        )
     if layout.length_unit != "m":
-        raise GfoptError(f"layout is in {layout.length_unit!r} units; give it in metres", where=f"layout {layout.name}")
+        raise GfoptError(
+            f"layout is in {layout.length_unit!r} units; give it in metres",
+            where=f"layout {layout.name}",
+        )
     if not (q_jerk > 0 and np.isfinite(q_jerk)):
         raise GfoptError(f"process noise must be a positive number, got {q_jerk}", where="q_jerk")
     if not (tau_w > 0 and tau_wdot > 0):
         raise GfoptError(f"time constants must be > 0, got {tau_w}, {tau_wdot}", where="tau")
     if not (relative_noise >= 0 and np.isfinite(relative_noise)):
-        raise GfoptError(f"relative noise must be >= 0, got {relative_noise}", where="relative_noise")
+        raise GfoptError(
+            f"relative noise must be >= 0, got {relative_noise}", where="relative_noise"
+        )
     cols = _columns(layout, recording)
     ai = np.asarray(layout.accelerometer_indices)
     gi = np.asarray(layout.gyro_indices) if (use_gyros and layout.has_gyros) else np.zeros(0, int)
@@ -228,11 +253,15 @@ def estimate_recording(
         estimator = "fusion" if len(gi) else "filter"
     if estimator == "fusion" and not len(gi):
         why = "--no-gyro was asked" if layout.has_gyros else f"layout {layout.name} has no gyros"
-        raise GfoptError(f"the fusion estimator needs gyros ({why}); use the filter", where="estimator fusion")
+        raise GfoptError(
+            f"the fusion estimator needs gyros ({why}); use the filter", where="estimator fusion"
+        )
     t = np.asarray(recording.t, dtype=np.float64)
     T = len(t)
     if T < 2:
-        raise GfoptError("a recording of one sample cannot be estimated", where=f"recording {recording.source}")
+        raise GfoptError(
+            "a recording of one sample cannot be estimated", where=f"recording {recording.source}"
+        )
     # Only the columns that are used are read: without gyros, not one gyro value is touched.
     used = np.concatenate([ai, gi])
     raw = np.zeros((T, layout.n_sensors))
@@ -244,11 +273,18 @@ def estimate_recording(
         calibration.check_usable()
         built, corrected = calibration.apply(layout, raw, t if remove_drift else None)
         positions, directions = np.asarray(built.positions), np.asarray(built.directions)
-        info["calibration"] = {"layout": calibration.layout_name, "status": calibration.status,
-                               "drift_removed": bool(remove_drift)}
+        info["calibration"] = {
+            "layout": calibration.layout_name,
+            "status": calibration.status,
+            "drift_removed": bool(remove_drift),
+        }
         noise = _calibration_noise(calibration, layout.n_sensors)
     else:
-        corrected, positions, directions = raw, np.asarray(layout.positions), np.asarray(layout.directions)
+        corrected, positions, directions = (
+            raw,
+            np.asarray(layout.positions),
+            np.asarray(layout.directions),
+        )
         noise = None
     if noise is None:
         noise = np.zeros(layout.n_sensors)
@@ -269,7 +305,7 @@ def estimate_recording(
         y, cg = corrected[:, gi], clipped[:, gi]
         wmag = np.linalg.norm(np.linalg.lstsq(directions[gi], y.T, rcond=None)[0].T, axis=1)
         wgt = np.where(cg, 0.0, 1.0 / (noise[gi] ** 2 + (relative_noise * wmag[:, None]) ** 2))
-        x, cov, cost = fuse(normal, directions[gi], y, wgt)
+        x, cov, _ = fuse(normal, directions[gi], y, wgt)
         info["gyro_readings_clipped"] = int(cg.sum())
         info["samples_with_clipped_gyro"] = int(cg.any(axis=1).sum())
     else:

@@ -73,11 +73,12 @@ def _v_and_D(x):
 def _transition(dt, q_jerk, tau_w, tau_wdot):
     eye = jnp.eye(3, dtype=dt.dtype)
     F = jnp.block(
-        [[jnp.exp(-dt / tau_w) * eye, dt * eye], [jnp.zeros_like(eye), jnp.exp(-dt / tau_wdot) * eye]]
+        [
+            [jnp.exp(-dt / tau_w) * eye, dt * eye],
+            [jnp.zeros_like(eye), jnp.exp(-dt / tau_wdot) * eye],
+        ]
     )
-    Q = q_jerk * jnp.block(
-        [[dt**3 / 3 * eye, dt**2 / 2 * eye], [dt**2 / 2 * eye, dt * eye]]
-    )
+    Q = q_jerk * jnp.block([[dt**3 / 3 * eye, dt**2 / 2 * eye], [dt**2 / 2 * eye, dt * eye]])
     return F, Q
 
 

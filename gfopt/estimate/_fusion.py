@@ -60,7 +60,9 @@ def v_and_D(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return v, D
 
 
-def fuse(normal: ReducedNormal, gyro_directions, gyro_readings, gyro_weights, *, iterations: int = 8):
+def fuse(
+    normal: ReducedNormal, gyro_directions, gyro_readings, gyro_weights, *, iterations: int = 8
+):
     """Per-sample ML estimate of ``x = [w; wdot]`` and its covariance.
 
     Args:

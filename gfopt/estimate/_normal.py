@@ -24,7 +24,7 @@ import numpy as np
 
 from gfopt.geometry import centripetal_matrix, regression_matrix
 
-__all__ = ["ReducedNormal", "reduced_normal", "recover_p"]
+__all__ = ["ReducedNormal", "recover_p", "reduced_normal"]
 
 _P = slice(3, 6)
 _V = np.r_[0:3, 6:12]
@@ -59,7 +59,8 @@ def reduced_normal(positions, directions, readings, weights) -> ReducedNormal:
         weights: ``(T, Na)`` ``1 / sigma^2`` per reading, 0 where it is not used.
     """
     X = np.concatenate(
-        [regression_matrix(positions, directions), centripetal_matrix(positions, directions)], axis=1
+        [regression_matrix(positions, directions), centripetal_matrix(positions, directions)],
+        axis=1,
     )  # (Na, 12): [wdot | p | q]
 
     wts = np.asarray(weights, dtype=np.float64)
@@ -85,4 +86,6 @@ def reduced_normal(positions, directions, readings, weights) -> ReducedNormal:
 
 def recover_p(normal: ReducedNormal, v) -> np.ndarray:
     """``p`` ``(T, 3)`` that minimises the misfit at ``v = [wdot; q]`` ``(T, 9)``."""
-    return np.einsum("tij,tj->ti", normal.gpp_inv, normal.bp - np.einsum("tij,tj->ti", normal.gpv, v))
+    return np.einsum(
+        "tij,tj->ti", normal.gpp_inv, normal.bp - np.einsum("tij,tj->ti", normal.gpv, v)
+    )

@@ -29,7 +29,9 @@ def write_estimates(estimates, path) -> None:
             fh.write(f"{int(k)}," + ",".join(f"{v:.17g}" for v in row) + "\n")
 
 
-def estimate_summary(estimates, comparison: dict | None = None, reference_quality: dict | None = None) -> dict:
+def estimate_summary(
+    estimates, comparison: dict | None = None, reference_quality: dict | None = None
+) -> dict:
     """What ``gfopt estimate --json`` prints: counts, the estimator, and the comparison if any."""
     info = dict(estimates.info)
     out = {
@@ -39,7 +41,9 @@ def estimate_summary(estimates, comparison: dict | None = None, reference_qualit
         "kept": estimates.n_kept,
         "duration_s": float(estimates.t[-1] - estimates.t[0]) if estimates.n_kept else 0.0,
         "rms_w_dps": float(np.degrees(np.sqrt(np.mean(np.sum(estimates.w**2, axis=1))))),
-        "median_sigma_w_dps": float(np.degrees(np.median(np.linalg.norm(estimates.w_sigma, axis=1)))),
+        "median_sigma_w_dps": float(
+            np.degrees(np.median(np.linalg.norm(estimates.w_sigma, axis=1)))
+        ),
     }
     info.pop("noise_std", None)
     out.update(info)
