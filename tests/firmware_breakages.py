@@ -88,7 +88,7 @@ BREAKAGES = {
         "a stuck bus holds the main loop 4 ms per wait"),
     "harness-no-progress-deadline": (
         "gfopt/fil/harness.py",
-        "        if now - self.base_progress > self.dead_timeout_s:",
+        "        if now - self.base_progress > self.progress_timeout_s:",
         "        if False:",
         f"{FAIL_TESTS}::test_a_board_that_answers_but_never_delivers_fails_in_bounded_time",
         "a wrong SACK makes the harness probe forever"),
