@@ -46,7 +46,7 @@ def _yes(flag: bool) -> str:
     return "yes" if flag else "no"
 
 
-def _span(values, digits: int = 3) -> str:
+def _span(values, digits: int = 4) -> str:
     """``a .. b`` of an array (one value when all are equal)."""
     import numpy as np
 
