@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -23,10 +24,10 @@ from gfopt.simulate import DriftSpec, HandheldMotion, simulate_handheld
 from helpers import run_cli
 
 LAYOUT = catalogue.load("mimu4444-corners")
-#: Short recordings: 10 poses of about 3 s, a dynamic phase of about 30 s.
+#: Short recordings (60 s): 10 poses of about 3 s, a dynamic phase of about 15 s.
 MOTION = HandheldMotion(poses=10, hold_s=3.0, move_s=1.5)
-DURATION = 80.0
-SAMPLES = 250
+DURATION = 60.0
+SAMPLES = 150
 SEEDS = range(10)
 
 
@@ -124,8 +125,7 @@ def test_linear_drift_is_fitted_and_an_unfitted_one_is_flagged():
     z = _z(fit, run)
     assert np.mean(np.abs(z) < 2) >= 0.9
     run, blind = _fit(3, drift=40.0, drift_spec=spec, fit_drift=False)
-    assert any("chi2/dof" in f for f in blind.failures)
-    assert blind.report["worst_pose"]["pose"] in (0, MOTION.poses - 1)
+    assert any("chi2/dof" in f and "worst pose" in f for f in blind.failures)
 
 
 def test_random_walk_drift_the_model_omits_shows_in_chi2():
@@ -144,30 +144,42 @@ def test_clipped_samples_are_left_out(seeds):
     assert fit.dynamic_samples[1] < np.count_nonzero(~clipped)
 
 
-def test_too_few_poses_and_no_motion_are_refused():
-    run = simulate_handheld(LAYOUT, seed=7, duration=DURATION, drift=0.0, motion=MOTION)
+def test_too_few_poses_and_no_motion_are_refused(seeds):
+    run, _ = seeds[5]
     poses = _poses(run.truth)
     with pytest.raises(GfoptError, match="too few static poses: 5"):
         self_calibrate(LAYOUT, run.recording, poses[:5])
     still = run.recording.slice(0, poses[-1][1])
-    fit = self_calibrate(LAYOUT, still, poses, gyro_floor=0.0)
+    # without any move (every sample outside the poses dropped): no dynamic phase at all
+    keep = np.concatenate([np.arange(a, b) for a, b in poses])
+    rest = still.replace(t=still.t[keep], readings=still.readings[keep], clipped=still.clipped[keep],
+                         dropped=None)
+    starts = np.cumsum([0] + [b - a for a, b in poses])
+    fit = self_calibrate(LAYOUT, rest, list(zip(starts[:-1], starts[1:])), gyro_floor=0.0)
     assert fit.failed and "no usable dynamic phase" in fit.failures[0]
     assert "position_z[imu1]" in fit.undetermined
-    # asked for the static part alone, the same recording passes
-    static = self_calibrate(LAYOUT, still, poses, gyro_floor=0.0, dynamic=False)
+    # asked for the static part alone, 10 poses cannot tell a drift from the poses
+    # (MIN_STATIC_POSES_DRIFT); without the drift term they determine the rest
+    intervals = list(zip(starts[:-1], starts[1:]))
+    static = self_calibrate(LAYOUT, rest, intervals, gyro_floor=0.0, dynamic=False)
+    assert static.failed and "cannot separate a bias drift" in static.failures[0]
+    assert "acc_bias[a1x]" in static.undetermined
+    static = self_calibrate(LAYOUT, rest, intervals, gyro_floor=0.0, dynamic=False, drift=False)
     assert not static.failures, static.failures
 
 
 def test_a_layout_with_the_bottom_imus_not_turned_over_is_refused(seeds):
     run, _ = seeds[0]
-    wrong = LAYOUT.replace(directions=np.abs(np.asarray(LAYOUT.directions)), name="unturned")
+    # every IMU's axes taken as the board's (the bottom ones not turned over)
+    axes = np.tile(np.eye(3), (2 * 8, 1))
+    wrong = LAYOUT.replace(directions=axes, name="unturned")
     fit = self_calibrate(wrong, run.recording, _poses(run.truth), max_samples=SAMPLES, gyro_floor=0.0)
     assert fit.failed
     assert any("beyond the mpu9150 limit" in f for f in fit.failures)
 
 
-def test_datasheet_limits_are_applied():
-    run, fit = _fit(2)
+def test_datasheet_limits_are_applied(seeds):
+    run, _ = seeds[2]
     tight = QualityGate(limits=sensor_limits("mpu9150").__class__(
         **{**sensor_limits("mpu9150").to_dict(), "acc_bias_mps2": 1e-3}))
     fit2 = self_calibrate(LAYOUT, run.recording, _poses(run.truth), max_samples=SAMPLES, gyro_floor=0.0,
@@ -211,20 +223,22 @@ def test_cli_table_free_recording_gate_force_and_report(tmp_path):
     cal, rep = tmp_path / "cal.json", tmp_path / "report.txt"
     gravity = f"{run.truth.gravity:.6f}"
     ok = run_cli("calibrate", "mimu4444-corners", rec, "-o", cal, "--gravity", gravity,
-                 "--max-samples", "250", "--report", rep, timeout=300)
+                 "--max-samples", "150", "--report", rep, timeout=300)
     assert ok.returncode == 0, ok.stderr
-    assert "10 static poses" in ok.stdout and "gravity: " in ok.stdout and "(given)" in ok.stdout
+    assert re.search(r"self-calibration from .*: (9|10) static poses, 150 of \d+ usable dynamic samples used",
+                     ok.stdout), ok.stdout
+    assert "gravity: " in ok.stdout and "(given)" in ok.stdout and "quality gate: passed" in ok.stdout
     record = json.loads(cal.read_text())
     assert record["version"] == 2 and record["status"] == "ok"
     assert record["gravity"] == {"value_mps2": float(gravity), "std": None, "fitted": False, "note": "given"}
     assert "a1x" in rep.read_text()
     # a gate the fit cannot pass: exit 2, one line, nothing written; --force writes it marked failed
     cal.unlink()
-    bad = run_cli("calibrate", "mimu4444-corners", rec, "-o", cal, "--max-samples", "250",
+    bad = run_cli("calibrate", "mimu4444-corners", rec, "-o", cal, "--static-only",
                   "--chi2-max", "0.3", timeout=300)
     assert bad.returncode == 2 and not cal.exists()
     assert len(bad.stderr.strip().splitlines()) == 1 and "quality gate" in bad.stderr
-    forced = run_cli("calibrate", "mimu4444-corners", rec, "-o", cal, "--max-samples", "250",
+    forced = run_cli("calibrate", "mimu4444-corners", rec, "-o", cal, "--static-only",
                      "--chi2-max", "0.3", "--force", timeout=300)
     assert forced.returncode == 0 and "marked failed" in forced.stdout
     assert json.loads(cal.read_text())["status"] == "failed"

@@ -77,9 +77,15 @@ from gfopt.layout import Layout
 __all__ = ["GAUGE_SELF", "MIN_STATIC_POSES", "QualityGate", "SelfCalibrationFit", "self_calibrate",
            "self_calibration_truth"]
 
-#: Static poses needed at the least: each accelerometer has 4 unknowns (5
-#: with drift) that the poses fix, and the poses must span the sphere.
+#: Static poses needed at the least.  To first order the static model keeps
+#: the readings when the poses' unit vectors move as ``u_k -> u_k + M u_k + c``
+#: (``M`` symmetric, 6; ``c``, 3: absorbed by the gains and biases) as long as
+#: every ``u_k`` stays unit: ``u_k . (M u_k + c) = 0``, one condition per pose.
+#: Nine poses in general position leave none of these 9 directions free.  A
+#: linear drift adds ``w tau_k`` (3 more): with the static phase alone it takes
+#: :data:`MIN_STATIC_POSES_DRIFT` poses (the dynamic phase also fixes them).
 MIN_STATIC_POSES = 9
+MIN_STATIC_POSES_DRIFT = 12
 #: Dynamic samples needed at the least for positions and gyro gains.
 MIN_DYNAMIC_SAMPLES = 200
 #: Earth rate (rad/s): the error floor of a static gyro mean.
@@ -140,7 +146,7 @@ class _Static:
 
 def _static_means(t, x, clipped, intervals, trim_s, block_s) -> _Static:
     T, N = x.shape
-    means, tmid, counts, bounds, blocks = [], [], [], [], []
+    means, tmid, counts, bounds = [], [], [], []
     spread, dof = np.zeros(N), 0
     bsum, bdof = np.zeros(N), 0
     for a, b in intervals:
@@ -674,6 +680,10 @@ def self_calibrate(
     if not use_dynamic:
         pick = pick[:0]
 
+    if drift and not use_dynamic and K < MIN_STATIC_POSES_DRIFT:
+        failures.append(
+            f"{K} static poses cannot separate a bias drift from the poses without a dynamic "
+            f"phase (at least {MIN_STATIC_POSES_DRIFT} needed): record more poses or fit no drift")
     fit_gravity = gravity is None
     params = _Params(na, ng, nc if use_dynamic else 0, K, fit_gravity, drift)
     P = params.size
@@ -761,7 +771,6 @@ def _restrict(Z: np.ndarray, fixed: np.ndarray) -> np.ndarray:
 def _dynamic_data(params, pick, t, x, ai, gi, chip_index, theta0_a, theta0_g, r0_c, st, t_ref, scale, drift,
                   with_dr):
     na, ng = len(ai), len(gi)
-    nc = len(r0_c)
     i_qa = np.zeros((na, 8), np.int64)
     base_a = np.zeros((na, 8))
     for k in range(na):
@@ -832,7 +841,6 @@ def _finish(layout, params, theta, Z, D, fns, Zg, use_dynamic, converged, steps,
     cov_th = inflate * Zg @ cov_y @ Zg.T
     leak_th = Zg @ null if null.shape[1] else np.zeros((params.size, 0))
 
-    th = np.concatenate([theta, [0.0]])
     # reported parameters: linear functions of theta (value, gradient row)
     names, values, rows = [], [], []
 
@@ -951,6 +959,19 @@ def _finish(layout, params, theta, Z, D, fns, Zg, use_dynamic, converged, steps,
             n, v = max(bad, key=lambda nv: abs(nv[1]))
             failures.append(f"{n} = {v:.4g} {unit} beyond the {lim.name} limit {limit:.4g} {unit}"
                             + (f" ({len(bad)} parameters)" if len(bad) > 1 else ""))
+    if use_dynamic:
+        # poorly determined: the recording's motion fixes a position to worse than a
+        # tenth of the array's size, or a gyro scale factor to worse than its datasheet limit
+        size = float(np.sqrt(np.mean(np.sum((r0_c - r0_c.mean(0)) ** 2, axis=1))))
+        weak = [(n, sd) for n, sd in zip(names, std) if math.isfinite(sd) and (
+            (n.startswith("position_") and sd > 0.1 * size)
+            or (n.startswith("gyro_scale[") and sd > lim.gyro_scale))]
+        if weak:
+            n, sd = max(weak, key=lambda v: v[1])
+            failures.append(
+                f"the dynamic phase hardly determines {len(weak)} parameters (e.g. {n}, sigma "
+                f"{sd:.3g}): turn the board faster (positions need 0.1 x the array's size, gyro "
+                f"scales the {lim.name} tolerance), or use --static-only")
     real_undet = [n for n in undetermined if not (not use_dynamic and (n.startswith("position") or
                                                                         n.startswith("gyro_gain")))]
     if real_undet:

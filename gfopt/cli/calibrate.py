@@ -83,7 +83,9 @@ def format_selfcal(fit, recording_name: str) -> str:
         f"{f['acceptance_reduced_chi2'][0]:g}..{f['acceptance_reduced_chi2'][1]:g}); dynamic noise "
         f"{f['dynamic_noise_scale']['accelerometer']:.1f} x static (accelerometers), "
         f"{f['dynamic_noise_scale']['gyro']:.1f} x (gyros)",
-        "gravity: " + (f"{g['value_mps2']:.5f} ± {g['std']:.2g} m/s^2 (fitted; {g['note']})" if g["fitted"]
+        "gravity: " + (f"{g['value_mps2']:.5f} ± "
+                       + ("undetermined" if g["std"] is None else f"{g['std']:.2g}")
+                       + f" m/s^2 (fitted; {g['note']})" if g["fitted"]
                        else f"{g['value_mps2']:.5f} m/s^2 (given)"),
         f"{'element':<7} {'bias':>26} {'scale factor (ppm)':>24} {'misalignment (mrad)':>24} "
         f"{'drift (per 100 s)':>24}",
