@@ -62,7 +62,7 @@ class _FakeBoard:
 
     def read(self, timeout: float) -> bytes:
         if not self.out:
-            time.sleep(min(timeout, 0.01))
+            time.sleep(min(max(timeout, 0.0), 0.01))
             return b""
         data, self.out = bytes(self.out), bytearray()
         return data
