@@ -87,7 +87,9 @@ def test_same_seeds_same_recording_and_the_unit_follows_its_seed(run):
     # Same unit seed, another recording: the same unit (biases, gains, positions, lab gravity),
     # turned on afresh (the turn-on offsets differ, by the stated amounts).
     unit_bias = run.truth.bias0 - run.truth.turn_on_offset
-    np.testing.assert_allclose(other.truth.bias0 - other.truth.turn_on_offset, unit_bias, atol=1e-15)
+    np.testing.assert_allclose(
+        other.truth.bias0 - other.truth.turn_on_offset, unit_bias, atol=1e-15
+    )
     spec = DriftSpec()
     gyro = np.array([k == "gyro" for k in run.truth.kinds])
     change = other.truth.bias0 - run.truth.bias0
@@ -336,3 +338,20 @@ def test_the_table_scenarios_can_use_the_mimu4444_accelerometers():
     with pytest.raises(GfoptError, match="unknown sensor") as err:
         SensorModel.from_options(sensor="bmi160")
     assert err.value.where == "sensor"
+
+
+def test_dropped_samples_are_missing_rows_counted_at_the_next(tmp_path):
+    from gfopt.recording import read_recording, write_recording
+
+    run = _run(drop_fraction=0.05, **EXACT)
+    rec, kept, T = run.recording, run.kept, len(run.truth.t)
+    assert kept[0] == 0 and kept[-1] == T - 1 and 0.03 < 1 - len(kept) / T < 0.07
+    np.testing.assert_array_equal(rec.t, run.truth.t[kept])
+    np.testing.assert_array_equal(rec.readings, run.exact[kept])
+    np.testing.assert_array_equal(rec.dropped[1:], np.diff(kept) - 1)
+    assert rec.dropped[0] == 0 and rec.dropped.sum() == T - len(kept)
+    assert _run().kept.tolist() == list(range(len(_run().truth.t)))  # none by default
+    write_recording(rec, tmp_path / "rec.h5")
+    np.testing.assert_array_equal(
+        read_recording(tmp_path / "rec.h5", layout=BOARD).dropped, rec.dropped
+    )

@@ -35,6 +35,12 @@ def turn_on_estimator(run, *, estimator: str = "augmented") -> np.ndarray:
     from gfopt.simulate._estimate import estimate
 
     truth = run.truth
+    if np.any(run.recording.dropped):
+        raise GfoptError(
+            "needs every sample (its estimators assume a uniform rate); "
+            "use recording_estimator for recordings with dropped samples",
+            where="turn_on_estimator",
+        )
     acc = [i for i, k in enumerate(truth.kinds) if k == "accelerometer"]
     if len(acc) < 6:
         raise GfoptError(
@@ -119,7 +125,7 @@ def drift_sweep(
     Args:
         layout: in metres, with at least 6 accelerometers (gyros optional).
         levels: drift levels (0: constant biases; 1: the default realistic level).
-        estimator_fn: ``fn(run) -> (T, 3)`` rate estimate (rad/s) or an
+        estimator_fn: ``fn(run) -> (R, 3)`` rate estimate (rad/s), a row per recording row, or an
             object with ``.w``; default :func:`turn_on_estimator`.
             :func:`recording_estimator` runs :mod:`gfopt.estimate` instead.
         seeds: recording seeds; each seed's recordings share motion, unit and noise.
@@ -147,15 +153,17 @@ def drift_sweep(
             w_est = fn(run)
             w_est = np.asarray(getattr(w_est, "w", w_est), dtype=np.float64)
             truth = run.truth
-            if w_est.shape != truth.w.shape:
+            kept = np.arange(len(truth.t)) if run.kept is None else run.kept
+            w_true, t = truth.w[kept], truth.t[kept]
+            if w_est.shape != w_true.shape:
                 raise GfoptError(
-                    f"the estimator returned shape {w_est.shape}, expected {truth.w.shape}",
+                    f"the estimator returned shape {w_est.shape}, expected {w_true.shape}",
                     where="estimator_fn",
                 )
-            dyn = truth.t >= truth.dynamic_interval[0]
-            err = np.linalg.norm(w_est - truth.w, axis=1)
+            dyn = t >= truth.dynamic_interval[0]
+            err = np.linalg.norm(w_est - w_true, axis=1)
             rms_err = float(np.sqrt(np.mean(err[dyn] ** 2)))
-            rms_w = float(np.sqrt(np.mean(np.sum(truth.w[dyn] ** 2, axis=1))))
+            rms_w = float(np.sqrt(np.mean(np.sum(w_true[dyn] ** 2, axis=1))))
             acc = np.array([k == "accelerometer" for k in truth.kinds])
             change = np.abs(truth.bias_knots - truth.bias0)[:, acc]
             rows.append(

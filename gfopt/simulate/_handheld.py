@@ -606,6 +606,9 @@ class HandheldRun:
             quantisation (``truth.model()``).
         counts: ``(T, N)`` int32 counts, or ``None`` when some kind is not quantised.
         layout: the nominal layout.
+        kept: ``(R,)`` the truth's sample index of each recording row (all of
+            them unless packets were dropped: ``recording.readings[j]`` is
+            sample ``kept[j]`` of `truth` and `exact`).
     """
 
     recording: Any
@@ -613,6 +616,7 @@ class HandheldRun:
     exact: np.ndarray
     counts: np.ndarray | None
     layout: Layout
+    kept: np.ndarray | None = None
 
     def exact_calibration(self, *, drift: bool = False):
         """The unit's true turn-on state as a :class:`gfopt.calibrate.Calibration` (the oracle).
@@ -677,6 +681,7 @@ def simulate_handheld(
     drift_spec: DriftSpec | None = None,
     accelerometer: AccelerometerModel | None = None,
     gyro: GyroModel | None = None,
+    drop_fraction: float = 0.0,
 ) -> HandheldRun:
     """A handheld recording of `layout` (in metres; gyros optional) and the truth behind it.
 
@@ -690,6 +695,10 @@ def simulate_handheld(
         motion, unit_spec, drift_spec: see those classes (defaults as documented there).
         accelerometer, gyro: output stages (default the MIMU4444's: +/-16 g at
             2048 LSB/g, +/-2000 deg/s at 16.4 LSB/(deg/s), 16-bit).
+        drop_fraction: probability that the board fails to deliver a sample
+            (first and last always arrive; drawn from ``[seed, 5]``): the
+            recording lacks those rows and counts them in ``dropped`` at the
+            next row that arrived, as a reader of a real log does (`kept`).
 
     Returns:
         :class:`HandheldRun`.  ``run.recording`` differs from any model fitted
@@ -710,6 +719,9 @@ def simulate_handheld(
     _check_seeds(seed, unit_seed)
     unit_seed = seed if unit_seed is None else int(unit_seed)
     drift = check_nonnegative(drift, "drift")
+    drop_fraction = check_nonnegative(drop_fraction, "drop_fraction")
+    if drop_fraction >= 1:
+        raise GfoptError(f"must be below 1, got {drop_fraction}", where="drop_fraction")
     motion = HandheldMotion() if motion is None else motion
     motion.check()
     unit_spec = UnitSpec() if unit_spec is None else unit_spec
@@ -801,12 +813,18 @@ def simulate_handheld(
                 values[:, mask], lsb[mask], rails[mask], saturate[mask], bool(quantise[mask][0])
             )
             readings[:, mask], clipped[:, mask] = r, c
+    arrived = np.ones(len(t), dtype=bool)
+    if drop_fraction > 0:
+        arrived[1:-1] = np.random.default_rng([int(seed), 5]).random(len(t) - 2) >= drop_fraction
+    kept = np.flatnonzero(arrived)
+    dropped = np.diff(np.concatenate([[-1], kept])) - 1
     recording = Recording(
-        t=t,
+        t=t[kept],
         ids=tuple(layout.ids),
         kinds=kinds,
-        readings=readings,
-        clipped=clipped,
+        readings=readings[kept],
+        clipped=clipped[kept],
+        dropped=dropped,
         full_scale=full_scale,
         source="simulation",
         format="simulation",
@@ -818,9 +836,12 @@ def simulate_handheld(
             "drift": drift,
             "gravity": unit.gravity,
             "rate_hz": float(rate_hz),
+            "dropped_samples": int(dropped.sum()),
         },
     )
-    return HandheldRun(recording=recording, truth=truth, exact=exact, counts=counts, layout=layout)
+    return HandheldRun(
+        recording=recording, truth=truth, exact=exact, counts=counts, layout=layout, kept=kept
+    )
 
 
 def handheld_summary(run: HandheldRun) -> dict:
@@ -836,7 +857,8 @@ def handheld_summary(run: HandheldRun) -> dict:
         "unit_seed": truth.unit_seed,
         "duration_s": float(truth.t[-1] - truth.t[0]),
         "rate_hz": float(truth.spec["rate_hz"]),
-        "samples": len(truth.t),
+        "samples": len(rec.t),
+        "dropped_samples": int(rec.dropped.sum()),
         "elements": len(truth.ids),
         "gyros": int(gyro.sum()),
         "poses": len(truth.pose_intervals),
