@@ -113,7 +113,7 @@ def gyro_reference(layout: Layout, recording, *, intervals=None) -> GyroReferenc
     signed = np.where(clip, np.sign(y), 0.0) @ np.where(axis, np.sign(th), 0.0)
     fs = np.asarray(recording.full_scale)[cols[gi]]
     return GyroReference(
-        w=w, clipped=clip.any(axis=1), axis_clipped=axis_clipped, axis_sign=np.sign(signed),
+        w=w, clipped=np.asarray(clip.any(axis=1)), axis_clipped=axis_clipped, axis_sign=np.sign(signed),
         bias=bias, chip_w=np.array(chip_w) if chip_w else np.zeros((0, len(w), 3)),
         full_scale=float(np.min(fs)) if np.all(np.isfinite(fs)) else float("inf"),
     )  # fmt: skip
@@ -145,7 +145,8 @@ def compare_to_reference(
         ]
         rel = np.linalg.norm(err, axis=1) / np.linalg.norm(wr[sel], axis=1)
         out["median_relative_error_percent"] = float(100 * np.median(rel))
-    agree, counts = [], []
+    agree: list[float | None] = []
+    counts: list[int] = []
     for j in range(3):
         c = reference.axis_clipped[s, j]
         counts.append(int(c.sum()))
