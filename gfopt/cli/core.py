@@ -253,7 +253,8 @@ def export(
 @app.command()
 def plot(
     layout: LayoutArg,
-    output: Annotated[Path, typer.Option("--output", "-o", help="Figure file (.png, .pdf, .svg).")],
+    output: Annotated[Path, typer.Option(
+        "--output", "-o", help="Figure file (.png, .pdf, .svg), or .html for an interactive 3-D view.")],
 ) -> None:
     """Draw the cube with each sensor's position and direction arrow, labelled with its id."""
     from gfopt.catalogue import resolve
@@ -261,5 +262,10 @@ def plot(
 
     lay = resolve(layout)
     check_writable(output)
-    plot_layout(lay, output)
+    if output.suffix.lower() in (".html", ".htm"):
+        from gfopt.export.plot3d import write_html
+
+        write_html(lay, output)
+    else:
+        plot_layout(lay, output)
     typer.echo(f"wrote {output}", err=True)
