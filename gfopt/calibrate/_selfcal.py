@@ -797,8 +797,8 @@ def _dynamic_data(params, pick, t, x, ai, gi, chip_index, theta0_a, theta0_g, r0
 def _initial_locals(theta, params, D, pick, t, x, ai, gi, theta0_g, st, t_ref):
     """w from the gyros (nominal gains, static biases), wdot by differences, p by least squares."""
     th = np.concatenate([theta, [0.0]])
-    c = th[D["i_qg"][:, 3]] + th[D["i_qg"][:, 4]] * 0
-    Yall = x[:, gi] - c - th[D["i_qg"][:, 4]] * (t - t_ref)[:, None]
+    c, e = th[D["i_qg"][:, 3]], th[D["i_qg"][:, 4]]
+    Yall = x[:, gi] - c - e * (t - t_ref)[:, None]
     H = D["base_g"][:, :3] + th[D["i_qg"][:, :3]]
     w_all = np.linalg.lstsq(H, Yall.T, rcond=None)[0].T  # (T, 3)
     wd_all = np.gradient(w_all, t, axis=0)
