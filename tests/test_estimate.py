@@ -65,9 +65,19 @@ def _zrms(err, sigma):
     return np.sqrt(np.mean((err / sigma) ** 2, axis=0))
 
 
-def test_fusion_error_is_within_its_sigma_on_simulated_truth(layout, sim, exact):
-    """NEES: with the true unit and no model-error floor, the errors match the reported sigma."""
-    est = estimate_recording(layout, sim.recording, calibration=exact, relative_noise=0.0)
+@pytest.mark.parametrize("model_error", [False, True])
+def test_fusion_error_is_within_its_sigma_on_simulated_truth(layout, sim, exact, model_error):
+    """NEES: with the true unit and no model-error floor, the errors match the reported sigma.
+
+    With `model_error` the weights follow the misfit the readings show; the simulated
+    board is rigid, so that adds (almost) nothing and the sigma stays right.
+    """
+    est = estimate_recording(
+        layout, sim.recording, calibration=exact, relative_noise=0.0, model_error=model_error
+    )
+    if model_error:
+        acc = np.asarray(layout.accelerometer_indices)
+        assert est.info["model_error_median_mps2"] < 0.3 * np.median(sim.truth.noise_std[acc])
     assert est.estimator == "fusion" and est.use_gyros
     tr, sel = sim.truth, _fast(sim)
     assert sel.sum() > 300

@@ -51,6 +51,13 @@ def estimate(
             "--remove-drift", help="Remove the calibration's bias drift (same recording only)."
         ),
     ] = False,
+    model_error: Annotated[
+        bool,
+        typer.Option(
+            "--model-error",
+            help="Weight by the model error the accelerometers show (docs/estimate.md).",
+        ),
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
     """Estimate angular rate, angular acceleration and specific force at every sample.
@@ -87,6 +94,7 @@ def estimate(
         q_jerk=DEFAULT_Q_JERK if q_jerk is None else q_jerk,
         relative_noise=DEFAULT_RELATIVE_NOISE if relative_noise is None else relative_noise,
         remove_drift=remove_drift,
+        model_error=model_error,
     )  # fmt: skip
     write_estimates(est, output)
     comparison = quality = None

@@ -50,6 +50,8 @@ DEFAULT_TAU_WDOT = 0.5
 REST_STD = 0.002
 REST_WINDOW = 31
 REST_THRESHOLD = 3.0
+#: Samples over which the accelerometers' own model error is averaged.
+MODEL_ERROR_WINDOW = 9
 #: Model-error floor of every reading, as a fraction of the specific force (or of |w| for gyros).
 DEFAULT_RELATIVE_NOISE = 0.01
 #: The filter's initial state: at rest, with this std of w (rad/s) and wdot (rad/s^2).
@@ -151,6 +153,31 @@ def at_rest(
     return still
 
 
+def _model_error(normal, wa: np.ndarray, window: int) -> np.ndarray | None:
+    """Per-sample model-error std (m/s^2) beyond the noise, from the accelerometers alone.
+
+    The most general per-sample fit (``wdot`` and all six products ``q(w)`` free,
+    ``p`` eliminated) leaves the weighted misfit ``c - beta^T Gamma^-1 beta``
+    with ``dof - 9`` degrees of freedom.  What exceeds 1 per degree of freedom,
+    averaged over `window` samples, is taken as extra white error of every
+    reading, in units of the sample's median reading std.  ``None`` when the
+    layout has too few accelerometers (fewer than 13) to show it.
+    """
+    dof = normal.dof - 9
+    if np.median(dof) < 1:
+        return None
+    eye = np.eye(9)
+    g = normal.gamma + 1e-12 * np.trace(normal.gamma, axis1=1, axis2=2)[:, None, None] * eye
+    fit = np.einsum("ti,ti->t", normal.beta, np.linalg.solve(g, normal.beta[..., None])[..., 0])
+    chi = np.maximum(normal.c - fit, 0.0) / np.maximum(dof, 1)
+    half = window // 2
+    padded = np.pad(chi, (half, window - 1 - half), mode="edge")
+    chi = np.convolve(padded, np.ones(window) / window, mode="valid")
+    typical = np.median(np.where(wa > 0, 1.0 / np.where(wa > 0, wa, 1.0), np.nan), axis=1)
+    typical = np.where(np.isfinite(typical), typical, 0.0)
+    return np.sqrt(np.maximum(chi - 1.0, 0.0) * typical)
+
+
 def _columns(layout: Layout, recording) -> np.ndarray:
     """Column of the recording for each layout element, after checking ids and kinds."""
     where = f"recording {recording.source}"
@@ -198,6 +225,7 @@ def estimate_recording(
     tau_w: float = DEFAULT_TAU_W,
     tau_wdot: float = DEFAULT_TAU_WDOT,
     remove_drift: bool = False,
+    model_error: bool = False,
 ) -> Estimates:
     """Estimate ``w``, ``wdot`` and ``p`` at every sample of `recording`.
 
@@ -216,6 +244,10 @@ def estimate_recording(
         relative_noise: model-error floor as a fraction of |f| (and of |w| for gyros).
         remove_drift: remove the calibration's fitted bias drift (only right for
             the recording the calibration was made from).
+        model_error: add to every accelerometer reading's variance the model
+            error the sample's own readings show (:func:`_model_error`), so that
+            the weights and the reported sigma follow what the rigid-body model
+            does not explain.
 
     Returns:
         :class:`Estimates` (every sample is kept: the filter predicts through
@@ -298,6 +330,14 @@ def estimate_recording(
     scale = np.sqrt(3.0 * np.mean(np.where(ca, 0.0, a) ** 2, axis=1))  # ~ |f| of a triad
     wa = np.where(ca, 0.0, 1.0 / (noise[ai] ** 2 + (relative_noise * scale[:, None]) ** 2))
     normal = reduced_normal(positions[ai], directions[ai], a, wa)
+    if model_error:
+        extra = _model_error(normal, wa, MODEL_ERROR_WINDOW)
+        if extra is not None:
+            var = np.where(wa > 0, 1.0 / np.where(wa > 0, wa, 1.0), 0.0) + extra[:, None] ** 2
+            wa = np.where(ca | (var <= 0), 0.0, 1.0 / np.where(var > 0, var, 1.0))
+            normal = reduced_normal(positions[ai], directions[ai], a, wa)
+            info["model_error_median_mps2"] = float(np.median(extra))
+            info["model_error_p90_mps2"] = float(np.percentile(extra, 90))
 
     if estimator == "fusion":
         from gfopt.estimate._fusion import fuse
