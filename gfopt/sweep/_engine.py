@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime
+import os
+import signal
+import socket
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
@@ -18,7 +23,8 @@ from gfopt.study.provenance import find_root, git_state
 from gfopt.sweep._version import code_version, package_versions
 from gfopt.sweep._worker import error_message, run_task, setup_process
 
-__all__ = ["Engine", "SweepReport", "add_engine_arguments", "run_sweep"]
+__all__ = ["Engine", "SweepPlan", "SweepReport", "add_engine_arguments", "plan_sweep",
+           "run_sweep", "validate_tasks"]
 
 Progress = Callable[[int, int], None]
 
@@ -33,6 +39,10 @@ class SweepReport:
         ok, errors: rows written by this run, by status.
         wall_seconds: this run's wall time.  scheduler: the scheduler's address.
         workers: workers that were connected when the tasks were submitted.
+        superseded: rows of other code versions or specs moved out of the table
+            (to ``superseded.FMT``) by this run.
+        start_seconds: of `wall_seconds`, the time until the workers were ready
+            (cluster start, connection, each worker's imports).
     """
 
     directory: Path
@@ -44,19 +54,75 @@ class SweepReport:
     wall_seconds: float
     scheduler: str | None
     workers: int
+    superseded: int = 0
+    start_seconds: float = 0.0
+
+    @property
+    def all_failed(self) -> bool:
+        """Every task this run ran failed (and it ran at least one)."""
+        return self.errors > 0 and self.ok == 0
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepPlan:
+    """What :func:`run_sweep` would do (``gfopt sweep --dry-run``).
+
+    Attributes:
+        total: tasks in the grid.  done: of them, those with an ``ok`` row.
+        todo: the tasks to run, in grid order.  superseded: rows of other
+            code versions or specs that would be moved out of the table.
+        table: the result table's path.
+    """
+
+    total: int
+    done: int
+    todo: list
+    superseded: int
+    table: Path
+
+
+def validate_tasks(spec: SweepSpec, tasks: Sequence | None = None) -> None:
+    """Refuse a spec with a task the serial command would refuse (its checks, none of the work).
+
+    Raises:
+        GfoptError: naming the spec, the task (index and grid values) and the option.
+    """
+    kind = spec.task_kind
+    for task in spec.tasks() if tasks is None else tasks:
+        try:
+            kind.validate(task.inputs)
+        except GfoptError as exc:
+            values = ", ".join(f"{k} = {task.params[k]!r}" for k in spec.grid)
+            where = f"{spec.source}: task {task.index} ({values})"
+            raise GfoptError(exc.message, where=f"{where}: {exc.where}" if exc.where else where
+                             ) from None
+
+
+def plan_sweep(spec: SweepSpec, directory: str | Path, *, table_format: str | None = None
+               ) -> SweepPlan:
+    """What a run of `spec` in `directory` would do; it checks every task and writes nothing."""
+    tasks = spec.tasks(code_version())
+    validate_tasks(spec, tasks)
+    table = ResultTable(Path(directory), spec.task_kind, table_format)
+    _, other = table.split(tasks)
+    done = {k for k in table.done_keys() if k not in set(other)}
+    return SweepPlan(total=len(tasks), done=len(done), todo=[t for t in tasks if t.key not in done],
+                     superseded=len(other), table=table.path)
 
 
 def _now() -> str:
     return datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
 
 
-def _dask_outcomes(client, futures: list) -> Iterator[tuple[int, bool, Any]]:
-    """``(position, ok, value or one-line message)`` for `futures`, as they finish."""
+def _dask_outcomes(client, futures: list, position: int | None = None
+                   ) -> Iterator[tuple[int, bool, Any]]:
+    """``(position, ok, value or one-line message)`` for `futures`, as they finish
+    (`position`: that of a single future)."""
     import distributed
 
-    position = {f.key: i for i, f in enumerate(futures)}
+    positions = {f.key: i for i, f in enumerate(futures)}
     for future in distributed.as_completed(futures):
-        i = position[future.key]
+        i = positions[future.key] if position is None else position
         if future.status == "finished":
             yield i, True, future.result()
         else:
@@ -84,6 +150,7 @@ def run_sweep(
     command: Sequence[str] | None = None,
     connect_timeout: float = 10.0,
     flush_seconds: float = 1.0,
+    task_timeout: float | None = None,
 ) -> SweepReport:
     """Run every task of `spec` that `directory` has no row for, on Dask workers.
 
@@ -106,39 +173,59 @@ def run_sweep(
         table_format: ``parquet`` or ``csv`` (default: the existing table's, else Parquet).
         progress: ``callback(done, total)`` after each row.
         command: recorded in provenance (default ``sys.argv``).
+        task_timeout: seconds a task may run on its worker; past it the task
+            gets an error row and its worker is restarted (``None``: no limit).
+
+    Every task is checked as the serial command checks its options before any
+    cluster starts.  The table keeps one row per task of `spec`, in grid order:
+    rows of other code versions or of other specs are moved to
+    ``superseded.FMT``.  A SIGTERM stops the sweep as Ctrl-C does; a run
+    killed outright is marked ``interrupted`` by the next one.
 
     Raises:
-        GfoptError: an unreachable scheduler, an output folder of another
-            sweep kind, an unwritable folder.
+        GfoptError: a task the serial command would refuse, an unreachable
+            scheduler, an output folder of another sweep kind, an unwritable folder.
         KeyboardInterrupt: after writing every finished row and the provenance.
     """
     if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
         raise GfoptError(f"must be zero or more, got {retries}", where="retries")
+    if task_timeout is not None and not (task_timeout > 0):
+        raise GfoptError(f"must be a positive number of seconds, got {task_timeout}",
+                         where="task timeout")
     t0 = time.perf_counter()
     directory = Path(directory)
     version = code_version()
     tasks = spec.tasks(version)
+    validate_tasks(spec, tasks)
     table = ResultTable(directory, spec.task_kind, table_format)
+    superseded = table.prune(tasks)
     done = table.done_keys()
     todo = [t for t in tasks if t.key not in done]
     report = progress or (lambda *_: None)
     record = _provenance_record(spec, table, version, command, n_tasks=len(tasks),
                                 n_todo=len(todo), scheduler=scheduler, workers=workers,
                                 retries=retries, memory_limit=memory_limit)
+    record["run"].update(superseded=superseded, task_timeout=task_timeout)
+    table.flush()
     write_provenance(directory, record)
     counts = {"ok": 0, "error": 0}
-    address, n_workers, status = scheduler, 0, "interrupted"
+    address, n_workers, status, started = scheduler, 0, "interrupted", 0.0
     try:
-        report(0, len(todo))
-        if todo:
-            with connect(scheduler=scheduler, workers=workers, memory_limit=memory_limit,
-                         allowed_failures=retries, connect_timeout=connect_timeout) as client:
-                address = client.scheduler.address
-                n_workers = len(client.scheduler_info()["workers"])
-                record["run"]["scheduler"], record["run"]["workers"] = address, n_workers
-                _run_tasks(client, spec.kind, todo, version, table=table, counts=counts,
-                           flush_seconds=flush_seconds, report=report)
-        status = "complete"
+        with _sigterm_interrupts():
+            report(0, len(todo))
+            if todo:
+                with connect(scheduler=scheduler, workers=workers, memory_limit=memory_limit,
+                             allowed_failures=retries, connect_timeout=connect_timeout) as client:
+                    address = client.scheduler.address
+                    n_workers = len(client.scheduler_info()["workers"])
+                    _warm_workers(client)
+                    started = time.perf_counter() - t0
+                    record["run"].update(scheduler=address, workers=n_workers,
+                                         start_seconds=round(started, 3))
+                    _run_tasks(client, spec.kind, todo, version, table=table, counts=counts,
+                               flush_seconds=flush_seconds, report=report,
+                               task_timeout=task_timeout)
+            status = "complete"
     finally:
         table.flush()
         record["run"].update(ok=counts["ok"], errors=counts["error"], status=status,
@@ -147,7 +234,31 @@ def run_sweep(
     return SweepReport(directory=directory, table=table.path, total=len(tasks),
                        skipped=len(tasks) - len(todo), ok=counts["ok"], errors=counts["error"],
                        wall_seconds=time.perf_counter() - t0, scheduler=address,
-                       workers=n_workers)
+                       workers=n_workers, superseded=superseded, start_seconds=started)
+
+
+@contextlib.contextmanager
+def _sigterm_interrupts():
+    """In the main thread, a SIGTERM raises KeyboardInterrupt (the rows and the provenance
+    are then written as after Ctrl-C)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _warm_workers(client) -> None:
+    """Each worker's one-time set-up (JAX, the compilation cache), all at once before the
+    tasks: the start-up is then measured apart from the work."""
+    client.run(setup_process)
 
 
 def _provenance_record(spec: SweepSpec, table: ResultTable, version: str,
@@ -172,13 +283,16 @@ def _provenance_record(spec: SweepSpec, table: ResultTable, version: str,
         "ok": 0,
         "errors": 0,
         "status": "running",
+        "pid": os.getpid(),
+        "host": socket.gethostname(),
     }
     return {"format": "gfopt-sweep-provenance", "version": 1, "sweep": spec.name, "kind": spec.kind,
             "spec_file": spec.source, "spec": spec.as_dict(), "table": table.path.name, "run": run}
 
 
 def _run_tasks(client, kind: str, todo: list, version: str, *, table: ResultTable,
-               counts: dict[str, int], flush_seconds: float, report: Progress) -> None:
+               counts: dict[str, int], flush_seconds: float, report: Progress,
+               task_timeout: float | None = None) -> None:
     """Submit `todo` to `client` and add each row to `table` as its task finishes.
 
     The table is flushed at most every `flush_seconds`; `counts` (rows by
@@ -190,8 +304,10 @@ def _run_tasks(client, kind: str, todo: list, version: str, *, table: ResultTabl
         for task in todo
     ]
     last = time.perf_counter()
+    outcomes = (_dask_outcomes(client, futures) if task_timeout is None
+                else _timed_outcomes(client, futures, task_timeout))
     try:
-        for n, (i, ok, value) in enumerate(_dask_outcomes(client, futures), 1):
+        for n, (i, ok, value) in enumerate(outcomes, 1):
             row = value if ok else _failed_row(todo[i], value, version)
             counts[row["status"]] += 1
             table.add(row)
@@ -201,6 +317,38 @@ def _run_tasks(client, kind: str, todo: list, version: str, *, table: ResultTabl
             report(n, len(todo))
     finally:
         client.cancel(futures)
+
+
+def _timed_outcomes(client, futures: list, timeout: float) -> Iterator[tuple[int, bool, Any]]:
+    """:func:`_dask_outcomes`, and a task that runs past `timeout` seconds on its worker
+    gives ``(position, False, message)``; its worker is restarted to stop it."""
+    import distributed
+
+    position = {f.key: i for i, f in enumerate(futures)}
+    pending = {f.key: f for f in futures}
+    began: dict[str, float] = {}
+    while pending:
+        try:
+            distributed.wait(list(pending.values()), timeout=min(0.5, timeout),
+                             return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            pass
+        for future in [f for f in pending.values() if f.done()]:
+            del pending[future.key]
+            yield from _dask_outcomes(client, [future], position=position[future.key])
+        now = time.perf_counter()
+        processing = client.processing()
+        for worker, keys in processing.items():
+            for key in keys:
+                if key in pending:
+                    began.setdefault(key, now)
+                    if now - began[key] > timeout:
+                        future = pending.pop(key)
+                        future.cancel()
+                        client.restart_workers([worker])
+                        yield (position[key], False,
+                               f"timed out after {timeout:g} s (task timeout); its worker "
+                               "was restarted")
 
 
 def _failed_row(task, message: str, version: str) -> dict[str, Any]:

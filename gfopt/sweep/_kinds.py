@@ -68,6 +68,9 @@ class TaskKind:
             to its value, with layouts already read (:class:`gfopt.Layout`).
         check: ``check(grid)`` raises :class:`gfopt.errors.GfoptError` for a
             grid no task of it could run (e.g. ``sensors`` and ``chips`` both missing).
+        validate: ``validate(inputs)`` raises :class:`gfopt.errors.GfoptError`
+            for one task whose options the serial command would refuse (the
+            same checks, none of the work), before any cluster starts.
     """
 
     name: str
@@ -75,6 +78,7 @@ class TaskKind:
     results: tuple[Column, ...]
     run: Callable[[dict[str, Any]], dict[str, Any]]
     check: Callable[[dict[str, list]], None] = lambda grid: None
+    validate: Callable[[dict[str, Any]], None] = lambda inputs: None
 
     def parameter(self, name: str) -> Parameter | None:
         return next((p for p in self.parameters if p.name == name), None)
@@ -118,14 +122,13 @@ def _check_search(grid: dict[str, list]) -> None:
         raise GfoptError("triaxial = true needs 'chips', not 'sensors'", where="grid.triaxial")
 
 
-def _run_search(p: dict[str, Any]) -> dict[str, Any]:
-    """``gfopt search`` with the same options (no file output), as one row."""
-    from gfopt.interchange import layout_to_json
-    from gfopt.search import SearchProblem, check_budget, search
+def _search_problem(p: dict[str, Any]):
+    """The checked problem of one search task (``gfopt search``'s checks)."""
+    from gfopt.search import SearchProblem, check_budget
 
     check_budget(p["starts"], p["seed"], p["time_limit"])
     chips = p["chips"]
-    problem = SearchProblem(
+    return SearchProblem(
         n_units=chips if chips is not None else p["sensors"],
         triaxial=p["triaxial"],
         mount=p["mount"],
@@ -134,6 +137,14 @@ def _run_search(p: dict[str, Any]) -> dict[str, Any]:
         weight=p["weight"],
         decouple=p["decouple"],
     )
+
+
+def _run_search(p: dict[str, Any]) -> dict[str, Any]:
+    """``gfopt search`` with the same options (no file output), as one row."""
+    from gfopt.interchange import layout_to_json
+    from gfopt.search import search
+
+    problem = _search_problem(p)
     result = search(problem, starts=p["starts"], seed=p["seed"], time_limit=p["time_limit"])
     m, exact = result.metrics, result.check.describe()
     return {
@@ -176,6 +187,7 @@ SEARCH = TaskKind(
     ),
     run=_run_search,
     check=_check_search,
+    validate=_search_problem,
 )
 
 
@@ -192,18 +204,18 @@ def _estimators() -> tuple:
     return tuple(ESTIMATORS)
 
 
-def _run_simulate(p: dict[str, Any]) -> dict[str, Any]:
-    """``gfopt simulate`` with the same options (no file output), as one row."""
-    from gfopt.simulate import (
-        SensorModel,
-        error_summary,
-        estimate,
-        layout_in_metres,
-        scenario_options,
-        simulate,
-    )
-    from gfopt.simulate._output import summary_record
+def _simulate_setup(p: dict[str, Any]):
+    """``(model, options, nominal)`` of one simulate task, checked as ``gfopt simulate`` does."""
+    from gfopt.simulate import SensorModel, layout_in_metres, scenario_options
+    from gfopt.simulate._options import check_estimator, check_positive
+    from gfopt.simulate._run import sample_times
 
+    check_positive(p["rate"], "rate")
+    if p["duration"] is not None:
+        sample_times(p["duration"], p["rate"])  # > 0 and at least two samples
+    if p["edge"] is not None:
+        check_positive(p["edge"], "edge")
+    check_estimator(p["estimator"])
     model = SensorModel.from_options(
         ideal=p["ideal"], noise=p["noise"], quantise=p["quantise"], odr=p["odr"],
         bias_mg=p["bias_mg"], scale_ppm=p["scale_ppm"], misalign_mrad=p["misalign_mrad"],
@@ -211,7 +223,15 @@ def _run_simulate(p: dict[str, Any]) -> dict[str, Any]:
     )  # fmt: skip
     options = scenario_options(p["scenario"], trajectory=p["trajectory"], tilt_deg=p["tilt_deg"],
                                table_rate_dps=p["table_rate_dps"])
-    nominal = layout_in_metres(p["layout"], p["edge"])
+    return model, options, layout_in_metres(p["layout"], p["edge"])
+
+
+def _run_simulate(p: dict[str, Any]) -> dict[str, Any]:
+    """``gfopt simulate`` with the same options (no file output), as one row."""
+    from gfopt.simulate import error_summary, estimate, simulate
+    from gfopt.simulate._output import summary_record
+
+    model, options, nominal = _simulate_setup(p)
     run = simulate(nominal, p["scenario"], p["duration"], p["rate"], p["seed"], sensor_model=model,
                    unit_seed=p["unit_seed"], **options)
     est = estimate(nominal, run.readings, p["rate"], estimator=p["estimator"])
@@ -256,6 +276,7 @@ SIMULATE = TaskKind(
         *_columns(diverged=bool),
     ),
     run=_run_simulate,
+    validate=_simulate_setup,
 )
 
 
@@ -298,6 +319,15 @@ TABLE = TaskKind(
 )
 
 # -- calibrate ----------------------------------------------------------------------
+def _check_calibrate(p: dict[str, Any]) -> None:
+    from gfopt.simulate import layout_in_metres
+    from gfopt.simulate._options import check_positive
+
+    if p["edge"] is not None:
+        check_positive(p["edge"], "edge")
+    layout_in_metres(p["layout"], p["edge"])
+
+
 def _run_calibrate(p: dict[str, Any]) -> dict[str, Any]:
     """``gfopt calibrate LAYOUT RECORDING``: the fit's figures, and the calibration file's content."""
     import json
@@ -335,6 +365,7 @@ CALIBRATE = TaskKind(
         static_poses=int, spins=int, undetermined=int, calibration_json=str,
     ),
     run=_run_calibrate,
+    validate=_check_calibrate,
 )
 
 #: Every task kind, by name.

@@ -21,6 +21,9 @@ from gfopt.sweep._kinds import TaskKind
 __all__ = ["FORMATS", "META_COLUMNS", "RUN_COLUMNS", "ResultTable", "read_results",
            "write_provenance"]
 
+#: Rows of other code versions or other specs, kept apart from the result table.
+SUPERSEDED_NAME = "superseded"
+
 FORMATS = ("parquet", "csv")
 #: Columns before a kind's parameters.
 META_COLUMNS = (("index", int), ("key", str), ("status", str), ("error", str))
@@ -41,8 +44,10 @@ def schema(kind: TaskKind):
     return pa.schema([(name, types[t]) for name, t in fields])
 
 
-def table_path(directory: Path, fmt: str) -> Path:
-    return Path(directory) / f"{TABLE_NAME}.{fmt}"
+def table_path(directory: Path, name_or_fmt: str, fmt: str | None = None) -> Path:
+    """``DIR/results.FMT`` (``table_path(d, fmt)``) or ``DIR/NAME.FMT``."""
+    name, fmt = (TABLE_NAME, name_or_fmt) if fmt is None else (name_or_fmt, fmt)
+    return Path(directory) / f"{name}.{fmt}"
 
 
 def existing_format(directory: Path) -> str | None:
@@ -76,7 +81,11 @@ def _read(path: Path, fmt: str, kind: TaskKind):
 
 
 def read_results(directory: str | Path):
-    """The result table in `directory` as a pandas DataFrame, in task order."""
+    """The result table in `directory` as a pandas DataFrame, in task order.
+
+    It holds one row per task of the spec that last ran there (rows of other
+    code versions or specs are in ``superseded.parquet`` or ``.csv``).
+    """
     import pyarrow.csv as pcsv
     import pyarrow.parquet as pq
 
@@ -120,6 +129,30 @@ class ResultTable:
                 self.rows[row["key"]] = row
         self.dirty = False
 
+    def split(self, tasks) -> tuple[dict[str, int], list[str]]:
+        """``(reindex, other)`` for the current `tasks`: key -> the task's index for the rows
+        that are the spec's tasks; the keys of the rows that are not (other code, other spec)."""
+        index = {t.key: t.index for t in tasks}
+        reindex = {k: index[k] for k in self.rows if k in index}
+        return reindex, [k for k in self.rows if k not in index]
+
+    def prune(self, tasks) -> int:
+        """Keep one row per task of `tasks`, at the task's index; move the other rows to
+        ``superseded.FMT`` (with those already there).  Returns how many were moved."""
+        reindex, other = self.split(tasks)
+        for key, i in reindex.items():
+            if self.rows[key]["index"] != i:
+                self.rows[key] = {**self.rows[key], "index": i}
+                self.dirty = True
+        if other:
+            path = table_path(self.directory, SUPERSEDED_NAME, self.fmt)
+            old = {r["key"]: r for r in _read(path, self.fmt, self.kind).to_pylist()} \
+                if path.exists() else {}
+            old.update((k, self.rows.pop(k)) for k in other)
+            _write(path, self.fmt, self.kind, list(old.values()))
+            self.dirty = True
+        return len(other)
+
     def done_keys(self) -> set[str]:
         """Keys of the tasks that have an ``ok`` row (a rerun retries the error rows)."""
         return {k for k, r in self.rows.items() if r["status"] == "ok"}
@@ -132,19 +165,25 @@ class ResultTable:
         """Write every row, in task order, atomically (nothing when nothing changed)."""
         if not self.dirty:
             return
-        import pyarrow as pa
-        import pyarrow.csv as pcsv
-        import pyarrow.parquet as pq
 
-        ordered = sorted(self.rows.values(), key=lambda r: r["index"])
-        table = pa.Table.from_pylist(ordered, schema=schema(self.kind))
-        buf = io.BytesIO()
-        if self.fmt == "parquet":
-            pq.write_table(table, buf)
-        else:
-            pcsv.write_csv(table, buf)
-        write_bytes_atomic(self.path, buf.getvalue())
+        _write(self.path, self.fmt, self.kind, list(self.rows.values()))
         self.dirty = False
+
+
+def _write(path: Path, fmt: str, kind: TaskKind, rows: list[dict[str, Any]]) -> None:
+    """`rows` sorted by index (then key), as one table written atomically."""
+    import pyarrow as pa
+    import pyarrow.csv as pcsv
+    import pyarrow.parquet as pq
+
+    ordered = sorted(rows, key=lambda r: (r["index"], r["key"]))
+    table = pa.Table.from_pylist(ordered, schema=schema(kind))
+    buf = io.BytesIO()
+    if fmt == "parquet":
+        pq.write_table(table, buf)
+    else:
+        pcsv.write_csv(table, buf)
+    write_bytes_atomic(path, buf.getvalue())
 
 
 def write_provenance(directory: Path, record: dict[str, Any]) -> None:
@@ -156,7 +195,36 @@ def write_provenance(directory: Path, record: dict[str, Any]) -> None:
             runs = json.loads(path.read_text(encoding="utf-8")).get("runs", [])
         except (OSError, ValueError, AttributeError):
             runs = []
-    runs = [r for r in runs if r.get("started") != record["run"]["started"]] + [record["run"]]
+    runs = [_settled(r) for r in runs if r.get("started") != record["run"]["started"]]
+    runs.append(record["run"])
     out = {k: v for k, v in record.items() if k != "run"}
     out["runs"] = runs
     write_text_atomic(path, json.dumps(out, indent=2, default=str) + "\n")
+
+
+def _settled(run: dict[str, Any]) -> dict[str, Any]:
+    """A run recorded as running whose process is gone (killed) is marked interrupted."""
+    if run.get("status") != "running":
+        return run
+    import os
+    import socket
+
+    pid, host = run.get("pid"), run.get("host")
+    if host not in (None, socket.gethostname()) or not isinstance(pid, int):
+        return run if isinstance(pid, int) else {**run, "status": "interrupted"}
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return {**run, "status": "interrupted", "note": "its process ended without finishing"}
+    except PermissionError:
+        pass
+    return run
+
+
+def run_status(directory: Path) -> list[str]:
+    """The status of each run recorded in ``DIR/provenance.json`` (killed runs: interrupted)."""
+    path = Path(directory) / PROVENANCE
+    if not path.exists():
+        return []
+    runs = json.loads(path.read_text(encoding="utf-8")).get("runs", [])
+    return [_settled(r).get("status", "?") for r in runs]
