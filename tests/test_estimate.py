@@ -291,3 +291,15 @@ def test_bad_options_exit_2(real_logs, tmp_path, capsys, args, message):
     )
     assert message in capsys.readouterr().err
     assert not (tmp_path / "x.csv").exists()
+
+
+def test_a_sample_that_determines_nothing_is_refused(layout, sim, exact):
+    rec = sim.recording
+    clipped = np.array(rec.clipped)
+    clipped[100] = True  # every reading of sample 100 at its rail: nothing is measured there
+    bad = rec.replace(clipped=clipped)
+    with pytest.raises(GfoptError, match="do not determine"):
+        estimate_recording(layout, bad, calibration=exact)
+    # The filter predicts through it instead.
+    est = estimate_recording(layout, bad, calibration=exact, use_gyros=False)
+    assert np.all(np.isfinite(est.w)) and est.n_kept == rec.n_samples

@@ -345,7 +345,14 @@ def estimate_recording(
         y, cg = corrected[:, gi], clipped[:, gi]
         wmag = np.linalg.norm(np.linalg.lstsq(directions[gi], y.T, rcond=None)[0].T, axis=1)
         wgt = np.where(cg, 0.0, 1.0 / (noise[gi] ** 2 + (relative_noise * wmag[:, None]) ** 2))
-        x, cov, _ = fuse(normal, directions[gi], y, wgt)
+        try:
+            x, cov, _ = fuse(normal, directions[gi], y, wgt)
+        except np.linalg.LinAlgError:
+            raise GfoptError(
+                "the readings of some sample do not determine w, wdot (singular normal matrix: "
+                "too many clipped readings?)",
+                where=f"estimator fusion, recording {recording.source}",
+            ) from None
         info["gyro_readings_clipped"] = int(cg.sum())
         info["samples_with_clipped_gyro"] = int(cg.any(axis=1).sum())
     else:
@@ -366,6 +373,13 @@ def estimate_recording(
         info["log_likelihood"] = float(ll)
         info["q_jerk"] = float(q_jerk)
         info["tau_w_s"], info["tau_wdot_s"] = float(tau_w), float(tau_wdot)
+    bad = ~np.all(np.isfinite(x), axis=1) | ~np.all(np.isfinite(cov.reshape(len(x), -1)), axis=1)
+    if bad.any():
+        raise GfoptError(
+            f"the {estimator} gave non-finite values from sample {int(np.argmax(bad))} on "
+            f"({int(bad.sum())} samples); nothing written",
+            where=f"estimator {estimator}, recording {recording.source}",
+        )
     v = np.concatenate([x[:, 3:], _q(x[:, :3])], axis=1)
     p = recover_p(normal, v)
     from gfopt.estimate._fusion import v_and_D
