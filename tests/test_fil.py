@@ -55,7 +55,7 @@ def test_host_board_clean_and_coupled_with_faults():
     _check_clean(report, 300)
     text = "\n".join(report.lines())
     for phrase in ("max", "rms", "resent", "round trip", "samples/s", "115200-baud", "PASS",
-                   "per sample", "no sensors wired", "last reset: power-on", "protocol v3",
+                   "per sample", "no sensors wired", "last reset: power-on", "protocol v4",
                    "waiting for the board", "only a timeout ended"):
         assert phrase in text
     faulty = run_fil(load("hm2017-a3"), board="host", scenario="tumble", frames=300, seed=2,
@@ -194,12 +194,13 @@ def test_hello_negotiates_the_version_and_reset_refuses_missing_sensors():
             return parse_hello(frame.payload)
 
         ok = hello(hello_payload(1, 9))
-        assert (ok.version, ok.version_min, ok.version_max) == (3, 3, 3)
+        assert (ok.version, ok.version_min, ok.version_max) == (4, 4, 4)
         assert ok.n_chips == 0 and ok.chips_present == 0 and ok.reset_text() == "power-on"
+        assert ok.calibration_digest == "0" * 16 and not ok.calibrated  # version 4
         # A version-1 host (hello without payload) or one that speaks only
         # versions the board does not: byte 0 names the board's own version.
-        assert hello(b"").version == 3 and hello(hello_payload(4, 5)).version == 3
-        assert hello(hello_payload(1, 1)).version == 3 and hello(hello_payload(2, 2)).version == 3
+        assert hello(b"").version == 4 and hello(hello_payload(5, 6)).version == 4
+        assert hello(hello_payload(1, 1)).version == 4 and hello(hello_payload(3, 3)).version == 4
         # No sensors on this board: sensor mode is refused and FIL mode kept.
         assert reset(link, MODE_SENSORS) == 1
         assert hello(hello_payload()).mode == MODE_FIL

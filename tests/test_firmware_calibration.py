@@ -18,7 +18,7 @@ from gfopt.calibrate import Calibration, calibrate, read_calibration, recording_
 from gfopt.catalogue import load
 from gfopt.errors import GfoptError
 from gfopt.export.c_header import ADXL345_LSB_MPS2, render_c_header
-from gfopt.firmware import build
+from gfopt.firmware import build, calibration_digest
 from gfopt.simulate import SensorModel, estimate, simulate
 
 from helpers import run_cli
@@ -229,6 +229,39 @@ def test_fil_runs_the_calibrated_unit(fitted):
     counts, _ = reference_frames(layout_m, "rotating-table", FRAMES, RATE, 0, cal)
     nominal = reference_estimates(layout_m, counts, RATE)
     assert not compare(report.stream.estimates, nominal, Tolerance())[2]
+    # The hello says the board is calibrated, with the digest of this calibration's tables.
+    assert report.hello.calibrated
+    header = render_c_header(load("hm2017-proposed"), edge_m=EDGE, sample_rate_hz=RATE,
+                             fixed_point=True, calibration=cal)
+    assert report.hello.calibration_digest == calibration_digest(header)
+    assert any("calibrated (digest " in line for line in report.lines())
+
+
+def test_the_hello_tells_a_calibrated_board_from_a_nominal_one(fitted):
+    """Protocol version 4: the board sends its calibration digest; the harness refuses a
+    calibrated board for a nominal run and a nominal board for a calibrated run."""
+    from gfopt.fil import open_board
+    from gfopt.fil.harness import _check_calibration, _Link, expected_calibration_digest, handshake
+
+    layout_m, _, cal = fitted
+    layout = load("hm2017-proposed")
+    digest = expected_calibration_digest(layout, EDGE, RATE, cal)
+    assert digest.strip("0") and expected_calibration_digest(layout, EDGE, RATE, None) == "0" * 16
+    other = Calibration.exact(_unit_run(layout_m, scenario="static"))  # same unit, exact values
+    assert expected_calibration_digest(layout, EDGE, RATE, other) != digest
+    with open_board("host", layout, edge_m=EDGE, sample_rate_hz=RATE, calibration=cal) as dev:
+        hello, _ = handshake(_Link(dev, None), probes=0)
+    assert hello.calibration_digest == digest
+    _check_calibration(hello, digest, "dev")
+    with pytest.raises(GfoptError, match="this run is nominal"):
+        _check_calibration(hello, "0" * 16, "dev")
+    with pytest.raises(GfoptError, match="another calibration"):
+        _check_calibration(hello, expected_calibration_digest(layout, EDGE, RATE, other), "dev")
+    with open_board("host", layout, edge_m=EDGE, sample_rate_hz=RATE) as dev:
+        nominal, _ = handshake(_Link(dev, None), probes=0)
+    assert nominal.calibration_digest == "0" * 16
+    with pytest.raises(GfoptError, match="board carries no calibration"):
+        _check_calibration(nominal, digest, "dev")
 
 
 def test_cli_fil_refuses_a_calibration_of_another_layout(fitted):

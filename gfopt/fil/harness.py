@@ -7,7 +7,7 @@ compares them with ``gfopt.simulate.estimate(..., estimator="recursive")`` run
 on the same counts (``readings = counts * LSB``), the definition the C core
 implements.
 
-Delivery is reliable: a windowed selective-repeat ARQ (protocol version 3,
+Delivery is reliable: a windowed selective-repeat ARQ (protocol version 4,
 docs/firmware.md section 4).  Up to `window` samples are in flight.  The board
 keeps samples that arrive ahead of the expected one and says so in a SACK
 (the expected sequence number and a bitmap of what it keeps); its estimates,
@@ -205,13 +205,16 @@ def board_lines(hello: Hello, stats: Stats | None) -> list[str]:
     chips = (f"{len(present)} of {hello.n_chips} chips answered (DEVID 0xE5): "
              + (", ".join(f"chip {k}" for k in present) or "none")) if hello.n_chips else \
         "no sensors wired"
-    out = [f"board:  {chips}; mode {MODE_NAMES.get(hello.mode, hello.mode)}; "
+    calibration = (f"calibrated (digest {hello.calibration_digest})" if hello.calibrated
+                   else "not calibrated")
+    out = [f"board:  {chips}; mode {MODE_NAMES.get(hello.mode, hello.mode)}; {calibration}; "
            f"last reset: {hello.reset_text()}"]
     if stats is None:
         return out
     out.append(f"board:  good {stats.good}, bad {stats.bad}, estimates resent {stats.resent}, "
                f"kept ahead {stats.out_of_order}, duplicates {stats.duplicates}, samples "
-               f"{stats.samples}, missing {stats.missing}, restarts {stats.restarts}")
+               f"{stats.samples}, missing {stats.missing}, restarts {stats.restarts}, "
+               f"sample periods overrun {stats.overruns}")
     for k, c in enumerate(stats.chips):
         out.append(f"chip {k}: errors {c.errors} (last code {c.last_error}), duplicates "
                    f"{c.duplicates}, skips {c.skips}, bus recoveries {c.recoveries}")
@@ -941,10 +944,38 @@ def _retry_s(rtt_s: float, window: int, n_sensors: int, baud: int | None) -> flo
     return max(0.0002, 2 * rtt_s + link_time)
 
 
-def _connect(link: _Link, layout, layout_m, rate_hz: float) -> tuple[Hello, float]:
-    """Handshake, check that the board runs this geometry and rate, RESET into FIL mode."""
+def _check_calibration(hello: Hello, expected: str, device: str) -> None:
+    """Refuse a calibrated board for a nominal run, and the reverse, or another unit's."""
+    if hello.calibration_digest == expected:
+        return
+    if not hello.calibrated:
+        raise GfoptError(f"board carries no calibration; this run is for the calibration "
+                         f"with digest {expected}", where=device)
+    if expected.strip("0") == "":
+        raise GfoptError(f"board carries a calibration (digest {hello.calibration_digest}); "
+                         "this run is nominal (give its --calibration)", where=device)
+    raise GfoptError(f"board carries another calibration (digest {hello.calibration_digest}), "
+                     f"not this one ({expected})", where=device)
+
+
+def expected_calibration_digest(layout, edge_m, rate_hz: float, calibration) -> str:
+    """The digest a board built for this run (`gfopt firmware ... --calibration`) sends."""
+    from gfopt.export.c_header import render_c_header
+    from gfopt.firmware import calibration_digest
+
+    if calibration is None:
+        return "0" * 16
+    return calibration_digest(render_c_header(layout, edge_m=edge_m, sample_rate_hz=rate_hz,
+                                              fixed_point=True, calibration=calibration))
+
+
+def _connect(link: _Link, layout, layout_m, rate_hz: float,
+             digest: str = "0" * 16) -> tuple[Hello, float]:
+    """Handshake, check that the board runs this geometry, rate and calibration, RESET into
+    FIL mode."""
     hello, rtt = handshake(link)
     _check_board_runs(hello, layout, layout_m, rate_hz, link.board.device)
+    _check_calibration(hello, digest, link.board.device)
     reset(link, MODE_FIL)
     return hello, rtt
 
@@ -1033,7 +1064,8 @@ def run_fil(
     with open_board(board if port is None else None, layout, edge_m=edge_m,
                     sample_rate_hz=rate_hz, port=port, baud=baud, calibration=calibration) as dev:
         link = _Link(dev, None)
-        hello, rtt = _connect(link, layout, layout_m, rate_hz)
+        hello, rtt = _connect(link, layout, layout_m, rate_hz,
+                              expected_calibration_digest(layout, edge_m, rate_hz, calibration))
         window = min(window, hello.window)
         link.injector = injector
         result = stream(link, counts, window=window, dead_timeout_s=dead_timeout_s, chips=chips,

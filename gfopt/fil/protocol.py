@@ -1,4 +1,4 @@
-"""The gfopt serial protocol, version 3, in Python (the firmware's is gfopt_protocol.c).
+"""The gfopt serial protocol, version 4, in Python (the firmware's is gfopt_protocol.c).
 
 A frame on the wire is ``b"\\x00" + COBS(body + crc) + b"\\x00"``, where
 ``body = type (u8) | seq (u16 LE) | payload`` and ``crc`` is CRC-16/CCITT-FALSE
@@ -49,8 +49,8 @@ __all__ = [
 ]
 
 #: The versions the harness speaks; the hello negotiates one (docs/firmware.md, section 4).
-PROTOCOL_VERSION = 3
-PROTOCOL_VERSION_MIN = 3
+PROTOCOL_VERSION = 4
+PROTOCOL_VERSION_MIN = 4
 
 
 class MSG:
@@ -191,6 +191,12 @@ class Hello:
     reset_cause: int = 0  # RESET_CAUSES bits
     fault: int = 0  # FAULTS code recorded before the last reset
     fault_pc: int = 0
+    # 16 hex digits: the calibration the board carries (version 4; all zeros: none)
+    calibration_digest: str = ""
+
+    @property
+    def calibrated(self) -> bool:
+        return self.calibration_digest.strip("0") != ""
 
     def reset_text(self) -> str:
         causes = [name for bit, name in RESET_CAUSES.items() if self.reset_cause & bit]
@@ -219,6 +225,7 @@ class Stats:
     duplicates: int = 0
     missing: int = 0
     restarts: int = 0
+    overruns: int = 0  # sample periods that overran (version 4)
     chips: tuple[ChipStats, ...] = ()
 
 
@@ -245,9 +252,11 @@ def estimate_request_payload(first: int, also: int) -> bytes:
     return struct.pack("<HI", first & 0xFFFF, also & 0xFFFFFFFF)
 
 
-#: HELLO_REPLY payload lengths: version 1 (17 bytes) and versions 2-3 (27); any other
-#: length is malformed (one byte longer: a corrupt delimiter that passed the CRC).
-HELLO_REPLY_LENGTHS = (17, 27)
+#: HELLO_REPLY payload lengths: version 1 (17 bytes), versions 2-3 (27) and version 4
+#: (35: the calibration digest); any other length is malformed (one byte longer: a
+#: corrupt delimiter that passed the CRC).  An older board's reply is parsed so that
+#: the harness can say which version it speaks.
+HELLO_REPLY_LENGTHS = (17, 27, 35)
 
 
 def parse_hello(payload: bytes) -> Hello | None:
@@ -256,11 +265,13 @@ def parse_hello(payload: bytes) -> Hello | None:
     version, n, mode, board = payload[:4]
     rate, = struct.unpack_from("<f", payload, 4)
     extra = {}
-    if len(payload) == 27:
+    if len(payload) >= 27:
         lo, hi, chips, present, cause, fault = payload[17:23]
         pc, = struct.unpack_from("<I", payload, 23)
         extra = dict(version_min=lo, version_max=hi, n_chips=chips, chips_present=present,
                      reset_cause=cause, fault=fault, fault_pc=pc)
+    if len(payload) == 35:
+        extra["calibration_digest"] = payload[27:35].hex()
     return Hello(version, n, mode, BOARD_NAMES.get(board, f"board {board}"), rate,
                  payload[8:16].hex(), payload[16], **extra)
 
@@ -279,12 +290,18 @@ def parse_sack(payload: bytes, seq: int) -> Sack | None:
     return Sack(seq, held, kind, trigger)
 
 
+#: STATS link counters (version 4: nine u32, the ninth the sample overruns).
+STATS_LINK_WORDS = 9
+
+
 def parse_stats(payload: bytes) -> Stats | None:
-    if len(payload) < 33:
+    head = 4 * STATS_LINK_WORDS + 1
+    if len(payload) < head:
         return None
-    link = struct.unpack_from("<8I", payload)
-    n = payload[32]
-    if len(payload) != 33 + 17 * n:
+    link = struct.unpack_from(f"<{STATS_LINK_WORDS}I", payload)
+    n = payload[head - 1]
+    if len(payload) != head + 17 * n:
         return None
-    chips = tuple(ChipStats(*struct.unpack_from("<4IB", payload, 33 + 17 * k)) for k in range(n))
+    chips = tuple(ChipStats(*struct.unpack_from("<4IB", payload, head + 17 * k))
+                  for k in range(n))
     return Stats(*link, chips=chips)

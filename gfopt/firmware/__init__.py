@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from pathlib import Path
 
 from gfopt._atomic import write_bytes_atomic
@@ -33,6 +34,7 @@ __all__ = [
     "Build",
     "build",
     "build_firmware",
+    "calibration_digest",
     "sensor_mode_bits_per_sample",
     "cache_root",
     "find_tool",
@@ -43,6 +45,36 @@ __all__ = [
     "verify_bin",
     "verify_elf",
 ]
+
+def _int_table(header: str, name: str) -> list[int]:
+    match = re.search(rf"\b{name}\[[^\]]*\]\s*=\s*\{{([^}}]*)\}}", header)
+    if match is None:
+        raise GfoptError(f"no table {name} in the header", where="calibration digest")
+    return [int(v) for v in re.findall(r"-?\d+", match.group(1))]
+
+
+def calibration_digest(header: str) -> str:
+    """The calibration digest a board built from `header` sends in its hello (16 hex digits).
+
+    FNV-1a 64 over the header's integer calibration tables, each entry a
+    little-endian int32: ``gfopt_bias_counts_q``, then ``gfopt_scale_correction_q``,
+    then ``GFOPT_BIAS_COUNTS_Q_FRAC_BITS`` (``gfopt_layout_calibration_digest`` in
+    ``src/gfopt_layout_config.c``); all zeros for a header without a calibration.
+    """
+    if "#define GFOPT_HAVE_CALIBRATION 1" not in header:
+        return "0" * 16
+    frac = re.search(r"#define GFOPT_BIAS_COUNTS_Q_FRAC_BITS (\d+)", header)
+    if frac is None:
+        raise GfoptError("no GFOPT_BIAS_COUNTS_Q_FRAC_BITS in the header",
+                         where="calibration digest")
+    words = (_int_table(header, "gfopt_bias_counts_q")
+             + _int_table(header, "gfopt_scale_correction_q") + [int(frac.group(1))])
+    h = 0xCBF29CE484222325
+    for word in words:
+        for byte in (word & 0xFFFFFFFF).to_bytes(4, "little"):
+            h = ((h ^ byte) * 0x100000001B3) & 0xFFFFFFFFFFFFFFFF
+    return f"{h:016x}"
+
 
 #: Four ADXL345 chips: two I2C buses with two addresses each.
 MAX_CHIPS_LPC1768 = 4

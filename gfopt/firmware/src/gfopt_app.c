@@ -1,6 +1,6 @@
 /* The board-independent firmware: frame handling, FIL and sensor modes.
  *
- * FIL mode (protocol version 3, windowed selective repeat): the host sends
+ * FIL mode (protocol version 4, windowed selective repeat): the host sends
  * SAMPLE frames; the board processes them strictly in sequence order (the
  * estimator integrates) and answers each with an ESTIMATE of the same sequence
  * number. A sample that arrives ahead of the expected one is kept (up to
@@ -22,9 +22,11 @@
 
 #include <string.h>
 
+#include "gfopt_layout_config.h"
+
 #define ESTIMATE_PAYLOAD 37u
-#define HELLO_PAYLOAD 27u
-#define STATS_LINK_WORDS 8u
+#define HELLO_PAYLOAD 35u
+#define STATS_LINK_WORDS 9u
 #define STATS_CHIP_BYTES 17u
 /* Chips a STATS frame reports (payload room). */
 #define STATS_MAX_CHIPS 7u
@@ -247,7 +249,7 @@ static void on_sample(gfopt_app_t *app, const gfopt_frame_t *f)
     }
 }
 
-/* EST_REQ (version 3): first u16, also u32: resend estimate `first` and
+/* EST_REQ (since version 3): first u16, also u32: resend estimate `first` and
  * `first + 1 + i` for each bit i of `also`, those the ring still holds of the
  * samples processed; nothing else. An empty EST_REQ is a probe: the SACKs
  * alone answer it. */
@@ -322,6 +324,7 @@ static void on_hello(gfopt_app_t *app, const gfopt_frame_t *f)
     payload[21] = reset.cause;
     payload[22] = reset.fault;
     gfopt_put_u32(payload + 23, reset.fault_pc);
+    gfopt_layout_calibration_digest(payload + 27); /* version 4 */
     send(GFOPT_MSG_HELLO_REPLY, f->seq, payload, sizeof payload);
 }
 
@@ -355,6 +358,7 @@ static void on_stats_request(gfopt_app_t *app, const gfopt_frame_t *f)
     const uint32_t link[STATS_LINK_WORDS] = {
         app->stats.good,    app->stats.bad,        app->stats.resent,  app->stats.out_of_order,
         app->stats.samples, app->stats.duplicates, app->stats.missing, app->stats.restarts,
+        board_sample_overruns(), /* version 4 */
     };
     unsigned i, chips = board_chip_count();
     uint8_t *p = payload + 4u * STATS_LINK_WORDS + 1u;

@@ -51,6 +51,9 @@ uint8_t board_id(void);
  * (DEVID 0xE5) at the last initialisation. */
 uint8_t board_chip_count(void);
 uint8_t board_chips_present(void);
+/* Sample periods whose tick came before the previous sample was taken (0 on a
+ * board without a sample timer). */
+uint32_t board_sample_overruns(void);
 /* Nonzero once per sample-timer period (clears itself). */
 int board_sample_due(void);
 /* Read every chip into counts (counts[i] = sign * register of signal i, layout

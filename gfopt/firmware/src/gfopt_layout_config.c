@@ -43,6 +43,38 @@ const uint8_t gfopt_layout_hash[8] = GFOPT_GEOMETRY_HASH_BYTES;
 
 const uint8_t gfopt_layout_chips = GFOPT_NUM_CHIPS;
 
+#ifdef GFOPT_HAVE_CALIBRATION
+static uint64_t fnv1a_word(uint64_t h, int32_t value)
+{
+    const uint32_t v = (uint32_t)value;
+    unsigned k;
+    for (k = 0; k < 4u; ++k) {
+        h ^= (v >> (8u * k)) & 0xFFu;
+        h *= 0x100000001B3ull;
+    }
+    return h;
+}
+#endif
+
+void gfopt_layout_calibration_digest(uint8_t out[8])
+{
+    uint64_t h = 0;
+    unsigned i;
+#ifdef GFOPT_HAVE_CALIBRATION
+    h = 0xCBF29CE484222325ull;
+    for (i = 0; i < GFOPT_NUM_SENSORS; ++i) {
+        h = fnv1a_word(h, gfopt_bias_counts_q[i]);
+    }
+    for (i = 0; i < GFOPT_NUM_SENSORS; ++i) {
+        h = fnv1a_word(h, gfopt_scale_correction_q[i]);
+    }
+    h = fnv1a_word(h, GFOPT_BIAS_COUNTS_Q_FRAC_BITS);
+#endif
+    for (i = 0; i < 8u; ++i) {
+        out[i] = (uint8_t)(h >> (56u - 8u * i));
+    }
+}
+
 uint8_t gfopt_layout_map_counts(const int16_t (*raw)[3], uint8_t read, int16_t *counts)
 {
     unsigned i;

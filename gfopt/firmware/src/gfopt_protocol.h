@@ -1,4 +1,4 @@
-/* gfopt serial protocol, version 3 (docs/firmware.md is the specification).
+/* gfopt serial protocol, version 4 (docs/firmware.md is the specification).
  *
  * A frame on the wire is 0x00, COBS(body | crc16), 0x00: the leading delimiter
  * ends whatever garbage came before, so a good frame is never lost to it:
@@ -13,8 +13,8 @@
 #include <stdint.h>
 
 /* The versions this firmware speaks (the hello negotiates one of them). */
-#define GFOPT_PROTOCOL_VERSION 3u
-#define GFOPT_PROTOCOL_VERSION_MIN 3u
+#define GFOPT_PROTOCOL_VERSION 4u
+#define GFOPT_PROTOCOL_VERSION_MIN 4u
 
 /* Host -> board */
 #define GFOPT_MSG_HELLO 0x01u     /* payload: lowest u8, highest u8 version the host speaks */

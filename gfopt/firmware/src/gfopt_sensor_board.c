@@ -16,6 +16,8 @@ const gfopt_chip_stats_t *board_chip_stats(unsigned chip)
     return &gfopt_board_sensors.stats[chip];
 }
 
+uint32_t board_sample_overruns(void) { return gfopt_board_sample_overruns; }
+
 int board_sample_due(void)
 {
     if (gfopt_board_sample_due) {

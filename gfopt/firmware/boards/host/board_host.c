@@ -176,6 +176,7 @@ uint8_t board_id(void) { return GFOPT_BOARD_HOST; }
 uint8_t board_chip_count(void) { return 0; }
 uint8_t board_chips_present(void) { return 0; }
 int board_sample_due(void) { return 0; }
+uint32_t board_sample_overruns(void) { return 0; }
 uint8_t board_read_sensors(int16_t *counts)
 {
     (void)counts;
