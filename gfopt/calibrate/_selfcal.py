@@ -433,7 +433,7 @@ class SelfCalibrationFit:
         dynamic_scale: ``{"accelerometer": f, "gyro": f}`` the dynamic noise factors.
         dynamic_samples: samples of the dynamic phase used (after sub-sampling), and of those available.
         static: the pose table (start/stop s, samples) and the residual report.
-        gravity, gravity_std, gravity_fitted.
+        gravity, gravity_std, gravity_fitted: local gravity (m/s^2), its std, whether it was fitted.
         failures: the quality gate's reasons (empty: passed).
     """
 
