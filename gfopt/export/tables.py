@@ -15,9 +15,11 @@ import csv
 import dataclasses
 import io
 import json
+import re
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Literal
 
+from gfopt.errors import GfoptError
 from gfopt.geometry import UNKNOWNS, analyse, sample_observability
 from gfopt.layout import Layout
 
@@ -193,6 +195,9 @@ def format_table(
                 for i, r in enumerate(rows)]
         return _markdown(headers, rows, align if markdown_alignment else None)
     if fmt == "latex":
+        if label is not None and not re.fullmatch(r"[A-Za-z0-9:._/-]+", label):
+            raise GfoptError(f"a LaTeX label is letters, digits and ':._/-', got {label!r}",
+                             where="--label")
         latex_headers = [c.latex if c.latex is not None else
                          latex_escape(c.header).replace("kappa", r"$\kappa$") for c in columns]
         return _latex(latex_headers, rows, align, best, caption, label)
@@ -203,10 +208,25 @@ def format_table(
     raise ValueError(f"unknown table format {fmt!r}; use one of {', '.join(TABLE_FORMATS)}")
 
 
+_MARKDOWN_SPECIAL = set("\\|`*<>[]")
+
+
+def markdown_escape(text: str) -> str:
+    """`text` as one Markdown table cell: ``|`` and the inline-markup characters
+    backslash-escaped (``_`` too, unless inside a word, where it marks nothing), line
+    breaks as spaces."""
+    text = " ".join(str(text).splitlines())
+    out = []
+    for i, ch in enumerate(text):
+        inside = 0 < i < len(text) - 1 and text[i - 1].isalnum() and text[i + 1].isalnum()
+        out.append("\\" + ch if ch in _MARKDOWN_SPECIAL or (ch == "_" and not inside) else ch)
+    return "".join(out)
+
+
 def _markdown(headers: list[str], rows: list[list[str]], align: list[str] | None) -> str:
     rules = ["---:" if align and a == "right" else "---" for a in (align or headers)]
-    lines = ["| " + " | ".join(headers) + " |", "|" + "|".join(rules) + "|"]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    lines = ["| " + " | ".join(map(markdown_escape, headers)) + " |", "|" + "|".join(rules) + "|"]
+    lines += ["| " + " | ".join(map(markdown_escape, r)) + " |" for r in rows]
     return "\n".join(lines) + "\n"
 
 
@@ -231,12 +251,63 @@ def _best_cells(records: Sequence[Mapping[str, Any]], columns: Sequence[Column])
 _LATEX_SPECIAL = {
     "\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_",
     "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}",
+    "|": r"\textbar{}", "<": r"\textless{}", ">": r"\textgreater{}",
 }
 
 
+#: Characters beyond Latin-1 that pdflatex cannot set from UTF-8 input, as LaTeX.
+_LATEX_UNICODE = {
+    "×": r"\ensuremath{\times}", "±": r"\ensuremath{\pm}", "√": r"\ensuremath{\surd}",
+    "≤": r"\ensuremath{\leq}", "≥": r"\ensuremath{\geq}", "≈": r"\ensuremath{\approx}",
+    "≠": r"\ensuremath{\neq}", "∞": r"\ensuremath{\infty}", "−": r"\ensuremath{-}",
+    "·": r"\ensuremath{\cdot}", "→": r"\ensuremath{\rightarrow}",
+    "←": r"\ensuremath{\leftarrow}", "∑": r"\ensuremath{\sum}", "∂": r"\ensuremath{\partial}",
+    "°": r"\ensuremath{^\circ}", "µ": r"\ensuremath{\mu}", "²": r"\ensuremath{^2}",
+    "³": r"\ensuremath{^3}", "¹": r"\ensuremath{^1}", "½": r"\ensuremath{\frac12}",
+    "–": "--", "—": "---", "‘": "`", "’": "'", "“": "``", "”": "''", "…": r"\ldots{}",
+    "\u00a0": "~", "\u2009": r"\,", "\u202f": r"\,", "§": r"\S{}", "¶": r"\P{}",
+    "©": r"\copyright{}", "•": r"\textbullet{}", "€": "EUR",
+}
+#: Greek capitals that look like Latin letters, and so have no LaTeX command.
+_LATIN_LOOKALIKES = dict(zip("ΑΒΕΖΗΙΚΜΝΟΡΤΧ", "ABEZHIKMNOPTX"))
+
+
+def _latex_char(ch: str) -> str:
+    if ch in "\n\r\t":
+        return " "
+    if ch in _LATEX_SPECIAL:
+        return _LATEX_SPECIAL[ch]
+    if ch in _LATEX_UNICODE:
+        return _LATEX_UNICODE[ch]
+    if ch in _LATIN_LOOKALIKES:
+        return _LATIN_LOOKALIKES[ch]
+    if ord(ch) < 128:
+        return ch
+    import unicodedata
+
+    name = unicodedata.name(ch, "")
+    if name.startswith("GREEK ") and " LETTER " in name and len(name.split()) == 4:
+        # GREEK SMALL LETTER KAPPA -> \kappa, GREEK CAPITAL LETTER OMEGA -> \Omega
+        word = name.split()[-1].lower()
+        word = {"lamda": "lambda"}.get(word, word)
+        if word == "omicron":
+            return "O" if "CAPITAL" in name else "o"
+        command = word.capitalize() if "CAPITAL" in name else word
+        return rf"\ensuremath{{\{command}}}"
+    if unicodedata.category(ch).startswith("L") and ord(ch) < 0x180:
+        return ch  # Latin-1 and Latin Extended-A letters: pdflatex's UTF-8 input sets them
+    raise GfoptError(f"cannot be set by pdflatex: the character {ch!r} "
+                     f"({name or 'U+%04X' % ord(ch)})", where="LaTeX table")
+
+
 def latex_escape(text: str) -> str:
-    """`text` with LaTeX's special characters escaped."""
-    return "".join(_LATEX_SPECIAL.get(ch, ch) for ch in text)
+    """`text` for pdflatex: LaTeX's special characters escaped, Greek letters and common
+    symbols (κ, ×, ±, µ, °, ...) as LaTeX commands, line breaks as spaces.
+
+    Raises:
+        GfoptError: a character pdflatex cannot set from UTF-8 input (named).
+    """
+    return "".join(_latex_char(ch) for ch in str(text))
 
 
 def _latex(headers: list[str], rows: list[list[str]], align: list[str], best: set,
