@@ -98,6 +98,18 @@ BREAKAGES = {
         "        if False:",
         f"{FAIL_TESTS}::test_a_watchdog_reset_during_the_stream_is_reported_as_a_reset",
         "a board that rebooted is reported as a poor link or out of tolerance"),
+    "calibration-digest-without-its-q-format": (
+        f"{FW}/src/gfopt_layout_config.c",
+        "    h = fnv1a_word(h, GFOPT_BIAS_COUNTS_Q_FRAC_BITS);\n",
+        "",
+        "tests/test_firmware_calibration.py::test_fil_runs_the_calibrated_unit",
+        "the host cannot tell this unit's calibration from one in another Q format"),
+    "harness-ignores-the-calibration-digest": (
+        "gfopt/fil/harness.py",
+        "    if hello.calibration_digest == expected:\n        return",
+        "    if True:\n        return",
+        "tests/test_firmware_calibration.py::test_the_hello_tells_a_calibrated_board_from_a_nominal_one",
+        "a calibrated board passes for a nominal one, and the reverse"),
     "harness-never-copies-requests": (
         "gfopt/fil/harness.py",
         "        if loss <= _ONE_COPY_LOSS:\n            return 1",
