@@ -173,7 +173,8 @@ def test_a_layout_with_the_bottom_imus_not_turned_over_is_refused(seeds):
     # every IMU's axes taken as the board's (the bottom ones not turned over)
     axes = np.tile(np.eye(3), (2 * 8, 1))
     wrong = LAYOUT.replace(directions=axes, name="unturned")
-    fit = self_calibrate(wrong, run.recording, _poses(run.truth), max_samples=SAMPLES, gyro_floor=0.0)
+    fit = self_calibrate(wrong, run.recording, _poses(run.truth), max_samples=SAMPLES, gyro_floor=0.0,
+                         max_steps=10)
     assert fit.failed
     assert any("beyond the mpu9150 limit" in f for f in fit.failures)
 
