@@ -21,6 +21,7 @@ def sweep(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Check every task and say what would run; start nothing, write nothing.")] = False,
     task_timeout: Annotated[float | None, typer.Option("--task-timeout", metavar="SECONDS", help="A task running longer gets an error row (its worker is restarted).")] = None,
+    mat: Annotated[Path | None, typer.Option("--mat", metavar="FILE.mat", help="Also write the result table as a MATLAB file.")] = None,
 ) -> None:
     """Run every task of SPEC's grid that DIR has no row for; one row per task in DIR.
 
@@ -44,6 +45,12 @@ def sweep(
     if task_timeout is not None and not task_timeout > 0:
         raise GfoptError(f"must be a positive number of seconds, got {task_timeout}",
                          where="--task-timeout")
+    if mat is not None:
+        from gfopt._atomic import check_writable
+
+        if mat.suffix.lower() != ".mat":
+            raise GfoptError("must end in .mat", where=f"--mat {mat}")
+        check_writable(mat)
     loaded = load_spec(spec)
     directory = output if output is not None else Path(f"sweep-{loaded.name}")
     if dry_run:
@@ -93,6 +100,11 @@ def sweep(
         print(f"moved {report.superseded} rows of other code or specs to "
               f"{report.table.with_stem('superseded').name}")
     print(f"wrote {report.table} and {report.directory / 'provenance.json'}")
+    if mat is not None:
+        from gfopt.export.matlab import write_sweep_mat
+
+        write_sweep_mat(report.directory, mat)
+        print(f"wrote {mat}")
     if report.all_failed:
         print(f"gfopt: every task failed; first error: {_first_error(report.table)}",
               file=sys.stderr)

@@ -24,6 +24,9 @@ kappa           double       condition number of J
 gdop            double       ``sqrt(trace(inv(J'J)))``
 gdop_angular    double       its angular part
 gdop_linear     double       its linear part
+source          char         where the layout comes from, as JSON (``jsondecode``)
+reported        char         the values its source reports, as JSON
+notes           char         free text
 ==============  ===========  =========================================================
 
 J, K, S, C, κ and GDOP are those of the M accelerometers (gyros, if any, do not
@@ -38,11 +41,24 @@ enter the gyro-free estimator).  All matrices are for the positions as stored (i
     cond(J) - L.kappa
 
 :func:`read_mat` reads such a file (or one written in MATLAB with at least
-``positions``, ``directions`` and ``ids``) back into a :class:`Layout`.
+``positions``, ``directions`` and ``ids``) back into a :class:`Layout`, with its
+``source`` and ``reported`` as written.
+
+Two more kinds of file:
+
+- :func:`write_run_mat`: a simulation run (``format`` ``gfopt-run``): ``columns``
+  (cell K×1, the names of ``gfopt simulate -o RUN.csv``), ``data`` (double T×K,
+  one row per sample), ``layout`` (a struct of the variables above), and
+  ``scenario``, ``seed``, ``rate_hz``, ``estimator``;
+- :func:`write_sweep_mat`: a sweep's result table (``format`` ``gfopt-sweep``):
+  ``results``, a struct with one field per column (double N×1 with NaN for an
+  empty cell, logical N×1, or cell N×1 of strings), rows in grid order, and
+  ``spec`` and ``provenance`` as JSON text.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import os
 from pathlib import Path
@@ -54,13 +70,15 @@ from gfopt._atomic import atomic_open
 from gfopt.errors import FormatError, GfoptError
 from gfopt.layout import Layout
 
-__all__ = ["MAT_FIELDS", "REQUIRED_FIELDS", "mat_variables", "read_mat", "write_mat"]
+__all__ = ["MAT_FIELDS", "REQUIRED_FIELDS", "mat_variables", "read_mat", "run_variables",
+           "sweep_variables", "write_mat", "write_run_mat", "write_sweep_mat"]
 
 #: Every variable :func:`write_mat` writes.
 MAT_FIELDS = (
     "format", "version", "name", "length_unit", "cube_edge", "ids", "chips", "kinds",
     "accelerometers", "positions",
     "directions", "J", "K", "S", "C", "kappa", "gdop", "gdop_angular", "gdop_linear",
+    "source", "reported", "notes",
 )
 #: What :func:`read_mat` needs.
 REQUIRED_FIELDS = ("positions", "directions", "ids")
@@ -104,16 +122,84 @@ def mat_variables(layout: Layout) -> dict[str, Any]:
         "gdop": metrics.gdop,
         "gdop_angular": metrics.gdop_angular,
         "gdop_linear": metrics.gdop_linear,
+        "source": json.dumps(dict(layout.source), sort_keys=True),
+        "reported": json.dumps(dict(layout.reported), sort_keys=True),
+        "notes": layout.notes or "",
     }
+
+
+def _save(variables: dict[str, Any], path: str | os.PathLike[str]) -> None:
+    import scipy.io
+
+    with atomic_open(Path(path), "wb") as fh:
+        scipy.io.savemat(fh, variables, format="5", oned_as="column")
+
+
+def run_variables(run, est) -> dict[str, Any]:
+    """The variables of a simulation run's ``.mat`` file (see the module docstring)."""
+    from gfopt.simulate._output import run_columns
+
+    cols = run_columns(run, est)
+    names = list(cols)
+    return {
+        "format": "gfopt-run",
+        "version": 1.0,
+        "columns": _cell(names),
+        "data": np.column_stack([np.asarray(cols[n], dtype=np.float64) for n in names]),
+        "layout": mat_variables(run.layout),
+        "scenario": str(run.scenario),
+        "seed": float(run.seed),
+        "rate_hz": float(run.rate_hz),
+        "estimator": str(est.estimator),
+    }
+
+
+def write_run_mat(run, est, path: str | os.PathLike[str]) -> None:
+    """Write a simulation run (:func:`gfopt.simulate.simulate` and its estimate) as MAT 5."""
+    _save(run_variables(run, est), path)
+
+
+def _column(values: list) -> np.ndarray:
+    """One result column as MATLAB holds it: logical, double (NaN for none) or a cell."""
+    present = [v for v in values if v is not None and not (isinstance(v, float) and v != v)]
+    if present and all(isinstance(v, (bool, np.bool_)) for v in present):
+        if len(present) == len(values):
+            return np.array(values, dtype=bool).reshape(-1, 1)
+        return np.array([np.nan if v is None else float(v) for v in values]).reshape(-1, 1)
+    if all(isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+           for v in present):
+        return np.array([np.nan if v is None else float(v) for v in values],
+                        dtype=float).reshape(-1, 1)
+    return _cell(["" if v is None or (isinstance(v, float) and v != v) else str(v)
+                  for v in values])
+
+
+def sweep_variables(directory: str | os.PathLike[str]) -> dict[str, Any]:
+    """The variables of a sweep's ``.mat`` file (see the module docstring)."""
+    from gfopt.sweep import read_results
+
+    directory = Path(directory)
+    frame = read_results(directory)
+    records = frame.astype(object).where(frame.notna(), None).to_dict("list")
+    prov_path = directory / "provenance.json"
+    prov = json.loads(prov_path.read_text(encoding="utf-8")) if prov_path.exists() else {}
+    return {
+        "format": "gfopt-sweep",
+        "version": 1.0,
+        "results": {name: _column(list(values)) for name, values in records.items()},
+        "spec": json.dumps(prov.get("spec", {}), sort_keys=True),
+        "provenance": json.dumps(prov, sort_keys=True, default=str),
+    }
+
+
+def write_sweep_mat(directory: str | os.PathLike[str], path: str | os.PathLike[str]) -> None:
+    """Write the result table of the sweep in `directory` as MAT 5."""
+    _save(sweep_variables(directory), path)
 
 
 def write_mat(layout: Layout, path: str | os.PathLike[str]) -> None:
     """Write `layout` and its matrices as a MAT 5 file, atomically."""
-    import scipy.io
-
-    variables = mat_variables(layout)
-    with atomic_open(Path(path), "wb") as fh:
-        scipy.io.savemat(fh, variables, format="5", oned_as="column")
+    _save(mat_variables(layout), path)
 
 
 def _strings(value: Any, field: str) -> list[str]:
@@ -136,6 +222,27 @@ def _scalar_text(data: dict, field: str, default: str) -> str:
     if isinstance(value, np.ndarray):
         value = "".join(map(str, value.ravel())) if value.size else default
     return str(value).strip() or default
+
+
+def _raw_text(data: dict, field: str) -> str:
+    value = data.get(field, "")
+    if isinstance(value, np.ndarray):
+        value = "".join(map(str, value.ravel())) if value.size else ""
+    return str(value)
+
+
+def _json_object(data: dict, field: str) -> dict:
+    """A variable holding a JSON object as text (``{}`` when absent)."""
+    text = _raw_text(data, field).strip()
+    if not text:
+        return {}
+    try:
+        value = json.loads(text)
+    except ValueError:
+        raise FormatError(f"{field!r} must be a JSON object as text, got {text[:40]!r}") from None
+    if not isinstance(value, dict):
+        raise FormatError(f"{field!r} must be a JSON object as text")
+    return value
 
 
 def read_mat(path: str | os.PathLike[str]) -> Layout:
@@ -183,6 +290,8 @@ def read_mat(path: str | os.PathLike[str]) -> Layout:
             raise FormatError(f"'kinds' must have {n} entries, got {len(kinds)}")
         edge = data.get("cube_edge")
         edge = None if edge is None or not math.isfinite(float(edge)) else float(edge)
+        source = _json_object(data, "source")
+        reported = _json_object(data, "reported")
         return Layout(
             ids=tuple(ids),
             positions=positions,
@@ -192,6 +301,9 @@ def read_mat(path: str | os.PathLike[str]) -> Layout:
             name=_scalar_text(data, "name", p.stem),
             length_unit=_scalar_text(data, "length_unit", "normalised"),
             cube_edge=edge,
+            source=source,
+            reported=reported,
+            notes=_raw_text(data, "notes"),
         )
     except GfoptError as exc:
         raise exc.located(where) from None
