@@ -39,7 +39,7 @@ def sim(layout):
     from gfopt.simulate import HandheldMotion, simulate_handheld
 
     return simulate_handheld(
-        layout, seed=1, duration=75.0, drift=0.0,
+        layout, seed=1, duration=75.0, drift=0.0, drop_fraction=0.05,
         motion=HandheldMotion(poses=10, hold_s=4.5, move_s=1.5, ramp_s=1.0, rate_rms_dps=1100.0),
     )  # fmt: skip
 
@@ -55,8 +55,23 @@ def exact(layout, sim):
     )  # fmt: skip
 
 
+class _Rows:
+    """The truth at the recording's rows (some samples were dropped: ``sim.kept``)."""
+
+    def __init__(self, sim):
+        k, tr = sim.kept, sim.truth
+        self.t, self.w, self.wdot, self.p, self.pose = (
+            tr.t[k],
+            tr.w[k],
+            tr.wdot[k],
+            tr.p[k],
+            tr.pose[k],
+        )
+        self.dynamic_interval = tr.dynamic_interval
+
+
 def _fast(sim, min_rate=300 * DEG):
-    tr = sim.truth
+    tr = _Rows(sim)
     dyn = (tr.t > tr.dynamic_interval[0]) & (tr.t < tr.dynamic_interval[1])
     return dyn & (np.linalg.norm(tr.w, axis=1) > min_rate)
 
@@ -79,7 +94,7 @@ def test_fusion_error_is_within_its_sigma_on_simulated_truth(layout, sim, exact,
         acc = np.asarray(layout.accelerometer_indices)
         assert est.info["model_error_median_mps2"] < 0.3 * np.median(sim.truth.noise_std[acc])
     assert est.estimator == "fusion" and est.use_gyros
-    tr, sel = sim.truth, _fast(sim)
+    tr, sel = _Rows(sim), _fast(sim)
     assert sel.sum() > 300
     for got, true, sigma in (
         (est.w, tr.w, est.w_sigma),
@@ -103,8 +118,9 @@ def test_fusion_drops_clipped_gyros_and_keeps_the_rate(layout, sim, exact):
     gi = np.asarray(layout.gyro_indices)
     clipped = np.asarray(sim.recording.clipped)[:, gi].any(axis=1)
     assert clipped.sum() > 50
-    err = np.linalg.norm(est.w - sim.truth.w, axis=1)[clipped]
-    rate = np.linalg.norm(sim.truth.w, axis=1)[clipped]
+    w_true = _Rows(sim).w
+    err = np.linalg.norm(est.w - w_true, axis=1)[clipped]
+    rate = np.linalg.norm(w_true, axis=1)[clipped]
     # A clipped reading taken at face value would be off by |w| - 2000 deg/s (hundreds of deg/s).
     assert np.sqrt(np.mean(err**2)) / np.sqrt(np.mean(rate**2)) < 0.005
     assert est.info["samples_with_clipped_gyro"] == int(clipped.sum())
@@ -119,7 +135,8 @@ def test_gyro_free_filter_on_simulated_truth(layout, sim, exact):
         layout, sim.recording, calibration=exact, use_gyros=False, relative_noise=0.0
     )
     assert est.estimator == "filter" and not est.use_gyros
-    tr, sel = sim.truth, _fast(sim)
+    assert sim.recording.n_dropped > 10  # the filter steps over the gaps (dt from the times)
+    tr, sel = _Rows(sim), _fast(sim)
     err = est.w[sel] - tr.w[sel]
     rel = np.sqrt(np.mean(np.sum(err**2, axis=1))) / np.sqrt(
         np.mean(np.sum(tr.w[sel] ** 2, axis=1))
@@ -303,3 +320,22 @@ def test_a_sample_that_determines_nothing_is_refused(layout, sim, exact):
     # The filter predicts through it instead.
     est = estimate_recording(layout, bad, calibration=exact, use_gyros=False)
     assert np.all(np.isfinite(est.w)) and est.n_kept == rec.n_samples
+
+
+def test_filter_steps_over_a_gap_by_the_sample_times():
+    """With no information in the readings the filter integrates wdot over the actual times."""
+    import jax.numpy as jnp
+
+    from gfopt.estimate._filter import rate_filter
+
+    t = np.concatenate([np.arange(50) * 0.016, 0.8 + 0.5 + np.arange(50) * 0.016])  # a 0.5 s gap
+    T = len(t)
+    dt = np.concatenate([[0.0], np.diff(t)])
+    x0 = np.array([0.0, 0.0, 0.0, 2.0, -1.0, 0.5])  # wdot in rad/s^2
+    xs, _, xf, _ = rate_filter(
+        jnp.zeros((T, 9, 9)), jnp.zeros((T, 9)), jnp.zeros(T), jnp.asarray(dt), 1e-12,
+        float("inf"), float("inf"), jnp.zeros(T), jnp.asarray(x0), jnp.eye(6) * 1e-12,
+    )  # fmt: skip
+    expected = x0[3:] * (t[-1] - t[0])
+    assert np.allclose(np.asarray(xf)[-1, :3], expected, rtol=1e-9)
+    assert np.allclose(np.asarray(xs)[-1, :3], expected, rtol=1e-6)
