@@ -328,7 +328,9 @@ def test_filter_steps_over_a_gap_by_the_sample_times():
 
     from gfopt.estimate._filter import rate_filter
 
-    t = np.concatenate([np.arange(50) * 0.016, 0.8 + 0.5 + np.arange(50) * 0.016])  # a 0.5 s gap
+    # As many samples as the real slice, so that the compiled filter is reused (a 0.5 s gap).
+    n = (SLICE[1] - SLICE[0]) // 2
+    t = np.concatenate([np.arange(n) * 0.016, n * 0.016 + 0.5 + np.arange(n) * 0.016])
     T = len(t)
     dt = np.concatenate([[0.0], np.diff(t)])
     x0 = np.array([0.0, 0.0, 0.0, 2.0, -1.0, 0.5])  # wdot in rad/s^2
