@@ -14,7 +14,7 @@ import pytest
 import scipy.io
 
 from gfopt import catalogue
-from gfopt.export.matlab import read_mat, run_variables, write_mat, write_run_mat, write_sweep_mat
+from gfopt.export.matlab import run_variables, write_mat, write_run_mat, write_sweep_mat
 from gfopt.interchange import read_layout
 from helpers import run_cli
 

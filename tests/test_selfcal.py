@@ -64,7 +64,7 @@ def seeds():
 
 
 def test_every_unit_passes_the_gate_and_converges(seeds):
-    for run, fit in seeds:
+    for _run, fit in seeds:
         assert fit.converged
         assert not fit.failures, fit.failures
         assert 0.7 < fit.static_reduced_chi2 < 1.4

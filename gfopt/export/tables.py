@@ -297,7 +297,7 @@ def _latex_char(ch: str) -> str:
     if unicodedata.category(ch).startswith("L") and ord(ch) < 0x180:
         return ch  # Latin-1 and Latin Extended-A letters: pdflatex's UTF-8 input sets them
     raise GfoptError(f"cannot be set by pdflatex: the character {ch!r} "
-                     f"({name or 'U+%04X' % ord(ch)})", where="LaTeX table")
+                     f"({name or f'U+{ord(ch):04X}'})", where="LaTeX table")
 
 
 def latex_escape(text: str) -> str:

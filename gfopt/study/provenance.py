@@ -394,7 +394,7 @@ class Recorder:
             "python": sys.version.split()[0],
             "packages": package_versions(),
             "lock": _lock_record(self.root),
-            "started_utc": _dt.datetime.fromtimestamp(self.started, _dt.timezone.utc)
+            "started_utc": _dt.datetime.fromtimestamp(self.started, _dt.UTC)
             .isoformat(timespec="seconds"),
             "wall_s": round(time.time() - self.started, 3),
             "code": code,
