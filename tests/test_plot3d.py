@@ -95,7 +95,7 @@ def _browser() -> str:
     if found:
         return found
     message = (f"chromium not found: install the Debian package {BROWSER_PACKAGE} "
-               "(bash .ci/install-docs-deps.sh)")
+               "(bash .ci/install-browser.sh)")
     if in_ci():
         pytest.fail(f"CI=true and {message}", pytrace=False)
     pytest.skip(message)
@@ -136,3 +136,23 @@ def test_the_page_draws_in_a_real_browser_offline(tmp_path):
     assert _pixels_near(scene, GYRO_COLOUR) > 300, "no gyro markers drawn"
     assert _pixels_near(scene, CHIP_COLOURS[1]) > 100, "no accelerometer of chip 2 drawn"
     assert _pixels_near(scene, "#999999", tol=12) > 200, "no body outline drawn"
+
+
+@pytest.mark.parametrize("ci", ["true", ""])
+def test_a_missing_browser_fails_in_ci_and_names_the_package(tmp_path, ci):
+    import os
+    import sys
+
+    empty = tmp_path / "bin"  # a PATH on which no browser is found
+    empty.mkdir()
+    env = {**os.environ, "PATH": str(empty), "CI": ci}
+    proc = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:xdist", "-p", "no:cacheprovider", "-rs",
+         f"{Path(__file__)}::test_the_page_draws_in_a_real_browser_offline"],
+        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300)
+    out = proc.stdout + proc.stderr
+    assert f"install the Debian package {BROWSER_PACKAGE}" in out, out[-2000:]
+    if ci:
+        assert proc.returncode == 1 and "1 failed" in out and "skipped" not in out, out[-2000:]
+    else:
+        assert proc.returncode == 0 and "1 skipped" in out, out[-2000:]
