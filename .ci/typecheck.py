@@ -42,20 +42,29 @@ def read_baseline(path: Path = BASELINE) -> collections.Counter[tuple[str, str]]
 
 
 def write_baseline(found: collections.Counter[tuple[str, str]], path: Path = BASELINE) -> None:
-    lines = ["# mypy errors allowed per file and code (count path code); may only shrink:",
-             "# python .ci/typecheck.py --update after fixing some."]
+    lines = [
+        "# mypy errors allowed per file and code (count path code); may only shrink:",
+        "# python .ci/typecheck.py --update after fixing some.",
+    ]
     lines += [f"{n} {file} {code}" for (file, code), n in sorted(found.items())]
     path.write_text("\n".join(lines) + "\n")
 
 
 def grown(now, allowed) -> list[str]:
-    return [f"{file}: {n} [{code}] errors, the baseline allows {allowed.get((file, code), 0)}"
-            for (file, code), n in sorted(now.items()) if n > allowed.get((file, code), 0)]
+    return [
+        f"{file}: {n} [{code}] errors, the baseline allows {allowed.get((file, code), 0)}"
+        for (file, code), n in sorted(now.items())
+        if n > allowed.get((file, code), 0)
+    ]
 
 
 def main(argv: list[str]) -> int:
-    done = subprocess.run([sys.executable, "-m", "mypy", "--no-error-summary"], cwd=ROOT,
-                          capture_output=True, text=True)
+    done = subprocess.run(
+        [sys.executable, "-m", "mypy", "--no-error-summary"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
     if done.returncode not in (0, 1) or "error:" in done.stderr:
         print(done.stdout + done.stderr, file=sys.stderr)
         print(".ci/typecheck.py: mypy did not run", file=sys.stderr)
@@ -72,15 +81,23 @@ def main(argv: list[str]) -> int:
         print(f".ci/typecheck.py: baseline written, {sum(now.values())} errors")
         return 0
     if worse:
-        print("\n".join(line for line in done.stdout.splitlines()
-                        if ERROR.match(line.strip()) and any(line.startswith(w.split(":")[0] + ":")
-                                                             for w in worse)), file=sys.stderr)
+        print(
+            "\n".join(
+                line
+                for line in done.stdout.splitlines()
+                if ERROR.match(line.strip())
+                and any(line.startswith(w.split(":")[0] + ":") for w in worse)
+            ),
+            file=sys.stderr,
+        )
         print("\n".join(worse), file=sys.stderr)
         print(f".ci/typecheck.py: {len(worse)} file/code pairs above the baseline", file=sys.stderr)
         return 1
     total, base = sum(now.values()), sum(allowed.values())
-    print(f".ci/typecheck.py: {total} mypy errors, baseline {base}"
-          + (" (it can shrink: run python .ci/typecheck.py --update)" if total < base else ""))
+    print(
+        f".ci/typecheck.py: {total} mypy errors, baseline {base}"
+        + (" (it can shrink: run python .ci/typecheck.py --update)" if total < base else "")
+    )
     return 0
 
 

@@ -125,8 +125,11 @@ def _calibration_rows(c) -> Rows:
         ("layout", c.layout_name),
         ("label", c.label),
         ("status", c.status + (": " + "; ".join(c.failures) if c.failures else "")),
-        ("elements", f"{int(acc.sum())} accelerometers" + (f", {int(gyro.sum())} gyros"
-                                                           if gyro.any() else "")),
+        (
+            "elements",
+            f"{int(acc.sum())} accelerometers"
+            + (f", {int(gyro.sum())} gyros" if gyro.any() else ""),
+        ),
         ("accelerometer bias (m/s^2)", _span(np.asarray(c.bias)[acc])),
         ("accelerometer scale factor (ppm)", _span(np.asarray(c.scale_factor)[acc] * 1e6)),
     ]
@@ -226,8 +229,10 @@ def html_repr(obj: Any) -> str:
     picture = ""
     if type(obj).__name__ in ("Layout", "SearchResult") and layout is not None:
         picture = f"<div style='flex:none'>{layout_svg(layout)}</div>"
-    table = (f"<table class='gfopt-display'><caption style='text-align:left'>"
-             f"<strong>{html.escape(title)}</strong></caption>{body}</table>")
+    table = (
+        f"<table class='gfopt-display'><caption style='text-align:left'>"
+        f"<strong>{html.escape(title)}</strong></caption>{body}</table>"
+    )
     return f"<div style='display:flex;gap:1em;align-items:flex-start'>{table}{picture}</div>"
 
 
@@ -261,7 +266,9 @@ def layout_svg(layout, size: int = 240) -> str:
     half = layout.half_edge or float(np.max(np.abs(pos))) or 1.0
     arrow = 0.35 * half
     corners = np.array(list(itertools.product((-half, half), repeat=3)))
-    points = [_iso(p) for p in corners] + [_iso(p) for p in pos] + [_iso(p) for p in pos + arrow * dirs]
+    points = (
+        [_iso(p) for p in corners] + [_iso(p) for p in pos] + [_iso(p) for p in pos + arrow * dirs]
+    )
     xs, ys = [p[0] for p in points], [p[1] for p in points]
     span = max(max(xs) - min(xs), max(ys) - min(ys)) or 1.0
     margin = 0.06 * size
@@ -272,27 +279,43 @@ def layout_svg(layout, size: int = 240) -> str:
         u, v = _iso(p)
         return margin + (u - x0) * scale, margin + (v - y0) * scale
 
-    parts = [f"<svg xmlns='http://www.w3.org/2000/svg' width='{size}' height='{size}' "
-             f"viewBox='0 0 {size} {size}' role='img' class='gfopt-layout'>"
-             f"<title>{html.escape(layout.name)}: {layout.n_sensors} elements</title>"]
+    parts = [
+        f"<svg xmlns='http://www.w3.org/2000/svg' width='{size}' height='{size}' "
+        f"viewBox='0 0 {size} {size}' role='img' class='gfopt-layout'>"
+        f"<title>{html.escape(layout.name)}: {layout.n_sensors} elements</title>"
+    ]
     for a, b in itertools.combinations(range(8), 2):
         if np.count_nonzero(corners[a] != corners[b]) == 1:
             (ax, ay), (bx, by) = at(corners[a]), at(corners[b])
-            parts.append(f"<line class='edge' x1='{ax:.1f}' y1='{ay:.1f}' x2='{bx:.1f}' "
-                         f"y2='{by:.1f}' stroke='#bbbbbb' stroke-width='1'/>")
+            parts.append(
+                f"<line class='edge' x1='{ax:.1f}' y1='{ay:.1f}' x2='{bx:.1f}' "
+                f"y2='{by:.1f}' stroke='#bbbbbb' stroke-width='1'/>"
+            )
     chip_index = {c: k for k, c in enumerate(layout.chip_ids)}
     for i, sensor in enumerate(layout.ids):
         chip, kind = layout.chips[i], layout.kinds[i]
         gyro = kind == "gyro"
-        colour = GYRO_COLOUR if gyro else (
-            CHIP_COLOURS[chip_index[chip] % len(CHIP_COLOURS)] if chip is not None else "#000000")
+        colour = (
+            GYRO_COLOUR
+            if gyro
+            else (
+                CHIP_COLOURS[chip_index[chip] % len(CHIP_COLOURS)]
+                if chip is not None
+                else "#000000"
+            )
+        )
         (px, py), (tx, ty) = at(pos[i]), at(pos[i] + arrow * dirs[i])
         tip = f"{sensor} (chip {chip or 'none'}, {kind})"
         dash = " stroke-dasharray='3,2'" if gyro else ""
-        marker = (f"<rect x='{px - 3:.1f}' y='{py - 3:.1f}' width='6' height='6' fill='{colour}'/>"
-                  if gyro else f"<circle cx='{px:.1f}' cy='{py:.1f}' r='3' fill='{colour}'/>")
-        parts.append(f"<g class='element {kind}'><title>{html.escape(tip)}</title>"
-                     f"<line x1='{px:.1f}' y1='{py:.1f}' x2='{tx:.1f}' y2='{ty:.1f}' "
-                     f"stroke='{colour}' stroke-width='1.5'{dash}/>{marker}</g>")
+        marker = (
+            f"<rect x='{px - 3:.1f}' y='{py - 3:.1f}' width='6' height='6' fill='{colour}'/>"
+            if gyro
+            else f"<circle cx='{px:.1f}' cy='{py:.1f}' r='3' fill='{colour}'/>"
+        )
+        parts.append(
+            f"<g class='element {kind}'><title>{html.escape(tip)}</title>"
+            f"<line x1='{px:.1f}' y1='{py:.1f}' x2='{tx:.1f}' y2='{ty:.1f}' "
+            f"stroke='{colour}' stroke-width='1.5'{dash}/>{marker}</g>"
+        )
     parts.append("</svg>")
     return "".join(parts)

@@ -20,7 +20,7 @@ def _table(obj) -> dict[str, str]:
     """The rows of the HTML table, parsed back as label -> value."""
     page = obj._repr_html_()
     assert page.count("<table") == 1 and "</table>" in page
-    table = page[page.index("<table"):page.index("</table>") + len("</table>")]
+    table = page[page.index("<table") : page.index("</table>") + len("</table>")]
     root = ET.fromstring(table)
     return {tr.find("th").text: tr.find("td").text for tr in root.iter("tr")}
 
@@ -55,18 +55,22 @@ def test_layout_with_gyros_and_its_picture():
     shown = _same(lay)
     assert shown["elements"] == "24 accelerometers, 24 gyros"
     page = lay._repr_html_()
-    svg = ET.fromstring(page[page.index("<svg"):page.index("</svg>") + len("</svg>")])
+    svg = ET.fromstring(page[page.index("<svg") : page.index("</svg>") + len("</svg>")])
     ns = "{http://www.w3.org/2000/svg}"
     groups = [g for g in svg.iter(f"{ns}g") if "element" in g.get("class", "")]
     assert len(groups) == lay.n_sensors
     gyros = [g for g in groups if g.get("class") == "element gyro"]
     assert len(gyros) == 24
     # Gyros are squares with dashed lines; accelerometers dots with solid lines.
-    assert all(g.find(f"{ns}rect") is not None and g.find(f"{ns}line").get("stroke-dasharray")
-               for g in gyros)
+    assert all(
+        g.find(f"{ns}rect") is not None and g.find(f"{ns}line").get("stroke-dasharray")
+        for g in gyros
+    )
     accs = [g for g in groups if g.get("class") == "element accelerometer"]
-    assert all(g.find(f"{ns}circle") is not None and not g.find(f"{ns}line").get("stroke-dasharray")
-               for g in accs)
+    assert all(
+        g.find(f"{ns}circle") is not None and not g.find(f"{ns}line").get("stroke-dasharray")
+        for g in accs
+    )
     tips = [g.find(f"{ns}title").text for g in groups]
     assert tips[0] == f"{lay.ids[0]} (chip {lay.chips[0]}, {lay.kinds[0]})"
     # 12 cube edges drawn, no scripts or external references.
@@ -79,8 +83,11 @@ def test_picture_follows_the_directions():
 
     lay = catalogue.load("hm2017-proposed")
     page = lay._repr_html_()
-    drawn = re.findall(r"<g class='element[^>]*>.*?<line x1='([-\d.]+)' y1='([-\d.]+)' "
-                       r"x2='([-\d.]+)' y2='([-\d.]+)'", page)
+    drawn = re.findall(
+        r"<g class='element[^>]*>.*?<line x1='([-\d.]+)' y1='([-\d.]+)' "
+        r"x2='([-\d.]+)' y2='([-\d.]+)'",
+        page,
+    )
     assert len(drawn) == 12
     for (x1, y1, x2, y2), d in zip(drawn, lay.directions):
         # The line on the page is the isometric projection of the sensing direction.
@@ -117,10 +124,18 @@ def test_crb():
 
 def test_calibration_says_failed_and_why():
     n = 12
-    cal = Calibration(layout_hash="ab" * 32, layout_name="unit", ids=tuple(f"a{i}" for i in range(n)),
-                      bias=np.linspace(-0.1, 0.2, n), scale_factor=np.full(n, 1e-3),
-                      directions=np.eye(3)[np.arange(n) % 3], positions=np.zeros((n, 3)),
-                      gravity=9.80665, status="failed", failures=("static chi2/dof 7.1 > 2",))
+    cal = Calibration(
+        layout_hash="ab" * 32,
+        layout_name="unit",
+        ids=tuple(f"a{i}" for i in range(n)),
+        bias=np.linspace(-0.1, 0.2, n),
+        scale_factor=np.full(n, 1e-3),
+        directions=np.eye(3)[np.arange(n) % 3],
+        positions=np.zeros((n, 3)),
+        gravity=9.80665,
+        status="failed",
+        failures=("static chi2/dof 7.1 > 2",),
+    )
     shown = _same(cal)
     assert shown["status"] == "failed: static chi2/dof 7.1 > 2"
     assert shown["accelerometer bias (m/s^2)"] == "-0.1 .. 0.2"

@@ -21,8 +21,9 @@ NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
 def _execute(name: str) -> dict[str, list[dict]]:
     """Run notebook `name`; its outputs by cell id."""
     book = nbformat.read(NOTEBOOKS / name, as_version=4)
-    nbclient.NotebookClient(book, timeout=600, kernel_name="python3",
-                            resources={"metadata": {"path": str(NOTEBOOKS)}}).execute()
+    nbclient.NotebookClient(
+        book, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(NOTEBOOKS)}}
+    ).execute()
     return {cell["id"]: cell.get("outputs", []) for cell in book.cells if cell.cell_type == "code"}
 
 
@@ -70,8 +71,9 @@ def test_calibrate_and_estimate_from_the_real_recording():
     refused = _text(out["refused"])
     assert _row(refused, "status").startswith("failed: static chi2/dof = ")
     assert "a4z" in _row(refused, "status")
-    assert _text(out["unusable"]).startswith("refused: calibration: calibration of mimu4444-corners "
-                                             "is marked failed")
+    assert _text(out["unusable"]).startswith(
+        "refused: calibration: calibration of mimu4444-corners is marked failed"
+    )
     refit = _text(out["refit"])
     assert _row(refit, "status") == "ok"
     assert _row(refit, "elements") == "23 accelerometers, 24 gyros"
@@ -80,7 +82,8 @@ def test_calibrate_and_estimate_from_the_real_recording():
     assert [line.split(":")[0] for line in lines] == ["calibrated", "uncalibrated"]
     for line in lines:
         error, samples, percent = re.search(
-            r"RMS rate error ([\d.]+) deg/s over (\d+) samples \(([\d.]+) %", line).groups()
+            r"RMS rate error ([\d.]+) deg/s over (\d+) samples \(([\d.]+) %", line
+        ).groups()
         # What the notebook's text says: about 30 % of the RMS rate (docs/estimate.md).
         assert int(samples) > 500 and 15 < float(percent) < 45 and float(error) > 100
 
@@ -94,14 +97,20 @@ def test_compare_layouts_with_the_crb():
     bound = cramer_rao_bound(paper, [0.0, 0.0, 3.0], 0.02)
     one = _text(out["one"])
     assert _row(one, "Fisher rank") == "9 of 9"
-    assert _row(one, "std w bound (rad/s)") == "(" + ", ".join(f"{v:.3g}" for v in bound.std_w) + ")"
+    assert (
+        _row(one, "std w bound (rad/s)") == "(" + ", ".join(f"{v:.3g}" for v in bound.std_w) + ")"
+    )
     rest = _text(out["rest"])
     assert _row(rest, "Fisher rank") == "6 of 9" and _row(rest, "unobservable") == "w_x, w_y, w_z"
     table = _data(out["table"], "text/markdown").splitlines()
     assert len(table) == 2 + 4
     for line, name in zip(table[2:], ["hm2017-proposed", "hm2017-a1", "hm2017-a2", "hm2017-a3"]):
         cells = [c.strip() for c in line.strip("|").split("|")]
-        expect = [np.linalg.norm(cramer_rao_bound(catalogue.load(name).scaled_to(0.05, "m"),
-                                                  [0, 0, r], 0.02).std_w) for r in (0.5, 3.0, 10.0)]
+        expect = [
+            np.linalg.norm(
+                cramer_rao_bound(catalogue.load(name).scaled_to(0.05, "m"), [0, 0, r], 0.02).std_w
+            )
+            for r in (0.5, 3.0, 10.0)
+        ]
         assert cells[0] == name and cells[1:] == [f"{v:.4g}" for v in expect]
     assert "= 6.000" in _text(out["scaling"])

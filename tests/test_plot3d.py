@@ -82,8 +82,12 @@ def test_gyros_are_drawn_apart():
     acc = [t for t in markers if t.name.startswith("chip")]
     assert sum(len(t.x) for t in gyro) == len(lay.gyro_indices) == 24
     assert sum(len(t.x) for t in acc) == 24
-    assert {t.marker.symbol for t in gyro} == {"diamond-open"} and {t.marker.color for t in gyro} == {GYRO_COLOUR}
-    assert {t.marker.symbol for t in acc} == {"circle"} and GYRO_COLOUR not in {t.marker.color for t in acc}
+    assert {t.marker.symbol for t in gyro} == {"diamond-open"} and {
+        t.marker.color for t in gyro
+    } == {GYRO_COLOUR}
+    assert {t.marker.symbol for t in acc} == {"circle"} and GYRO_COLOUR not in {
+        t.marker.color for t in acc
+    }
     dashes = {t.name: t.line.dash for t in fig.data if t.name.endswith(" directions")}
     assert all(d == "dash" for n, d in dashes.items() if n.startswith("gyros"))
     assert all(d == "solid" for n, d in dashes.items() if n.startswith("chip"))
@@ -94,8 +98,10 @@ def _browser() -> str:
     found = shutil.which("chromium") or shutil.which("chromium-browser")
     if found:
         return found
-    message = (f"chromium not found: install the Debian package {BROWSER_PACKAGE} "
-               "(bash .ci/install-browser.sh)")
+    message = (
+        f"chromium not found: install the Debian package {BROWSER_PACKAGE} "
+        "(bash .ci/install-browser.sh)"
+    )
     if in_ci():
         pytest.fail(f"CI=true and {message}", pytrace=False)
     pytest.skip(message)
@@ -104,20 +110,35 @@ def _browser() -> str:
 def _screenshot(page: Path, png: Path) -> np.ndarray:
     """Load `page` in headless Chromium with every network request refused; the RGB pixels."""
     subprocess.run(
-        [_browser(), "--headless", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
-         "--enable-unsafe-swiftshader", "--hide-scrollbars", "--window-size=900,700",
-         # Offline: no proxy to reach, no name resolves.
-         "--proxy-server=127.0.0.1:9", "--host-resolver-rules=MAP * ~NOTFOUND",
-         "--virtual-time-budget=8000", f"--user-data-dir={png.parent / 'profile'}",
-         f"--screenshot={png}", page.as_uri()],
-        capture_output=True, text=True, timeout=240, check=True)
+        [
+            _browser(),
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--use-angle=swiftshader",
+            "--enable-unsafe-swiftshader",
+            "--hide-scrollbars",
+            "--window-size=900,700",
+            # Offline: no proxy to reach, no name resolves.
+            "--proxy-server=127.0.0.1:9",
+            "--host-resolver-rules=MAP * ~NOTFOUND",
+            "--virtual-time-budget=8000",
+            f"--user-data-dir={png.parent / 'profile'}",
+            f"--screenshot={png}",
+            page.as_uri(),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=240,
+        check=True,
+    )
     import matplotlib.image
 
     return (matplotlib.image.imread(png)[:, :, :3] * 255).round().astype(int)
 
 
 def _pixels_near(image: np.ndarray, colour: str, tol: int = 40) -> int:
-    rgb = np.array([int(colour[i:i + 2], 16) for i in (1, 3, 5)])
+    rgb = np.array([int(colour[i : i + 2], 16) for i in (1, 3, 5)])
     return int(np.count_nonzero(np.abs(image - rgb).max(axis=2) <= tol))
 
 
@@ -147,9 +168,24 @@ def test_a_missing_browser_fails_in_ci_and_names_the_package(tmp_path, ci):
     empty.mkdir()
     env = {**os.environ, "PATH": str(empty), "CI": ci}
     proc = subprocess.run(
-        [sys.executable, "-m", "pytest", "-q", "-p", "no:xdist", "-p", "no:cacheprovider", "-rs",
-         f"{Path(__file__)}::test_the_page_draws_in_a_real_browser_offline"],
-        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300)
+        [
+            sys.executable,
+            "-m",
+            "pytest",
+            "-q",
+            "-p",
+            "no:xdist",
+            "-p",
+            "no:cacheprovider",
+            "-rs",
+            f"{Path(__file__)}::test_the_page_draws_in_a_real_browser_offline",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        timeout=300,
+    )
     out = proc.stdout + proc.stderr
     assert f"install the Debian package {BROWSER_PACKAGE}" in out, out[-2000:]
     if ci:

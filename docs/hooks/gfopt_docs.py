@@ -36,21 +36,32 @@ def cli_markdown() -> str:
     command = typer.main.get_command(app)
     ctx = typer.Context(command)
     text = typer.cli.get_docs_for_click(obj=command, ctx=ctx, name="gfopt", title="CLI reference")
-    intro = ("Generated from the Typer app (`gfopt.cli`) when the site is built; "
-             "`gfopt COMMAND --help` prints the same.\n\n")
+    intro = (
+        "Generated from the Typer app (`gfopt.cli`) when the site is built; "
+        "`gfopt COMMAND --help` prints the same.\n\n"
+    )
     head, _, rest = text.partition("\n")
     return f"{head}\n\n{intro}{rest.strip()}\n"
 
 
 def studies_markdown(files: list[tuple[str, bytes]]) -> str:
-    lines = ["# Studies", "",
-             "Each study is a script in `studies/` run by `gfopt study NAME`; its outputs, with "
-             "their provenance, are in `results/NAME/`. Shown here as committed.", ""]
+    lines = [
+        "# Studies",
+        "",
+        "Each study is a script in `studies/` run by `gfopt study NAME`; its outputs, with "
+        "their provenance, are in `results/NAME/`. Shown here as committed.",
+        "",
+    ]
     for name, summary in STUDIES.items():
         folder = ROOT / "results" / name
         if not folder.is_dir():
             continue
-        lines += [f"## {name}", "", f"Script: `studies/{name}/run.py`; results: `results/{name}/`.", ""]
+        lines += [
+            f"## {name}",
+            "",
+            f"Script: `studies/{name}/run.py`; results: `results/{name}/`.",
+            "",
+        ]
         text = folder / summary
         if text.is_file():
             body = text.read_text()
@@ -65,10 +76,14 @@ def studies_markdown(files: list[tuple[str, bytes]]) -> str:
 
 
 def notebooks_markdown() -> str:
-    lines = ["# Notebooks", "",
-             "Example notebooks in `notebooks/`; the tests execute each one and check its outputs "
-             "(`tests/test_notebooks.py`). Open them with Jupyter "
-             "(`pip install jupyterlab`, then `jupyter lab notebooks/`).", ""]
+    lines = [
+        "# Notebooks",
+        "",
+        "Example notebooks in `notebooks/`; the tests execute each one and check its outputs "
+        "(`tests/test_notebooks.py`). Open them with Jupyter "
+        "(`pip install jupyterlab`, then `jupyter lab notebooks/`).",
+        "",
+    ]
     for path in sorted((ROOT / "notebooks").glob("*.ipynb")):
         cells = json.loads(path.read_text())["cells"]
         first = "".join(cells[0]["source"]) if cells else ""
@@ -80,8 +95,11 @@ def notebooks_markdown() -> str:
 
 def on_files(files, config):
     made: list[tuple[str, bytes]] = []
-    pages = {"cli.md": cli_markdown(), "studies.md": studies_markdown(made),
-             "notebooks.md": notebooks_markdown()}
+    pages = {
+        "cli.md": cli_markdown(),
+        "studies.md": studies_markdown(made),
+        "notebooks.md": notebooks_markdown(),
+    }
     for path, text in pages.items():
         files.append(File.generated(config, path, content=text))
     for path, data in made:

@@ -45,9 +45,11 @@ def _outline(layout: Layout) -> tuple[np.ndarray, float]:
 
 def _hover(layout: Layout, i: int, unit: str) -> str:
     p, d = layout.positions[i], layout.directions[i]
-    return (f"<b>{layout.ids[i]}</b><br>chip {layout.chips[i] or 'none'}, {layout.kinds[i]}"
-            f"<br>position ({p[0]:.4g}, {p[1]:.4g}, {p[2]:.4g}) {unit}"
-            f"<br>direction ({d[0]:.3f}, {d[1]:.3f}, {d[2]:.3f})")
+    return (
+        f"<b>{layout.ids[i]}</b><br>chip {layout.chips[i] or 'none'}, {layout.kinds[i]}"
+        f"<br>position ({p[0]:.4g}, {p[1]:.4g}, {p[2]:.4g}) {unit}"
+        f"<br>direction ({d[0]:.3f}, {d[1]:.3f}, {d[2]:.3f})"
+    )
 
 
 def figure(layout: Layout, *, title: str | None = None) -> Any:
@@ -60,59 +62,118 @@ def figure(layout: Layout, *, title: str | None = None) -> Any:
     pos = np.asarray(layout.positions, dtype=float)
     dirs = np.asarray(layout.directions, dtype=float)
     fig = go.Figure()
-    fig.add_trace(go.Scatter3d(
-        x=edges[:, 0], y=edges[:, 1], z=edges[:, 2], mode="lines", name="body outline",
-        line={"color": "#999999", "width": 3}, hoverinfo="skip"))
+    fig.add_trace(
+        go.Scatter3d(
+            x=edges[:, 0],
+            y=edges[:, 1],
+            z=edges[:, 2],
+            mode="lines",
+            name="body outline",
+            line={"color": "#999999", "width": 3},
+            hoverinfo="skip",
+        )
+    )
     chip_index = {c: k for k, c in enumerate(layout.chip_ids)}
     groups: dict[tuple[str, str | None], list[int]] = {}
     for i, (chip, kind) in enumerate(zip(layout.chips, layout.kinds)):
         groups.setdefault((kind, chip), []).append(i)
     for (kind, chip), members in groups.items():
         gyro = kind == "gyro"
-        colour = GYRO_COLOUR if gyro else (
-            CHIP_COLOURS[chip_index[chip] % len(CHIP_COLOURS)] if chip is not None else "#000000")
-        name = f"{'gyros' if gyro else 'chip'} {chip}" if chip is not None else (
-            "gyros" if gyro else "elements")
+        colour = (
+            GYRO_COLOUR
+            if gyro
+            else (
+                CHIP_COLOURS[chip_index[chip] % len(CHIP_COLOURS)]
+                if chip is not None
+                else "#000000"
+            )
+        )
+        name = (
+            f"{'gyros' if gyro else 'chip'} {chip}"
+            if chip is not None
+            else ("gyros" if gyro else "elements")
+        )
         # A gyro sits with its IMU's accelerometers: a shorter dashed line, an open marker.
         length = 0.6 * arrow if gyro else arrow
         lines = []
         for i in members:
             lines += [pos[i], pos[i] + length * dirs[i], [np.nan] * 3]
         seg = np.array(lines)
-        fig.add_trace(go.Scatter3d(
-            x=seg[:, 0], y=seg[:, 1], z=seg[:, 2], mode="lines", legendgroup=name,
-            showlegend=False, hoverinfo="skip", name=f"{name} directions",
-            line={"color": colour, "width": 5, "dash": "dash" if gyro else "solid"}))
+        fig.add_trace(
+            go.Scatter3d(
+                x=seg[:, 0],
+                y=seg[:, 1],
+                z=seg[:, 2],
+                mode="lines",
+                legendgroup=name,
+                showlegend=False,
+                hoverinfo="skip",
+                name=f"{name} directions",
+                line={"color": colour, "width": 5, "dash": "dash" if gyro else "solid"},
+            )
+        )
         tips = pos[members] + length * dirs[members]
-        fig.add_trace(go.Scatter3d(
-            x=tips[:, 0], y=tips[:, 1], z=tips[:, 2], mode="markers", legendgroup=name,
-            showlegend=False, name=f"{name} direction tips",
-            marker={"size": 2.5, "color": colour, "symbol": "circle"},
-            hovertext=[_hover(layout, i, unit) for i in members], hoverinfo="text"))
-        fig.add_trace(go.Scatter3d(
-            x=pos[members, 0], y=pos[members, 1], z=pos[members, 2], mode="markers+text",
-            name=name, legendgroup=name, text=[layout.ids[i] for i in members],
-            textposition="top center", textfont={"size": 10},
-            marker={"size": 9 if gyro else 5, "color": colour,
+        fig.add_trace(
+            go.Scatter3d(
+                x=tips[:, 0],
+                y=tips[:, 1],
+                z=tips[:, 2],
+                mode="markers",
+                legendgroup=name,
+                showlegend=False,
+                name=f"{name} direction tips",
+                marker={"size": 2.5, "color": colour, "symbol": "circle"},
+                hovertext=[_hover(layout, i, unit) for i in members],
+                hoverinfo="text",
+            )
+        )
+        fig.add_trace(
+            go.Scatter3d(
+                x=pos[members, 0],
+                y=pos[members, 1],
+                z=pos[members, 2],
+                mode="markers+text",
+                name=name,
+                legendgroup=name,
+                text=[layout.ids[i] for i in members],
+                textposition="top center",
+                textfont={"size": 10},
+                marker={
+                    "size": 9 if gyro else 5,
+                    "color": colour,
                     "symbol": "diamond-open" if gyro else "circle",
-                    "line": {"color": "#000000", "width": 1}},
-            hovertext=[_hover(layout, i, unit) for i in members], hoverinfo="text"))
+                    "line": {"color": "#000000", "width": 1},
+                },
+                hovertext=[_hover(layout, i, unit) for i in members],
+                hoverinfo="text",
+            )
+        )
     n_gyro = len(layout.gyro_indices)
     what = f"{layout.n_sensors - n_gyro} accelerometers" + (f", {n_gyro} gyros" if n_gyro else "")
     lim = 1.35 * half
     axis = {"range": [-lim, lim], "zeroline": False}
     fig.update_layout(
         title=title or f"{layout.name}: {what}",
-        scene={"xaxis": {**axis, "title": f"x [{unit}]"}, "yaxis": {**axis, "title": f"y [{unit}]"},
-               "zaxis": {**axis, "title": f"z [{unit}]"}, "aspectmode": "cube"},
-        legend={"itemsizing": "constant"}, margin={"l": 0, "r": 0, "t": 40, "b": 0},
-        template="plotly_white")
+        scene={
+            "xaxis": {**axis, "title": f"x [{unit}]"},
+            "yaxis": {**axis, "title": f"y [{unit}]"},
+            "zaxis": {**axis, "title": f"z [{unit}]"},
+            "aspectmode": "cube",
+        },
+        legend={"itemsizing": "constant"},
+        margin={"l": 0, "r": 0, "t": 40, "b": 0},
+        template="plotly_white",
+    )
     return fig
 
 
 def write_html(layout: Layout, path: str | os.PathLike[str], *, title: str | None = None) -> None:
     """Write the interactive view of `layout` to `path` (atomically), plotly.js embedded."""
     fig = figure(layout, title=title)
-    page = fig.to_html(include_plotlyjs=True, full_html=True, include_mathjax=False,
-                       config={"displaylogo": False, "responsive": True})
+    page = fig.to_html(
+        include_plotlyjs=True,
+        full_html=True,
+        include_mathjax=False,
+        config={"displaylogo": False, "responsive": True},
+    )
     write_text_atomic(Path(path), page)
