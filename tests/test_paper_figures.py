@@ -81,3 +81,32 @@ def test_the_same_figure_gives_the_same_bytes(tmp_path):
 
     assert draw(tmp_path / "a.pdf") == draw(tmp_path / "b.pdf")
     assert draw(tmp_path / "a.svg") == draw(tmp_path / "b.svg")
+
+
+@pytest.mark.parametrize("name", ["hm2017-proposed", "best-n12", "hm2017-a1", "hm2017-a3"])
+def test_layout_drawing_labels_do_not_overlap(tmp_path, monkeypatch, name):
+    """Figure 1 and the other cube layouts: no two labels overlap on the page."""
+    from pathlib import Path
+
+    from gfopt.interchange import read_layout
+
+    root = Path(__file__).resolve().parents[1]
+    layout = (read_layout(root / "results/search/best-n12.json") if name == "best-n12"
+              else catalogue.load(name))
+    seen = {}
+    original = plot.save_figure
+
+    def capture(fig, path, **kw):
+        fig.canvas.draw()
+        renderer = fig.canvas.get_renderer()
+        seen["boxes"] = [(t.get_text(), t.get_window_extent(renderer))
+                         for ax in fig.axes for t in ax.texts]
+        original(fig, path, **kw)
+
+    monkeypatch.setattr(plot, "save_figure", capture)
+    plot.plot_layout(layout, tmp_path / "layout.pdf")
+    boxes = seen["boxes"]
+    assert len(boxes) >= layout.n_sensors
+    overlapping = [(a, b) for i, (a, ba) in enumerate(boxes) for b, bb in boxes[:i]
+                   if ba.overlaps(bb)]
+    assert not overlapping, f"labels overlap: {overlapping}"

@@ -79,3 +79,60 @@ def test_every_citation_is_in_refs_bib():
         for group in re.findall(r"\\cite[pt]?\{([^}]+)\}", _body(path)):
             for key in group.split(","):
                 assert key.strip() in keys, key
+
+
+# -- claims, layout, names and metadata ------------------------------------------------------
+#: Claims that come from results, once typed by hand; each is now a macro of numbers.tex.
+HAND_TYPED_CLAIMS = (
+    r"eight elements at the corners", r"four at the\s+midpoints", r"cannot be fully decoupled",
+    r"A1 has\s+the best", r"with A2, the worst", r"few per cent", r"search: best",
+    r"search-n12-best",
+)
+
+
+@pytest.mark.parametrize("path", SOURCES, ids=lambda p: p.name)
+def test_no_claim_typed_by_hand(path):
+    body = " ".join(_body(path).split())
+    for claim in HAND_TYPED_CLAIMS:
+        assert not re.search(claim, body), f"{path.name} states {claim!r} by hand"
+
+
+def test_tables_fit_without_resizebox_and_the_pdf_has_metadata():
+    text = (PAPER / "gfopt.tex").read_text(encoding="utf-8")
+    assert r"\resizebox" not in text and r"\scalebox" not in text
+    meta = re.search(r"\\hypersetup\{(.*?)\n\}", text, re.S)
+    assert meta, "gfopt.tex sets no PDF metadata"
+    for key in ("pdftitle", "pdfauthor", "pdfsubject", "pdfkeywords"):
+        assert re.search(rf"{key}=\{{[^}}]+\}}", meta.group(1)), key
+    title = re.search(r"\\title\{(.*?)\}\n", text, re.S).group(1)
+    pdftitle = re.search(r"pdftitle=\{(.*?)\}", meta.group(1), re.S).group(1)
+    words = lambda s: re.sub(r"[\\:,\s]+", " ", s).split()  # noqa: E731
+    assert words(title) == words(pdftitle)
+
+
+def _paper_module():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("paper_run", ROOT / "studies/paper/run.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_one_name_per_layout_and_its_placement_is_computed():
+    paper = _paper_module()
+    best = paper.best_layout()
+    assert best.name == paper.BEST_NAME == "best-n12"
+    source = (ROOT / "studies/paper/run.py").read_text(encoding="utf-8")
+    assert source.count('"best-n12"') == 1  # named once, then BEST_NAME everywhere
+    assert paper.placement_words(best) == (
+        "eight elements at the corners and four at the midpoints of four parallel edges")
+    assert paper.placement_words(catalogue_layout("hm2017-a1")) == "six elements at face centres"
+    assert paper.placement_words(catalogue_layout("hm2017-a3")) == (
+        "twelve elements at the midpoints of edges")
+
+
+def catalogue_layout(name):
+    from gfopt import catalogue
+
+    return catalogue.load(name)

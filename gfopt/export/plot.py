@@ -63,6 +63,47 @@ def _draw_elements(ax, layout: Layout, pos, dirs, arrow: float, chip_index) -> N
         ax.text(*tip, sensor, fontsize=6, color="black")
 
 
+def _separate_labels(fig, ax, *, step_pt: float = 1.5, rounds: int = 60) -> None:
+    """Put the labels of a 3-D axes on the page (2-D, where the view projects them) and nudge
+    them apart, a little at a time, until no two overlap."""
+    from mpl_toolkits.mplot3d import proj3d
+
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    to_axes = ax.transAxes.inverted()
+    texts = []
+    for t in list(ax.texts):
+        x, y, z = t.get_position_3d()
+        x2, y2, _ = proj3d.proj_transform(x, y, z, ax.get_proj())
+        xa, ya = to_axes.transform(ax.transData.transform((x2, y2)))
+        bbox = ({"facecolor": "white", "edgecolor": "none", "alpha": 0.7, "pad": 0.5}
+                if t.get_bbox_patch() is not None else None)
+        flat = ax.text2D(xa, ya, t.get_text(), transform=ax.transAxes, fontsize=t.get_fontsize(),
+                         color=t.get_color(), bbox=bbox)
+        t.remove()
+        texts.append(flat)
+    width, height = ax.bbox.width, ax.bbox.height
+    dx, dy = step_pt * fig.dpi / 72 / width, step_pt * fig.dpi / 72 / height
+
+    def box(t):
+        return t.get_window_extent(renderer).expanded(1.06, 1.12)
+
+    for _ in range(rounds):
+        moved = False
+        boxes = [box(t) for t in texts]
+        for i in range(len(texts)):
+            for j in range(i):
+                if boxes[i].overlaps(boxes[j]):
+                    up = boxes[i].y0 + boxes[i].y1 >= boxes[j].y0 + boxes[j].y1
+                    right = boxes[i].x0 + boxes[i].x1 >= boxes[j].x0 + boxes[j].x1
+                    x, y = texts[i].get_position()
+                    texts[i].set_position((x + (dx if right else -dx), y + (dy if up else -dy)))
+                    boxes[i] = box(texts[i])
+                    moved = True
+        if not moved:
+            return
+
+
 def _label_chips(ax, layout: Layout, pos, chip_index) -> None:
     """Each chip's name at its centre, and a legend of the chips' markers."""
     for chip, k in chip_index.items():
@@ -126,4 +167,5 @@ def plot_layout(layout: Layout, path: str | os.PathLike[str], *, title: str | No
         _draw_elements(ax, layout, pos, dirs, 0.35 * half, chip_index)
         _label_chips(ax, layout, pos, chip_index)
         _frame(ax, layout, half, title)
+        _separate_labels(fig, ax)
         save_figure(fig, target, dpi=300)

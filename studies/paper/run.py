@@ -43,7 +43,11 @@ from gfopt.study import provenance
 REQUIRES = ("section5", "gdop_vs_error", "mounting_tolerance", "mimu4444")
 ROOT = Path(__file__).resolve().parents[2]
 RESULTS = ROOT / "results"
-BEST12 = RESULTS / "search" / "best-n12.json"
+#: The one name of the search's twelve-element layout, in every table, figure and sentence.
+BEST_NAME = "best-n12"
+BEST12 = RESULTS / "search" / f"{BEST_NAME}.json"
+_WORDS = ("no", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten",
+          "eleven", "twelve")
 SECTION5_SEEDS = 12
 DEG_H = 180 / math.pi * 3600
 
@@ -77,6 +81,47 @@ def _fmt(places: int):
     return lambda v: f"{v:.{places}f}"
 
 
+def best_layout():
+    """The search's best twelve-element layout, under its one name."""
+    import dataclasses
+
+    return dataclasses.replace(read_layout(BEST12), name=BEST_NAME)
+
+
+def _word(n: int) -> str:
+    return _WORDS[n] if 0 <= n < len(_WORDS) else str(n)
+
+
+def placement_words(layout) -> str:
+    """Where the elements of a layout in a cube sit, in words: corners, edge midpoints (and
+    whether those edges are parallel), face centres, elsewhere."""
+    h = layout.cube_edge / 2 if layout.cube_edge else 1.0
+    at_face = np.isclose(np.abs(np.asarray(layout.positions, float)), h, atol=1e-6 * h)
+    at_zero = np.isclose(np.asarray(layout.positions, float), 0.0, atol=1e-6 * h)
+    corners = int(np.sum(at_face.all(axis=1)))
+    mid = at_face.sum(axis=1) == 2
+    mid &= (at_zero | at_face).all(axis=1)
+    centres = (at_face.sum(axis=1) == 1) & (at_zero | at_face).all(axis=1)
+    parts = []
+    if corners:
+        parts.append(f"{_word(corners)} elements at the corners")
+    if mid.any():
+        axes = {int(np.flatnonzero(~at_face[i])[0]) for i in np.flatnonzero(mid)}
+        edges = len({tuple(np.sign(np.asarray(layout.positions)[i]).astype(int))
+                     for i in np.flatnonzero(mid)})
+        where = (f"of {_word(edges)} parallel edges" if len(axes) == 1 else "of edges")
+        parts.append(f"{_word(int(mid.sum()))} at the midpoints {where}")
+    if centres.any():
+        parts.append(f"{_word(int(centres.sum()))} at face centres")
+    rest = layout.n_sensors - corners - int(mid.sum()) - int(centres.sum())
+    if rest:
+        parts.append(f"{_word(rest)} elsewhere")
+    if parts and " elements " not in parts[0]:
+        count, rest_of = parts[0].split(" ", 1)
+        parts[0] = f"{count} elements {rest_of}"
+    return " and ".join([", ".join(parts[:-1]), parts[-1]] if len(parts) > 2 else parts)
+
+
 def catalogue_part(num: Numbers, out: Path) -> None:
     from gfopt import analyse
 
@@ -88,14 +133,23 @@ def catalogue_part(num: Numbers, out: Path) -> None:
         num.add(f"Gdop{tag}", m.gdop, "{:.3f}")
         num.add(f"GdopAng{tag}", m.gdop_angular, "{:.3f}")
         num.add(f"Bound{tag}", m.gdop_bound, "{:.3f}")
-    best = analyse(read_layout(BEST12))
+    best = analyse(best_layout())
     num.add("KappaBest", best.kappa, "{:.3f}")
     num.add("GdopBest", best.gdop, "{:.4f}")
     num.add("GdopAngBest", best.gdop_angular, "{:.3f}")
-    specs = [*short, str(BEST12)]
-    write_text_atomic(out / "tab_catalogue.tex", layout_table(
-        specs, "latex", bold_best=True, columns="n,kappa,gdop,gdop_angular,gdop_linear,bound,gap,"
-        "coupling,decided"))
+    num.add("BestName", BEST_NAME)
+    num.add("SearchBestPlacement", placement_words(best_layout()))
+    import tempfile
+
+    from gfopt.interchange import write_layout
+
+    with tempfile.TemporaryDirectory() as tmp:  # the layout under its one name
+        named = Path(tmp) / f"{BEST_NAME}.json"
+        write_layout(best_layout(), named)
+        specs = [*short, str(named)]
+        write_text_atomic(out / "tab_catalogue.tex", layout_table(
+            specs, "latex", bold_best=True,
+            columns="n,kappa,gdop,gdop_angular,gdop_linear,bound,gap,coupling,decided"))
 
 
 def search_part(num: Numbers, out: Path) -> None:
@@ -166,13 +220,25 @@ def gdop_error_part(num: Numbers, out: Path) -> None:
     num.add("GeRatioMax", hi, "{:.2f}")
     num.add("GeWdotProposed", by["hm2017-proposed"]["rms_wdot"], "{:.3f}")
     num.add("GeWdotPredProposed", by["hm2017-proposed"]["pred_wdot"], "{:.3f}")
-    num.add("GeWdotBest", by["search:best-n12"]["rms_wdot"], "{:.3f}")
+    num.add("GeWdotBest", by[f"search:{BEST_NAME}"]["rms_wdot"], "{:.3f}")
     num.add("GeWProposed", by["hm2017-proposed"]["rms_w"], "{:.3f}")
-    num.add("GeWBest", by["search:best-n12"]["rms_w"], "{:.3f}")
+    num.add("GeWBest", by[f"search:{BEST_NAME}"]["rms_w"], "{:.3f}")
     num.add("GeDivergedATwo", by["hm2017-a2"]["diverged"], "{:d}")
     num.add("GeGrowthATwo", by["hm2017-a2"]["growth_median"], "{:.2f}")
     num.add("GeWATwo", by["hm2017-a2"]["rms_w"], "{:.3f}")
     num.add("GeWAOne", by["hm2017-a1"]["rms_w"], "{:.3f}")
+    # Which layout has the best kappa, and where its angular-acceleration error ranks.
+    shown = {"hm2017-proposed": "the proposed layout", "hm2017-a1": "A1", "hm2017-a2": "A2",
+             "hm2017-a3": "A3", f"search:{BEST_NAME}": BEST_NAME}
+    best_kappa = min(rows, key=lambda r: r["kappa"])
+    worst = sorted(rows, key=lambda r: r["rms_wdot"], reverse=True)
+    rank = worst.index(best_kappa)
+    num.add("GeBestKappaName", shown.get(best_kappa["layout"], best_kappa["layout"]))
+    num.add("GeBestKappaWdotRank", "the largest" if rank == 0 else
+            f"the {('second', 'third', 'fourth', 'fifth')[rank - 1]} largest"
+            if rank <= 4 else "not the largest")
+    num.add("GeWorstWdotName", shown.get(worst[0]["layout"], worst[0]["layout"]))
+    num.add("GeLayoutCount", _word(len(rows)))
     for r in rows:
         r["name"] = r["layout"].replace("search:", "")
         r["diverged_of"] = f"{r['diverged']}/{data['seeds']}"
@@ -329,7 +395,7 @@ def calibration_part(num: Numbers) -> None:
         return
     data = _read(path)
     layouts = data["layouts"]
-    for name, tag in (("hm2017-proposed", "Proposed"), ("best-n12", "Best")):
+    for name, tag in (("hm2017-proposed", "Proposed"), (BEST_NAME, "Best")):
         if name not in layouts:
             continue
         r = layouts[name]["rate_rms"]
@@ -398,7 +464,7 @@ def main(argv=None) -> None:
     num = Numbers()
     plot_layout(catalogue.load("hm2017-proposed"), out / "fig_layouts_hm2017-proposed.pdf",
                 title="hm2017-proposed")
-    plot_layout(read_layout(BEST12), out / "fig_layouts_best-n12.pdf", title="search: best, N = 12")
+    plot_layout(best_layout(), out / f"fig_layouts_{BEST_NAME}.pdf", title=BEST_NAME)
     catalogue_part(num, out)
     from gfopt import symbolic
 
