@@ -38,11 +38,26 @@ __all__ = [
     "RECORDING_COLUMNS",
     "SATURATION_MPS2",
     "Recording",
+    "is_rate_table_csv",
     "read_recording",
     "recording_columns",
     "recording_from_run",
     "write_recording",
 ]
+
+def is_rate_table_csv(path) -> bool:
+    """True for a rate-table recording CSV: its header has ``segment`` and ``command`` columns.
+
+    A file that cannot be opened is not one (the reader that follows names the problem).
+    """
+    try:
+        with Path(path).open("rb") as fh:
+            head = fh.readline(65536).decode("utf-8-sig", "replace")
+    except OSError:
+        return False
+    cols = [c.strip() for c in head.split(",")]
+    return "segment" in cols and "command" in cols
+
 
 #: The columns every recording has besides one reading per element.
 RECORDING_COLUMNS = ("t", "segment", "command")

@@ -157,19 +157,6 @@ def format_report(fit) -> str:
     return "\n".join(lines)
 
 
-def _is_table_csv(path: str) -> bool:
-    """True for a rate-table recording CSV (a header with segment and command columns)."""
-    from pathlib import Path
-
-    try:
-        with Path(path).open("rb") as fh:
-            head = fh.readline(65536).decode("utf-8-sig", "replace")
-    except OSError:
-        return False
-    cols = [c.strip() for c in head.split(",")]
-    return "segment" in cols and "command" in cols
-
-
 @app.command()
 def calibrate(
     layout: Annotated[str, typer.Argument(help="Catalogue name or layout file (.json/.csv).")],
@@ -225,6 +212,7 @@ def calibrate(
     from gfopt._atomic import check_writable, write_text_atomic
     from gfopt.catalogue import resolve
     from gfopt.errors import GfoptError
+    from gfopt.calibrate._recording import is_rate_table_csv
     from gfopt.simulate import layout_in_metres
 
     for path in (output, report):
@@ -237,7 +225,7 @@ def calibrate(
         "recording": str(recording),
         "recording_sha256": hashlib.sha256(Path(recording).read_bytes()).hexdigest(),
     }
-    if fmt is None and not nominal.has_gyros and _is_table_csv(recording):
+    if fmt is None and not nominal.has_gyros and is_rate_table_csv(recording):
         from gfopt.calibrate import calibrate as fit_calibration
         from gfopt.calibrate import read_recording, write_calibration
 
