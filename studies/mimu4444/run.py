@@ -63,8 +63,14 @@ CLIP_FRACTION = 0.9
 RATE_BINS_DPS = (300, 500, 750, 1000, 1250, 1500, 1750, 2000)
 #: Every this many dynamic samples, the CRB is evaluated.
 CRB_STRIDE = 25
-#: Calibrations used on another recording: each recording's from the next one.
-CROSS = {f"exp_{k}": f"exp_{k % 4 + 1}" for k in (1, 2, 3, 4)}
+def cross_source(name: str, passed: list[str]) -> str:
+    """The recording whose calibration `name` borrows: the next one (cyclically) that passed the gate."""
+    k = RECORDINGS.index(name)
+    for step in range(1, len(RECORDINGS)):
+        other = RECORDINGS[(k + step) % len(RECORDINGS)]
+        if other in passed:
+            return other
+    raise SystemExit("no recording's calibration passed the quality gate")
 
 
 def _std_or_none(v: float) -> float | None:
@@ -92,7 +98,7 @@ def calibration_table(fit) -> dict:
 
 def static_residual_mg(fit) -> dict:
     """RMS static residual per accelerometer triad (mg), from the fit's report."""
-    return fit.report.get("static_triad_rms_mg", {})
+    return {t["chip"]: t["static_rms_mg"] for t in fit.report["triads"]}
 
 
 def crb_along(layout, reference, noise, samples: np.ndarray) -> np.ndarray:
@@ -120,31 +126,41 @@ def one_recording(layout, name: str) -> dict:
     intervals = find_static_intervals(rec, layout=layout)
     fit = self_calibrate(layout, rec, intervals)
     cal_s = time.perf_counter() - t0
-    t1 = time.perf_counter()
-    est = estimate_recording(layout, rec, calibration=fit.calibration, use_gyros=False)
-    est_s = time.perf_counter() - t1
-    fused = estimate_recording(layout, rec, calibration=fit.calibration, use_gyros=True)
     ref = gyro_reference(layout, rec, intervals=intervals)
-    return {"recording": rec, "intervals": intervals, "fit": fit, "estimate": est, "fused": fused,
-            "reference": ref, "calibrate_s": cal_s, "estimate_s": est_s}
+    run = {"recording": rec, "intervals": intervals, "fit": fit, "reference": ref,
+           "calibrate_s": cal_s, "estimate": None, "fused": None, "estimate_s": None}
+    if fit.failures:  # the gate refused it: nothing downstream uses it
+        return run
+    t1 = time.perf_counter()
+    run["estimate"] = estimate_recording(layout, rec, calibration=fit.calibration, use_gyros=False)
+    run["estimate_s"] = time.perf_counter() - t1
+    run["fused"] = estimate_recording(layout, rec, calibration=fit.calibration, use_gyros=True)
+    return run
 
 
-def error_vs_rate(run: dict, layout) -> dict:
+def error_vs_rate(run: dict, layout) -> dict | None:
+    """Achieved error against rate, and the one-sample CRB along the trajectory at two noise levels:
+    the accelerometers' static noise (the sensors' limit) and that times the fit's dynamic factor
+    (the rigid-body model's misfit in the hand-turned phase)."""
     est, ref = run["estimate"], run["reference"]
+    if est is None:
+        return None
     s = np.asarray(est.sample)
     w_ref = ref.w[s]
     rate = np.linalg.norm(w_ref, axis=1) / DEG
     keep = (~ref.clipped[s]) & (rate > MIN_RATE_DPS)
     err = np.linalg.norm(est.w - w_ref, axis=1)
     picks = np.flatnonzero(keep)[::CRB_STRIDE]
-    noise = run["fit"].calibration_noise if hasattr(run["fit"], "calibration_noise") else None
-    if noise is None:
-        noise = np.asarray(run["fit"].noise_std)[list(layout.accelerometer_indices)]
+    noise = np.asarray(run["fit"].noise_std)[list(layout.accelerometer_indices)]
+    factor = float(run["fit"].dynamic_scale["accelerometer"])
     bound = crb_along(layout, ref, noise, s[picks])
     return {
         "achieved": binned(rate[keep], err[keep] / DEG),
         "crb": binned(rate[picks], bound / DEG),
+        "crb_dynamic": binned(rate[picks], factor * bound / DEG),
         "crb_median_dps": float(np.median(bound) / DEG),
+        "crb_dynamic_median_dps": float(factor * np.median(bound) / DEG),
+        "dynamic_noise_factor": factor,
         "noise_mps2_median": float(np.median(noise)),
     }
 
@@ -157,18 +173,18 @@ def main(argv=None) -> None:
     out: Path = args.out
     layout = catalogue.load(LAYOUT)
     runs = {name: one_recording(layout, name) for name in RECORDINGS}
+    passed = [name for name, run in runs.items() if not run["fit"].failures]
     summary: dict = {"layout": LAYOUT, "min_rate_dps": MIN_RATE_DPS, "clip_fraction": CLIP_FRACTION,
                      "recordings": {}}
     for name, run in runs.items():
         rec, fit = run["recording"], run["fit"]
-        own = compare_to_reference(run["estimate"], run["reference"], min_rate=MIN_RATE_DPS * DEG,
-                                     clip_fraction=CLIP_FRACTION)
-        fused = compare_to_reference(run["fused"], run["reference"], min_rate=MIN_RATE_DPS * DEG,
-                                     clip_fraction=CLIP_FRACTION)
-        other = runs[CROSS[name]]["fit"].calibration
+        compare = lambda est: None if est is None else compare_to_reference(  # noqa: E731
+            est, run["reference"], min_rate=MIN_RATE_DPS * DEG, clip_fraction=CLIP_FRACTION)
+        own, fused = compare(run["estimate"]), compare(run["fused"])
+        source = cross_source(name, passed)
+        other = runs[source]["fit"].calibration
         cross_est = estimate_recording(layout, rec, calibration=other, use_gyros=False)
-        cross = compare_to_reference(cross_est, run["reference"], min_rate=MIN_RATE_DPS * DEG,
-                                     clip_fraction=CLIP_FRACTION)
+        cross = compare(cross_est)
         summary["recordings"][name] = {
             "samples": int(len(rec.t)),
             "duration_s": float(rec.t[-1] - rec.t[0]),
@@ -179,7 +195,7 @@ def main(argv=None) -> None:
             "static_triad_rms_mg": static_residual_mg(fit),
             "gyro_free": own,
             "fused": fused,
-            "cross": {"calibration_from": CROSS[name], **cross},
+            "cross": {"calibration_from": source, **cross},
             "reference_quality": run["reference"].quality(MIN_RATE_DPS * DEG),
             "error_vs_rate": error_vs_rate(run, layout),
             "calibrate_s": run["calibrate_s"],
@@ -187,7 +203,7 @@ def main(argv=None) -> None:
         }
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     write_text_atomic(out / "summary.md", markdown(summary))
-    figures(runs, summary, out)
+    figures(runs, summary, out, passed[0])
     record.write(out, seeds=[])
 
 
@@ -212,25 +228,26 @@ def markdown(s: dict) -> str:
     for name, r in s["recordings"].items():
         cal = r["calibration"]
         triads = list(r["static_triad_rms_mg"].values())
-        clip = r["gyro_free"].get("clip_agreement_all")
+        own = r["gyro_free"] or {}
+        clip = own.get("clip_agreement_all")
         lines.append(
             f"| {name} | {r['static_poses']} | {cal['gravity']:.4f} | {cal['reduced_chi2']:.2f} | "
-            f"{_f(max(triads) if triads else None)} | {_f(r['gyro_free'].get('rms_error_percent'))} | "
+            f"{_f(max(triads) if triads else None)} | "
+            f"{_f(own.get('rms_error_percent')) if own else 'refused: ' + '; '.join(cal['failures'])} | "
             f"{_f(r['cross'].get('rms_error_percent'))} (cal. {r['cross']['calibration_from']}) | "
-            f"{_f(r['fused'].get('rms_error_percent'))} | {_f(None if clip is None else 100 * clip, '{:.1f}')} | "
+            f"{_f((r['fused'] or {}).get('rms_error_percent'))} | {_f(None if clip is None else 100 * clip, '{:.1f}')} | "
             f"{_f(r['reference_quality'].get('chip_spread_percent'))} | "
-            f"{r['calibrate_s'] + r['estimate_s']:.1f} |"
+            f"{_f(None if r['estimate_s'] is None else r['calibrate_s'] + r['estimate_s'], '{:.1f}')} |"
         )
-    first = next(iter(s["recordings"].values()))
+    first = next(r for r in s["recordings"].values() if not r["calibration"]["failures"])
     lines += ["", "Undetermined by the recordings: " + (", ".join(first["calibration"]["undetermined"]) or "nothing"), ""]
-    lines += ["Calibration of exp_1 (value ± std):", "", "| parameter | value | std |", "|---|---|---|"]
+    lines += ["Calibration of the first recording that passed the gate (value ± std):", "", "| parameter | value | std |", "|---|---|---|"]
     for n, p in first["calibration"]["parameters"].items():
         lines.append(f"| {n} | {p['value']:.6g} | {_f(p['std'], '{:.2g}')} |")
     return "\n".join(lines) + "\n"
 
 
-def figures(runs: dict, s: dict, out: Path) -> None:
-    name = RECORDINGS[0]
+def figures(runs: dict, s: dict, out: Path, name: str) -> None:
     run = runs[name]
     est, ref = run["estimate"], run["reference"]
     sample = np.asarray(est.sample)
@@ -254,6 +271,8 @@ def figures(runs: dict, s: dict, out: Path) -> None:
 
     fig, ax = plt.subplots(figsize=(6.0, 3.6))
     for k, (nm, r) in enumerate(s["recordings"].items()):
+        if r["error_vs_rate"] is None:  # its calibration was refused
+            continue
         rows = r["error_vs_rate"]["achieved"]
         mids = [(b["lo_dps"] + b["hi_dps"]) / 2 for b in rows if b["rms"] is not None]
         ax.plot(mids, [b["rms"] for b in rows if b["rms"] is not None], "o-", color=f"C{k}", label=f"{nm} achieved")

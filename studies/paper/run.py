@@ -426,29 +426,31 @@ def mimu4444_part(num: Numbers, out: Path) -> None:
     num.add("MimuDuration", np.median([r["duration_s"] for r in recs.values()]), "{:.0f}")
     num.add("MimuClipFraction", summary["clip_fraction"], "{:g}")
     tags = {"exp_1": "One", "exp_2": "Two", "exp_3": "Three", "exp_4": "Four"}
-    own, cross, clip, triad, spread = [], [], [], [], []
+    passed = [n for n in tags if recs[n]["gyro_free"] is not None]
+    own = [recs[n]["gyro_free"]["rms_error_percent"] for n in passed]
+    clip = [100 * recs[n]["gyro_free"]["clip_agreement_all"] for n in passed]
+    fused = [recs[n]["fused"]["rms_error_percent"] for n in passed]
+    cross = [r["cross"]["rms_error_percent"] for r in recs.values()]
+    triad = [max(r["static_triad_rms_mg"].values()) for r in recs.values()]
+    spread = [r["reference_quality"]["chip_spread_percent"] for r in recs.values()]
     for name, tag in tags.items():
-        r = recs[name]
-        own.append(r["gyro_free"]["rms_error_percent"])
-        cross.append(r["cross"]["rms_error_percent"])
-        clip.append(100 * r["gyro_free"]["clip_agreement_all"])
-        triad.append(max(r["static_triad_rms_mg"].values()))
-        spread.append(r["reference_quality"]["chip_spread_percent"])
-        num.add(f"MimuErr{tag}", own[-1], "{:.1f}")
-        num.add(f"MimuCross{tag}", cross[-1], "{:.1f}")
-        num.add(f"MimuClip{tag}", clip[-1], "{:.0f}")
-        num.add(f"MimuPoses{tag}", r["static_poses"], "{:d}")
-        num.add(f"MimuGravity{tag}", r["calibration"]["gravity"], "{:.4f}")
-        num.add(f"MimuFused{tag}", r["fused"]["rms_error_percent"], "{:.1f}")
+        num.add(f"MimuPoses{tag}", recs[name]["static_poses"], "{:d}")
+    num.add("MimuPassed", len(passed), "{:d}")
+    num.add("MimuRefused", ", ".join(n.replace("_", r"\_") for n in tags if n not in passed) or "none")
+    num.add("MimuErrMin", min(own), "{:.1f}")
     num.add("MimuErrMax", max(own), "{:.1f}")
+    num.add("MimuFusedMax", max(fused), "{:.1f}")
+    num.add("MimuCrossMin", min(cross), "{:.1f}")
     num.add("MimuCrossMax", max(cross), "{:.1f}")
     num.add("MimuClipMin", min(clip), "{:.0f}")
     num.add("MimuTriadMax", max(triad), "{:.2f}")
     num.add("MimuSpreadMax", max(spread), "{:.1f}")
     num.add("MimuRate", _read(path)["min_rate_dps"], "{:.0f}")
-    first = recs["exp_1"]
+    first = recs[passed[0]]
     num.add("MimuCrbMedian", first["error_vs_rate"]["crb_median_dps"], "{:.2f}")
-    num.add("MimuWall", max(r["calibrate_s"] + r["estimate_s"] for r in recs.values()), "{:.0f}")
+    num.add("MimuCrbDynMedian", first["error_vs_rate"]["crb_dynamic_median_dps"], "{:.0f}")
+    num.add("MimuDynFactor", first["error_vs_rate"]["dynamic_noise_factor"], "{:.0f}")
+    num.add("MimuWall", max(recs[n]["calibrate_s"] + recs[n]["estimate_s"] for n in passed), "{:.0f}")
     from gfopt.geometry import sample_observability
 
     weak = sample_observability(catalogue.load("mimu4444-corners")).weakest
