@@ -179,7 +179,7 @@ def main(argv=None) -> None:
     for name, run in runs.items():
         rec, fit = run["recording"], run["fit"]
         compare = lambda est: None if est is None else compare_to_reference(  # noqa: E731
-            est, run["reference"], min_rate=MIN_RATE_DPS * DEG, clip_fraction=CLIP_FRACTION)
+            est, run["reference"], min_rate=MIN_RATE_DPS * DEG, clip_fraction=CLIP_FRACTION)  # noqa: B023 (called in this iteration)
         own, fused = compare(run["estimate"]), compare(run["fused"])
         source = cross_source(name, passed)
         other = runs[source]["fit"].calibration
