@@ -66,15 +66,14 @@ def _draw_elements(ax, layout: Layout, pos, dirs, arrow: float, chip_index) -> N
 def _separate_labels(fig, ax, *, step_pt: float = 1.5, rounds: int = 60) -> None:
     """Put the labels of a 3-D axes on the page (2-D, where the view projects them) and nudge
     them apart, a little at a time, until no two overlap."""
-    from mpl_toolkits.mplot3d import proj3d
-
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()
     to_axes = ax.transAxes.inverted()
     texts = []
     for t in list(ax.texts):
         x, y, z = t.get_position_3d()
-        x2, y2, _ = proj3d.proj_transform(x, y, z, ax.get_proj())
+        hom = ax.get_proj() @ np.array([x, y, z, 1.0])  # the view's projection
+        x2, y2 = hom[0] / hom[3], hom[1] / hom[3]
         xa, ya = to_axes.transform(ax.transData.transform((x2, y2)))
         bbox = ({"facecolor": "white", "edgecolor": "none", "alpha": 0.7, "pad": 0.5}
                 if t.get_bbox_patch() is not None else None)
