@@ -17,6 +17,7 @@ from typing import Any
 
 from gfopt.errors import GfoptError
 from gfopt.sweep._cluster import connect
+from gfopt.sweep._kinds import KINDS
 from gfopt.sweep._spec import SweepSpec
 from gfopt.sweep._store import ResultTable, write_provenance
 from gfopt.study.provenance import find_root, git_state
@@ -299,9 +300,12 @@ def _run_tasks(client, kind: str, todo: list, version: str, *, table: ResultTabl
     status) is updated row by row, so that an interrupted run still records
     what it wrote.  The tasks left are cancelled on the way out.
     """
+    placement = _placement(client, KINDS[kind], todo)
     futures = [
-        client.submit(run_task, task, version, key=f"gfopt-{kind}-{task.key}", pure=False)
-        for task in todo
+        client.submit(run_task, task, version, key=f"gfopt-{kind}-{task.key}", pure=False,
+                      **({"workers": [placement[i]], "allow_other_workers": True}
+                         if placement else {}))
+        for i, task in enumerate(todo)
     ]
     last = time.perf_counter()
     outcomes = (_dask_outcomes(client, futures) if task_timeout is None
@@ -317,6 +321,37 @@ def _run_tasks(client, kind: str, todo: list, version: str, *, table: ResultTabl
             report(n, len(todo))
     finally:
         client.cancel(futures)
+
+
+def _placement(client, kind, todo: list) -> list[str] | None:
+    """A preferred worker for each task of `todo`, so that each worker gets as few shapes as
+    the balance allows (``None``: one worker, or a kind without shapes).
+
+    Shapes are dealt out largest first to the least loaded worker; a shape with more
+    tasks than a worker's share is split.  The preference is loose: a task goes to
+    another worker when its own is gone, and idle workers may steal.
+    """
+    if kind.shape is None:
+        return None
+    workers = sorted(client.scheduler_info()["workers"])
+    if len(workers) < 2:
+        return None
+    groups: dict[tuple, list[int]] = {}
+    for i, task in enumerate(todo):
+        groups.setdefault(kind.shape(task.params), []).append(i)
+    share = -(-len(todo) // len(workers))  # ceil
+    load = dict.fromkeys(workers, 0)
+    out: list[str | None] = [None] * len(todo)
+    for members in sorted(groups.values(), key=len, reverse=True):
+        members = list(members)
+        while members:
+            worker = min(workers, key=lambda w: (load[w], w))
+            take = members[:max(1, share - load[worker])]
+            members = members[len(take):]
+            for i in take:
+                out[i] = worker
+            load[worker] += len(take)
+    return out
 
 
 def _timed_outcomes(client, futures: list, timeout: float) -> Iterator[tuple[int, bool, Any]]:

@@ -71,6 +71,10 @@ class TaskKind:
         validate: ``validate(inputs)`` raises :class:`gfopt.errors.GfoptError`
             for one task whose options the serial command would refuse (the
             same checks, none of the work), before any cluster starts.
+        shape: ``shape(params)``: tasks of equal shape share compiled code (a
+            search's problem size and options); the engine keeps each shape on
+            as few workers as it can, so that each worker compiles (or loads)
+            few.  ``None``: no such sharing.
     """
 
     name: str
@@ -79,6 +83,7 @@ class TaskKind:
     run: Callable[[dict[str, Any]], dict[str, Any]]
     check: Callable[[dict[str, list]], None] = lambda grid: None
     validate: Callable[[dict[str, Any]], None] = lambda inputs: None
+    shape: Callable[[dict[str, Any]], tuple] | None = None
 
     def parameter(self, name: str) -> Parameter | None:
         return next((p for p in self.parameters if p.name == name), None)
@@ -188,6 +193,8 @@ SEARCH = TaskKind(
     run=_run_search,
     check=_check_search,
     validate=_search_problem,
+    shape=lambda p: (p["sensors"], p["chips"], p["triaxial"], p["mount"], p["aligned"],
+                     p["objective"], p["decouple"]),
 )
 
 
