@@ -323,7 +323,7 @@ def _run_tasks(client, kind: str, todo: list, version: str, *, table: ResultTabl
         client.cancel(futures)
 
 
-def _placement(client, kind, todo: list) -> list[str] | None:
+def _placement(client, kind, todo: list) -> list[str | None] | None:
     """A preferred worker for each task of `todo`, so that each worker gets as few shapes as
     the balance allows (``None``: one worker, or a kind without shapes).
 
