@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The package as users get it: build the sdist, build the wheel from it, install the wheel
-# into a fresh venv (the locked dependencies, then the wheel alone) and run commands from it
+# into a fresh venv (the wheel alone, the locked dependencies taken from .venv) and run commands from it
 # outside the source tree, so that a file missing from the package data fails here.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -17,7 +17,13 @@ ls "$work/dist/gfopt-$version.tar.gz" "$work/dist/gfopt-$version-py3-none-any.wh
 grep -q "^version: $version\$" CITATION.cff || fail "CITATION.cff does not say version: $version"
 
 python3 -m venv "$work/venv"
-"$work/venv/bin/pip" install -q --require-hashes -r requirements.lock
+# The dependencies are the locked set already installed in .venv (installing them again takes
+# 8 minutes here): a plain path line puts .venv's site-packages after the fresh venv's own,
+# without running its .pth files, so .venv's editable gfopt stays invisible and only the wheel
+# can be imported (checked below).
+deps=$(.venv/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
+fresh=$("$work/venv/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
+echo "$deps" >"$fresh/locked-deps.pth"
 "$work/venv/bin/pip" install -q --no-deps "$work/dist/gfopt-$version-py3-none-any.whl"
 cd "$work"  # away from the source tree: only the installed wheel can be imported
 gfopt="$work/venv/bin/gfopt"

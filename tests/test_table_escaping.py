@@ -16,7 +16,7 @@ import pytest
 from gfopt import catalogue
 from gfopt.export.tables import latex_escape, markdown_escape
 from gfopt.interchange import layout_to_json
-from helpers import run_cli
+from helpers import in_ci, run_cli
 
 NAME = "a|b #1 ~x^2 κ_best <i> 50% & $5 {x} \\q _y_"
 CAPTION = "κ and GDOP | 50 % ~ # ^ & µ, 3 × 4 ± 1 ≤ 2 — Ω"
@@ -81,8 +81,12 @@ def test_latex_refuses_what_pdflatex_cannot_set_and_bad_labels(odd_layout):
     assert done.returncode == 2 and "--label" in done.stderr
 
 
-@pytest.mark.skipif(shutil.which("pdflatex") is None, reason="pdflatex not installed")
 def test_pdflatex_sets_the_latex_table(odd_layout, tmp_path):
+    if shutil.which("pdflatex") is None:
+        message = "pdflatex not installed (Debian: texlive-latex-base; bash paper/install-deps.sh)"
+        if in_ci():
+            pytest.fail(message)
+        pytest.skip(message)
     body = table(odd_layout, "latex", "--caption", CAPTION)
     doc = tmp_path / "t.tex"
     doc.write_text("\\documentclass{article}\\usepackage{booktabs}\\usepackage[T1]{fontenc}"
