@@ -155,3 +155,20 @@ def test_gfopt_sweep_mat_option(tmp_path):
                           "--mat", str(tmp_path / "t.csv")], capture_output=True, text=True,
                          env=env, timeout=300)
     assert bad.returncode == 2 and "must end in .mat" in bad.stderr
+
+
+def test_gfopt_simulate_writes_a_run_mat_like_its_csv(tmp_path):
+    """`gfopt simulate -o RUN.mat` holds the same columns and values as `-o RUN.csv`."""
+    import pandas as pd
+
+    args = ["simulate", "hm2017-proposed", "--scenario", "rotating-table", "--duration", "2",
+            "--seed", "3"]
+    for name in ("run.mat", "run.csv"):
+        done = run_cli(*args, "-o", tmp_path / name)
+        assert done.returncode == 0, done.stderr
+    m = scipy.io.loadmat(tmp_path / "run.mat", simplify_cells=True)
+    table = pd.read_csv(tmp_path / "run.csv", comment="#")
+    names = list(m["columns"])
+    assert names == list(table.columns)
+    np.testing.assert_allclose(m["data"], table.to_numpy(dtype=float), rtol=1e-9, atol=1e-12)
+    assert m["format"] == "gfopt-run" and m["scenario"] == "rotating-table"

@@ -56,7 +56,7 @@ def simulate(
     output: Annotated[
         Path | None,
         typer.Option(
-            "-o", "--output", help="Write the run here (CSV; handheld: a recording, .csv or .h5)."
+            "-o", "--output", help="Write the run here (CSV, or .mat for MATLAB; handheld: a recording, .csv or .h5)."
         ),
     ] = None,
     plot: Annotated[
@@ -189,6 +189,10 @@ def simulate(
         from gfopt.calibrate import write_recording
 
         write_recording(run, output)  # the columns a board and a rate table give
+    elif output is not None and output.suffix.lower() == ".mat":
+        from gfopt.export.matlab import write_run_mat
+
+        write_run_mat(run, est, output)  # MATLAB: the same columns as the CSV, as variables
     elif output is not None:
         write_run_csv(run, est, output)
     summary = error_summary(run, est)
