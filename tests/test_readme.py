@@ -33,3 +33,16 @@ def test_ci_runs_the_readme_test_command():
 def test_main_command_names_a_real_command():
     command = _block("main-command")
     assert re.search(r"\.venv/bin/gfopt (search|catalogue)", command)
+
+
+def _first_table(markdown: str) -> str:
+    lines = markdown.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("|"))
+    end = next((i for i in range(start, len(lines)) if not lines[i].startswith("|")), len(lines))
+    return "\n".join(lines[start:end]) + "\n"
+
+
+def test_mimu4444_figures_are_the_studys():
+    """The README's table of the real recordings is the one results/mimu4444/summary.md holds."""
+    summary = (ROOT / "results" / "mimu4444" / "summary.md").read_text(encoding="utf-8")
+    assert _block("mimu4444-figures") == _first_table(summary), "copy the table of results/mimu4444/summary.md"
