@@ -450,6 +450,9 @@ def mimu4444_part(num: Numbers, out: Path) -> None:
     num.add("MimuCrbMedian", first["error_vs_rate"]["crb_median_dps"], "{:.2f}")
     num.add("MimuCrbDynMedian", first["error_vs_rate"]["crb_dynamic_median_dps"], "{:.0f}")
     num.add("MimuDynFactor", first["error_vs_rate"]["dynamic_noise_factor"], "{:.0f}")
+    achieved = [b["rms"] for b in first["error_vs_rate"]["achieved"] if b["rms"] is not None]
+    num.add("MimuDynRatio", float(np.median(achieved)) / first["error_vs_rate"]["crb_dynamic_median_dps"],
+            "{:.1f}")
     num.add("MimuWall", max(recs[n]["calibrate_s"] + recs[n]["estimate_s"] for n in passed), "{:.0f}")
     from gfopt.geometry import sample_observability
 
