@@ -149,7 +149,7 @@ def catalogue_part(num: Numbers, out: Path) -> None:
         specs = [*short, str(named)]
         write_text_atomic(out / "tab_catalogue.tex", layout_table(
             specs, "latex", bold_best=True,
-            columns="n,kappa,gdop,gdop_angular,gdop_linear,bound,gap,coupling,decided"))
+            columns="n,kappa,gdop,gdop_angular,gdop_linear,bound,coupling,decided"))
 
 
 def search_part(num: Numbers, out: Path) -> None:
@@ -247,11 +247,11 @@ def gdop_error_part(num: Numbers, out: Path) -> None:
         Column("gdop_angular", "GDOP ang", _fmt(3), latex=r"GDOP$_{\dot\omega}$"),
         Column("coupling", "coupled", align="left"),
         Column("diverged_of", "diverged", latex="diverged"),
-        Column("rms_wdot", "wdot rms", _fmt(3), latex=r"$\dot\omega$ RMS (rad\,s$^{-2}$)",
+        Column("rms_wdot", "wdot rms", _fmt(3), latex=r"$\dot\omega$ RMS",
                best="min"),
         Column("pred_wdot", "wdot pred", _fmt(3), latex=r"$\dot\omega$ pred."),
-        Column("rms_w", "w rms", _fmt(3), latex=r"$\omega$ RMS (rad\,s$^{-1}$)", best="min"),
-        Column("rms_p", "p rms", _fmt(4), latex=r"$p$ RMS (m\,s$^{-2}$)", best="min"),
+        Column("rms_w", "w rms", _fmt(3), latex=r"$\omega$ RMS", best="min"),
+        Column("rms_p", "p rms", _fmt(4), latex=r"$p$ RMS", best="min"),
         Column("pred_p", "p pred", _fmt(4), latex=r"$p$ pred."),
     )
     write_text_atomic(out / "tab_gdop_error.tex", format_table(rows, cols, "latex",
