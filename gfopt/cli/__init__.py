@@ -13,6 +13,7 @@ from gfopt.cli._app import app, main, run
 # Importing a command module registers its commands; the order is the order of `--help`.
 # isort: off
 from gfopt.cli import core as _core  # noqa: F401
+from gfopt.cli import placement as _placement  # noqa: F401
 from gfopt.cli import search as _search  # noqa: F401
 from gfopt.cli import simulate as _simulate  # noqa: F401
 from gfopt.cli import firmware as _firmware  # noqa: F401

@@ -41,6 +41,7 @@ class ExportFormat(str, Enum):
     csv = "csv"
     c = "c"
     mat = "mat"
+    kicad_pos = "kicad-pos"
 
 
 @contextlib.contextmanager
@@ -198,7 +199,8 @@ def export(
     output: Annotated[Path, typer.Option("--output", "-o", help="File to write.")],
     fmt: Annotated[
         ExportFormat | None,
-        typer.Option("--format", "-f", help="json, csv, c or mat (default: from the file suffix)."),
+        typer.Option("--format", "-f",
+                     help="json, csv, c, mat or kicad-pos (default: from the file suffix)."),
     ] = None,
     edge: Annotated[
         float | None,
@@ -216,13 +218,15 @@ def export(
                      help="A C header for one calibrated unit, from a gfopt calibrate file."),
     ] = None,
 ) -> None:
-    """Write a layout as a JSON or CSV layout file, or as a C coefficient header."""
+    """Write a layout as a JSON or CSV layout file, a C coefficient header, a MATLAB file or a
+    KiCad position file (one part per chip; see docs/placement.md)."""
     from gfopt.catalogue import resolve
     from gfopt.interchange import write_layout
 
     _positive(edge, "--edge")
     _positive(rate, "--rate")
-    kind = fmt.value if fmt else {".json": "json", ".csv": "csv", ".h": "c", ".mat": "mat"}.get(
+    kind = fmt.value if fmt else {".json": "json", ".csv": "csv", ".h": "c", ".mat": "mat",
+                                             ".pos": "kicad-pos"}.get(
         output.suffix.lower()
     )
     if kind is None:
@@ -245,6 +249,10 @@ def export(
             from gfopt.export.matlab import write_mat
 
             write_mat(lay, output)
+        elif kind == "kicad-pos":
+            from gfopt.placement import write_kicad_pos
+
+            write_kicad_pos(lay, output)
         else:
             write_layout(lay, output, fmt=kind)
     typer.echo(f"wrote {output}", err=True)
