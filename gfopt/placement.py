@@ -226,7 +226,6 @@ class _Row:
     line: int
     cells: dict[str, str]  # role -> raw text
     names: dict[str, str]  # role -> the column's name in the file
-    units: dict[str, str | None]  # role -> unit from the column name
 
 
 def _kicad_ascii(body: list[tuple[int, str]], unit: str | None):
@@ -255,14 +254,11 @@ def _kicad_ascii(body: list[tuple[int, str]], unit: str | None):
         rows.append((n, dict(zip(names, cells))))
     if names is None:
         raise FormatError("no '# Ref Val Package PosX PosY Rot Side' header line")
-    roles, units = _roles(names)
+    roles, column_unit = _roles(names)
     return (
         "kicad-pos",
-        _agree(file_unit, unit),
-        [
-            _Row(n, {role: cells[name] for role, name in roles.items()}, roles, units)
-            for n, cells in rows
-        ],
+        _agree(file_unit or column_unit, unit),
+        [_Row(n, {role: cells[name] for role, name in roles.items()}, roles) for n, cells in rows],
     )
 
 
@@ -271,16 +267,16 @@ def _csv_rows(text: str, unit: str | None):
     lines = [line for line in text.splitlines() if line.strip()]
     delimiter = max(",;\t", key=lines[0].count)
     reader = csv.reader(io.StringIO(text), delimiter=delimiter)
-    header: list[str] | None = None
+    header: list[str] = []
     roles: dict[str, str] = {}
-    units: dict[str, str | None] = {}
+    column_unit = None
     rows = []
     for cells in reader:
         if not any(c.strip() for c in cells):
             continue
-        if header is None:
+        if not header:
             header = [c.strip() for c in cells]
-            roles, units = _roles(header)
+            roles, column_unit = _roles(header)
             continue
         n = reader.line_num
         if len(cells) != len(header):
@@ -288,22 +284,24 @@ def _csv_rows(text: str, unit: str | None):
                 f"has {len(cells)} fields, the header has {len(header)}", where=f"line {n}"
             )
         by_name = dict(zip(header, cells))
-        rows.append(_Row(n, {role: by_name[name] for role, name in roles.items()}, roles, units))
+        rows.append(_Row(n, {role: by_name[name] for role, name in roles.items()}, roles))
     if header == _KICAD_CSV:
         fmt = "kicad-csv"
     elif "Mid X" in header and "Designator" in header:
         fmt = "jlcpcb-cpl"
     else:
         fmt = "csv"
-    column_units = {u for u in units.values() if u is not None}
-    file_unit = _agree(column_units.pop() if len(column_units) == 1 else None, unit)
-    return fmt, file_unit, rows
+    return fmt, _agree(column_unit, unit), rows
 
 
-def _roles(names: Sequence[str]) -> tuple[dict[str, str], dict[str, str | None]]:
-    """Which column plays which role, and the unit its name carries (``Center-X(mm)``)."""
+def _roles(names: Sequence[str]) -> tuple[dict[str, str], str | None]:
+    """Which column plays which role, and the unit the names carry (``Center-X(mm)``).
+
+    Raises:
+        FormatError: no column for a required role; columns named with different units.
+    """
     roles: dict[str, str] = {}
-    units: dict[str, str | None] = {}
+    units: dict[str, str] = {}
     for name in names:
         match = re.match(r"^(.*?)\s*[\(\[]\s*([A-Za-z]+)\s*[\)\]]\s*$", name)
         base, col_unit = (match.group(1), match.group(2)) if match else (name, None)
@@ -311,7 +309,8 @@ def _roles(names: Sequence[str]) -> tuple[dict[str, str], dict[str, str | None]]
         for role, aliases in _COLUMNS.items():
             if key in aliases and role not in roles:
                 roles[role] = name
-                units[role] = None if col_unit is None else _unit_name(col_unit, f"column {name}")
+                if col_unit is not None:
+                    units[name] = _unit_name(col_unit, f"column {name}")
     missing = [role for role in _REQUIRED if role not in roles]
     if missing:
         raise FormatError(
@@ -319,7 +318,9 @@ def _roles(names: Sequence[str]) -> tuple[dict[str, str], dict[str, str | None]]
             "expected columns named like designator/Ref, PosX/Mid X/pos_x, PosY/Mid Y/pos_y, "
             "Rot/Rotation, Side/Layer (and optionally Val/Value, Package)"
         )
-    return roles, units
+    if len(set(units.values())) > 1:
+        raise FormatError(f"columns {', '.join(units)} are in different units")
+    return roles, next(iter(units.values()), None)
 
 
 def _unit_name(text: str, where: str) -> str:
@@ -344,7 +345,7 @@ def _part(row: _Row, file_unit: str, bottom_x_negated: bool) -> Part:
 
     def length(role: str) -> float:
         value, suffix = _number(row, role, where)
-        unit = _unit_name(suffix, where) if suffix else (row.units[role] or file_unit)
+        unit = _unit_name(suffix, where) if suffix else file_unit
         return value * FILE_UNITS[unit]
 
     x, y = length("x"), length("y")

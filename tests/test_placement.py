@@ -226,6 +226,18 @@ KICAD_HEAD = (
         ("few.pos", None, ["--refs", "U1"], ["3 sensors", "at least 6"]),
         ("both.pos", None, ["--refs", "U1", "--value", "X"], ["exactly one of --value and --refs"]),
         (
+            "units.csv",
+            "Designator,Center-X(mm),Center-Y(mil),Layer,Rotation\nU1,0,0,Top,0\n",
+            ["--refs", "U1"],
+            ["Center-X(mm), Center-Y(mil)", "different units"],
+        ),
+        (
+            "unit-option.pos",
+            KICAD_HEAD + "U1  IMU  LGA  1  1  0  top\n",
+            ["--refs", "U1", "--unit", "mil"],
+            ["says its unit is mm, not mil", "--unit: the file"],
+        ),
+        (
             "axes.pos",
             None,
             ["--refs", "U*", "--axes-at-0", "y,x,z"],
@@ -305,3 +317,36 @@ def test_kicad_pos_text_parses_as_kicad_would():
     )
     assert lines[4].split() == ["#", "Ref", "Val", "Package", "PosX", "PosY", "Rot", "Side"]
     assert lines[-1] == "## End" and len(lines) == 5 + 32 + 1
+
+
+def test_the_cli_passes_every_option_to_the_library(tmp_path):
+    out = tmp_path / "options.json"
+    argv = [
+        "import-placement",
+        str(DATA / "kicad8-imu-board-all-pos.csv"),
+        "--value",
+        "LSM6*",
+        "--axes-at-0",
+        "y,-x,z",
+        "--gyros",
+        "--origin",
+        "--thickness",
+        "2",
+        "--unit",
+        "mil",
+        "--bottom-x-negated",
+        "-o",
+        str(out),
+    ]
+    assert run(argv) == 0
+    expected = import_placement(
+        DATA / "kicad8-imu-board-all-pos.csv",
+        unit="mil",
+        bottom_x_negated=True,
+        value="LSM6*",
+        axes_at_0="y,-x,z",
+        gyros=True,
+        keep_origin=True,
+        thickness_mm=2.0,
+    )
+    assert read_layout(out).geometry_equal(expected)
