@@ -56,6 +56,7 @@ nav:
       - Estimation: estimate.md
       - Firmware: firmware.md
       - MATLAB files: matlab.md
+      - Placement files: placement.md
       - Sweeps: sweep.md
   - CLI reference: cli.md
   - API reference:
