@@ -151,6 +151,11 @@ def _source_digest() -> str:
     return h.hexdigest()
 
 
+def _signature(args) -> tuple:
+    """Shapes, dtypes and weak types of arrays (or ``jax.ShapeDtypeStruct``): what a compiled call is for."""
+    return tuple((tuple(a.shape), str(a.dtype), bool(getattr(a, "weak_type", False))) for a in args)
+
+
 class PersistentJit:
     """A jitted function whose traced and lowered form is kept on disk, next to the compilation cache.
 
@@ -194,15 +199,31 @@ class PersistentJit:
     def _call(self, *args):
         import jax
 
-        folder = exported_dir()
-        if folder is None:
-            return self.jitted(*args)
         args = tuple(jax.numpy.asarray(a) for a in args)
-        signature = tuple((a.shape, str(a.dtype)) for a in args)
+        signature = _signature(args)
         call = self._calls.get(signature)
         if call is None:
+            folder = exported_dir()
+            if folder is None:
+                return self.jitted(*args)
             call = self._calls[signature] = self._load(folder, args, signature)
         return call(*args)
+
+    def prepare(self, *specs) -> None:
+        """Trace and compile for arguments shaped like `specs` (``jax.ShapeDtypeStruct``), without running.
+
+        A later call with arguments of that signature runs the executable
+        compiled here: the same computation, compiled once, so it can be
+        compiled in a thread while other work runs
+        (:func:`gfopt.search._search.search` overlaps it with the relaxation
+        and the exploration).
+        """
+        signature = _signature(specs)
+        if signature in self._calls:
+            return
+        folder = exported_dir()
+        call = self.jitted if folder is None else self._load(folder, specs, signature)
+        self._calls[signature] = call.lower(*specs).compile()
 
     def _load(self, folder: Path, args, signature):
         import jax

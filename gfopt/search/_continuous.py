@@ -19,17 +19,15 @@ import dataclasses
 import functools
 from typing import NamedTuple
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
-import optimistix as optx
-from jaxtyping import Array, Float
 
 from gfopt.search._cache import PersistentJit
 from gfopt.search._model import DesignSpace
 from gfopt.search._problem import SearchProblem
 
-__all__ = ["EXPLORE", "MU0", "POLISH", "Settings", "Solved", "batch_solver", "random_starts"]
+__all__ = ["EXPLORE", "MU0", "POLISH", "Settings", "Solved", "batch_solver", "prepare_solver",
+           "random_starts"]
 
 
 class Settings(NamedTuple):
@@ -51,21 +49,24 @@ MU0 = 10.0
 MU_MAX = 1e9
 
 
-class Solved(eqx.Module):
+class Solved(NamedTuple):
     """A batch of local solutions (a JAX pytree; leading axis: the batch).
 
-    ``violation`` is the largest absolute entry of the coupling rows that must
-    vanish (0 without decoupling); a solve that broke down scores ``inf`` in
-    ``objective`` and ``violation``.
+    ``x`` is (b, p), ``lam`` (b, m), the rest (b,).  ``violation`` is the
+    largest absolute entry of the coupling rows that must vanish (0 without
+    decoupling); a solve that broke down scores ``inf`` in ``objective`` and
+    ``violation``.  A NamedTuple rather than an equinox Module: a run whose
+    solvers come from the cache (:class:`gfopt.search._cache.PersistentJit`)
+    then imports neither equinox nor optimistix, a second of a warm run.
     """
 
-    x: Float[Array, "b p"]
-    lam: Float[Array, "b m"]
-    mu: Float[Array, " b"]
-    objective: Float[Array, " b"]
-    violation: Float[Array, " b"]
-    gdop: Float[Array, " b"]
-    kappa: Float[Array, " b"]
+    x: jax.Array
+    lam: jax.Array
+    mu: jax.Array
+    objective: jax.Array
+    violation: jax.Array
+    gdop: jax.Array
+    kappa: jax.Array
 
 
 def batch_solver(problem: SearchProblem, settings: Settings = EXPLORE):
@@ -80,7 +81,6 @@ def batch_solver(problem: SearchProblem, settings: Settings = EXPLORE):
 def _batch_solver(problem: SearchProblem, settings: Settings):
     space = DesignSpace(problem)
     constrained = problem.coupling_rows[1] > problem.coupling_rows[0]
-    solver = optx.BFGS(rtol=settings.tol, atol=settings.tol)
     n_rounds = settings.rounds if constrained else 2
 
     def merit(x, args):
@@ -97,6 +97,10 @@ def _batch_solver(problem: SearchProblem, settings: Settings):
         return Solved(x, lam, mu, jnp.where(bad, inf, f), jnp.where(bad, inf, viol), g, k)
 
     def solve_one(x0, slots, axes, weight, lam0, mu0):
+        import optimistix as optx  # only while tracing: a cached solver needs no optimistix
+
+        solver = optx.BFGS(rtol=settings.tol, atol=settings.tol)
+
         def round_(carry, _):
             x, lam, mu = carry
             args = (slots, axes, weight, lam, mu)
@@ -115,6 +119,17 @@ def _batch_solver(problem: SearchProblem, settings: Settings):
     if space.n_params == 0:
         return PersistentJit("finish", jax.vmap(finish), key, Solved)
     return PersistentJit("solve", jax.vmap(solve_one), key, Solved)
+
+
+def prepare_solver(problem: SearchProblem, settings: Settings, batch_size: int) -> None:
+    """Compile :func:`batch_solver` for batches of `batch_size` now (see ``PersistentJit.prepare``)."""
+    space = DesignSpace(problem)
+    n, f64, i32 = problem.n_units, jnp.float64, jnp.int32
+    b = batch_size
+    batch_solver(problem, settings).prepare(
+        jax.ShapeDtypeStruct((b, space.n_params), f64), jax.ShapeDtypeStruct((b, n), i32),
+        jax.ShapeDtypeStruct((b, n), i32), jax.ShapeDtypeStruct((b,), f64),
+        jax.ShapeDtypeStruct((b, space.n_constraints), f64), jax.ShapeDtypeStruct((b,), f64))
 
 
 @functools.cache
