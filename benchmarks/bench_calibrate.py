@@ -26,8 +26,18 @@ import time
 from pathlib import Path
 
 TARGET_S = 30.0
-UNIT = ["--bias-mg", "50", "--scale-ppm", "10000", "--misalign-mrad", "5", "--mount-mm", "0.3",
-        "--mount-mrad", "3"]
+UNIT = [
+    "--bias-mg",
+    "50",
+    "--scale-ppm",
+    "10000",
+    "--misalign-mrad",
+    "5",
+    "--mount-mm",
+    "0.3",
+    "--mount-mrad",
+    "3",
+]
 
 
 def wall(cmd: list[str]) -> float:
@@ -43,10 +53,28 @@ def main(argv=None) -> None:
     gfopt = [sys.executable, "-m", "gfopt"]
     with tempfile.TemporaryDirectory() as tmp:
         rec, cal = Path(tmp) / "rec.csv", Path(tmp) / "cal.json"
-        subprocess.run([*gfopt, "simulate", "hm2017-proposed", "--scenario", "calibration", *UNIT,
-                        "--unit-seed", "0", "--seed", "1", "-o", str(rec)], check=True, capture_output=True)
-        command = [wall([*gfopt, "calibrate", "hm2017-proposed", str(rec), "-o", str(cal)])
-                   for _ in range(args.runs)]
+        subprocess.run(
+            [
+                *gfopt,
+                "simulate",
+                "hm2017-proposed",
+                "--scenario",
+                "calibration",
+                *UNIT,
+                "--unit-seed",
+                "0",
+                "--seed",
+                "1",
+                "-o",
+                str(rec),
+            ],
+            check=True,
+            capture_output=True,
+        )
+        command = [
+            wall([*gfopt, "calibrate", "hm2017-proposed", str(rec), "-o", str(cal)])
+            for _ in range(args.runs)
+        ]
         startup = [wall([*gfopt, "--help"]) for _ in range(args.runs)]
 
         from gfopt import catalogue
@@ -69,10 +97,16 @@ def main(argv=None) -> None:
         ("gfopt calibrate, end to end", cmd_s, f"{cmd_s / TARGET_S:.2f} of the 30-s target"),
         ("read_recording alone", read_s, ""),
         ("calibrate(), first call (compiles)", fits[0], ""),
-        ("calibrate(), compiled", statistics.median(fits[1:]), f"{fits[0] / statistics.median(fits[1:]):.1f}x faster"),
+        (
+            "calibrate(), compiled",
+            statistics.median(fits[1:]),
+            f"{fits[0] / statistics.median(fits[1:]):.1f}x faster",
+        ),
     ]
-    print(f"default recording: {samples} samples x {layout.n_sensors} elements, "
-          f"{fit.static_poses} poses, {fit.spins} spins; medians of {args.runs} runs")
+    print(
+        f"default recording: {samples} samples x {layout.n_sensors} elements, "
+        f"{fit.static_poses} poses, {fit.spins} spins; medians of {args.runs} runs"
+    )
     print(f"{'case':<40} {'seconds':>9}  note")
     for name, seconds, note in rows:
         print(f"{name:<40} {seconds:>9.2f}  {note}")

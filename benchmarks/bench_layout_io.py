@@ -78,12 +78,15 @@ def write_layouts(folder: Path) -> dict[str, Path]:
     layouts = {
         "hm2017-proposed (12)": load("hm2017-proposed"),
         "issue 9 reproducer, m (6)": Layout(
-            ids=tuple(f"a{i}" for i in range(1, 7)), positions=positions,
-            directions=directions, length_unit="m", name="reproducer"),
+            ids=tuple(f"a{i}" for i in range(1, 7)),
+            positions=positions,
+            directions=directions,
+            length_unit="m",
+            name="reproducer",
+        ),
         "random triads (96)": _triads(np.random.default_rng(1), 32, exact=False),
         "exact triads (96)": _triads(np.random.default_rng(2), 32, exact=True),
-        "exact triads + 5e-10 (96)": _triads(np.random.default_rng(2), 32, exact=True,
-                                             noise=5e-10),
+        "exact triads + 5e-10 (96)": _triads(np.random.default_rng(2), 32, exact=True, noise=5e-10),
     }
     paths = {}
     for k, (label, layout) in enumerate(layouts.items()):
@@ -98,9 +101,15 @@ def run_once(tree: Path, argv: list[str], timeout: float) -> float:
     t0 = time.perf_counter()
     try:
         # cwd: a neutral folder, since `python -m` puts the working directory before PYTHONPATH.
-        done = subprocess.run([sys.executable, "-m", "gfopt", *argv], env=env, timeout=timeout,
-                              cwd=tempfile.gettempdir(), stdout=subprocess.DEVNULL,
-                              stderr=subprocess.PIPE, text=True)
+        done = subprocess.run(
+            [sys.executable, "-m", "gfopt", *argv],
+            env=env,
+            timeout=timeout,
+            cwd=tempfile.gettempdir(),
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
     except subprocess.TimeoutExpired:
         return float("inf")
     if done.returncode != 0:
@@ -131,8 +140,10 @@ def main() -> int:
     trees = {"after": here} | ({"before": args.baseline.resolve()} if args.baseline else {})
     sys.path.insert(0, str(here))
     print(f"after: {here}" + (f"; before: {args.baseline.resolve()}" if args.baseline else ""))
-    print(f"median wall seconds of {args.repeats} fresh runs (timeout {args.timeout:g} s; "
-          "a timed-out run is not repeated)\n")
+    print(
+        f"median wall seconds of {args.repeats} fresh runs (timeout {args.timeout:g} s; "
+        "a timed-out run is not repeated)\n"
+    )
     head = f"| {'layout (elements)':27s} | {'command':11s} |"
     head += " before s | after s | before/after |" if args.baseline else " after s |"
     print(head)
@@ -152,8 +163,10 @@ def main() -> int:
                 after = statistics.median(times["after"])
                 missed += after > TARGET_S
                 print(_row(label, name, after, times.get("before"), args.timeout), flush=True)
-    print(f"\ntarget: every command within {TARGET_S:g} s: "
-          + ("met" if not missed else f"MISSED in {missed} case(s)"))
+    print(
+        f"\ntarget: every command within {TARGET_S:g} s: "
+        + ("met" if not missed else f"MISSED in {missed} case(s)")
+    )
     return 1 if missed else 0
 
 

@@ -75,7 +75,9 @@ class ExactProblem:
         self.c = jax.jit(c)
         self.jac = jax.jit(jax.jacfwd(c))
         self.hess = jax.jit(jax.hessian(f))
-        self.con_hess = jax.jit(lambda x, slots, v: jax.hessian(lambda y: jnp.dot(v, c(y, slots)))(x))
+        self.con_hess = jax.jit(
+            lambda x, slots, v: jax.hessian(lambda y: jnp.dot(v, c(y, slots)))(x)
+        )
         self.gdop = jax.jit(lambda x, slots: space.figures(x, slots, zeros)[0])
 
     def numpy(self, fn, slots):
@@ -87,14 +89,25 @@ def _solve_one(method, ep, x0, slots):
     fun, jac = ep.numpy(ep.f, slots), ep.numpy(ep.grad, slots)
     con = {"type": "eq", "fun": ep.numpy(ep.c, slots), "jac": ep.numpy(ep.jac, slots)}
     if method == "SLSQP":
-        return scipy.optimize.minimize(fun, x0, jac=jac, method="SLSQP", constraints=[con],
-                                       options={"maxiter": 300, "ftol": 1e-12}).x
+        return scipy.optimize.minimize(
+            fun,
+            x0,
+            jac=jac,
+            method="SLSQP",
+            constraints=[con],
+            options={"maxiter": 300, "ftol": 1e-12},
+        ).x
     import cyipopt
 
     con["hess"] = ep.numpy(ep.con_hess, slots)
-    return cyipopt.minimize_ipopt(fun, x0, jac=jac, hess=ep.numpy(ep.hess, slots),
-                                  constraints=[con],
-                                  options={"max_iter": 300, "tol": 1e-10, "print_level": 0}).x
+    return cyipopt.minimize_ipopt(
+        fun,
+        x0,
+        jac=jac,
+        hess=ep.numpy(ep.hess, slots),
+        constraints=[con],
+        options={"max_iter": 300, "tol": 1e-10, "print_level": 0},
+    ).x
 
 
 def multistart(method, ep, x0s, slots, target, time_cap):
@@ -147,17 +160,31 @@ def default_runs():
             path = Path(tmp) / f"s12-{k}.json"
             load = os.getloadavg()[0]
             t0 = time.perf_counter()
-            proc = subprocess.run([str(exe), "search", "--sensors", "12", "-o", str(path), "--json"],
-                                  capture_output=True, text=True, env=env)
+            proc = subprocess.run(
+                [str(exe), "search", "--sensors", "12", "-o", str(path), "--json"],
+                capture_output=True,
+                text=True,
+                env=env,
+            )
             wall = time.perf_counter() - t0
             if proc.returncode:
                 raise SystemExit(proc.stderr)
             summary = json.loads(proc.stdout)
             m = gfopt.analyse(read_layout(path))
-            runs.append({"wall": wall, "search_s": summary["seconds"], "gdop": m.gdop,
-                         "kappa": m.kappa, "coupling": m.coupling_label, "load_1min": load})
-            print(f"  run {k + 1}: {wall:.1f} s wall, GDOP {m.gdop:.7f}, load average {load:.2f}",
-                  flush=True)
+            runs.append(
+                {
+                    "wall": wall,
+                    "search_s": summary["seconds"],
+                    "gdop": m.gdop,
+                    "kappa": m.kappa,
+                    "coupling": m.coupling_label,
+                    "load_1min": load,
+                }
+            )
+            print(
+                f"  run {k + 1}: {wall:.1f} s wall, GDOP {m.gdop:.7f}, load average {load:.2f}",
+                flush=True,
+            )
     return runs
 
 
@@ -168,14 +195,21 @@ def _warm_median(runs) -> float:
 def cache_table(runs) -> str:
     """The default runs as a table: wall, search time, GDOP, load average at the start."""
     first, second = runs[:2]
-    lines = ["| run | cache | wall s | search s | GDOP | load average (1 min) |",
-             "|---|---|---:|---:|---:|---:|"]
+    lines = [
+        "| run | cache | wall s | search s | GDOP | load average (1 min) |",
+        "|---|---|---:|---:|---:|---:|",
+    ]
     for k, r in enumerate(runs):
-        lines.append(f"| {k + 1} | {'empty' if k == 0 else 'filled'} | {r['wall']:.1f} | "
-                     f"{r['search_s']:.1f} | {r['gdop']:.7f} | {r['load_1min']:.2f} |")
-    lines += ["", f"second / first: {second['wall'] / first['wall']:.2f}; median of the "
-              f"{len(runs) - 1} warm runs {_warm_median(runs):.1f} s; target: second <= 10 s wall "
-              f"({'met' if second['wall'] <= 10 else 'NOT met'})."]
+        lines.append(
+            f"| {k + 1} | {'empty' if k == 0 else 'filled'} | {r['wall']:.1f} | "
+            f"{r['search_s']:.1f} | {r['gdop']:.7f} | {r['load_1min']:.2f} |"
+        )
+    lines += [
+        "",
+        f"second / first: {second['wall'] / first['wall']:.2f}; median of the "
+        f"{len(runs) - 1} warm runs {_warm_median(runs):.1f} s; target: second <= 10 s wall "
+        f"({'met' if second['wall'] <= 10 else 'NOT met'}).",
+    ]
     return "\n".join(lines) + "\n"
 
 
@@ -183,8 +217,13 @@ def interior(starts):
     """`--mount interior`: the whole search, bounds included, inside the time limit."""
     t0 = time.perf_counter()
     r = search(SearchProblem(12, mount="interior"), starts=starts, seed=0, time_limit=30)
-    return {"wall": time.perf_counter() - t0, "gdop": r.gdop, "feasible": r.feasible,
-            "certified": r.bounds.certified, "bound": r.bounds.best}
+    return {
+        "wall": time.perf_counter() - t0,
+        "gdop": r.gdop,
+        "feasible": r.feasible,
+        "certified": r.bounds.certified,
+        "bound": r.bounds.best,
+    }
 
 
 def best12(starts):
@@ -200,24 +239,29 @@ def table(ns, starts):
             # Six elements cannot be fully decoupled (J is square): angular only.
             decouple = "angular" if n == 6 else "full"
             r = search(SearchProblem(n, aligned=aligned, decouple=decouple), starts=starts, seed=0)
-            rows.append({
-                "N": n,
-                "directions": "aligned" if aligned else "free",
-                "decouple": decouple,
-                "gdop": r.gdop,
-                "kappa": r.kappa,
-                "decoupled": r.feasible,
-                "bound": r.bounds.best,
-                "bound_source": r.bounds.best_source,
-                "bound_uncoupled": r.bounds.best_uncoupled,
-                "relaxation": r.bounds.relaxation,
-                "gap_pct": None if r.gap is None else 100 * r.gap / r.bounds.best,
-                "check": r.check.kind,
-                "starts": r.starts,
-                "seconds": r.seconds,
-            })
-            print(f"  N={n:2d} {rows[-1]['directions']:7s} GDOP {r.gdop:.6f} kappa {r.kappa:.4f} "
-                  f"bound {r.bounds.best:.6f} decoupled {r.feasible} {r.seconds:.1f}s", flush=True)
+            rows.append(
+                {
+                    "N": n,
+                    "directions": "aligned" if aligned else "free",
+                    "decouple": decouple,
+                    "gdop": r.gdop,
+                    "kappa": r.kappa,
+                    "decoupled": r.feasible,
+                    "bound": r.bounds.best,
+                    "bound_source": r.bounds.best_source,
+                    "bound_uncoupled": r.bounds.best_uncoupled,
+                    "relaxation": r.bounds.relaxation,
+                    "gap_pct": None if r.gap is None else 100 * r.gap / r.bounds.best,
+                    "check": r.check.kind,
+                    "starts": r.starts,
+                    "seconds": r.seconds,
+                }
+            )
+            print(
+                f"  N={n:2d} {rows[-1]['directions']:7s} GDOP {r.gdop:.6f} kappa {r.kappa:.4f} "
+                f"bound {r.bounds.best:.6f} decoupled {r.feasible} {r.seconds:.1f}s",
+                flush=True,
+            )
     return rows
 
 
@@ -247,17 +291,30 @@ def baseline(seeds, starts, target, cap):
         t0 = time.perf_counter()
         r = search(p, starts=starts, seed=seed, relaxation=False, certify=False)
         t_gf = time.perf_counter() - t0
-        row = {"seed": seed, "target": target, "gfopt_s": t_gf, "gfopt_gdop": r.gdop,
-               "gfopt_reached": bool(r.feasible and r.gdop <= target)}
+        row = {
+            "seed": seed,
+            "target": target,
+            "gfopt_s": t_gf,
+            "gfopt_gdop": r.gdop,
+            "gfopt_reached": bool(r.feasible and r.gdop <= target),
+        }
         for method in BASELINES:
             reached, best, t_best, spent, used = multistart(method, ep, x0s, slots, target, cap)
-            row[method] = {"reached_s": reached, "best_gdop": best, "best_s": t_best,
-                           "spent_s": spent, "starts_used": used,
-                           "ratio": None if reached is None else reached / t_gf,
-                           "ratio_lower": (reached if reached is not None else spent) / t_gf}
-            print(f"  seed {seed}: gfopt {t_gf:.1f}s -> {r.gdop:.6f}; {method} "
-                  f"{f'reached in {reached:.1f}s' if reached else f'not reached in {spent:.0f}s'} "
-                  f"(best {best:.6f}, {used} starts)", flush=True)
+            row[method] = {
+                "reached_s": reached,
+                "best_gdop": best,
+                "best_s": t_best,
+                "spent_s": spent,
+                "starts_used": used,
+                "ratio": None if reached is None else reached / t_gf,
+                "ratio_lower": (reached if reached is not None else spent) / t_gf,
+            }
+            print(
+                f"  seed {seed}: gfopt {t_gf:.1f}s -> {r.gdop:.6f}; {method} "
+                f"{f'reached in {reached:.1f}s' if reached else f'not reached in {spent:.0f}s'} "
+                f"(best {best:.6f}, {used} starts)",
+                flush=True,
+            )
         out.append(row)
     return out
 
@@ -274,67 +331,98 @@ def _cell(v, fmt="{:.1f}"):
 
 def report(quick, c4, runs, inner, b, rows, base, total):
     first, second = runs[:2]
-    lines = ["# gfopt search benchmark", "",
-             f"Command: `.venv/bin/python benchmarks/bench_search.py{' --quick' if quick else ''}`; "
-             f"total {total:.0f} s.", "",
-             "## Targets", "",
-             "| target | measured | met |", "|---|---|---|",
-             f"| 4 triaxial chips: GDOP = sqrt(9/8) within 1e-6, decoupled | GDOP {c4['gdop']:.9f} "
-             f"(error {c4['error']:.1e}), decoupling check {c4['check']} | "
-             f"{'yes' if c4['error'] < 1e-6 and c4['exact_decoupled'] else 'NO'} |",
-             f"| 12 elements, decoupled, GDOP <= 1.035 | GDOP {b.gdop:.7f}, kappa {b.kappa:.6f}, "
-             f"coupling {b.metrics.coupling_label} | {'yes' if b.feasible and b.gdop <= 1.035 else 'NO'} |",
-             f"| default `gfopt search --sensors 12` <= 60 s wall (empty compilation cache) | "
-             f"{first['wall']:.1f} s, GDOP {first['gdop']:.7f}, coupling {first['coupling']} | "
-             f"{'yes' if first['wall'] <= 60 else 'NO'} |",
-             f"| the same command again <= 10 s wall (compilation cache filled) | "
-             f"{second['wall']:.1f} s (search {second['search_s']:.1f} s), GDOP {second['gdop']:.7f}; "
-             f"median of {len(runs) - 1} warm runs {_warm_median(runs):.1f} s | "
-             f"{'yes' if second['wall'] <= 10 else 'NO'} |",
-             f"| load average (1 min) at the start of the runs | "
-             f"{', '.join(format(r['load_1min'], '.2f') for r in runs)} | reported |",
-             f"| `--mount interior`, 12 elements, bounds inside `--time-limit 30` | "
-             f"{inner['wall']:.1f} s in all, GDOP {inner['gdop']:.6f}, certified bound "
-             f"{inner['certified']:.6f} | {'yes' if inner['wall'] <= 60 else 'NO'} |"]
+    lines = [
+        "# gfopt search benchmark",
+        "",
+        f"Command: `.venv/bin/python benchmarks/bench_search.py{' --quick' if quick else ''}`; "
+        f"total {total:.0f} s.",
+        "",
+        "## Targets",
+        "",
+        "| target | measured | met |",
+        "|---|---|---|",
+        f"| 4 triaxial chips: GDOP = sqrt(9/8) within 1e-6, decoupled | GDOP {c4['gdop']:.9f} "
+        f"(error {c4['error']:.1e}), decoupling check {c4['check']} | "
+        f"{'yes' if c4['error'] < 1e-6 and c4['exact_decoupled'] else 'NO'} |",
+        f"| 12 elements, decoupled, GDOP <= 1.035 | GDOP {b.gdop:.7f}, kappa {b.kappa:.6f}, "
+        f"coupling {b.metrics.coupling_label} | {'yes' if b.feasible and b.gdop <= 1.035 else 'NO'} |",
+        f"| default `gfopt search --sensors 12` <= 60 s wall (empty compilation cache) | "
+        f"{first['wall']:.1f} s, GDOP {first['gdop']:.7f}, coupling {first['coupling']} | "
+        f"{'yes' if first['wall'] <= 60 else 'NO'} |",
+        f"| the same command again <= 10 s wall (compilation cache filled) | "
+        f"{second['wall']:.1f} s (search {second['search_s']:.1f} s), GDOP {second['gdop']:.7f}; "
+        f"median of {len(runs) - 1} warm runs {_warm_median(runs):.1f} s | "
+        f"{'yes' if second['wall'] <= 10 else 'NO'} |",
+        f"| load average (1 min) at the start of the runs | "
+        f"{', '.join(format(r['load_1min'], '.2f') for r in runs)} | reported |",
+        f"| `--mount interior`, 12 elements, bounds inside `--time-limit 30` | "
+        f"{inner['wall']:.1f} s in all, GDOP {inner['gdop']:.6f}, certified bound "
+        f"{inner['certified']:.6f} | {'yes' if inner['wall'] <= 60 else 'NO'} |",
+    ]
     for method in BASELINES:
         med, lower = _ratio_text(base, method)
-        lines.append(f"| time to GDOP <= {base[0]['target']} against {method} (exact JAX derivatives), "
-                     f"median | {med:.2f}x ({lower}{method} time / gfopt time) | reported |")
-    lines += ["", "## 12 elements: bounds", "",
-              f"best found GDOP {b.gdop:.7f} (kappa {b.kappa:.6f}), decoupled {b.feasible}; "
-              f"best lower bound with decoupling {b.bounds.best:.7f} ({b.bounds.best_source}), "
-              f"without {b.bounds.best_uncoupled:.7f} (analytic {b.bounds.analytic:.6f}; dual bound "
-              f"of the relaxation over the candidate grid with J^T K = 0: {_cell(b.bounds.relaxation, '{:.7f}')}, "
-              f"without: {_cell(b.bounds.relaxation_uncoupled, '{:.7f}')}; dual certificate over the "
-              f"whole surface {_cell(b.bounds.certified, '{:.7f}')}).", "",
-              "## Best found against the bound (surface mount)", "",
-              "Bound: the largest valid over the whole design space (analytic trace bound, dual "
-              "certificate); N = 6 asks for angular decoupling only, as full decoupling of 6 elements "
-              "is impossible.  No gap is given where no decoupled layout was found.", "",
-              "| N | directions | decouple | GDOP | kappa | decoupled | check | bound | gap % | starts | time s |",
-              "|---:|---|---|---:|---:|---|---|---:|---:|---:|---:|"]
+        lines.append(
+            f"| time to GDOP <= {base[0]['target']} against {method} (exact JAX derivatives), "
+            f"median | {med:.2f}x ({lower}{method} time / gfopt time) | reported |"
+        )
+    lines += [
+        "",
+        "## 12 elements: bounds",
+        "",
+        f"best found GDOP {b.gdop:.7f} (kappa {b.kappa:.6f}), decoupled {b.feasible}; "
+        f"best lower bound with decoupling {b.bounds.best:.7f} ({b.bounds.best_source}), "
+        f"without {b.bounds.best_uncoupled:.7f} (analytic {b.bounds.analytic:.6f}; dual bound "
+        f"of the relaxation over the candidate grid with J^T K = 0: {_cell(b.bounds.relaxation, '{:.7f}')}, "
+        f"without: {_cell(b.bounds.relaxation_uncoupled, '{:.7f}')}; dual certificate over the "
+        f"whole surface {_cell(b.bounds.certified, '{:.7f}')}).",
+        "",
+        "## Best found against the bound (surface mount)",
+        "",
+        "Bound: the largest valid over the whole design space (analytic trace bound, dual "
+        "certificate); N = 6 asks for angular decoupling only, as full decoupling of 6 elements "
+        "is impossible.  No gap is given where no decoupled layout was found.",
+        "",
+        "| N | directions | decouple | GDOP | kappa | decoupled | check | bound | gap % | starts | time s |",
+        "|---:|---|---|---:|---:|---|---|---:|---:|---:|---:|",
+    ]
     for r in rows:
         gap = r["gap_pct"]
         gap = None if gap is None else (gap if abs(gap) > 1e-9 else 0.0)
-        lines.append(f"| {r['N']} | {r['directions']} | {r['decouple']} | {r['gdop']:.6f} | {r['kappa']:.4f} | "
-                     f"{'yes' if r['decoupled'] else 'NO'} | {r['check']} | {r['bound']:.6f} | "
-                     f"{_cell(gap, '{:.2f}')} | {r['starts']} | {r['seconds']:.1f} |")
-    lines += ["", f"## Baselines (12 elements, decouple full, the same {base[0]['SLSQP']['starts_used'] and 64} "
-              "random starts; exact JAX derivatives)", "",
-              "Time to the first decoupled layout (residual <= 1e-8) with GDOP <= the target; "
-              "gfopt's time is its whole search (exploration of all starts, polish, swaps), the "
-              "baselines stop at the first start that reaches the target.", "",
-              "| seed | gfopt s | gfopt GDOP | " + " | ".join(
-                  f"{m} s to target | {m} best GDOP (starts) | {m} / gfopt" for m in BASELINES) + " |",
-              "|---:|---:|---:|" + "---:|---:|---:|" * len(BASELINES)]
+        lines.append(
+            f"| {r['N']} | {r['directions']} | {r['decouple']} | {r['gdop']:.6f} | {r['kappa']:.4f} | "
+            f"{'yes' if r['decoupled'] else 'NO'} | {r['check']} | {r['bound']:.6f} | "
+            f"{_cell(gap, '{:.2f}')} | {r['starts']} | {r['seconds']:.1f} |"
+        )
+    lines += [
+        "",
+        f"## Baselines (12 elements, decouple full, the same {base[0]['SLSQP']['starts_used'] and 64} "
+        "random starts; exact JAX derivatives)",
+        "",
+        "Time to the first decoupled layout (residual <= 1e-8) with GDOP <= the target; "
+        "gfopt's time is its whole search (exploration of all starts, polish, swaps), the "
+        "baselines stop at the first start that reaches the target.",
+        "",
+        "| seed | gfopt s | gfopt GDOP | "
+        + " | ".join(f"{m} s to target | {m} best GDOP (starts) | {m} / gfopt" for m in BASELINES)
+        + " |",
+        "|---:|---:|---:|" + "---:|---:|---:|" * len(BASELINES),
+    ]
     for r in base:
         cells = []
         for m in BASELINES:
             d = r[m]
-            cells += [_cell(d["reached_s"]) if d["reached_s"] is not None else f"not in {d['spent_s']:.0f}",
-                      f"{d['best_gdop']:.6f} ({d['starts_used']})",
-                      ("" if d["reached_s"] is not None else ">=") + f"{d['ratio_lower']:.2f}"]
-        lines.append(f"| {r['seed']} | {r['gfopt_s']:.2f} | {r['gfopt_gdop']:.6f} | " + " | ".join(cells) + " |")
+            cells += [
+                _cell(d["reached_s"])
+                if d["reached_s"] is not None
+                else f"not in {d['spent_s']:.0f}",
+                f"{d['best_gdop']:.6f} ({d['starts_used']})",
+                ("" if d["reached_s"] is not None else ">=") + f"{d['ratio_lower']:.2f}",
+            ]
+        lines.append(
+            f"| {r['seed']} | {r['gfopt_s']:.2f} | {r['gfopt_gdop']:.6f} | "
+            + " | ".join(cells)
+            + " |"
+        )
     for m in BASELINES:
         med, lower = _ratio_text(base, m)
         lines.append("")
@@ -345,9 +433,14 @@ def report(quick, c4, runs, inner, b, rows, base, total):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer sizes, starts and seeds")
-    ap.add_argument("--only-baseline", action="store_true", help="section 5 alone (no files written)")
-    ap.add_argument("--cache-only", action="store_true",
-                    help="the default runs of section 2 alone (no files written)")
+    ap.add_argument(
+        "--only-baseline", action="store_true", help="section 5 alone (no files written)"
+    )
+    ap.add_argument(
+        "--cache-only",
+        action="store_true",
+        help="the default runs of section 2 alone (no files written)",
+    )
     args = ap.parse_args(argv)
     quick = args.quick
     record = provenance.start(argv)
@@ -375,13 +468,28 @@ def main(argv=None):
     OUT.mkdir(parents=True, exist_ok=True)
     write_text_atomic(OUT / "bench_search.md", text)
     keys = list(rows[0])
-    csv = [",".join(keys)] + [",".join("" if r[k] is None else repr(r[k]) if isinstance(r[k], float)
-                                       else str(r[k]) for k in keys) for r in rows]
+    csv = [",".join(keys)] + [
+        ",".join(
+            "" if r[k] is None else repr(r[k]) if isinstance(r[k], float) else str(r[k])
+            for k in keys
+        )
+        for r in rows
+    ]
     write_text_atomic(OUT / "bench_search.csv", "\n".join(csv) + "\n")
-    write_text_atomic(OUT / "bench_search.json", json.dumps(
-        {"chips4": c4, "default_runs": runs, "interior": inner,
-         "best12": {"gdop": b.gdop, "kappa": b.kappa, "bounds": b.bounds.as_dict()},
-         "table": rows, "baselines": base}, indent=2))
+    write_text_atomic(
+        OUT / "bench_search.json",
+        json.dumps(
+            {
+                "chips4": c4,
+                "default_runs": runs,
+                "interior": inner,
+                "best12": {"gdop": b.gdop, "kappa": b.kappa, "bounds": b.bounds.as_dict()},
+                "table": rows,
+                "baselines": base,
+            },
+            indent=2,
+        ),
+    )
     record.write(OUT, seeds=sorted({0, 1, 99, *(r["seed"] for r in base)}))
 
 

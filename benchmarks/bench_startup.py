@@ -40,8 +40,13 @@ def timed_run(args: list[str], env: dict[str, str], cwd: Path) -> tuple[float, f
     """(wall seconds, CPU seconds of the child) of one run of the interpreter with `args`."""
     t0 = time.perf_counter()
     # `python -m` puts the working directory first on sys.path: run in the timed tree.
-    proc = subprocess.Popen([sys.executable, *args], env=env, cwd=cwd,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, *args],
+        env=env,
+        cwd=cwd,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     _, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - t0
     proc.returncode = os.waitstatus_to_exitcode(status)
@@ -53,8 +58,12 @@ def timed_run(args: list[str], env: dict[str, str], cwd: Path) -> tuple[float, f
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=15)
-    parser.add_argument("--tree", type=Path, default=Path(__file__).resolve().parents[1],
-                        help="checkout whose gfopt is timed (default: this one)")
+    parser.add_argument(
+        "--tree",
+        type=Path,
+        default=Path(__file__).resolve().parents[1],
+        help="checkout whose gfopt is timed (default: this one)",
+    )
     args = parser.parse_args()
     tree = args.tree.resolve()
     env = dict(os.environ, PYTHONPATH=str(tree))
@@ -65,11 +74,15 @@ def main() -> int:
     for _ in range(args.repeats):
         for label, argv, _ in rows:
             runs[label].append(timed_run(argv, env, tree))
-    med = {label: tuple(statistics.median(v[i] for v in r) for i in (0, 1))
-           for label, r in runs.items()}
+    med = {
+        label: tuple(statistics.median(v[i] for v in r) for i in (0, 1))
+        for label, r in runs.items()
+    }
     base_wall, base_cpu = med[BASELINE[0]]
-    print(f"gfopt from {tree}; medians of {args.repeats} runs; "
-          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    print(
+        f"gfopt from {tree}; medians of {args.repeats} runs; "
+        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"
+    )
     print(f"{'command':28s} {'wall s':>7s} {'ratio':>6s} {'CPU s':>7s} {'ratio':>6s}  target")
     missed = 0
     for label, _, target in rows:
@@ -79,7 +92,9 @@ def main() -> int:
             ok = [r <= target for r in (wall / base_wall, cpu / base_cpu)]
             verdict = f"<= {target:g}x: wall {'ok' if ok[0] else 'MISSED'}, CPU {'ok' if ok[1] else 'MISSED'}"
             missed += not any(ok)
-        print(f"{label:28s} {wall:7.3f} {wall / base_wall:6.2f} {cpu:7.3f} {cpu / base_cpu:6.2f}  {verdict}")
+        print(
+            f"{label:28s} {wall:7.3f} {wall / base_wall:6.2f} {cpu:7.3f} {cpu / base_cpu:6.2f}  {verdict}"
+        )
     return 1 if missed else 0
 
 

@@ -92,16 +92,24 @@ def speedup(args, scratch: Path) -> dict[int, dict]:
         for w, client in clients.items():
             warm = search_spec(CHIPS, args.starts, list(range(1000, 1000 + w)))
             warm_s, warm_df = timed_sweep(warm, client.scheduler.address, scratch / f"warm{w}")
-            out[w] = {"warm": warm_s, "first": float(warm_df.seconds.max()),
-                      "warm_compiles": int(warm_df.jax_compiles.sum()),
-                      "warm_cache_hits": int(warm_df.jax_cache_hits.sum()), "walls": []}
+            out[w] = {
+                "warm": warm_s,
+                "first": float(warm_df.seconds.max()),
+                "warm_compiles": int(warm_df.jax_compiles.sum()),
+                "warm_cache_hits": int(warm_df.jax_cache_hits.sum()),
+                "walls": [],
+            }
         for r in range(args.repeats):
             for w, client in clients.items():
                 wall, df = timed_sweep(spec, client.scheduler.address, scratch / f"run{w}-{r}")
                 out[w]["walls"].append(wall)
                 out[w].setdefault("busy", []).append(float(df.seconds.sum()) / (w * wall))
-                out[w].update(task=statistics.median(df.seconds), sum=float(df.seconds.sum()),
-                              compiles=int(df.jax_compiles.sum()), workers=df.worker.nunique())
+                out[w].update(
+                    task=statistics.median(df.seconds),
+                    sum=float(df.seconds.sum()),
+                    compiles=int(df.jax_compiles.sum()),
+                    workers=df.worker.nunique(),
+                )
         for w, client in clients.items():
             metrics = [v["metrics"]["memory"] for v in client.scheduler_info()["workers"].values()]
             out[w]["memory_mib"] = max(metrics) / 2**20
@@ -123,9 +131,13 @@ def overhead(args, scratch: Path) -> dict[str, float]:
         timed_sweep(simulate_spec("warm", 0.05, [5000]), address, scratch / "owarm")
         wall, df = timed_sweep(spec, address, scratch / "overhead")
     n = len(df)
-    return {"tasks": n, "wall": wall, "in_tasks": float(df.seconds.sum()),
-            "per_task": (wall - float(df.seconds.sum())) / n,
-            "task": statistics.median(df.seconds)}
+    return {
+        "tasks": n,
+        "wall": wall,
+        "in_tasks": float(df.seconds.sum()),
+        "per_task": (wall - float(df.seconds.sum())) / n,
+        "task": statistics.median(df.seconds),
+    }
 
 
 def search_costs(args, scratch: Path) -> dict[str, float]:
@@ -133,8 +145,12 @@ def search_costs(args, scratch: Path) -> dict[str, float]:
         spec = search_spec("sensors = [12]", args.starts, [0, 1])
         _, df = timed_sweep(spec, client.scheduler.address, scratch / "search12")
         memory = [v["metrics"]["memory"] for v in client.scheduler_info()["workers"].values()]
-    return {"first": float(df.seconds.iloc[0]), "later": float(df.seconds.iloc[1]),
-            "gdop": float(df.gdop.iloc[1]), "memory_mib": max(memory) / 2**20}
+    return {
+        "first": float(df.seconds.iloc[0]),
+        "later": float(df.seconds.iloc[1]),
+        "gdop": float(df.gdop.iloc[1]),
+        "memory_mib": max(memory) / 2**20,
+    }
 
 
 def makespan(costs: list[float], first_extra: float, workers: int, overhead_s: float) -> float:
@@ -159,8 +175,7 @@ def main(argv=None) -> None:
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--overhead-tasks", type=int, default=64)
     args = parser.parse_args(argv)
-    print(f"cores available: {available_cores()}, load average at start: "
-          f"{os.getloadavg()[0]:.1f}")
+    print(f"cores available: {available_cores()}, load average at start: {os.getloadavg()[0]:.1f}")
     with tempfile.TemporaryDirectory() as tmp:
         scratch = Path(tmp)
         # A fresh persistent compilation cache: the first cluster compiles for real.
@@ -171,37 +186,55 @@ def main(argv=None) -> None:
         s12 = search_costs(args, scratch)
 
     print(f"\nembedded cluster of 2 workers: started in {start_s:.2f} s")
-    print(f"\n1. {args.tasks} independent search tasks (4 triaxial chips, surface, "
-          f"{args.starts} starts), warm workers, medians of {args.repeats} alternating runs")
-    print(f"{'workers':>8} {'warm-up s':>10} {'(executables, from cache)':>26} "
-          f"{'sweep wall s':>13} {'runs':>14} {'median task s':>14} {'sum of tasks s':>15} "
-          f"{'compiles':>9} {'used':>5} {'busy':>5} {'worker RSS MiB':>15}")
+    print(
+        f"\n1. {args.tasks} independent search tasks (4 triaxial chips, surface, "
+        f"{args.starts} starts), warm workers, medians of {args.repeats} alternating runs"
+    )
+    print(
+        f"{'workers':>8} {'warm-up s':>10} {'(executables, from cache)':>26} "
+        f"{'sweep wall s':>13} {'runs':>14} {'median task s':>14} {'sum of tasks s':>15} "
+        f"{'compiles':>9} {'used':>5} {'busy':>5} {'worker RSS MiB':>15}"
+    )
     for w, r in sp.items():
         runs = ", ".join(f"{v:.1f}" for v in r["walls"])
         warm = f"({r['warm_compiles']}, {r['warm_cache_hits']})"
-        print(f"{w:>8} {r['warm']:>10.2f} {warm:>26} {r['wall']:>13.2f} {runs:>14} "
-              f"{r['task']:>14.3f} {r['sum']:>15.2f} {r['compiles']:>9} {r['workers']:>5} "
-              f"{r['busy_median']:>5.0%} {r['memory_mib']:>15.0f}")
-    print("(busy: the tasks' own seconds over workers x wall, i.e. how much of the time the "
-          "engine kept every worker running a task; a median task that is slower on 2 workers "
-          "than on 1 means the two processes did not get a core each)")
+        print(
+            f"{w:>8} {r['warm']:>10.2f} {warm:>26} {r['wall']:>13.2f} {runs:>14} "
+            f"{r['task']:>14.3f} {r['sum']:>15.2f} {r['compiles']:>9} {r['workers']:>5} "
+            f"{r['busy_median']:>5.0%} {r['memory_mib']:>15.0f}"
+        )
+    print(
+        "(busy: the tasks' own seconds over workers x wall, i.e. how much of the time the "
+        "engine kept every worker running a task; a median task that is slower on 2 workers "
+        "than on 1 means the two processes did not get a core each)"
+    )
     ratio = sp[1]["wall"] / sp[2]["wall"]
-    print(f"speed-up 2 workers / 1 worker: {ratio:.2f}x (target >= 1.6x): "
-          f"{'met' if ratio >= 1.6 else 'NOT met'}")
+    print(
+        f"speed-up 2 workers / 1 worker: {ratio:.2f}x (target >= 1.6x): "
+        f"{'met' if ratio >= 1.6 else 'NOT met'}"
+    )
 
     print(f"\n2. scheduling overhead: {oh['tasks']} tiny simulate tasks on 1 warm worker")
-    print(f"wall {oh['wall']:.2f} s, in tasks {oh['in_tasks']:.2f} s (median task "
-          f"{1e3 * oh['task']:.1f} ms): overhead {1e3 * oh['per_task']:.1f} ms per task "
-          f"(target <= 50 ms): {'met' if oh['per_task'] <= 0.05 else 'NOT met'}")
+    print(
+        f"wall {oh['wall']:.2f} s, in tasks {oh['in_tasks']:.2f} s (median task "
+        f"{1e3 * oh['task']:.1f} ms): overhead {1e3 * oh['per_task']:.1f} ms per task "
+        f"(target <= 50 ms): {'met' if oh['per_task'] <= 0.05 else 'NOT met'}"
+    )
 
-    print(f"\n3. search task, 12 elements ({args.starts} starts, no time limit) on 1 worker: "
-          f"first (compiling) {s12['first']:.2f} s, later {s12['later']:.2f} s, "
-          f"GDOP {s12['gdop']:.7f}; worker RSS after it {s12['memory_mib']:.0f} MiB")
+    print(
+        f"\n3. search task, 12 elements ({args.starts} starts, no time limit) on 1 worker: "
+        f"first (compiling) {s12['first']:.2f} s, later {s12['later']:.2f} s, "
+        f"GDOP {s12['gdop']:.7f}; worker RSS after it {s12['memory_mib']:.0f} MiB"
+    )
 
-    print("\n4. extrapolation: 1000 tasks on 64 workers (list scheduling of the measured costs, "
-          "one compilation per worker, every task's overhead added on top)")
-    print(f"{'study':<40} {'per task s':>10} {'1 worker h':>11} {'64 workers min':>15} "
-          f"{'efficiency':>11}")
+    print(
+        "\n4. extrapolation: 1000 tasks on 64 workers (list scheduling of the measured costs, "
+        "one compilation per worker, every task's overhead added on top)"
+    )
+    print(
+        f"{'study':<40} {'per task s':>10} {'1 worker h':>11} {'64 workers min':>15} "
+        f"{'efficiency':>11}"
+    )
     studies = [
         ("search, 12 elements", s12["later"], s12["first"] - s12["later"]),
         ("search, 4 triaxial chips", sp[1]["task"], sp[1]["first"] - sp[1]["task"]),
@@ -212,11 +245,15 @@ def main(argv=None) -> None:
         serial = 1000 * (cost + oh["per_task"]) + compile_s
         parallel = makespan(costs, max(0.0, compile_s), 64, oh["per_task"])
         ideal = 1000 * cost / 64
-        print(f"{label:<40} {cost:>10.2f} {serial / 3600:>11.2f} {parallel / 60:>15.2f} "
-              f"{ideal / parallel:>10.0%}")
+        print(
+            f"{label:<40} {cost:>10.2f} {serial / 3600:>11.2f} {parallel / 60:>15.2f} "
+            f"{ideal / parallel:>10.0%}"
+        )
     print(f"load average at the end: {os.getloadavg()[0]:.1f}")
-    print(f"(the overhead term alone is 1000 x {1e3 * oh['per_task']:.1f} ms = "
-          f"{1000 * oh['per_task']:.0f} s)")
+    print(
+        f"(the overhead term alone is 1000 x {1e3 * oh['per_task']:.1f} ms = "
+        f"{1000 * oh['per_task']:.0f} s)"
+    )
 
 
 if __name__ == "__main__":

@@ -24,7 +24,9 @@ from pathlib import Path
 
 from gfopt.sweep import parse_spec, read_results, run_sweep
 
-SPEC = 'name = "b8"\ntask = "search"\n[grid]\nsensors = [9, 12]\nstarts = [128]\nseed = [1, 2, 3, 4]\n'
+SPEC = (
+    'name = "b8"\ntask = "search"\n[grid]\nsensors = [9, 12]\nstarts = [128]\nseed = [1, 2, 3, 4]\n'
+)
 
 
 def one(spec, workers: int) -> dict:
@@ -37,8 +39,13 @@ def one(spec, workers: int) -> dict:
         rows = read_results(folder)
         if not (rows.status == "ok").all():
             raise SystemExit(f"a task failed: {rows.error.tolist()}")
-        return {"wall": wall, "start": report.start_seconds, "tasks": float(rows.seconds.sum()),
-                "compiles": int(rows.jax_compiles.sum()), "load": load}
+        return {
+            "wall": wall,
+            "start": report.start_seconds,
+            "tasks": float(rows.seconds.sum()),
+            "compiles": int(rows.jax_compiles.sum()),
+            "load": load,
+        }
     finally:
         shutil.rmtree(folder, ignore_errors=True)
 
@@ -55,12 +62,17 @@ def main(argv=None) -> None:
         for workers in (1, 2):
             r = one(spec, workers)
             runs[workers].append(r)
-            print(f"| {workers} | {r['wall']:.1f} | {r['start']:.1f} | {r['tasks']:.1f} | "
-                  f"{r['compiles']} | {r['load']:.2f} |", flush=True)
+            print(
+                f"| {workers} | {r['wall']:.1f} | {r['start']:.1f} | {r['tasks']:.1f} | "
+                f"{r['compiles']} | {r['load']:.2f} |",
+                flush=True,
+            )
     w1 = statistics.median(r["wall"] for r in runs[1])
     w2 = statistics.median(r["wall"] for r in runs[2])
-    print(f"\nmedian wall: 1 worker {w1:.1f} s, 2 workers {w2:.1f} s, speed-up {w1 / w2:.2f}x "
-          "(target >= 1.5x, start-up included)")
+    print(
+        f"\nmedian wall: 1 worker {w1:.1f} s, 2 workers {w2:.1f} s, speed-up {w1 / w2:.2f}x "
+        "(target >= 1.5x, start-up included)"
+    )
 
 
 if __name__ == "__main__":

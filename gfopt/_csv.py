@@ -33,8 +33,9 @@ def read_text(path: Path, *, missing: str, unreadable: str) -> str:
         raise FormatError(f"{unreadable} ({exc})", where=where) from None
 
 
-def parse_row(cells: Sequence[str], names: Sequence[str], where: str, *,
-              finite: bool = False) -> list[float]:
+def parse_row(
+    cells: Sequence[str], names: Sequence[str], where: str, *, finite: bool = False
+) -> list[float]:
     """The numbers of one row, cell by cell in the order of `names` (the header).
 
     Args:

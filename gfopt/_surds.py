@@ -172,7 +172,9 @@ def _lcm_of_denominators(rows: list[list[Surd]]) -> int:
     return math.lcm(1, *(c.denominator for row in rows for x in row for c in x.v))
 
 
-def least_squares(j: list[list[Surd]], k: list[list[Surd]]) -> tuple[list[list[Surd]], list[list[Surd]]]:
+def least_squares(
+    j: list[list[Surd]], k: list[list[Surd]]
+) -> tuple[list[list[Surd]], list[list[Surd]]]:
     """``S = (J^T J)^-1 J^T`` and ``C = S K``, exactly.
 
     Fraction-free where it matters: with ``d`` the common denominator of J

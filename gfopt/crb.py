@@ -93,8 +93,11 @@ def measurement_jacobian(layout: Layout, w, *, gyro: bool = False) -> np.ndarray
     K = centripetal_matrix(positions, directions)
     H = np.hstack([K @ omega_products_jacobian(w), J])
     if gyro:
-        axes = (np.asarray(layout.directions)[list(layout.gyro_indices)] if layout.has_gyros
-                else np.eye(3))
+        axes = (
+            np.asarray(layout.directions)[list(layout.gyro_indices)]
+            if layout.has_gyros
+            else np.eye(3)
+        )
         H = np.vstack([H, np.hstack([axes, np.zeros((len(axes), 6))])])
     return H
 
@@ -113,7 +116,9 @@ def _noise_std(layout: Layout, noise, gyro_noise) -> np.ndarray:
     if gyro_noise is None:
         return sigma
     if not (math.isfinite(gyro_noise) and gyro_noise > 0):
-        raise GfoptError(f"must be positive and finite (rad/s), got {gyro_noise}", where="gyro noise")
+        raise GfoptError(
+            f"must be positive and finite (rad/s), got {gyro_noise}", where="gyro noise"
+        )
     n_gyro = len(layout.gyro_indices) if layout.has_gyros else 3
     return np.concatenate([sigma, np.full(n_gyro, float(gyro_noise))])
 

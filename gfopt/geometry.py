@@ -300,7 +300,9 @@ def specific_force(
     xp = _namespace(positions, directions, w, w_dot, p)
     J = regression_matrix(positions, directions)
     K = centripetal_matrix(positions, directions)
-    x = xp.concatenate([xp.asarray(w_dot, dtype=xp.float64), xp.asarray(p, dtype=xp.float64)], axis=-1)
+    x = xp.concatenate(
+        [xp.asarray(w_dot, dtype=xp.float64), xp.asarray(p, dtype=xp.float64)], axis=-1
+    )
     return x @ _mT(J) + omega_products(w) @ _mT(K)
 
 
@@ -530,8 +532,10 @@ class SampleObservability:
         lines += [f"  weak ({s:.3g} of the strongest): {c}" for s, c in self.weakest]
         lines.append("  w itself only up to its sign: w and -w give the same products")
         if self.gyro_rank:
-            lines.append(f"with the gyros: w measured directly (rank {self.gyro_rank} of 3), "
-                         "then J alone gives wdot and a")
+            lines.append(
+                f"with the gyros: w measured directly (rank {self.gyro_rank} of 3), "
+                "then J alone gives wdot and a"
+            )
         return lines
 
     def to_dict(self) -> dict[str, Any]:
@@ -563,7 +567,9 @@ def sample_observability(layout: Layout) -> SampleObservability:
     rel = s / s[0]
     rank = int(np.sum(rel > SAMPLE_RANK_TOL))
     undetermined = tuple(_sample_combination(v) for v in vt[rank:])
-    weakest = tuple((float(rel[k]), _sample_combination(vt[k])) for k in range(rank - 1, max(rank - 4, 0), -1))
+    weakest = tuple(
+        (float(rel[k]), _sample_combination(vt[k])) for k in range(rank - 1, max(rank - 4, 0), -1)
+    )
     gyro = np.asarray(layout.directions)[list(layout.gyro_indices)]
     gyro_rank = int(np.linalg.matrix_rank(gyro)) if len(gyro) else 0
     return SampleObservability(rank, undetermined, weakest, gyro_rank)

@@ -186,16 +186,19 @@ def _message(error) -> tuple[type[GfoptError], str]:
     if kind in ("minItems", "maxItems") and last in ("position", "direction"):
         return FormatError, f"{last} has {len(x)} components, expected 3"
     if kind == "minItems" and last == "sensors":
-        return LayoutError, (f"{len(x)} sensors given; at least {MIN_SENSORS} are needed for the six "
-                             "unknowns")
+        return LayoutError, (
+            f"{len(x)} sensors given; at least {MIN_SENSORS} are needed for the six unknowns"
+        )
     if kind == "pattern" and last == "id":
         if not x:
             return FormatError, _TYPE_WORDS["id"].format(x=x)
-        return LayoutError, ("id must be a letter or underscore followed by letters, digits or "
-                             "underscores")
+        return LayoutError, (
+            "id must be a letter or underscore followed by letters, digits or underscores"
+        )
     if kind == "enum" and last == "length_unit":
-        return LayoutError, (f"unknown length unit {x!r} (expected one of "
-                             f"{', '.join(LENGTH_UNITS)})")
+        return LayoutError, (
+            f"unknown length unit {x!r} (expected one of {', '.join(LENGTH_UNITS)})"
+        )
     if kind == "exclusiveMinimum" and last == "edge":
         return LayoutError, f"cube edge must be a positive number, got {x}"
     return FormatError, f"{'/'.join(path) or 'document'}: {error.message}"
@@ -267,9 +270,13 @@ def layout_to_csv(layout: Layout) -> str:
     writer.writerow(CSV_COLUMNS + kind)
     for i, (sensor, chip) in enumerate(zip(layout.ids, layout.chips)):
         writer.writerow(
-            [sensor, chip or "", *(repr(float(v)) for v in layout.positions[i]),
-             *(repr(float(v)) for v in layout.directions[i]),
-             *((layout.kinds[i],) if kind else ())]
+            [
+                sensor,
+                chip or "",
+                *(repr(float(v)) for v in layout.positions[i]),
+                *(repr(float(v)) for v in layout.directions[i]),
+                *((layout.kinds[i],) if kind else ()),
+            ]
         )
     return buf.getvalue()
 
@@ -321,12 +328,16 @@ def layout_from_csv(text: str, *, name: str = "layout") -> Layout:
         if not row or all(not cell.strip() for cell in row):
             continue
         if len(row) != len(header):
-            raise FormatError(f"has {len(row)} fields, expected {len(header)}", where=f"line {row_no}")
+            raise FormatError(
+                f"has {len(row)} fields, expected {len(header)}", where=f"line {row_no}"
+            )
         sensor = row[col["id"]].strip()
         numbers.append(_csv_numbers(row, col, f"sensor {sensor}" if sensor else f"line {row_no}"))
         ids.append(sensor)
         chips.append(row[col["chip"]].strip() or None)
-        kinds.append("accelerometer" if kind_col is None else row[kind_col].strip() or "accelerometer")
+        kinds.append(
+            "accelerometer" if kind_col is None else row[kind_col].strip() or "accelerometer"
+        )
     edge = None
     if "cube_edge" in meta and meta["cube_edge"] not in ("", "None"):
         try:

@@ -422,8 +422,7 @@ def _validate_triad(
             dot = float(directions[idx[a]] @ directions[idx[b]])
             if abs(dot) > ORTHOGONALITY_TOL:
                 raise LayoutError(
-                    f"axes {ids[idx[a]]} and {ids[idx[b]]} are not orthogonal "
-                    f"(cosine {dot:.3g})",
+                    f"axes {ids[idx[a]]} and {ids[idx[b]]} are not orthogonal (cosine {dot:.3g})",
                     where=f"chip {chip}",
                 )
     if len(idx) == 3:

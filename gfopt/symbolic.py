@@ -462,7 +462,6 @@ def _numeric_analysis(layout: Layout, metrics: LayoutMetrics):
     signals = sp.Matrix([sp.Symbol(i) for i in layout.ids])
     equations, offending = _rounded_equations(S_hat, C_hat, stored.scale, signals, significant)
 
-
     def matrices():  # J and K exact (rationals of the floats), S and C floats
         J_hat, K_hat = (_surds.to_matrix(m) for m in _field_rows(stored))
         S_C = _scaled_sc(sp.Matrix(S_hat), sp.Matrix(C_hat), stored.scale)
@@ -576,4 +575,3 @@ def parse_equations(payload: Mapping[str, str], sensor_ids: tuple[str, ...]) -> 
 def to_json_text(analysis: SymbolicAnalysis) -> str:
     """The equations as indented JSON text."""
     return json.dumps(equations_json(analysis), indent=2) + "\n"
-

@@ -39,8 +39,10 @@ def require_tools(*tools: str) -> None:
     if not missing:
         return
     packages = " ".join(sorted({TOOL_PACKAGES.get(tool, tool) for tool in missing}))
-    message = (f"{', '.join(missing)} not found: install the Debian package(s) {packages} "
-               "(bash .ci/install-firmware-deps.sh)")
+    message = (
+        f"{', '.join(missing)} not found: install the Debian package(s) {packages} "
+        "(bash .ci/install-firmware-deps.sh)"
+    )
     if in_ci():
         pytest.fail(f"CI=true and {message}", pytrace=False)
     pytest.skip(message)

@@ -89,7 +89,10 @@ def test_missing_directories_are_created(tmp_path):
     ("relative", "message"),
     [
         ("adir", "adir: is a directory; give a file name"),
-        ("notes.txt/out.json", "notes.txt/out.json: cannot write: {tmp}/notes.txt is not a directory"),
+        (
+            "notes.txt/out.json",
+            "notes.txt/out.json: cannot write: {tmp}/notes.txt is not a directory",
+        ),
         ("notes.txt/deeper/out.json", "cannot write: {tmp}/notes.txt is not a directory"),
     ],
 )
@@ -136,9 +139,12 @@ def test_gfopt_export_that_the_kernel_stops_midway_keeps_the_old_file(tmp_path, 
     old = tmp_path / name
     old.write_text(OLD)
     done = subprocess.run(
-        _under_file_size_limit(1024, "-m", "gfopt", "export", "hm2017-proposed", "--edge", "0.05",
-                               "-o", str(old)),
-        capture_output=True, text=True, timeout=120,
+        _under_file_size_limit(
+            1024, "-m", "gfopt", "export", "hm2017-proposed", "--edge", "0.05", "-o", str(old)
+        ),
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert done.returncode == 2, done.stderr
     assert done.stderr == f"gfopt: error: {old}: cannot write (File too large)\n"

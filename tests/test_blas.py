@@ -67,7 +67,9 @@ def test_prepare_compiles_once_and_the_call_runs_that_executable(tmp_path, monke
     np.testing.assert_array_equal(out, _cache.PersistentJit("probe-plain", f, ("k",))(x)[0])
 
 
-def test_search_gives_the_same_design_without_the_compile_thread_and_with_threaded_blas(monkeypatch):
+def test_search_gives_the_same_design_without_the_compile_thread_and_with_threaded_blas(
+    monkeypatch,
+):
     problem = SearchProblem(4, triaxial=True)
     ahead = search(problem, starts=32, seed=3, batch_size=32)
 

@@ -39,7 +39,9 @@ UNIT = {  # a typical hand-assembled unit
 
 def _run(layout=PROPOSED, *, seed=1, unit_seed=5, model=None, **options):
     model = SensorModel.adxl345(**UNIT) if model is None else model
-    return simulate(layout, "calibration", None, 50.0, seed, model, unit_seed=unit_seed, **{**SHORT, **options})
+    return simulate(
+        layout, "calibration", None, 50.0, seed, model, unit_seed=unit_seed, **{**SHORT, **options}
+    )
 
 
 def _truth(layout, run) -> dict[str, float]:
@@ -74,19 +76,46 @@ def test_recording_truth_is_consistent_and_labelled():
     assert np.all(run.w_true[static] == 0) and len(np.unique(seg[static])) == 24
     spin = (seg >= 0) & (cmd != 0)
     # In a spin the rate is constant at the commanded value, about a fixed body axis.
-    np.testing.assert_allclose(np.linalg.norm(run.w_true[spin], axis=1), np.abs(cmd[spin]), rtol=1e-12)
-    assert set(np.round(np.degrees(cmd[spin]))) == {360.0, 240.0} and len(np.unique(seg[spin])) == 10
-    np.testing.assert_allclose(np.linalg.norm(run.p_true, axis=1), G0, rtol=1e-12)  # origin on the axis
+    np.testing.assert_allclose(
+        np.linalg.norm(run.w_true[spin], axis=1), np.abs(cmd[spin]), rtol=1e-12
+    )
+    assert (
+        set(np.round(np.degrees(cmd[spin]))) == {360.0, 240.0} and len(np.unique(seg[spin])) == 10
+    )
+    np.testing.assert_allclose(
+        np.linalg.norm(run.p_true, axis=1), G0, rtol=1e-12
+    )  # origin on the axis
 
 
 def test_unit_seed_fixes_the_unit_and_seed_the_noise():
-    a = simulate(PROPOSED, "rotating-table", 2.0, seed=1, sensor_model=SensorModel.adxl345(**UNIT), unit_seed=9)
+    a = simulate(
+        PROPOSED,
+        "rotating-table",
+        2.0,
+        seed=1,
+        sensor_model=SensorModel.adxl345(**UNIT),
+        unit_seed=9,
+    )
     b = _run(seed=2, unit_seed=9)
     for field in ("bias", "scale_factor", "true_positions", "true_directions"):
         np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
-    c = simulate(PROPOSED, "rotating-table", 2.0, seed=1, sensor_model=SensorModel.adxl345(**UNIT), unit_seed=10)
+    c = simulate(
+        PROPOSED,
+        "rotating-table",
+        2.0,
+        seed=1,
+        sensor_model=SensorModel.adxl345(**UNIT),
+        unit_seed=10,
+    )
     assert not np.array_equal(a.bias, c.bias)
-    d = simulate(PROPOSED, "rotating-table", 2.0, seed=2, sensor_model=SensorModel.adxl345(**UNIT), unit_seed=9)
+    d = simulate(
+        PROPOSED,
+        "rotating-table",
+        2.0,
+        seed=2,
+        sensor_model=SensorModel.adxl345(**UNIT),
+        unit_seed=9,
+    )
     assert np.array_equal(a.bias, d.bias) and not np.array_equal(a.readings, d.readings)
 
 
@@ -112,9 +141,20 @@ def test_noisy_fit_is_close_and_honest(noisy_fit):
 
 def test_calibrated_estimate_beats_nominal_and_matches_oracle(noisy_fit):
     run, fit = noisy_fit
-    table = simulate(PROPOSED, "rotating-table", 10.0, seed=3, sensor_model=SensorModel.adxl345(**UNIT), unit_seed=5)
+    table = simulate(
+        PROPOSED,
+        "rotating-table",
+        10.0,
+        seed=3,
+        sensor_model=SensorModel.adxl345(**UNIT),
+        unit_seed=5,
+    )
     rms = {}
-    for name, cal in (("none", None), ("fit", fit.calibration), ("exact", Calibration.exact(table))):
+    for name, cal in (
+        ("none", None),
+        ("fit", fit.calibration),
+        ("exact", Calibration.exact(table)),
+    ):
         est = estimate(PROPOSED, table.readings, table.rate_hz, calibration=cal)
         rms[name] = float(np.sqrt(np.mean(np.sum((est.w - table.w_true) ** 2, axis=1))))
     assert rms["none"] > 100 * rms["exact"]
@@ -144,7 +184,9 @@ def test_file_round_trip_and_schema(noisy_fit, tmp_path):
     assert record["format"] == "gfopt-calibration" and record["version"] == 1
     assert record["layout"]["content_hash"] == PROPOSED.content_hash()
     cov = np.array(record["covariance"])
-    assert cov.shape == (len(record["parameters"]),) * 2 and np.all(np.linalg.eigvalsh(cov) > -1e-18)
+    assert cov.shape == (len(record["parameters"]),) * 2 and np.all(
+        np.linalg.eigvalsh(cov) > -1e-18
+    )
     back = read_calibration(tmp_path / "cal.json", PROPOSED)
     np.testing.assert_allclose(back.bias, fit.calibration.bias, rtol=0, atol=0)
     np.testing.assert_allclose(back.directions, fit.calibration.directions, rtol=0, atol=0)
@@ -152,7 +194,9 @@ def test_file_round_trip_and_schema(noisy_fit, tmp_path):
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(broken, calibration_schema())
     with pytest.raises(GfoptError, match="hash"):
-        read_calibration(tmp_path / "cal.json", layout_in_metres(catalogue.load("hm2017-proposed"), 0.04))
+        read_calibration(
+            tmp_path / "cal.json", layout_in_metres(catalogue.load("hm2017-proposed"), 0.04)
+        )
     with pytest.raises(GfoptError, match="does not fit"):
         read_calibration(tmp_path / "cal.json", layout_in_metres(catalogue.load("hm2017-a2")))
 
@@ -169,11 +213,21 @@ def _write(tmp_path, run, edit=None):
 @pytest.mark.parametrize(
     "edit, message",
     [
-        (lambda ls: [ls[0].replace(",a_a43", "")] + [l.rsplit(",", 1)[0] for l in ls[1:]], "missing column a_a43"),
+        (
+            lambda ls: [ls[0].replace(",a_a43", "")] + [l.rsplit(",", 1)[0] for l in ls[1:]],
+            "missing column a_a43",
+        ),
         (lambda ls: [ls[0] + ",a_x9"] + [l + ",0" for l in ls[1:]], "unexpected column a_x9"),
-        (lambda ls: ls[:5] + [ls[5].replace(ls[5].split(",")[4], "nan", 1)] + ls[6:], "non-finite values at line 6"),
-        (lambda ls: ls[:8] + [",".join(ls[8].split(",")[:4] + ["157"] + ls[8].split(",")[5:])] + ls[9:],
-         "saturated readings .* at line 9"),
+        (
+            lambda ls: ls[:5] + [ls[5].replace(ls[5].split(",")[4], "nan", 1)] + ls[6:],
+            "non-finite values at line 6",
+        ),
+        (
+            lambda ls: (
+                ls[:8] + [",".join(ls[8].split(",")[:4] + ["157"] + ls[8].split(",")[5:])] + ls[9:]
+            ),
+            "saturated readings .* at line 9",
+        ),
         (lambda ls: ls[:3] + [ls[3].replace(",", ",x", 1)] + ls[4:], "rec.csv:4: column segment"),
     ],
 )
@@ -199,8 +253,17 @@ def test_cli_calibrate_then_simulate(tmp_path, noisy_fit):
     assert "converged" in out.stdout and "± " in out.stdout and "gauge:" in out.stdout
     assert read_calibration(tmp_path / "cal.json", PROPOSED).record["fit"]["spins"] == 10
     sim = run_cli(
-        "simulate", "hm2017-proposed", "--duration", "3", "--unit-seed", "5", "--bias-mg", "50",
-        "--calibration", tmp_path / "cal.json", "--json",
+        "simulate",
+        "hm2017-proposed",
+        "--duration",
+        "3",
+        "--unit-seed",
+        "5",
+        "--bias-mg",
+        "50",
+        "--calibration",
+        tmp_path / "cal.json",
+        "--json",
     )
     assert sim.returncode == 0, sim.stderr
     record = json.loads(sim.stdout)
@@ -209,10 +272,24 @@ def test_cli_calibrate_then_simulate(tmp_path, noisy_fit):
     # The same numbers as the library's error summary.
     from gfopt.simulate import error_summary
 
-    table = simulate(PROPOSED, "rotating-table", 3.0, seed=0, sensor_model=SensorModel.adxl345(bias_std=0.05 * G0), unit_seed=5)
-    est = estimate(PROPOSED, table.readings, 100.0, calibration=read_calibration(tmp_path / "cal.json", PROPOSED))
+    table = simulate(
+        PROPOSED,
+        "rotating-table",
+        3.0,
+        seed=0,
+        sensor_model=SensorModel.adxl345(bias_std=0.05 * G0),
+        unit_seed=5,
+    )
+    est = estimate(
+        PROPOSED,
+        table.readings,
+        100.0,
+        calibration=read_calibration(tmp_path / "cal.json", PROPOSED),
+    )
     summary = error_summary(table, est)
-    np.testing.assert_allclose(record["rms"]["w"], [summary[f"w_{a}"]["rms"] for a in "xyz"], rtol=1e-12)
+    np.testing.assert_allclose(
+        record["rms"]["w"], [summary[f"w_{a}"]["rms"] for a in "xyz"], rtol=1e-12
+    )
 
 
 def test_cli_bad_input_writes_nothing(tmp_path, noisy_fit):
@@ -222,8 +299,14 @@ def test_cli_bad_input_writes_nothing(tmp_path, noisy_fit):
     out = run_cli("calibrate", "hm2017-proposed", bad, "-o", tmp_path / "new.json")
     assert out.returncode == 2 and "unexpected column extra" in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1 and not (tmp_path / "new.json").exists()
-    other = run_cli("simulate", "hm2017-proposed", "--edge", "0.04", "--calibration", tmp_path / "cal.json")
-    assert other.returncode == 2 and "hash" in other.stderr and len(other.stderr.strip().splitlines()) == 1
+    other = run_cli(
+        "simulate", "hm2017-proposed", "--edge", "0.04", "--calibration", tmp_path / "cal.json"
+    )
+    assert (
+        other.returncode == 2
+        and "hash" in other.stderr
+        and len(other.stderr.strip().splitlines()) == 1
+    )
 
 
 def test_recording_columns_are_what_the_board_gives(tmp_path):

@@ -83,7 +83,8 @@ def test_proposed_layout_gives_equations_25_and_26_term_by_term():
         "a_y": sp.Rational(1, 4) * (a["a11"] - a["a21"] + a["a31"] - a["a41"]),
         "a_z": sp.Rational(1, 4) * (a["a13"] + a["a23"] - a["a33"] - a["a43"]),
         "wdot_x": (-g("a11", "a13") + g("a21", "a23", "a31", "a33") - g("a41", "a43")) / (4 * L),
-        "wdot_y": (-g("a12", "a13") + g("a22", "a23") - g("a32", "a33") + g("a42", "a43")) / (4 * L),
+        "wdot_y": (-g("a12", "a13") + g("a22", "a23") - g("a32", "a33") + g("a42", "a43"))
+        / (4 * L),
         "wdot_z": (g("a11", "a21", "a32", "a42") - g("a12", "a22", "a31", "a41")) / (4 * L),
     }
     exact = symbolic.analyse(load("hm2017-proposed"))
@@ -133,15 +134,27 @@ def test_appendix_a3_equations():
     R = sp.Rational
     eq = symbolic.analyse(load("hm2017-a3")).equations
     printed = {  # as printed, less the duplicated tail of a_z
-        "a_x": R(3, 16) * s["a11"] + R(1, 16) * s["a12"] + R(1, 8) * s["a13"]
-        + R(3, 16) * s["a21"] - R(1, 16) * s["a22"] - R(1, 8) * s["a23"]
-        + R(1, 4) * s["a31"] + R(3, 8) * s["a41"] - L / 4 * wz * wx - L / 8 * wy * wx,
-        "a_y": R(1, 5) * (s["a12"] + s["a22"] + s["a32"]) - R(1, 10) * s["a33"]
-        + R(2, 5) * s["a42"] + R(1, 10) * s["a43"]
-        - L / 5 * wz * wy + L / 10 * wz**2 - L / 10 * wy**2,
+        "a_x": R(3, 16) * s["a11"]
+        + R(1, 16) * s["a12"]
+        + R(1, 8) * s["a13"]
+        + R(3, 16) * s["a21"]
+        - R(1, 16) * s["a22"]
+        - R(1, 8) * s["a23"]
+        + R(1, 4) * s["a31"]
+        + R(3, 8) * s["a41"]
+        - L / 4 * wz * wx
+        - L / 8 * wy * wx,
+        "a_y": R(1, 5) * (s["a12"] + s["a22"] + s["a32"])
+        - R(1, 10) * s["a33"]
+        + R(2, 5) * s["a42"]
+        + R(1, 10) * s["a43"]
+        - L / 5 * wz * wy
+        + L / 10 * wz**2
+        - L / 10 * wy**2,
         "a_z": R(1, 4) * (s["a13"] + s["a23"] + s["a33"] + s["a43"]) + L / 4 * (wy**2 + wx**2),
-        "wdot_y": R(1, 2) * wx * wy + (s["a11"] - s["a12"] - 2 * s["a13"] + s["a21"]
-                                       + s["a22"] + 2 * s["a23"] - 2 * s["a41"]) / (4 * L),
+        "wdot_y": R(1, 2) * wx * wy
+        + (s["a11"] - s["a12"] - 2 * s["a13"] + s["a21"] + s["a22"] + 2 * s["a23"] - 2 * s["a41"])
+        / (4 * L),
     }
     for unknown, expected in printed.items():
         assert sp.simplify(eq[unknown] - expected) == 0, unknown
@@ -149,9 +162,19 @@ def test_appendix_a3_equations():
     corrected = {
         "wdot_x": R(1, 5) * (2 * wz**2 + wy * wz - 2 * wy**2)
         - (s["a12"] + s["a22"] + s["a32"] + 2 * s["a33"] - 3 * s["a42"] - 2 * s["a43"]) / (5 * L),
-        "wdot_z": -R(1, 2) * wx * wz - R(1, 4) * wx * wy
-        + (-s["a11"] + 5 * s["a12"] + 2 * s["a13"] - s["a21"] - 5 * s["a22"] - 2 * s["a23"]
-           + 4 * s["a31"] - 2 * s["a41"]) / (8 * L),
+        "wdot_z": -R(1, 2) * wx * wz
+        - R(1, 4) * wx * wy
+        + (
+            -s["a11"]
+            + 5 * s["a12"]
+            + 2 * s["a13"]
+            - s["a21"]
+            - 5 * s["a22"]
+            - 2 * s["a23"]
+            + 4 * s["a31"]
+            - 2 * s["a41"]
+        )
+        / (8 * L),
     }
     for unknown, expected in corrected.items():
         assert sp.simplify(eq[unknown] - expected) == 0, unknown

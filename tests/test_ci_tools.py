@@ -17,9 +17,24 @@ def _run_without_tools(tmp_path: Path, ci: str) -> subprocess.CompletedProcess[s
     empty.mkdir()
     env = {**os.environ, "PATH": str(empty), "CI": ci}
     return subprocess.run(
-        [sys.executable, "-m", "pytest", "-q", "-p", "no:xdist", "-p", "no:cacheprovider", "-rs",
-         f"{TESTS / 'test_firmware_protocol.py'}::test_fuzz_target_runs"],
-        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120)
+        [
+            sys.executable,
+            "-m",
+            "pytest",
+            "-q",
+            "-p",
+            "no:xdist",
+            "-p",
+            "no:cacheprovider",
+            "-rs",
+            f"{TESTS / 'test_firmware_protocol.py'}::test_fuzz_target_runs",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        timeout=120,
+    )
 
 
 @pytest.mark.parametrize("ci", ["true", ""])

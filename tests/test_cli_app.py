@@ -68,7 +68,9 @@ def test_no_command_module_ends_a_run_or_prints_errors_itself():
             continue
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute):
-                assert not (node.func.attr == "exit" and getattr(node.func.value, "id", "") == "sys"), path
+                assert not (
+                    node.func.attr == "exit" and getattr(node.func.value, "id", "") == "sys"
+                ), path
                 assert not any(k.arg == "file" for k in node.keywords), f"{path}: prints to a file"
             if isinstance(node, ast.ExceptHandler) and isinstance(node.type, ast.Name):
                 assert node.type.id not in ("OSError", "Exception", "BaseException"), path
@@ -79,5 +81,7 @@ def test_command_modules_keep_annotations_evaluated():
     # as strings (PEP 563) each costs an eval, which was a tenth of the start-up.
     for path in sorted(CLI.glob("*.py")):
         tree = ast.parse(path.read_text())
-        future = [n for n in tree.body if isinstance(n, ast.ImportFrom) and n.module == "__future__"]
+        future = [
+            n for n in tree.body if isinstance(n, ast.ImportFrom) and n.module == "__future__"
+        ]
         assert not any(a.name == "annotations" for n in future for a in n.names), path

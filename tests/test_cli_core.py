@@ -27,13 +27,19 @@ def test_catalogue_json_and_other_formats():
         assert {"name", "n_sensors", "kappa", "gdop", "decoupled", "gdop_bound"} <= set(entry)
         assert set(entry["decoupled"]) == {"angular", "linear"}
     proposed = entries[0]
-    assert proposed["n_sensors"] == 12 and proposed["decoupled"] == {"angular": True, "linear": True}
+    assert proposed["n_sensors"] == 12 and proposed["decoupled"] == {
+        "angular": True,
+        "linear": True,
+    }
     assert abs(proposed["gdop"] - 1.0606601717798212) < 1e-12
     table = run_cli("catalogue")
     assert table.returncode == 0 and "hm2017-a3" in table.stdout
     # The other formats render the same records (checked in-process to save start-ups).
-    for fmt, marker in (("csv", "name,accelerometers,gyros"), ("markdown", "|---"),
-                        ("latex", r"\begin{tabular}")):
+    for fmt, marker in (
+        ("csv", "name,accelerometers,gyros"),
+        ("markdown", "|---"),
+        ("latex", r"\begin{tabular}"),
+    ):
         assert marker in format_records(entries, fmt), fmt
 
 
@@ -77,8 +83,10 @@ def _sensors(n=6):
     """Six tangential face-centre sensors (full rank)."""
     faces = [(1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1)]
     dirs = [(0, 1, 0), (0, 0, 1), (0, 0, 1), (1, 0, 0), (1, 0, 0), (0, 1, 0)]
-    return [{"id": f"a{i + 1}", "chip": None, "position": list(p), "direction": list(d)}
-            for i, (p, d) in enumerate(zip(faces[:n], dirs[:n]))]
+    return [
+        {"id": f"a{i + 1}", "chip": None, "position": list(p), "direction": list(d)}
+        for i, (p, d) in enumerate(zip(faces[:n], dirs[:n]))
+    ]
 
 
 def _layout_json(sensors):
@@ -97,8 +105,8 @@ BAD_JSON = {
         'sensor a1: missing field "direction"',
     ),
     "short_vector.json": (_with(2, position=[1, 0]), "sensor a3: position has 2 components"),
-    "nan.json": ('NAN', "sensor a2: position is not finite"),
-    "inf.json": ('INF', "sensor a2: direction is not finite"),
+    "nan.json": ("NAN", "sensor a2: position is not finite"),
+    "inf.json": ("INF", "sensor a2: direction is not finite"),
     "zero_direction.json": (_with(4, direction=[0, 0, 0]), "sensor a5: direction is zero"),
     "non_numeric.json": (_with(1, position=[1, "two", 0]), "sensor a2: position must be a number"),
     "duplicate.json": (_with(3, id="a1"), "sensor a1: duplicate id"),
@@ -138,7 +146,9 @@ def test_bad_layout_files_give_one_line_and_exit_2(tmp_path, filename):
     else:
         doc, message = BAD_JSON[filename]
     if doc == "NAN":
-        text = json.dumps(_with(1, position=[0, 1, 0])).replace("[0, 1, 0], \"direction\": [0, 0, 1]", "[NaN, 1, 0], \"direction\": [0, 0, 1]", 1)
+        text = json.dumps(_with(1, position=[0, 1, 0])).replace(
+            '[0, 1, 0], "direction": [0, 0, 1]', '[NaN, 1, 0], "direction": [0, 0, 1]', 1
+        )
     elif doc == "INF":
         text = json.dumps(_with(1, direction=[0, 0, 1])).replace("[0, 0, 1]", "[Infinity, 0, 1]", 1)
     elif doc == "TINY":
@@ -182,8 +192,14 @@ def test_bad_arguments(tmp_path, args, message):
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (("export", "hm2017-a1", "-o", "notes.txt/x.json"), "cannot write: notes.txt is not a directory"),
-        (("plot", "hm2017-a1", "-o", "notes.txt/x.png"), "cannot write: notes.txt is not a directory"),
+        (
+            ("export", "hm2017-a1", "-o", "notes.txt/x.json"),
+            "cannot write: notes.txt is not a directory",
+        ),
+        (
+            ("plot", "hm2017-a1", "-o", "notes.txt/x.png"),
+            "cannot write: notes.txt is not a directory",
+        ),
         (("export", "hm2017-a1", "-o", "adir.json"), "adir.json: is a directory"),
     ],
 )

@@ -37,7 +37,9 @@ def test_jacobian_matches_autodiff_of_the_measurement_model(layout, w):
 def test_fisher_is_whitened_jacobian_gram_with_gyro_rows():
     w = np.array([0.4, -1.1, 0.7])
     sigma = np.linspace(0.01, 0.03, 12)
-    H_ad = np.asarray(jax.jacfwd(_mean_jax(PROPOSED))(jnp.concatenate([jnp.asarray(w), jnp.zeros(6)])))
+    H_ad = np.asarray(
+        jax.jacfwd(_mean_jax(PROPOSED))(jnp.concatenate([jnp.asarray(w), jnp.zeros(6)]))
+    )
     expected = H_ad.T @ np.diag(sigma**-2) @ H_ad
     expected[:3, :3] += np.eye(3) / 0.005**2  # a gyro triad observes w directly
     F = fisher_information(PROPOSED, w, sigma, gyro_noise=0.005)
@@ -115,7 +117,9 @@ def test_input_errors():
 
 
 def test_cli_json_and_text():
-    out = run_cli("crb", "hm2017-proposed", "--rate-dps", "60", "--axis", "0,0,2", "--noise", "0.02", "--json")
+    out = run_cli(
+        "crb", "hm2017-proposed", "--rate-dps", "60", "--axis", "0,0,2", "--noise", "0.02", "--json"
+    )
     assert out.returncode == 0, out.stderr
     record = json.loads(out.stdout)
     bound = cramer_rao_bound(PROPOSED, (0.0, 0.0, np.radians(60)), 0.02)
@@ -124,7 +128,9 @@ def test_cli_json_and_text():
     np.testing.assert_allclose(record["std_p"], bound.std_p, rtol=1e-12)
     assert record["fisher_rank"] == 9 and record["parameters"] == list(PARAMETERS)
     assert record["layout_hash"] == PROPOSED.content_hash()
-    rest = run_cli("crb", "hm2017-proposed", "--rate-dps", "0", "--axis", "1,0,0", "--noise", "0.02")
+    rest = run_cli(
+        "crb", "hm2017-proposed", "--rate-dps", "0", "--axis", "1,0,0", "--noise", "0.02"
+    )
     assert rest.returncode == 0, rest.stderr
     assert "rank 6 of 9" in rest.stdout and "unobservable: w_x; w_y; w_z" in rest.stdout
 
@@ -154,8 +160,12 @@ def test_gyro_elements_enter_as_rows_of_their_directions():
     sigma_g, w = 0.003, (4.0, -2.0, 7.0)
     with_gyros = cramer_rao_bound(MIMU, w, 0.02, gyro_noise=sigma_g)
     triad = cramer_rao_bound(MIMU.accelerometers(), w, 0.02, gyro_noise=sigma_g / np.sqrt(8))
-    np.testing.assert_allclose(with_gyros.covariance, triad.covariance, rtol=1e-9,
-                               atol=1e-12 * np.abs(triad.covariance).max())
+    np.testing.assert_allclose(
+        with_gyros.covariance,
+        triad.covariance,
+        rtol=1e-9,
+        atol=1e-12 * np.abs(triad.covariance).max(),
+    )
     gyro_free = cramer_rao_bound(MIMU, w, 0.02)
     assert np.all(with_gyros.std_w < gyro_free.std_w / 5)
     assert measurement_jacobian(MIMU, w, gyro=True).shape == (48, 9)
@@ -169,8 +179,14 @@ def _one_sample_design(layout):
     for r, t in zip(layout.positions, layout.directions):
         ang = np.cross(r, t)
         # theta^T (w w^T - |w|^2 I) r on (wx^2, wy^2, wz^2, wx wy, wx wz, wy wz)
-        q = [t[0] * r[0] - t @ r, t[1] * r[1] - t @ r, t[2] * r[2] - t @ r,
-             t[0] * r[1] + t[1] * r[0], t[0] * r[2] + t[2] * r[0], t[1] * r[2] + t[2] * r[1]]
+        q = [
+            t[0] * r[0] - t @ r,
+            t[1] * r[1] - t @ r,
+            t[2] * r[2] - t @ r,
+            t[0] * r[1] + t[1] * r[0],
+            t[0] * r[2] + t[2] * r[0],
+            t[1] * r[2] + t[2] * r[1],
+        ]
         rows.append([*ang, *t, *q])
     return np.array(rows)
 

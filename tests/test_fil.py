@@ -54,12 +54,30 @@ def test_host_board_clean_and_coupled_with_faults():
     report = run_fil(load("hm2017-proposed"), board="host", frames=300, seed=1)
     _check_clean(report, 300)
     text = "\n".join(report.lines())
-    for phrase in ("max", "rms", "resent", "round trip", "samples/s", "115200-baud", "PASS",
-                   "per sample", "no sensors wired", "last reset: power-on", "protocol v4",
-                   "waiting for the board", "only a timeout ended"):
+    for phrase in (
+        "max",
+        "rms",
+        "resent",
+        "round trip",
+        "samples/s",
+        "115200-baud",
+        "PASS",
+        "per sample",
+        "no sensors wired",
+        "last reset: power-on",
+        "protocol v4",
+        "waiting for the board",
+        "only a timeout ended",
+    ):
         assert phrase in text
-    faulty = run_fil(load("hm2017-a3"), board="host", scenario="tumble", frames=300, seed=2,
-                     faults=parse_faults(FAULTS))
+    faulty = run_fil(
+        load("hm2017-a3"),
+        board="host",
+        scenario="tumble",
+        frames=300,
+        seed=2,
+        faults=parse_faults(FAULTS),
+    )
     _check_faulty(faulty, 300)
 
 
@@ -68,8 +86,9 @@ def test_qemu_board_clean_and_with_faults():
     report = run_fil(load("hm2017-proposed"), board="qemu", frames=300, seed=1)
     assert report.hello.board == "qemu"
     _check_clean(report, 300)
-    faulty = run_fil(load("hm2017-a2"), board="qemu", frames=200, seed=4,
-                     faults=parse_faults(FAULTS))
+    faulty = run_fil(
+        load("hm2017-a2"), board="qemu", frames=200, seed=4, faults=parse_faults(FAULTS)
+    )
     assert faulty.hello.board == "qemu"
     _check_faulty(faulty, 200)
 
@@ -80,32 +99,48 @@ def test_boards_give_identical_estimates_and_tolerance_can_fail():
     b = run_fil(layout, board="host", frames=150, seed=9, faults=parse_faults("drop=0.01"))
     # Delivery is exact: faults change the traffic, never the estimates.
     assert np.array_equal(a.stream.estimates, b.stream.estimates)
-    strict = Tolerance(rtol={"wdot": 0.0, "w": 0.0, "p": 0.0},
-                       atol={"wdot": 0.0, "w": 0.0, "p": 0.0})
+    strict = Tolerance(
+        rtol={"wdot": 0.0, "w": 0.0, "p": 0.0}, atol={"wdot": 0.0, "w": 0.0, "p": 0.0}
+    )
     c = run_fil(layout, board="host", frames=150, seed=9, tolerance=strict)
     assert not c.passed and "FAIL" in c.lines()[-1]
 
 
 def test_fil_cli(tmp_path):
-    proc = run_cli("fil", "--layout", "hm2017-proposed", "--board", "host", "--frames", "100",
-                   "--inject", "flip=0.005", "--seed", "3")
+    proc = run_cli(
+        "fil",
+        "--layout",
+        "hm2017-proposed",
+        "--board",
+        "host",
+        "--frames",
+        "100",
+        "--inject",
+        "flip=0.005",
+        "--seed",
+        "3",
+    )
     assert proc.returncode == 0, proc.stderr
     assert "result: PASS" in proc.stdout and "injected:" in proc.stdout
     # A port that does not exist: one line, exit 2, no traceback.
-    dead = run_cli("fil", "--layout", "hm2017-proposed", "--port", str(tmp_path / "ttyNONE"),
-                   "--frames", "10")
+    dead = run_cli(
+        "fil", "--layout", "hm2017-proposed", "--port", str(tmp_path / "ttyNONE"), "--frames", "10"
+    )
     assert dead.returncode == 2 and dead.stderr.count("\n") == 1
     assert "cannot open serial port" in dead.stderr and "Traceback" not in dead.stderr
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--inject", "drop=2"], "--inject drop"),
-    (["--board", "host", "--port", "/dev/null"], "either --board or --port"),
-    (["--frames", "1"], "--frames"),
-    (["--window", "100"], "--window"),
-    (["--timeout", "0"], "--timeout"),
-    (["--scenario", "nowhere"], "unknown scenario"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--inject", "drop=2"], "--inject drop"),
+        (["--board", "host", "--port", "/dev/null"], "either --board or --port"),
+        (["--frames", "1"], "--frames"),
+        (["--window", "100"], "--window"),
+        (["--timeout", "0"], "--timeout"),
+        (["--scenario", "nowhere"], "unknown scenario"),
+    ],
+)
 def test_fil_cli_bad_options(capsys, args, message):
     from gfopt.cli import main
 
@@ -173,8 +208,13 @@ def test_dead_board_mid_stream_is_reported(monkeypatch, inject):
         start = time.monotonic()
         try:
             with pytest.raises(GfoptError, match="board stopped answering after"):
-                run_fil(load("hm2017-proposed"), port=dev.device, frames=20_000,
-                        dead_timeout_s=1.0, faults=parse_faults(inject))
+                run_fil(
+                    load("hm2017-proposed"),
+                    port=dev.device,
+                    frames=20_000,
+                    dead_timeout_s=1.0,
+                    faults=parse_faults(inject),
+                )
         finally:
             timer.cancel()
             dev.process.send_signal(signal.SIGCONT)
@@ -183,14 +223,22 @@ def test_dead_board_mid_stream_is_reported(monkeypatch, inject):
 
 def test_hello_negotiates_the_version_and_reset_refuses_missing_sensors():
     from gfopt.fil.harness import _Link, _request, reset
-    from gfopt.fil.protocol import (MODE_FIL, MODE_SENSORS, MSG, hello_payload, parse_hello)
+    from gfopt.fil.protocol import MODE_FIL, MODE_SENSORS, MSG, hello_payload, parse_hello
 
     with open_board("host", load("hm2017-proposed"), edge_m=0.05, sample_rate_hz=100.0) as dev:
         link = _Link(dev, None)
 
         def hello(payload: bytes):
-            frame = _request(link, MSG.HELLO, 7, MSG.HELLO_REPLY, attempts=20, wait=0.25,
-                             payload=payload, what="hello")
+            frame = _request(
+                link,
+                MSG.HELLO,
+                7,
+                MSG.HELLO_REPLY,
+                attempts=20,
+                wait=0.25,
+                payload=payload,
+                what="hello",
+            )
             return parse_hello(frame.payload)
 
         ok = hello(hello_payload(1, 9))
@@ -216,8 +264,7 @@ def test_missing_samples_span_the_gap_with_the_true_step():
     layout = load("hm2017-a3")  # coupled: the RK4 stages see the gap
     missing = np.zeros(300, dtype=bool)
     missing[[0, 1, 40, 41, 42, 100, 200, 201, 202, 203, 204, 205, 206, 299]] = True
-    report = run_fil(layout, board="host", scenario="tumble", frames=300, seed=5,
-                     missing=missing)
+    report = run_fil(layout, board="host", scenario="tumble", frames=300, seed=5, missing=missing)
     assert report.passed, "\n".join(report.lines())
     b, s = report.board_stats, report.stream
     assert b.missing == missing.sum() and b.samples == 300 and b.restarts == 0
@@ -226,7 +273,7 @@ def test_missing_samples_span_the_gap_with_the_true_step():
     # Dropping the missing steps (the wrong policy) would not pass.
     counts = np.arange(12)[None, :] * np.ones((4, 1), dtype=np.int64)
     counts[3] = counts[0] + 7
-    (start, rows), = missing_policy_counts(counts, np.array([True, False, False, True]))
+    ((start, rows),) = missing_policy_counts(counts, np.array([True, False, False, True]))
     assert start == 0 and np.array_equal(rows[:, 0], [0, 2, 4, 7])  # trunc(7 j / 3)
     layout_m = metric_layout(layout, 0.05)
     counts, _ = reference_frames(layout_m, "tumble", 300, 100.0, 5)
@@ -242,16 +289,31 @@ def test_qemu_board_reports_a_simulated_sensor_fault_through_the_protocol():
     missing estimates and the per-chip STATS all say so."""
     from gfopt.fil.boards import _open_qemu
     from gfopt.fil.harness import _Link, _request, handshake, reset
-    from gfopt.fil.protocol import (EST_MISSING, MODE_SENSORS, MSG, encode_frame,
-                                    parse_estimate, parse_stats)
+    from gfopt.fil.protocol import (
+        EST_MISSING,
+        MODE_SENSORS,
+        MSG,
+        encode_frame,
+        parse_estimate,
+        parse_stats,
+    )
     from gfopt.export.c_header import render_c_header
     from gfopt.firmware import build
 
     header = render_c_header(load("hm2017-proposed"), edge_m=0.05, fixed_point=True)
-    elf = build("qemu", header, defines={
-        "GFOPT_UART_BAUD": "115200u", "GFOPT_APP_MAX_SENSORS": "12", "GFOPT_QEMU_SENSORS": "1",
-        "GFOPT_QEMU_FAULT_CHIP": "1u", "GFOPT_QEMU_FAULT_PERIOD": "50u",
-        "GFOPT_QEMU_FAULT_FROM": "20u", "GFOPT_QEMU_FAULT_TO": "30u"}).program
+    elf = build(
+        "qemu",
+        header,
+        defines={
+            "GFOPT_UART_BAUD": "115200u",
+            "GFOPT_APP_MAX_SENSORS": "12",
+            "GFOPT_QEMU_SENSORS": "1",
+            "GFOPT_QEMU_FAULT_CHIP": "1u",
+            "GFOPT_QEMU_FAULT_PERIOD": "50u",
+            "GFOPT_QEMU_FAULT_FROM": "20u",
+            "GFOPT_QEMU_FAULT_TO": "30u",
+        },
+    ).program
     with _open_qemu(elf, 115200) as dev:
         link = _Link(dev, None)
         hello, _ = handshake(link, timeout=15.0, probes=0)
@@ -298,9 +360,15 @@ def test_qemu_fault_is_recorded_and_reported_after_the_reset():
     from gfopt.firmware import build
 
     header = render_c_header(load("hm2017-proposed"), edge_m=0.05, fixed_point=True)
-    elf = build("qemu", header, defines={"GFOPT_UART_BAUD": "115200u",
-                                          "GFOPT_APP_MAX_SENSORS": "12",
-                                          "GFOPT_TEST_HOOKS": "1"}).program
+    elf = build(
+        "qemu",
+        header,
+        defines={
+            "GFOPT_UART_BAUD": "115200u",
+            "GFOPT_APP_MAX_SENSORS": "12",
+            "GFOPT_TEST_HOOKS": "1",
+        },
+    ).program
     with _open_qemu(elf, 115200) as dev:
         link = _Link(dev, None)
         before, _ = handshake(link, timeout=15.0, probes=0)

@@ -56,9 +56,13 @@ class _FakeBoard:
                 self.out += encode_frame(MSG.ACK, f.seq, b"\x00")
             elif self.sacks and f.type in (MSG.SAMPLE, MSG.EST_REQ):
                 # A wrong SACK: it claims to hold every sample after 0, and 0 is never done.
-                self.out += encode_frame(MSG.SACK, 0, (0xFFFFFFFF).to_bytes(4, "little")
-                                         + bytes([2 if f.type == MSG.EST_REQ else 1])
-                                         + f.seq.to_bytes(2, "little"))
+                self.out += encode_frame(
+                    MSG.SACK,
+                    0,
+                    (0xFFFFFFFF).to_bytes(4, "little")
+                    + bytes([2 if f.type == MSG.EST_REQ else 1])
+                    + f.seq.to_bytes(2, "little"),
+                )
 
     def read(self, timeout: float) -> bytes:
         if not self.out:
@@ -93,11 +97,13 @@ def test_a_watchdog_reset_during_the_stream_is_reported_as_a_reset():
         assert hello.reset_cause == 1
         reset(link, MODE_FIL)
         t0 = time.monotonic()
-        with pytest.raises(GfoptError, match=r"board reset during the stream after \d+ of 1000 "
-                           r"samples \(it expects sample 0 again after acknowledging \d+; "
-                           r"last reset: watchdog; now in FIL mode\)"):
-            stream(link, _counts(1000), window=32, retry_s=0.002, dead_timeout_s=3.0,
-                   hello=hello)
+        with pytest.raises(
+            GfoptError,
+            match=r"board reset during the stream after \d+ of 1000 "
+            r"samples \(it expects sample 0 again after acknowledging \d+; "
+            r"last reset: watchdog; now in FIL mode\)",
+        ):
+            stream(link, _counts(1000), window=32, retry_s=0.002, dead_timeout_s=3.0, hello=hello)
         # At once (the board's first SACK after its reset), not at the progress deadline (9 s).
         assert time.monotonic() - t0 < 4
 
@@ -111,10 +117,20 @@ def test_a_board_that_answers_but_never_delivers_fails_in_bounded_time():
     link = _Link(board, None)
     hello, _ = handshake(link, probes=0)
     t0 = time.monotonic()
-    with pytest.raises(GfoptError, match=r"board answers but sample 0 made no progress .* "
-                       r"a protocol fault"):
-        stream(link, _counts(200), window=32, retry_s=0.002, dead_timeout_s=1.0, hello=hello,
-               progress_timeout_s=1.0)
+    with pytest.raises(
+        GfoptError,
+        match=r"board answers but sample 0 made no progress .* "
+        r"a protocol fault",
+    ):
+        stream(
+            link,
+            _counts(200),
+            window=32,
+            retry_s=0.002,
+            dead_timeout_s=1.0,
+            hello=hello,
+            progress_timeout_s=1.0,
+        )
     assert time.monotonic() - t0 < 6
 
 
@@ -124,8 +140,11 @@ def test_a_dead_board_is_reported_dead():
     link = _Link(board, None)
     hello, _ = handshake(link, probes=0)
     t0 = time.monotonic()
-    with pytest.raises(GfoptError, match=r"board stopped answering after 0 of 200 samples "
-                       r".*no answer to a hello"):
+    with pytest.raises(
+        GfoptError,
+        match=r"board stopped answering after 0 of 200 samples "
+        r".*no answer to a hello",
+    ):
         stream(link, _counts(200), window=32, retry_s=0.002, dead_timeout_s=1.0, hello=hello)
     assert time.monotonic() - t0 < 6
 
@@ -141,8 +160,15 @@ def test_a_link_too_poor_is_reported_with_its_measured_loss():
         link.injector = Injector(Faults(drop=0.2), seed=1)
         t0 = time.monotonic()
         with pytest.raises(GfoptError) as info:
-            stream(link, _counts(300), window=32, retry_s=0.002, dead_timeout_s=1.0,
-                   hello=hello, progress_timeout_s=1.0)
+            stream(
+                link,
+                _counts(300),
+                window=32,
+                retry_s=0.002,
+                dead_timeout_s=1.0,
+                hello=hello,
+                progress_timeout_s=1.0,
+            )
         assert time.monotonic() - t0 < 8
     msg = str(info.value)
     assert "link too poor to carry the stream" in msg, msg
@@ -162,10 +188,15 @@ def test_board_refuses_commands_with_extra_bytes():
         link = _Link(dev, None)
         handshake(link, probes=0)
         reset(link, MODE_FIL, seq=5)
-        bad = [encode_frame(MSG.RESET, 6), encode_frame(MSG.RESET, 7, b"\x01\x00"),
-               encode_frame(MSG.RESET, 8, b"\x00\x00"), encode_frame(MSG.HELLO, 9, b"\x03"),
-               encode_frame(MSG.HELLO, 10, b"\x03\x03\x00"), encode_frame(MSG.STATS_REQ, 11, b"\x00"),
-               encode_frame(MSG.RESET, 12, b"\x02")]
+        bad = [
+            encode_frame(MSG.RESET, 6),
+            encode_frame(MSG.RESET, 7, b"\x01\x00"),
+            encode_frame(MSG.RESET, 8, b"\x00\x00"),
+            encode_frame(MSG.HELLO, 9, b"\x03"),
+            encode_frame(MSG.HELLO, 10, b"\x03\x03\x00"),
+            encode_frame(MSG.STATS_REQ, 11, b"\x00"),
+            encode_frame(MSG.RESET, 12, b"\x02"),
+        ]
         for frame in bad:
             link.send(frame)
         answered, deadline = [], time.monotonic() + 0.5
@@ -184,8 +215,9 @@ def test_requests_are_copied_to_the_measured_loss():
     from gfopt.fil.harness import _SelectiveRepeat
 
     board = _FakeBoard(b"", sacks=False)
-    sr = _SelectiveRepeat(_Link(board, None), [b""] * 10, window=32, retry_s=0.01,
-                          dead_timeout_s=1.0)
+    sr = _SelectiveRepeat(
+        _Link(board, None), [b""] * 10, window=32, retry_s=0.01, dead_timeout_s=1.0
+    )
     assert sr.copies() == 1  # nothing measured yet
     for lost_share, copies in ((0.0, 1), (0.25, 1), (0.5, 4), (0.7, 7), (0.9, 8), (1.0, 8)):
         # 20 requests in flight: an answer to the last settles the earlier ones unanswered.
@@ -215,15 +247,23 @@ def test_a_qemu_watchdog_reset_during_the_stream_is_reported_as_a_reset():
     from gfopt.firmware import build
 
     header = render_c_header(load(LAYOUT), edge_m=0.05, fixed_point=True)
-    elf = build("qemu", header, defines={"GFOPT_UART_BAUD": "115200u",
-                                          "GFOPT_APP_MAX_SENSORS": "12",
-                                          "GFOPT_TEST_STALL_AT": "300u"}).program
+    elf = build(
+        "qemu",
+        header,
+        defines={
+            "GFOPT_UART_BAUD": "115200u",
+            "GFOPT_APP_MAX_SENSORS": "12",
+            "GFOPT_TEST_STALL_AT": "300u",
+        },
+    ).program
     with _open_qemu(elf, 115200) as dev:
         link = _Link(dev, None)
         hello, _ = handshake(link, timeout=15.0, probes=0)
         assert hello.reset_cause == 0  # the AN385 cannot tell a power-on
         reset(link, MODE_FIL)
-        with pytest.raises(GfoptError, match=r"board reset during the stream after \d+ of 1000 "
-                           r"samples \(it expects sample 0 again .*last reset: watchdog"):
-            stream(link, _counts(1000), window=32, retry_s=0.005, dead_timeout_s=3.0,
-                   hello=hello)
+        with pytest.raises(
+            GfoptError,
+            match=r"board reset during the stream after \d+ of 1000 "
+            r"samples \(it expects sample 0 again .*last reset: watchdog",
+        ):
+            stream(link, _counts(1000), window=32, retry_s=0.005, dead_timeout_s=3.0, hello=hello)

@@ -18,8 +18,13 @@ def test_parse_faults():
     f = parse_faults("drop=0.01, flip=0.02,burst=0.1,stall=0.001")
     assert (f.drop, f.flip, f.burst, f.stall) == (0.01, 0.02, 0.1, 0.001)
     assert str(f) == "drop=0.01,flip=0.02,burst=0.1,stall=0.001" and f.any
-    for bad, match in (("drop", "KIND=P"), ("loss=0.1", "KIND=P"), ("drop=x", "not a number"),
-                       ("flip=0.9", r"\[0, 0.5\]"), ("burst=-1", r"\[0, 0.5\]")):
+    for bad, match in (
+        ("drop", "KIND=P"),
+        ("loss=0.1", "KIND=P"),
+        ("drop=x", "not a number"),
+        ("flip=0.9", r"\[0, 0.5\]"),
+        ("burst=-1", r"\[0, 0.5\]"),
+    ):
         with pytest.raises(GfoptError, match=match):
             parse_faults(bad)
 
@@ -59,8 +64,9 @@ def test_each_fault_kind():
     for seed in range(5, 10):
         mixed = Injector(Faults(drop=0.01, flip=0.01, burst=0.05), seed)
         decoded = FrameDecoder().feed(b"".join(mixed.outgoing(f)[0] for f in frames))
-        assert decoded and all(f.seq == 7 and f.payload in (payload, payload + crc_high)
-                               for f in decoded)
+        assert decoded and all(
+            f.seq == 7 and f.payload in (payload, payload + crc_high) for f in decoded
+        )
 
 
 @given(body=st.binary(min_size=3, max_size=60))
@@ -72,6 +78,6 @@ def test_closing_delimiter_flipped_to_one_passes_the_crc_with_one_byte_more(body
     from gfopt.fil.protocol import parse_estimate, parse_sack
 
     frame = encode_frame(body[0], int.from_bytes(body[1:3], "little"), body[3:])
-    f, = FrameDecoder().feed(frame[:-1] + b"\x01\x00")
+    (f,) = FrameDecoder().feed(frame[:-1] + b"\x01\x00")
     assert f.payload == body[3:] + crc16(body).to_bytes(2, "big")[:1]
     assert parse_estimate(bytes(38)) is None and parse_sack(bytes(8), 0) is None

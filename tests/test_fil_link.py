@@ -10,8 +10,16 @@ import pytest
 from gfopt.catalogue import load
 from gfopt.fil import open_board
 from gfopt.fil.harness import _Link, handshake, reset, stream
-from gfopt.fil.protocol import (MODE_FIL, MSG, SACK_REQUEST, FrameDecoder, encode_frame,
-                                estimate_request_payload, parse_sack, sample_payload)
+from gfopt.fil.protocol import (
+    MODE_FIL,
+    MSG,
+    SACK_REQUEST,
+    FrameDecoder,
+    encode_frame,
+    estimate_request_payload,
+    parse_sack,
+    sample_payload,
+)
 
 pytestmark = pytest.mark.requires("gcc")
 
@@ -63,7 +71,7 @@ class _DropCopies:
         self.counts: dict[str, int] = {}
 
     def outgoing(self, frame: bytes) -> tuple[bytes, float]:
-        f, = FrameDecoder().feed(frame)
+        (f,) = FrameDecoder().feed(frame)
         self.sent.append((f.type, f.seq, len(f.payload)))
         if f.type == MSG.SAMPLE and f.seq == self.seq and self.copies > 0:
             self.copies -= 1
@@ -82,8 +90,9 @@ def test_blocked_host_probes_right_behind_a_resend():
     from gfopt.export.c_header import metric_layout
     from gfopt.fil.harness import reference_frames
 
-    counts, _ = reference_frames(metric_layout(load("hm2017-proposed"), 0.05),
-                                 "rotating-table", 40, 100.0, 0)
+    counts, _ = reference_frames(
+        metric_layout(load("hm2017-proposed"), 0.05), "rotating-table", 40, 100.0, 0
+    )
     with _board() as dev:
         link = _Link(dev, None)
         handshake(link, probes=0)
@@ -99,5 +108,5 @@ def test_blocked_host_probes_right_behind_a_resend():
     copies = [i for i, (t, seq, _) in enumerate(line.sent) if t == MSG.SAMPLE and seq == 3]
     assert len(copies) == 3 and lossy.resent == 2
     # Between the lost resend and the next: an empty EST_REQ, the probe, and no timer.
-    between = line.sent[copies[1] + 1:copies[2]]
+    between = line.sent[copies[1] + 1 : copies[2]]
     assert (MSG.EST_REQ, 0) in [(t, n) for t, _, n in between] and lossy.timeouts == 0

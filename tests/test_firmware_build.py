@@ -29,16 +29,23 @@ def image(tmp_path_factory):
 
 
 def _symbols(elf) -> dict[str, int]:
-    out = subprocess.run(["arm-none-eabi-nm", str(elf)], capture_output=True, text=True,
-                         check=True).stdout
-    return {parts[2]: int(parts[0], 16) for parts in map(str.split, out.splitlines())
-            if len(parts) == 3}
+    out = subprocess.run(
+        ["arm-none-eabi-nm", str(elf)], capture_output=True, text=True, check=True
+    ).stdout
+    return {
+        parts[2]: int(parts[0], 16) for parts in map(str.split, out.splitlines()) if len(parts) == 3
+    }
 
 
 def test_image_files_and_checksum(image):
     names = sorted(p.name for p in image.directory.iterdir())
-    assert names == ["gfopt-lpc1768-size.txt", "gfopt-lpc1768.bin", "gfopt-lpc1768.elf",
-                     "gfopt-lpc1768.map", "gfopt_layout.h"]
+    assert names == [
+        "gfopt-lpc1768-size.txt",
+        "gfopt-lpc1768.bin",
+        "gfopt-lpc1768.elf",
+        "gfopt-lpc1768.map",
+        "gfopt_layout.h",
+    ]
     binary = image.binary.read_bytes()
     words = struct.unpack_from("<8I", binary)
     assert sum(words) % 2**32 == 0
@@ -46,8 +53,9 @@ def test_image_files_and_checksum(image):
     assert verify_bin(binary) and verify_elf(image.program.read_bytes())
     # objcopy of the patched ELF gives the patched .bin: both carry the checksum.
     again = image.directory / "again.bin"
-    subprocess.run(["arm-none-eabi-objcopy", "-O", "binary", str(image.program), str(again)],
-                   check=True)
+    subprocess.run(
+        ["arm-none-eabi-objcopy", "-O", "binary", str(image.program), str(again)], check=True
+    )
     assert again.read_bytes() == binary
     again.unlink()
     # Initial stack at the top of the 32 KB SRAM, reset handler in Thumb state.
@@ -69,7 +77,12 @@ def test_memory_map_and_handlers(image):
     assert vectors[16 + 1] == sym["TIMER0_IRQHandler"] | 1
     assert vectors[16 + 5] == sym["UART0_IRQHandler"] | 1
     assert sym["TIMER0_IRQHandler"] != sym["Default_Handler"]
-    for name in ("SystemInit", "adxl345_init", "lpc_i2c_read_regs", "gfopt_estimator_update_counts"):
+    for name in (
+        "SystemInit",
+        "adxl345_init",
+        "lpc_i2c_read_regs",
+        "gfopt_estimator_update_counts",
+    ):
         assert name in sym
     report = image.size_report.read_text()
     assert f"flash used       {image.flash_bytes} bytes of 524288" in report
@@ -102,16 +115,31 @@ def test_patch_rejects_short_or_foreign_files():
 def test_too_many_chips_for_the_board():
     rng = np.random.default_rng(0)
     n = 15  # single-axis: five chips' worth of channels
-    layout = Layout(ids=tuple(f"a{i + 1}" for i in range(n)), positions=rng.uniform(-1, 1, (n, 3)),
-                    directions=rng.normal(size=(n, 3)), cube_edge=2.0, name="fifteen")
+    layout = Layout(
+        ids=tuple(f"a{i + 1}" for i in range(n)),
+        positions=rng.uniform(-1, 1, (n, 3)),
+        directions=rng.normal(size=(n, 3)),
+        cube_edge=2.0,
+        name="fifteen",
+    )
     with pytest.raises(GfoptError, match="5 ADXL345 chips"):
         build_firmware(layout, "lpc1768", edge_m=0.05)
 
 
 def test_firmware_cli(tmp_path):
     out = tmp_path / "fw"
-    proc = run_cli("firmware", "hm2017-a3", "--target", "lpc1768", "--edge", "0.04",
-                   "--baud", "230400", "-o", out)
+    proc = run_cli(
+        "firmware",
+        "hm2017-a3",
+        "--target",
+        "lpc1768",
+        "--edge",
+        "0.04",
+        "--baud",
+        "230400",
+        "-o",
+        out,
+    )
     assert proc.returncode == 0, proc.stderr
     assert "flash used" in proc.stdout
     assert verify_bin((out / "gfopt-lpc1768.bin").read_bytes())
@@ -142,9 +170,16 @@ def test_too_slow_baud_is_refused_at_build_time():
 def test_fault_handlers_are_distinct_and_record_before_reset(image):
     sym = _symbols(image.program)
     vectors = struct.unpack_from("<16I", image.binary.read_bytes())
-    handlers = {name: sym[name] | 1 for name in ("NMI_Handler", "HardFault_Handler",
-                                                  "MemManage_Handler", "BusFault_Handler",
-                                                  "UsageFault_Handler")}
+    handlers = {
+        name: sym[name] | 1
+        for name in (
+            "NMI_Handler",
+            "HardFault_Handler",
+            "MemManage_Handler",
+            "BusFault_Handler",
+            "UsageFault_Handler",
+        )
+    }
     assert list(vectors[2:7]) == list(handlers.values())
     assert len(set(handlers.values()) | {sym["Default_Handler"] | 1}) == 6
     assert "cortexm_fault" in sym and "cortexm_take_fault_record" in sym
@@ -172,5 +207,7 @@ def test_register_definitions_once_and_no_function_bodies_in_headers():
     # Board code writes registers with named fields, never bare numbers.
     for path in (root / "boards" / "lpc1768").glob("*.c"):
         for args in re.findall(r"MMIO_(?:WRITE|SET|CLEAR|FIELD)\(([^;]*)\);", path.read_text()):
-            assert not re.search(r"\b0x[0-9A-Fa-f]+|\b[2-9]u?\b|\b\d{2,}u?\b", args), \
-                (path.name, args)
+            assert not re.search(r"\b0x[0-9A-Fa-f]+|\b[2-9]u?\b|\b\d{2,}u?\b", args), (
+                path.name,
+                args,
+            )

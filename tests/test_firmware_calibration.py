@@ -14,7 +14,13 @@ import numpy as np
 import pytest
 
 from gfopt import Layout
-from gfopt.calibrate import Calibration, calibrate, read_calibration, recording_from_run, write_calibration
+from gfopt.calibrate import (
+    Calibration,
+    calibrate,
+    read_calibration,
+    recording_from_run,
+    write_calibration,
+)
 from gfopt.catalogue import load
 from gfopt.errors import GfoptError
 from gfopt.export.c_header import ADXL345_LSB_MPS2, render_c_header
@@ -50,8 +56,15 @@ def fitted(tmp_path_factory):
 
 def _unit_run(layout_m, scenario="tumble", seed=3):
     """The unit UNIT_SEED of `layout_m` (its errors as in test_calibrate) in `scenario`."""
-    return simulate(layout_m, scenario=scenario, duration=(FRAMES - 1) / RATE, rate_hz=RATE,
-                    seed=seed, sensor_model=SensorModel.adxl345(**UNIT), unit_seed=UNIT_SEED)
+    return simulate(
+        layout_m,
+        scenario=scenario,
+        duration=(FRAMES - 1) / RATE,
+        rate_hz=RATE,
+        seed=seed,
+        sensor_model=SensorModel.adxl345(**UNIT),
+        unit_seed=UNIT_SEED,
+    )
 
 
 def _stacked(est) -> np.ndarray:
@@ -60,17 +73,22 @@ def _stacked(est) -> np.ndarray:
 
 def test_header_holds_the_unit_as_built(fitted):
     layout_m, _, cal = fitted
-    header = render_c_header(load("hm2017-proposed"), edge_m=EDGE, fixed_point=True,
-                             calibration=cal)
+    header = render_c_header(
+        load("hm2017-proposed"), edge_m=EDGE, fixed_point=True, calibration=cal
+    )
     assert f'#define GFOPT_CALIBRATION_LAYOUT_HASH "{layout_m.content_hash()}"' in header
     assert "gfopt calibrate (test)" in header
     # S of the as-built unit, recomputed with NumPy from the calibration's geometry.
     r, th = cal.positions, cal.directions
     S = np.linalg.pinv(np.hstack([np.cross(r, th), th]))
-    assert np.allclose(_parse_matrix(header, "gfopt_estimator"), S, rtol=1e-6, atol=1e-6 * abs(S).max())
+    assert np.allclose(
+        _parse_matrix(header, "gfopt_estimator"), S, rtol=1e-6, atol=1e-6 * abs(S).max()
+    )
 
     def table(name, dtype=float):
-        body = re.search(rf"{name}\[GFOPT_NUM_SENSORS\] = \{{\s*(.*?)\s*\}};", header, re.S).group(1)
+        body = re.search(rf"{name}\[GFOPT_NUM_SENSORS\] = \{{\s*(.*?)\s*\}};", header, re.S).group(
+            1
+        )
         return np.array([dtype(v.strip().rstrip("f")) for v in body.split(",")])
 
     def define(name):
@@ -103,15 +121,18 @@ def test_calibrated_c_core_matches_python(fitted, name):
     ref = _stacked(estimate(layout_m, readings, RATE, estimator="recursive", calibration=cal))
     # Python's calibrated estimate, once more: corrected readings and as-built layout by hand.
     corrected = (readings - cal.bias) / (1.0 + cal.scale_factor)
-    built = Layout(ids=layout_m.ids, positions=cal.positions, directions=cal.directions,
-                   length_unit="m")
+    built = Layout(
+        ids=layout_m.ids, positions=cal.positions, directions=cal.directions, length_unit="m"
+    )
     assert np.allclose(_numpy_reference(built, corrected, 1 / RATE), ref, rtol=1e-9, atol=1e-9)
     header = render_c_header(load(name), edge_m=EDGE, fixed_point=True, calibration=cal)
     program = build("host-vectors", header).program
-    for mode, samples, rtol in (("counts", counts, RTOL_COUNTS),
-                                ("counts-hybrid", counts, RTOL_COUNTS),
-                                ("float", readings, RTOL_FLOAT),
-                                ("counts-float", counts, RTOL_FLOAT)):
+    for mode, samples, rtol in (
+        ("counts", counts, RTOL_COUNTS),
+        ("counts-hybrid", counts, RTOL_COUNTS),
+        ("float", readings, RTOL_FLOAT),
+        ("counts-float", counts, RTOL_FLOAT),
+    ):
         _assert_float32_close(_run_vectors(program, mode, samples), ref, rtol)
     # The uncalibrated estimate is far from it: the corrections matter on this unit.
     nominal = _stacked(estimate(layout_m, readings, RATE, estimator="recursive"))
@@ -131,17 +152,33 @@ def test_each_correction_is_applied(fitted):
     bias[0] += 0.02 * 9.80665  # 20 mg more on the first element
     scale = cal.scale_factor.copy()
     scale[5] += 0.02
-    for changed in (dataclasses.replace(cal, bias=bias), dataclasses.replace(cal, scale_factor=scale)):
-        want = _stacked(estimate(layout_m, readings, RATE, estimator="recursive",
-                                 calibration=changed))
-        program = build("host-vectors", render_c_header(
-            load("hm2017-proposed"), edge_m=EDGE, fixed_point=True, calibration=changed)).program
-        for mode, samples, rtol in (("counts", counts, RTOL_COUNTS), ("float", readings, RTOL_FLOAT)):
+    for changed in (
+        dataclasses.replace(cal, bias=bias),
+        dataclasses.replace(cal, scale_factor=scale),
+    ):
+        want = _stacked(
+            estimate(layout_m, readings, RATE, estimator="recursive", calibration=changed)
+        )
+        program = build(
+            "host-vectors",
+            render_c_header(
+                load("hm2017-proposed"), edge_m=EDGE, fixed_point=True, calibration=changed
+            ),
+        ).program
+        for mode, samples, rtol in (
+            ("counts", counts, RTOL_COUNTS),
+            ("float", readings, RTOL_FLOAT),
+        ):
             got = _run_vectors(program, mode, samples)
             _assert_float32_close(got, want, rtol)
             with pytest.raises(AssertionError):  # the fitted calibration's estimate differs
-                _assert_float32_close(got, _stacked(estimate(
-                    layout_m, readings, RATE, estimator="recursive", calibration=cal)), 100 * rtol)
+                _assert_float32_close(
+                    got,
+                    _stacked(
+                        estimate(layout_m, readings, RATE, estimator="recursive", calibration=cal)
+                    ),
+                    100 * rtol,
+                )
 
 
 def test_header_refuses_what_does_not_fit(fitted):
@@ -153,8 +190,9 @@ def test_header_refuses_what_does_not_fit(fitted):
     bias = cal.bias.copy()
     bias[3] = 200.0  # beyond the ADXL345's 16 g
     with pytest.raises(GfoptError, match=f"element {cal.ids[3]}: bias"):
-        render_c_header(load("hm2017-proposed"), edge_m=EDGE,
-                        calibration=dataclasses.replace(cal, bias=bias))
+        render_c_header(
+            load("hm2017-proposed"), edge_m=EDGE, calibration=dataclasses.replace(cal, bias=bias)
+        )
 
 
 def test_corrections_on_the_nominal_geometry(fitted):
@@ -164,8 +202,9 @@ def test_corrections_on_the_nominal_geometry(fitted):
     run = _unit_run(layout_m, "rotating-table", seed=6)
     counts, readings = run.counts, run.counts * run.sensor_model.lsb
     want = _stacked(estimate(layout_m, readings, RATE, estimator="recursive", calibration=cal))
-    header = render_c_header(load("hm2017-proposed"), edge_m=EDGE, fixed_point=True,
-                             calibration=cal)
+    header = render_c_header(
+        load("hm2017-proposed"), edge_m=EDGE, fixed_point=True, calibration=cal
+    )
     assert np.count_nonzero(_parse_matrix(header, "gfopt_estimator")) < 6 * 12  # sparse
     program = build("host-vectors", header).program
     for mode, samples, rtol in (("counts", counts, RTOL_COUNTS), ("float", readings, RTOL_FLOAT)):
@@ -175,34 +214,76 @@ def test_corrections_on_the_nominal_geometry(fitted):
 def test_cli_export_and_firmware_take_the_calibration(fitted, tmp_path):
     _, path, cal = fitted
     out = tmp_path / "unit.h"
-    proc = run_cli("export", "hm2017-proposed", "--format", "c", "--edge", EDGE, "--fixed-point",
-                   "--calibration", path, "-o", out)
+    proc = run_cli(
+        "export",
+        "hm2017-proposed",
+        "--format",
+        "c",
+        "--edge",
+        EDGE,
+        "--fixed-point",
+        "--calibration",
+        path,
+        "-o",
+        out,
+    )
     assert proc.returncode == 0, proc.stderr
-    assert out.read_text() == render_c_header(load("hm2017-proposed"), edge_m=EDGE,
-                                              fixed_point=True, calibration=cal)
-    proc = run_cli("firmware", "hm2017-proposed", "--target", "host", "--edge", EDGE,
-                   "--calibration", path, "-o", tmp_path / "fw")
+    assert out.read_text() == render_c_header(
+        load("hm2017-proposed"), edge_m=EDGE, fixed_point=True, calibration=cal
+    )
+    proc = run_cli(
+        "firmware",
+        "hm2017-proposed",
+        "--target",
+        "host",
+        "--edge",
+        EDGE,
+        "--calibration",
+        path,
+        "-o",
+        tmp_path / "fw",
+    )
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "fw" / "gfopt_layout.h").read_text() == render_c_header(
-        load("hm2017-proposed"), edge_m=EDGE, fixed_point=True, calibration=cal)
+        load("hm2017-proposed"), edge_m=EDGE, fixed_point=True, calibration=cal
+    )
 
 
 _C = ("--format", "c")
 
 
-@pytest.mark.parametrize("command, args, message", [
-    ("export", ("hm2017-a3", *_C, "--edge", EDGE, "--calibration", "{cal}"), "layout hash"),
-    ("export", ("hm2017-proposed", *_C, "--edge", 0.06, "--calibration", "{cal}"),
-     "another --edge"),
-    ("export", ("hm2017-proposed", *_C, "--edge", EDGE, "--calibration", "{bad}"),
-     "not a gfopt calibration file"),
-    ("export", ("hm2017-proposed", *_C, "--edge", EDGE, "--calibration"), "requires an argument"),
-    ("export", ("hm2017-proposed", "--format", "json", "--calibration", "{cal}"),
-     "--format c only"),
-    ("firmware", ("hm2017-a3", "--edge", EDGE, "--calibration", "{cal}"), "layout hash"),
-    ("firmware", ("hm2017-proposed", "--edge", EDGE, "--calibration", "{bad}"),
-     "not a gfopt calibration file"),
-])
+@pytest.mark.parametrize(
+    "command, args, message",
+    [
+        ("export", ("hm2017-a3", *_C, "--edge", EDGE, "--calibration", "{cal}"), "layout hash"),
+        (
+            "export",
+            ("hm2017-proposed", *_C, "--edge", 0.06, "--calibration", "{cal}"),
+            "another --edge",
+        ),
+        (
+            "export",
+            ("hm2017-proposed", *_C, "--edge", EDGE, "--calibration", "{bad}"),
+            "not a gfopt calibration file",
+        ),
+        (
+            "export",
+            ("hm2017-proposed", *_C, "--edge", EDGE, "--calibration"),
+            "requires an argument",
+        ),
+        (
+            "export",
+            ("hm2017-proposed", "--format", "json", "--calibration", "{cal}"),
+            "--format c only",
+        ),
+        ("firmware", ("hm2017-a3", "--edge", EDGE, "--calibration", "{cal}"), "layout hash"),
+        (
+            "firmware",
+            ("hm2017-proposed", "--edge", EDGE, "--calibration", "{bad}"),
+            "not a gfopt calibration file",
+        ),
+    ],
+)
 def test_cli_bad_calibration_writes_nothing(fitted, tmp_path, command, args, message):
     """Another layout or size, a malformed file, no file: one line, status 2, nothing written."""
     bad = tmp_path / "bad.json"
@@ -223,16 +304,18 @@ def test_fil_runs_the_calibrated_unit(fitted):
     from gfopt.fil.harness import Tolerance, compare, reference_estimates, reference_frames
 
     layout_m, _, cal = fitted
-    report = run_fil(load("hm2017-proposed"), board="host", frames=FRAMES, edge_m=EDGE,
-                     calibration=cal)
+    report = run_fil(
+        load("hm2017-proposed"), board="host", frames=FRAMES, edge_m=EDGE, calibration=cal
+    )
     assert report.passed, "\n".join(report.lines())
     counts, _ = reference_frames(layout_m, "rotating-table", FRAMES, RATE, 0, cal)
     nominal = reference_estimates(layout_m, counts, RATE)
     assert not compare(report.stream.estimates, nominal, Tolerance())[2]
     # The hello says the board is calibrated, with the digest of this calibration's tables.
     assert report.hello.calibrated
-    header = render_c_header(load("hm2017-proposed"), edge_m=EDGE, sample_rate_hz=RATE,
-                             fixed_point=True, calibration=cal)
+    header = render_c_header(
+        load("hm2017-proposed"), edge_m=EDGE, sample_rate_hz=RATE, fixed_point=True, calibration=cal
+    )
     assert report.hello.calibration_digest == calibration_digest(header)
     assert any("calibrated (digest " in line for line in report.lines())
 

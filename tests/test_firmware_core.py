@@ -25,10 +25,14 @@ def _numpy_reference(layout_m, a: np.ndarray, h: float, w0=np.zeros(3)) -> np.nd
     J = np.hstack([np.cross(r, th), th])
     S = np.linalg.pinv(J)
     dot = np.sum(r * th, axis=1)
-    K = np.column_stack([th * r - dot[:, None],
-                         th[:, 0] * r[:, 1] + th[:, 1] * r[:, 0],
-                         th[:, 0] * r[:, 2] + th[:, 2] * r[:, 0],
-                         th[:, 1] * r[:, 2] + th[:, 2] * r[:, 1]])
+    K = np.column_stack(
+        [
+            th * r - dot[:, None],
+            th[:, 0] * r[:, 1] + th[:, 1] * r[:, 0],
+            th[:, 0] * r[:, 2] + th[:, 2] * r[:, 0],
+            th[:, 1] * r[:, 2] + th[:, 2] * r[:, 1],
+        ]
+    )
     C = S @ K
 
     def q(w):
@@ -53,16 +57,26 @@ def _numpy_reference(layout_m, a: np.ndarray, h: float, w0=np.zeros(3)) -> np.nd
 
 def _run_vectors(program, mode: str, samples: np.ndarray) -> np.ndarray:
     dtype = "<f4" if mode == "float" else "<i2"
-    payload = np.int32(len(samples)).tobytes() + np.ascontiguousarray(samples, dtype=dtype).tobytes()
-    out = subprocess.run([str(program), mode], input=payload, capture_output=True, check=True).stdout
+    payload = (
+        np.int32(len(samples)).tobytes() + np.ascontiguousarray(samples, dtype=dtype).tobytes()
+    )
+    out = subprocess.run(
+        [str(program), mode], input=payload, capture_output=True, check=True
+    ).stdout
     return np.frombuffer(out, dtype="<f4").astype(np.float64).reshape(len(samples), 9)
 
 
 def _vectors(name: str, scenario: str, seed: int):
     layout_m = load(name).scaled_to(EDGE, "m")
     model = SensorModel.adxl345()
-    run = simulate(layout_m, scenario=scenario, duration=(FRAMES - 1) / RATE, rate_hz=RATE,
-                   seed=seed, sensor_model=model)
+    run = simulate(
+        layout_m,
+        scenario=scenario,
+        duration=(FRAMES - 1) / RATE,
+        rate_hz=RATE,
+        seed=seed,
+        sensor_model=model,
+    )
     counts = run.counts
     readings = counts * model.lsb
     ref = estimate(layout_m, readings, RATE, estimator="recursive")
@@ -71,7 +85,7 @@ def _vectors(name: str, scenario: str, seed: int):
 
 def _assert_float32_close(got: np.ndarray, ref: np.ndarray, rtol: float) -> None:
     for i, label in enumerate(("wdot", "w", "p")):
-        block, want = got[:, 3 * i:3 * i + 3], ref[:, 3 * i:3 * i + 3]
+        block, want = got[:, 3 * i : 3 * i + 3], ref[:, 3 * i : 3 * i + 3]
         scale = max(np.abs(want).max(), 1e-3)
         err = np.abs(block - want).max()
         assert err <= rtol * scale, f"{label}: max error {err:.3e} vs scale {scale:.3e}"
@@ -83,9 +97,15 @@ def test_c_core_matches_python_reference(name, scenario):
     layout_m, counts, readings, ref = _vectors(name, scenario, seed=3)
     # The Python reference and an independent NumPy transcription agree first.
     assert np.allclose(_numpy_reference(layout_m, readings, 1 / RATE), ref, rtol=1e-9, atol=1e-9)
-    program = build("host-vectors", render_c_header(load(name), edge_m=EDGE, fixed_point=True)).program
-    for mode, samples, rtol in (("float", readings, 2e-5), ("counts", counts, 2e-5),
-                                ("counts-hybrid", counts, 2e-5), ("counts-float", counts, 2e-5)):
+    program = build(
+        "host-vectors", render_c_header(load(name), edge_m=EDGE, fixed_point=True)
+    ).program
+    for mode, samples, rtol in (
+        ("float", readings, 2e-5),
+        ("counts", counts, 2e-5),
+        ("counts-hybrid", counts, 2e-5),
+        ("counts-float", counts, 2e-5),
+    ):
         got = _run_vectors(program, mode, samples)
         _assert_float32_close(got, ref, rtol)
 
@@ -94,7 +114,9 @@ def test_c_core_is_not_trivially_close():
     """Feeding the C core other data, or dropping the recursion, breaks the match."""
     name = "hm2017-a3"  # coupled: the C q(w) terms matter
     layout_m, counts, readings, ref = _vectors(name, "tumble", seed=5)
-    program = build("host-vectors", render_c_header(load(name), edge_m=EDGE, fixed_point=True)).program
+    program = build(
+        "host-vectors", render_c_header(load(name), edge_m=EDGE, fixed_point=True)
+    ).program
     shifted = _run_vectors(program, "counts", np.roll(counts, 1, axis=0))
     with pytest.raises(AssertionError):
         _assert_float32_close(shifted, ref, 2e-5)
@@ -108,10 +130,18 @@ def test_c_core_is_not_trivially_close():
 def test_c_core_first_sample_and_rest():
     """Sample 0 gives w = 0 and S a_0; a block at rest gives zero rate."""
     name = "hm2017-proposed"
-    program = build("host-vectors", render_c_header(load(name), edge_m=EDGE, fixed_point=True)).program
+    program = build(
+        "host-vectors", render_c_header(load(name), edge_m=EDGE, fixed_point=True)
+    ).program
     layout_m = load(name).scaled_to(EDGE, "m")
-    rest = simulate(layout_m, scenario="static", duration=0.5, rate_hz=RATE, seed=0,
-                    sensor_model=SensorModel.ideal())
+    rest = simulate(
+        layout_m,
+        scenario="static",
+        duration=0.5,
+        rate_hz=RATE,
+        seed=0,
+        sensor_model=SensorModel.ideal(),
+    )
     got = _run_vectors(program, "float", rest.readings)
     assert np.all(got[0, 3:6] == 0.0)
     assert np.allclose(got[:, 3:6], 0.0, atol=1e-5)
@@ -124,8 +154,14 @@ def test_c_core_fixed_point_at_other_rates(rate):
     name = "hm2017-a3"  # coupled: the RK4 stages use h/6 C
     layout_m = load(name).scaled_to(EDGE, "m")
     model = SensorModel.adxl345()
-    run = simulate(layout_m, scenario="tumble", duration=(FRAMES - 1) / rate, rate_hz=rate,
-                   seed=7, sensor_model=model)
+    run = simulate(
+        layout_m,
+        scenario="tumble",
+        duration=(FRAMES - 1) / rate,
+        rate_hz=rate,
+        seed=7,
+        sensor_model=model,
+    )
     ref = estimate(layout_m, run.counts * model.lsb, rate, estimator="recursive")
     ref_all = np.hstack([ref.wdot, ref.w, ref.p])
     header = render_c_header(load(name), edge_m=EDGE, sample_rate_hz=rate, fixed_point=True)

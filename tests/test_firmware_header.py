@@ -32,6 +32,7 @@ def _independent_S_C(layout: Layout, edge: float):
     th = layout.directions
     J = np.hstack([np.cross(r, th), th])
     S = np.linalg.pinv(J)
+
     # theta^T [w x]^2 r for the six unit products, by finite bilinear expansion.
     def centripetal(w):
         return np.einsum("ij,ij->i", th, np.cross(w, np.cross(w, r)))
@@ -66,9 +67,23 @@ def _compile_and_dump(tmp_path, header: str, compiler: str) -> np.ndarray:
         "  return 0;\n}\n"
     )
     exe = tmp_path / f"dump-{compiler}"
-    subprocess.run([compiler, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic",
-                    "-I", str(tmp_path), str(tmp_path / "dump.c"), "-o", str(exe)], check=True,
-                   capture_output=True)
+    subprocess.run(
+        [
+            compiler,
+            "-std=c99",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-pedantic",
+            "-I",
+            str(tmp_path),
+            str(tmp_path / "dump.c"),
+            "-o",
+            str(exe),
+        ],
+        check=True,
+        capture_output=True,
+    )
     out = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout.split("\n")
     return out
 
@@ -82,7 +97,7 @@ def test_header_compiles_and_holds_S_and_C(tmp_path, name, compiler):
     out = _compile_and_dump(tmp_path, header, compiler)
     n = layout.n_sensors
     values = np.array([float(v) for v in out[: 6 * n + 36]])
-    S_c, C_c = values[: 6 * n].reshape(6, n), values[6 * n:].reshape(6, 6)
+    S_c, C_c = values[: 6 * n].reshape(6, n), values[6 * n :].reshape(6, 6)
     S, C = _independent_S_C(layout, EDGE)
     scale_s, scale_c = np.abs(S).max(), max(np.abs(C).max(), 1e-300)
     assert np.allclose(S_c, S, rtol=1e-6, atol=1e-6 * scale_s)
@@ -167,7 +182,8 @@ def test_layout_in_metres_needs_no_edge(tmp_path):
     target = tmp_path / "a2.h"
     write_c_header(metric, target, edge_m=None)
     assert target.read_text() == render_c_header(load("hm2017-a2"), edge_m=EDGE).replace(
-        load("hm2017-a2").content_hash(), metric.content_hash())
+        load("hm2017-a2").content_hash(), metric.content_hash()
+    )
 
 
 @settings(max_examples=25)
@@ -175,9 +191,13 @@ def test_layout_in_metres_needs_no_edge(tmp_path):
 def test_header_estimator_inverts_J(seed, n, edge):
     """For random layouts, the S written to the header is a left inverse of J (float32)."""
     rng = np.random.default_rng(seed)
-    layout = Layout(ids=tuple(f"a{i + 1}" for i in range(n)),
-                    positions=rng.uniform(-1, 1, (n, 3)), directions=rng.normal(size=(n, 3)),
-                    cube_edge=2.0, name="random")
+    layout = Layout(
+        ids=tuple(f"a{i + 1}" for i in range(n)),
+        positions=rng.uniform(-1, 1, (n, 3)),
+        directions=rng.normal(size=(n, 3)),
+        cube_edge=2.0,
+        name="random",
+    )
     r = layout.positions * (edge / 2.0)
     J = np.hstack([np.cross(r, layout.directions), layout.directions])
     if np.linalg.svd(J, compute_uv=False)[-1] < 1e-3 * edge:

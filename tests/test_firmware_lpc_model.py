@@ -21,21 +21,29 @@ ERR_DEVID = -16
 NACK_ADDR, NACK_DATA, STALL, DEVID, RESET_IN_READ, ARB, BUS_ERROR = 1, 2, 3, 4, 5, 6, 7
 EV_OFF, EV_ON, EV_WFI = 1, 2, 3
 # Registers
-PCLKSEL0, PCLKSEL1, PLL0CON, PLL0FEED, RSID = (0x400FC1A8, 0x400FC1AC, 0x400FC080, 0x400FC08C,
-                                               0x400FC180)
+PCLKSEL0, PCLKSEL1, PLL0CON, PLL0FEED, RSID = (
+    0x400FC1A8,
+    0x400FC1AC,
+    0x400FC080,
+    0x400FC08C,
+    0x400FC180,
+)
 WDMOD, WDTC, WDFEED = 0x40000000, 0x40000004, 0x40000008
 I2C1_CONCLR = 0x4005C018
 
 
 class ChipStats(ctypes.Structure):
-    _fields_ = [("errors", ctypes.c_uint32), ("duplicates", ctypes.c_uint32),
-                ("skips", ctypes.c_uint32), ("recoveries", ctypes.c_uint32),
-                ("last_error", ctypes.c_uint8)]
+    _fields_ = [
+        ("errors", ctypes.c_uint32),
+        ("duplicates", ctypes.c_uint32),
+        ("skips", ctypes.c_uint32),
+        ("recoveries", ctypes.c_uint32),
+        ("last_error", ctypes.c_uint8),
+    ]
 
 
 class ResetInfo(ctypes.Structure):
-    _fields_ = [("cause", ctypes.c_uint8), ("fault", ctypes.c_uint8),
-                ("fault_pc", ctypes.c_uint32)]
+    _fields_ = [("cause", ctypes.c_uint8), ("fault", ctypes.c_uint8), ("fault_pc", ctypes.c_uint32)]
 
 
 @pytest.fixture(scope="module")
@@ -48,8 +56,13 @@ def lib():
     so.board_chip_stats.restype = ctypes.POINTER(ChipStats)
     so.board_read_sensors.restype = ctypes.c_uint8
     so.board_chips_present.restype = ctypes.c_uint8
-    so.lpc_i2c_read_regs.argtypes = [ctypes.c_uint, ctypes.c_uint8, ctypes.c_uint8,
-                                     ctypes.c_char_p, ctypes.c_size_t]
+    so.lpc_i2c_read_regs.argtypes = [
+        ctypes.c_uint,
+        ctypes.c_uint8,
+        ctypes.c_uint8,
+        ctypes.c_char_p,
+        ctypes.c_size_t,
+    ]
     return so
 
 
@@ -94,24 +107,44 @@ def test_every_chip_answers_and_is_fully_configured(lib):
     lib.model_reset(1)
     # An MCU reset does not reset the sensors: leave stale settings in them.
     for chip in range(4):
-        for reg, stale in ((0x38, 0x9F), (0x2E, 0x7F), (0x1E, 5), (0x1F, 6), (0x20, 7),
-                           (0x2F, 0xFF), (0x31, 0x00)):
+        for reg, stale in (
+            (0x38, 0x9F),
+            (0x2E, 0x7F),
+            (0x1E, 5),
+            (0x1F, 6),
+            (0x20, 7),
+            (0x2F, 0xFF),
+            (0x31, 0x00),
+        ):
             lib.model_chip_set(chip, reg, stale)
     lib.board_init()
     assert lib.board_chips_present() == 0b1111
     for chip in range(4):
-        regs = {r: lib.model_chip_reg(chip, r) for r in (0x2C, 0x2D, 0x2E, 0x2F, 0x31, 0x38,
-                                                          0x1E, 0x1F, 0x20)}
-        assert regs == {0x2C: 0x0A, 0x2D: 0x08, 0x2E: 0x80, 0x2F: 0x00, 0x31: 0x0B, 0x38: 0x00,
-                        0x1E: 0, 0x1F: 0, 0x20: 0}
+        regs = {
+            r: lib.model_chip_reg(chip, r)
+            for r in (0x2C, 0x2D, 0x2E, 0x2F, 0x31, 0x38, 0x1E, 0x1F, 0x20)
+        }
+        assert regs == {
+            0x2C: 0x0A,
+            0x2D: 0x08,
+            0x2E: 0x80,
+            0x2F: 0x00,
+            0x31: 0x0B,
+            0x38: 0x00,
+            0x1E: 0,
+            0x1F: 0,
+            0x20: 0,
+        }
     read, counts = _read_all(lib)
     assert read == 0b1111
     # hm2017-proposed: signal i is chip i // 3, axis i % 3 (sign +1).
     assert counts == [100, -200, 300, 101, -200, 300, 102, -200, 300, 103, -200, 300]
 
 
-@pytest.mark.parametrize("fault, arg, code", [
-    (NACK_ADDR, 1, ADDR_NACK), (STALL, 1, TIMEOUT), (ARB, 1, ARBITRATION), (BUS_ERROR, 1, BUS)])
+@pytest.mark.parametrize(
+    "fault, arg, code",
+    [(NACK_ADDR, 1, ADDR_NACK), (STALL, 1, TIMEOUT), (ARB, 1, ARBITRATION), (BUS_ERROR, 1, BUS)],
+)
 def test_i2c_errors_are_distinct(board, fault, arg, code):
     board.model_fault(0, fault, arg, 0)
     assert _read(board)[0] == code
@@ -337,8 +370,10 @@ def test_watchdog_is_fed_during_a_fil_stream_at_115200_baud(streaming_board):
     keep = _host(lib, _fil_stream(lib, samples), preamble=2)  # noqa: F841  (kept alive)
     _poll_until(lib, app, lambda: _host_counts(lib)["estimates"] >= samples, limit_s=20.0)
     host, wdt = _host_counts(lib), _watchdog(lib)
-    print(f"FIL stream: longest gap between feeds {wdt['max_gap_ns'] / 1e6:.2f} ms of "
-          f"{wdt['period_ns'] / 1e6:.0f} ms; {host}")
+    print(
+        f"FIL stream: longest gap between feeds {wdt['max_gap_ns'] / 1e6:.2f} ms of "
+        f"{wdt['period_ns'] / 1e6:.0f} ms; {host}"
+    )
     assert host["estimates"] == samples and host["acks"] == 1
     assert host["bad"] == 0 and host["rx_overruns"] == 0 and host["tx_lost"] == 0
     assert wdt["period_ns"] == 250_000_000

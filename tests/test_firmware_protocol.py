@@ -25,13 +25,20 @@ MAX_WIRE = MAX_BODY + 6
 
 
 class _Frame(ctypes.Structure):
-    _fields_ = [("type", ctypes.c_uint8), ("seq", ctypes.c_uint16),
-                ("payload", ctypes.c_uint8 * MAX_BODY), ("payload_len", ctypes.c_uint16)]
+    _fields_ = [
+        ("type", ctypes.c_uint8),
+        ("seq", ctypes.c_uint16),
+        ("payload", ctypes.c_uint8 * MAX_BODY),
+        ("payload_len", ctypes.c_uint16),
+    ]
 
 
 class _Decoder(ctypes.Structure):
-    _fields_ = [("buf", ctypes.c_uint8 * MAX_WIRE), ("len", ctypes.c_uint16),
-                ("overflow", ctypes.c_uint8)]
+    _fields_ = [
+        ("buf", ctypes.c_uint8 * MAX_WIRE),
+        ("len", ctypes.c_uint16),
+        ("overflow", ctypes.c_uint8),
+    ]
 
 
 @pytest.fixture(scope="module")
@@ -42,10 +49,18 @@ def lib():
     so.gfopt_cobs_encode.restype = ctypes.c_size_t
     so.gfopt_cobs_decode.restype = ctypes.c_int
     so.gfopt_frame_build.restype = ctypes.c_size_t
-    so.gfopt_frame_build.argtypes = [ctypes.c_uint8, ctypes.c_uint16, ctypes.c_char_p,
-                                     ctypes.c_size_t, ctypes.c_char_p]
-    so.gfopt_decoder_push.argtypes = [ctypes.POINTER(_Decoder), ctypes.c_uint8,
-                                      ctypes.POINTER(_Frame)]
+    so.gfopt_frame_build.argtypes = [
+        ctypes.c_uint8,
+        ctypes.c_uint16,
+        ctypes.c_char_p,
+        ctypes.c_size_t,
+        ctypes.c_char_p,
+    ]
+    so.gfopt_decoder_push.argtypes = [
+        ctypes.POINTER(_Decoder),
+        ctypes.c_uint8,
+        ctypes.POINTER(_Frame),
+    ]
     so.lpc_uart_divisors.restype = ctypes.c_uint32
     return so
 
@@ -59,9 +74,9 @@ def _c_encode(lib, data: bytes) -> bytes:
 def _c_decode(lib, data: bytes, room: int | None = None) -> bytes | None:
     """Decode into an output of `room` bytes (default: len(data)) followed by a canary."""
     room = max(len(data), 1) if room is None else room
-    out = ctypes.create_string_buffer(b"\xA5" * (room + 16), room + 16)
+    out = ctypes.create_string_buffer(b"\xa5" * (room + 16), room + 16)
     n = lib.gfopt_cobs_decode(data, ctypes.c_size_t(len(data)), out, ctypes.c_size_t(room))
-    assert out.raw[room:] == b"\xA5" * 16, "wrote past the output size"
+    assert out.raw[room:] == b"\xa5" * 16, "wrote past the output size"
     return None if n < 0 else out.raw[:n]
 
 
@@ -194,7 +209,12 @@ def test_fuzz_target_runs(tmp_path):
     corpus.mkdir()
     (corpus / "sample").write_bytes(encode_frame(MSG.SAMPLE, 1, bytes(range(24))) * 2)
     (corpus / "hello").write_bytes(encode_frame(MSG.HELLO, 0))
-    proc = subprocess.run([str(fuzzer), "-max_total_time=4", "-seed=1", "-max_len=512",
-                           str(corpus)], capture_output=True, text=True, cwd=tmp_path, timeout=60)
+    proc = subprocess.run(
+        [str(fuzzer), "-max_total_time=4", "-seed=1", "-max_len=512", str(corpus)],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=60,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "Done" in proc.stderr

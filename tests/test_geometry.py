@@ -113,7 +113,9 @@ def test_rank_deficient_layout_names_the_unobservable_combination():
         positions=np.zeros((6, 3)),
         directions=np.eye(3)[[0, 1, 2, 0, 1, 2]],
     )
-    with pytest.raises(RankDeficientError, match=r"layout layout: regression matrix J has rank 3 < 6"):
+    with pytest.raises(
+        RankDeficientError, match=r"layout layout: regression matrix J has rank 3 < 6"
+    ):
         analyse(layout)
 
 

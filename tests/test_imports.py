@@ -13,20 +13,37 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-HEAVY = ("jax", "jaxlib", "sympy", "cvxpy", "optimistix", "equinox", "matplotlib", "scipy",
-         "dask", "distributed", "pyarrow", "pandas", "jsonschema", "serial")
+HEAVY = (
+    "jax",
+    "jaxlib",
+    "sympy",
+    "cvxpy",
+    "optimistix",
+    "equinox",
+    "matplotlib",
+    "scipy",
+    "dask",
+    "distributed",
+    "pyarrow",
+    "pandas",
+    "jsonschema",
+    "serial",
+)
 
 
 def _run(code: str) -> str:
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=120, cwd=ROOT)
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT
+    )
     assert done.returncode == 0, done.stderr
     return done.stdout.strip()
 
 
 def _loaded_after(code: str) -> set[str]:
     """Top-level modules loaded after running `code` (printed on the last line)."""
-    out = _run(f"{code}\nimport sys\nprint(' '.join(sorted(m for m in sys.modules if '.' not in m)))")
+    out = _run(
+        f"{code}\nimport sys\nprint(' '.join(sorted(m for m in sys.modules if '.' not in m)))"
+    )
     return set(out.splitlines()[-1].split())
 
 
@@ -41,15 +58,19 @@ def test_startup_imports_no_heavy_library(code):
 
 
 def test_help_runs_without_numpy_or_jax():
-    code = ("import sys\nfrom gfopt.cli import main\nsys.argv = ['gfopt', '--help']\n"
-            "try:\n    main()\nexcept SystemExit:\n    pass")
+    code = (
+        "import sys\nfrom gfopt.cli import main\nsys.argv = ['gfopt', '--help']\n"
+        "try:\n    main()\nexcept SystemExit:\n    pass"
+    )
     loaded = _loaded_after(code)
     assert not loaded & {*HEAVY, "numpy"}
 
 
 def test_show_of_a_catalogue_layout_needs_no_jax():
-    code = ("import sys\nfrom gfopt.cli import main\nsys.argv = ['gfopt', 'show', 'hm2017-a1']\n"
-            "try:\n    main()\nexcept SystemExit as exc:\n    assert not exc.code, exc.code")
+    code = (
+        "import sys\nfrom gfopt.cli import main\nsys.argv = ['gfopt', 'show', 'hm2017-a1']\n"
+        "try:\n    main()\nexcept SystemExit as exc:\n    assert not exc.code, exc.code"
+    )
     loaded = _loaded_after(code)
     assert "sympy" in loaded  # the exact layer runs
     assert not loaded & {"jax", "cvxpy", "optimistix", "matplotlib", "dask", "pyarrow"}

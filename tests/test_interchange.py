@@ -101,9 +101,18 @@ def _doc(sensors):
         (_doc([_entry(1, direction=[True, 0, 0])]), "sensor a1: direction must be a number"),
         (_doc([_entry(1, position=[0, 0, 0, 0])]), "position has 4 components, expected 3"),
         (_doc([_entry(i) for i in range(3)]), "3 sensors given; at least 6 are needed"),
-        ({**_doc([_entry(i) for i in range(6)]), "cube": {}}, '"cube" must be an object with an "edge"'),
-        ({**_doc([_entry(i) for i in range(6)]), "cube": {"edge": "2"}}, "cube: edge must be a number"),
-        ({**_doc([_entry(i) for i in range(6)]), "cube": {"edge": 0}}, "cube edge must be a positive"),
+        (
+            {**_doc([_entry(i) for i in range(6)]), "cube": {}},
+            '"cube" must be an object with an "edge"',
+        ),
+        (
+            {**_doc([_entry(i) for i in range(6)]), "cube": {"edge": "2"}},
+            "cube: edge must be a number",
+        ),
+        (
+            {**_doc([_entry(i) for i in range(6)]), "cube": {"edge": 0}},
+            "cube edge must be a positive",
+        ),
         ({**_doc([_entry(i) for i in range(6)]), "length_unit": "ft"}, "unknown length unit 'ft'"),
         ({**_doc([_entry(i) for i in range(6)]), "notes": 3}, '"notes" must be a string'),
         ({**_doc([_entry(i) for i in range(6)]), "source": []}, '"source" must be an object'),
@@ -122,8 +131,11 @@ def test_shipped_catalogue_files_satisfy_the_schema():
 
     from gfopt.interchange import check_structure
 
-    files = [f for f in resources.files("gfopt").joinpath("catalogue/data").iterdir()
-             if f.name.endswith(".json")]
+    files = [
+        f
+        for f in resources.files("gfopt").joinpath("catalogue/data").iterdir()
+        if f.name.endswith(".json")
+    ]
     assert len(files) >= 4
     for item in files:
         data = json.loads(item.read_text())

@@ -52,7 +52,9 @@ def test_invalid_layouts_name_the_problem(change, message):
 
 def test_too_few_sensors():
     with pytest.raises(LayoutError, match="5 sensors given; at least 6"):
-        Layout(ids=tuple("abcde"), positions=np.zeros((5, 3)), directions=np.eye(3)[[0, 1, 2, 0, 1]])
+        Layout(
+            ids=tuple("abcde"), positions=np.zeros((5, 3)), directions=np.eye(3)[[0, 1, 2, 0, 1]]
+        )
 
 
 def test_chip_must_be_colocated_orthogonal_right_handed():
@@ -109,6 +111,7 @@ def test_layout_is_a_pytree_usable_under_jit_and_grad():
     grads = jax.grad(objective)(layout)
     assert isinstance(grads, Layout)
     assert grads.positions.shape == (12, 3)
+
     # Against central differences of GDOP written out with NumPy (an independent
     # formula: sqrt(tr (J^T J)^-1) from cross products), on the proposed layout and
     # on a random one whose gradient is far from zero.
@@ -117,8 +120,12 @@ def test_layout_is_a_pytree_usable_under_jit_and_grad():
         return np.sqrt(np.trace(np.linalg.inv(J.T @ J)))
 
     rng = np.random.default_rng(7)
-    other = Layout(ids=layout.ids, positions=rng.uniform(-1, 1, size=(12, 3)),
-                   directions=layout.directions, cube_edge=2.0)
+    other = Layout(
+        ids=layout.ids,
+        positions=rng.uniform(-1, 1, size=(12, 3)),
+        directions=layout.directions,
+        cube_edge=2.0,
+    )
     for lay in (layout, other):
         grads = jax.grad(objective)(lay)
         h = 1e-6

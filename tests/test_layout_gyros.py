@@ -31,8 +31,15 @@ def _imu_layout(n_imus: int = 2, gyro_axes: int = 3) -> Layout:
                 kinds.append(kind)
                 pos.append(centre)
                 dirs.append(np.eye(3)[j % 3])
-    return Layout(ids=ids, chips=chips, kinds=kinds, positions=pos, directions=dirs,
-                  length_unit="m", name="imus")
+    return Layout(
+        ids=ids,
+        chips=chips,
+        kinds=kinds,
+        positions=pos,
+        directions=dirs,
+        length_unit="m",
+        name="imus",
+    )
 
 
 def test_default_kind_is_accelerometer_and_hash_unchanged():
@@ -134,10 +141,13 @@ def test_mimu4444_full_board():
     corners = catalogue.load("mimu4444-corners")
     for c in corners.chip_ids:
         i = corners.chip_members(c)[0]
-        match = [j for j in range(layout.n_sensors)
-                 if np.array_equal(layout.positions[j], corners.positions[i])
-                 and np.array_equal(layout.directions[j], corners.directions[i])
-                 and layout.kinds[j] == "accelerometer"]
+        match = [
+            j
+            for j in range(layout.n_sensors)
+            if np.array_equal(layout.positions[j], corners.positions[i])
+            and np.array_equal(layout.directions[j], corners.directions[i])
+            and layout.kinds[j] == "accelerometer"
+        ]
         assert len(match) == 1, c
 
 

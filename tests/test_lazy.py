@@ -11,8 +11,11 @@ import gfopt
 import gfopt.search
 import gfopt.simulate
 
-PACKAGES = {"gfopt": gfopt._EXPORTS, "gfopt.search": gfopt.search._WHERE,
-            "gfopt.simulate": gfopt.simulate._EXPORTS}
+PACKAGES = {
+    "gfopt": gfopt._EXPORTS,
+    "gfopt.search": gfopt.search._WHERE,
+    "gfopt.simulate": gfopt.simulate._EXPORTS,
+}
 
 
 @pytest.mark.parametrize("package", sorted(PACKAGES))
@@ -29,7 +32,9 @@ def test_every_lazy_name_is_the_object_its_module_defines(package):
 @pytest.mark.parametrize("package", sorted(PACKAGES))
 def test_an_unknown_name_is_an_attribute_error_naming_the_package(package):
     module = importlib.import_module(package)
-    with pytest.raises(AttributeError, match=rf"^module '{package}' has no attribute 'no_such_name'$"):
+    with pytest.raises(
+        AttributeError, match=rf"^module '{package}' has no attribute 'no_such_name'$"
+    ):
         module.no_such_name  # noqa: B018
     assert not hasattr(module, "_no_such_private_name")
 
@@ -41,4 +46,3 @@ def test_gfopt_finds_its_submodules_and_lists_them():
     # Private names are never tried as sub-modules.
     with pytest.raises(AttributeError, match="has no attribute '_lazy_nothing'"):
         gfopt._lazy_nothing  # noqa: B018
-

@@ -24,7 +24,10 @@ def test_catalogue_round_trip_and_matrices(tmp_path, name):
     assert np.array_equal(back.positions, layout.positions)
     assert np.array_equal(back.directions, layout.directions)
     assert (back.name, back.length_unit, back.cube_edge) == (
-        layout.name, layout.length_unit, layout.cube_edge)
+        layout.name,
+        layout.length_unit,
+        layout.cube_edge,
+    )
 
     # What a MATLAB user does: rebuild J from positions and directions, compare.
     m = scipy.io.loadmat(path)
@@ -68,9 +71,14 @@ def test_file_written_in_matlab_style_reads(tmp_path):
     """Only positions, directions and ids, ids as a char matrix (as MATLAB's char() makes)."""
     layout = catalogue.load("hm2017-a1")
     path = tmp_path / "user.mat"
-    scipy.io.savemat(path, {"positions": np.asarray(layout.positions),
-                            "directions": np.asarray(layout.directions),
-                            "ids": np.array(list(layout.ids))})
+    scipy.io.savemat(
+        path,
+        {
+            "positions": np.asarray(layout.positions),
+            "directions": np.asarray(layout.directions),
+            "ids": np.array(list(layout.ids)),
+        },
+    )
     back = read_mat(path)
     assert back.ids == layout.ids and back.name == "user" and back.length_unit == "normalised"
     assert back.chips == (None,) * 6
@@ -80,8 +88,10 @@ def test_file_written_in_matlab_style_reads(tmp_path):
     "variables,message",
     [
         ({"x": np.eye(3)}, "missing variable(s) positions, directions, ids"),
-        ({"positions": np.zeros((2, 3)), "directions": np.eye(3), "ids": np.array(["a", "b"])},
-         "'directions' must be 2x3"),
+        (
+            {"positions": np.zeros((2, 3)), "directions": np.eye(3), "ids": np.array(["a", "b"])},
+            "'directions' must be 2x3",
+        ),
     ],
 )
 def test_mat_without_the_fields(tmp_path, variables, message):
@@ -108,4 +118,5 @@ def test_cli_export_show_and_errors(tmp_path):
     done = run_cli("show", bad)
     assert done.returncode == 2
     assert done.stderr.strip().splitlines() == [
-        f"gfopt: error: {bad}: is not a readable MAT file (Mat file appears to be truncated)"]
+        f"gfopt: error: {bad}: is not a readable MAT file (Mat file appears to be truncated)"
+    ]

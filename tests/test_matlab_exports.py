@@ -55,8 +55,7 @@ def test_a_mat_file_with_bad_source_is_one_error(tmp_path):
     write_mat(layout, tmp_path / "x.mat")
     data = scipy.io.loadmat(tmp_path / "x.mat")
     data["source"] = "not json"
-    scipy.io.savemat(tmp_path / "y.mat", {k: v for k, v in data.items()
-                                          if not k.startswith("__")})
+    scipy.io.savemat(tmp_path / "y.mat", {k: v for k, v in data.items() if not k.startswith("__")})
     done = run_cli("show", tmp_path / "y.mat")
     assert done.returncode == 2
     assert "'source' must be a JSON object as text" in done.stderr
@@ -93,12 +92,19 @@ def fake_rows(spec, version):
     kind = KINDS[spec.kind]
     rows = []
     for task in spec.tasks(version):
-        row = {"index": task.index, "key": task.key, "status": "ok", "error": None,
-               **task.params}
+        row = {"index": task.index, "key": task.key, "status": "ok", "error": None, **task.params}
         row.update({c.name: None for c in kind.results})
-        row.update(name=task.params["layout"], n_sensors=12 + task.index, kappa=1.5 + task.index,
-                   decoupled_angular=task.index != 1, seconds=0.25, worker="w",
-                   jax_compiles=0, jax_cache_hits=0, code_version=version)
+        row.update(
+            name=task.params["layout"],
+            n_sensors=12 + task.index,
+            kappa=1.5 + task.index,
+            decoupled_angular=task.index != 1,
+            seconds=0.25,
+            worker="w",
+            jax_compiles=0,
+            jax_cache_hits=0,
+            code_version=version,
+        )
         rows.append(row)
     return rows
 
@@ -107,8 +113,10 @@ def test_sweep_results_export_to_mat(tmp_path):
     from gfopt.sweep import code_version, parse_spec
     from gfopt.sweep._store import ResultTable
 
-    spec = parse_spec('name = "tab"\ntask = "table"\n[grid]\n'
-                      'layout = ["hm2017-proposed", "hm2017-a2", "hm2017-a3"]\n')
+    spec = parse_spec(
+        'name = "tab"\ntask = "table"\n[grid]\n'
+        'layout = ["hm2017-proposed", "hm2017-a2", "hm2017-a3"]\n'
+    )
     out = tmp_path / "sweep"
     table = ResultTable(out, spec.task_kind)
     for row in reversed(fake_rows(spec, code_version())):
@@ -135,8 +143,9 @@ def test_gfopt_sweep_mat_option(tmp_path):
     from gfopt.sweep._store import ResultTable
 
     spec_path = tmp_path / "tab.toml"
-    spec_path.write_text('name = "tab"\ntask = "table"\n[grid]\n'
-                         'layout = ["hm2017-proposed", "hm2017-a2"]\n')
+    spec_path.write_text(
+        'name = "tab"\ntask = "table"\n[grid]\nlayout = ["hm2017-proposed", "hm2017-a2"]\n'
+    )
     spec = load_spec(spec_path)
     out = tmp_path / "out"
     table = ResultTable(out, spec.task_kind)
@@ -144,16 +153,44 @@ def test_gfopt_sweep_mat_option(tmp_path):
         table.add(row)
     table.flush()
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    done = subprocess.run([sys.executable, "-m", "gfopt", "sweep", str(spec_path), "-o", str(out),
-                           "--mat", str(tmp_path / "t.mat")], capture_output=True, text=True,
-                          env=env, timeout=300)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "gfopt",
+            "sweep",
+            str(spec_path),
+            "-o",
+            str(out),
+            "--mat",
+            str(tmp_path / "t.mat"),
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
     assert done.returncode == 0, done.stderr
     assert "2 already done" in done.stdout
     data = scipy.io.loadmat(tmp_path / "t.mat", simplify_cells=True)
     assert list(data["results"]["layout"]) == ["hm2017-proposed", "hm2017-a2"]
-    bad = subprocess.run([sys.executable, "-m", "gfopt", "sweep", str(spec_path), "-o", str(out),
-                          "--mat", str(tmp_path / "t.csv")], capture_output=True, text=True,
-                         env=env, timeout=300)
+    bad = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "gfopt",
+            "sweep",
+            str(spec_path),
+            "-o",
+            str(out),
+            "--mat",
+            str(tmp_path / "t.csv"),
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
     assert bad.returncode == 2 and "must end in .mat" in bad.stderr
 
 
@@ -161,8 +198,16 @@ def test_gfopt_simulate_writes_a_run_mat_like_its_csv(tmp_path):
     """`gfopt simulate -o RUN.mat` holds the same columns and values as `-o RUN.csv`."""
     import pandas as pd
 
-    args = ["simulate", "hm2017-proposed", "--scenario", "rotating-table", "--duration", "2",
-            "--seed", "3"]
+    args = [
+        "simulate",
+        "hm2017-proposed",
+        "--scenario",
+        "rotating-table",
+        "--duration",
+        "2",
+        "--seed",
+        "3",
+    ]
     for name in ("run.mat", "run.csv"):
         done = run_cli(*args, "-o", tmp_path / name)
         assert done.returncode == 0, done.stderr

@@ -91,22 +91,27 @@ def test_layout_drawing_labels_do_not_overlap(tmp_path, monkeypatch, name):
     from gfopt.interchange import read_layout
 
     root = Path(__file__).resolve().parents[1]
-    layout = (read_layout(root / "results/search/best-n12.json") if name == "best-n12"
-              else catalogue.load(name))
+    layout = (
+        read_layout(root / "results/search/best-n12.json")
+        if name == "best-n12"
+        else catalogue.load(name)
+    )
     seen = {}
     original = plot.save_figure
 
     def capture(fig, path, **kw):
         fig.canvas.draw()
         renderer = fig.canvas.get_renderer()
-        seen["boxes"] = [(t.get_text(), t.get_window_extent(renderer))
-                         for ax in fig.axes for t in ax.texts]
+        seen["boxes"] = [
+            (t.get_text(), t.get_window_extent(renderer)) for ax in fig.axes for t in ax.texts
+        ]
         original(fig, path, **kw)
 
     monkeypatch.setattr(plot, "save_figure", capture)
     plot.plot_layout(layout, tmp_path / "layout.pdf")
     boxes = seen["boxes"]
     assert len(boxes) >= layout.n_sensors
-    overlapping = [(a, b) for i, (a, ba) in enumerate(boxes) for b, bb in boxes[:i]
-                   if ba.overlaps(bb)]
+    overlapping = [
+        (a, b) for i, (a, ba) in enumerate(boxes) for b, bb in boxes[:i] if ba.overlaps(bb)
+    ]
     assert not overlapping, f"labels overlap: {overlapping}"

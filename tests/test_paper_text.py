@@ -84,8 +84,13 @@ def test_every_citation_is_in_refs_bib():
 # -- claims, layout, names and metadata ------------------------------------------------------
 #: Claims that come from results, once typed by hand; each is now a macro of numbers.tex.
 HAND_TYPED_CLAIMS = (
-    r"eight elements at the corners", r"four at the\s+midpoints", r"cannot be fully decoupled",
-    r"A1 has\s+the best", r"with A2, the worst", r"few per cent", r"search: best",
+    r"eight elements at the corners",
+    r"four at the\s+midpoints",
+    r"cannot be fully decoupled",
+    r"A1 has\s+the best",
+    r"with A2, the worst",
+    r"few per cent",
+    r"search: best",
     r"search-n12-best",
 )
 
@@ -126,10 +131,12 @@ def test_one_name_per_layout_and_its_placement_is_computed():
     source = (ROOT / "studies/paper/run.py").read_text(encoding="utf-8")
     assert source.count('"best-n12"') == 1  # named once, then BEST_NAME everywhere
     assert paper.placement_words(best) == (
-        "eight elements at the corners and four at the midpoints of four parallel edges")
+        "eight elements at the corners and four at the midpoints of four parallel edges"
+    )
     assert paper.placement_words(catalogue_layout("hm2017-a1")) == "six elements at face centres"
     assert paper.placement_words(catalogue_layout("hm2017-a3")) == (
-        "twelve elements at the midpoints of edges")
+        "twelve elements at the midpoints of edges"
+    )
 
 
 def catalogue_layout(name):

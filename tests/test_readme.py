@@ -45,4 +45,6 @@ def _first_table(markdown: str) -> str:
 def test_mimu4444_figures_are_the_studys():
     """The README's table of the real recordings is the one results/mimu4444/summary.md holds."""
     summary = (ROOT / "results" / "mimu4444" / "summary.md").read_text(encoding="utf-8")
-    assert _block("mimu4444-figures") == _first_table(summary), "copy the table of results/mimu4444/summary.md"
+    assert _block("mimu4444-figures") == _first_table(summary), (
+        "copy the table of results/mimu4444/summary.md"
+    )

@@ -21,15 +21,26 @@ def _recording(n=200, seed=0, **changes) -> Recording:
     """A recording of the corner layout: gravity plus noise, one gyro clipping, two drops."""
     rng = np.random.default_rng(seed)
     kinds = np.array(CORNERS.kinds)
-    readings = rng.normal(0, 0.05, (n, CORNERS.n_sensors)) + np.where(kinds == "gyro", 0.0, 9.8 / np.sqrt(3))
+    readings = rng.normal(0, 0.05, (n, CORNERS.n_sensors)) + np.where(
+        kinds == "gyro", 0.0, 9.8 / np.sqrt(3)
+    )
     full_scale = np.where(kinds == "gyro", 34.9, 156.9)
     readings[10:14, 3] = 34.9  # a gyro at its clip
     readings[20, 4] = -34.9
     dropped = np.zeros(n, np.int64)
     dropped[[50, 120]] = [2, 1]
     t = (np.arange(n) + np.cumsum(dropped)) * 0.016
-    rec = Recording(t=t, ids=CORNERS.ids, kinds=CORNERS.kinds, readings=readings, dropped=dropped,
-                    full_scale=full_scale, source="made", format="simulation", meta={"seed": seed})
+    rec = Recording(
+        t=t,
+        ids=CORNERS.ids,
+        kinds=CORNERS.kinds,
+        readings=readings,
+        dropped=dropped,
+        full_scale=full_scale,
+        source="made",
+        format="simulation",
+        meta={"seed": seed},
+    )
     return rec.replace(**changes) if changes else rec
 
 
@@ -44,7 +55,10 @@ def test_the_type_checks_itself():
         rec.readings[0, 0] = 1.0  # read-only
     for changes, message in [
         ({"t": np.r_[0.0, 0.0, np.arange(2, 200) * 0.016]}, "made: times must increase strictly"),
-        ({"readings": np.full((200, 48), np.nan)}, "made: non-finite reading at sample 0, element a1x"),
+        (
+            {"readings": np.full((200, 48), np.nan)},
+            "made: non-finite reading at sample 0, element a1x",
+        ),
         ({"ids": ("a1x",) * 48}, "duplicate element id 'a1x'"),
         ({"kinds": ("magnetometer",) * 48}, "unknown element kind 'magnetometer'"),
         ({"dropped": -np.ones(200)}, "dropped must be one count >= 0"),
@@ -59,11 +73,16 @@ def test_select_reorders_and_names_what_is_missing():
     back = shuffled.select(CORNERS)
     np.testing.assert_array_equal(back.readings, rec.readings)
     np.testing.assert_array_equal(back.clipped, rec.clipped)
-    with pytest.raises(FormatError, match=r"^made: the recording has no column for elements a1x, a1y, a1z, "
-                       r"g1x, g1y, g1z \(and 42 more\) of layout mimu4444-corners$"):
+    with pytest.raises(
+        FormatError,
+        match=r"^made: the recording has no column for elements a1x, a1y, a1z, "
+        r"g1x, g1y, g1z \(and 42 more\) of layout mimu4444-corners$",
+    ):
         rec.columns(range(6, 48)).replace(ids=tuple(f"x{i}" for i in range(42))).select(CORNERS)
     other = rec.replace(kinds=("gyro",) + rec.kinds[1:])
-    with pytest.raises(FormatError, match="element a1x is a accelerometer in layout mimu4444-corners but a gyro"):
+    with pytest.raises(
+        FormatError, match="element a1x is a accelerometer in layout mimu4444-corners but a gyro"
+    ):
         other.select(CORNERS)
 
 
@@ -88,10 +107,17 @@ def test_csv_round_trip_with_gyros_drops_and_clip_levels(tmp_path):
 def test_old_rate_table_csv_reads_unchanged(tmp_path):
     layout = catalogue.load("hm2017-proposed")
     header = "t,segment,command," + ",".join(f"a_{i}" for i in layout.ids)
-    rows = [f"{0.01 * k},{k // 3 - 1},0.5," + ",".join(["1.5"] * layout.n_sensors) for k in range(9)]
+    rows = [
+        f"{0.01 * k},{k // 3 - 1},0.5," + ",".join(["1.5"] * layout.n_sensors) for k in range(9)
+    ]
     (tmp_path / "old.csv").write_text(header + "\n" + "\n".join(rows) + "\n")
     rec = read_recording(tmp_path / "old.csv", layout=layout)
-    assert rec.kinds == ("accelerometer",) * layout.n_sensors and rec.segment.tolist()[:4] == [-1, -1, -1, 0]
+    assert rec.kinds == ("accelerometer",) * layout.n_sensors and rec.segment.tolist()[:4] == [
+        -1,
+        -1,
+        -1,
+        0,
+    ]
     assert np.all(rec.command == 0.5) and not rec.clipped.any() and np.all(np.isinf(rec.full_scale))
     from gfopt.calibrate import read_recording as read_table_recording
 
@@ -109,7 +135,10 @@ def test_old_rate_table_csv_reads_unchanged(tmp_path):
         ("t,a_x\n0,1\n0,2\n", r"bad\.csv: column t: times must increase strictly \(line 3\)$"),
         ("t,a_x,q\n0,1,2\n", r"bad\.csv:1: unexpected column q \(readings are a_<id> or g_<id>"),
         ("t,a_x,a_x\n0,1,2\n", r"bad\.csv:1: duplicate column name a_x$"),
-        ("t,sample,a_x\n0,0,1\n0.1,0,2\n", r"bad\.csv: column sample: must be whole numbers >= 0 that increase"),
+        (
+            "t,sample,a_x\n0,0,1\n0.1,0,2\n",
+            r"bad\.csv: column sample: must be whole numbers >= 0 that increase",
+        ),
         ("# full_scale: a=-3\nt,a_x\n0,1\n", r"bad\.csv: full_scale item 'a=-3'"),
         ("t,a_x\n", r"bad\.csv: the recording has no samples$"),
     ],
@@ -153,7 +182,9 @@ def test_hdf5_round_trip_is_exact(tmp_path):
     rec = rec.replace(clipped=clipped).with_annotations(static_intervals=[{"start": 1, "stop": 5}])
     write_recording(rec, tmp_path / "rec.h5")
     assert (tmp_path / "rec.h5").read_bytes()[:8] == b"\x89HDF\r\n\x1a\n"
-    (tmp_path / "rec.csv").write_bytes((tmp_path / "rec.h5").read_bytes())  # the name does not matter
+    (tmp_path / "rec.csv").write_bytes(
+        (tmp_path / "rec.h5").read_bytes()
+    )  # the name does not matter
     back = read_recording(tmp_path / "rec.csv")
     assert back.format == "hdf5" and back.ids == rec.ids and back.kinds == rec.kinds
     for name in ("t", "readings", "clipped", "dropped", "full_scale", "segment", "command"):
@@ -197,8 +228,19 @@ def test_compat_writer_keeps_the_rate_table_format(tmp_path):
     from gfopt.simulate import SensorModel, layout_in_metres, simulate
 
     layout = layout_in_metres(catalogue.load("hm2017-proposed"))
-    run = simulate(layout, "calibration", None, 50.0, 1, SensorModel.ideal(), unit_seed=5, poses=6,
-                   rates_dps=(), hold_s=0.5, move_s=0.5)
+    run = simulate(
+        layout,
+        "calibration",
+        None,
+        50.0,
+        1,
+        SensorModel.ideal(),
+        unit_seed=5,
+        poses=6,
+        rates_dps=(),
+        hold_s=0.5,
+        move_s=0.5,
+    )
     write_table_recording(run, tmp_path / "rec.csv")
     assert (tmp_path / "rec.csv").read_text().splitlines()[0] == ",".join(recording_columns(layout))
     rec = recording_from_run(run)
@@ -212,15 +254,24 @@ def test_compat_writer_keeps_the_rate_table_format(tmp_path):
 
 # -- the command ------------------------------------------------------------------------------
 
+
 def test_cli_info_on_a_real_log():
     out = run_cli("recording", "info", DATA / "exp_3.bin.xz", "--layout", "mimu4444-corners")
     assert out.returncode == 0, out.stderr
     lines = out.stdout.splitlines()
-    assert lines[0].endswith("exp_3.bin.xz: mimu, 37541 samples, 48 channels (24 accelerometers, 24 gyros)")
-    assert "rate 62.500 Hz" in lines[1] and "timestamp wraps 9" in lines[2] and "bad checksums 0" in lines[2]
+    assert lines[0].endswith(
+        "exp_3.bin.xz: mimu, 37541 samples, 48 channels (24 accelerometers, 24 gyros)"
+    )
+    assert (
+        "rate 62.500 Hz" in lines[1]
+        and "timestamp wraps 9" in lines[2]
+        and "bad checksums 0" in lines[2]
+    )
     assert "g1x 432" in out.stdout and "static intervals: 21 (window 1 s" in out.stdout
     assert "dynamic phase: samples" in out.stdout and "peak gyro 2000 deg/s" in out.stdout
-    js = run_cli("recording", "info", DATA / "exp_3.bin.xz", "--json", "--static-acc-threshold", "0.08")
+    js = run_cli(
+        "recording", "info", DATA / "exp_3.bin.xz", "--json", "--static-acc-threshold", "0.08"
+    )
     assert js.returncode == 0, js.stderr
     record = json.loads(js.stdout)
     assert record["meta"]["packets"] == 37541 and record["clipped_samples"]["g1x"] == 432
@@ -233,8 +284,14 @@ def test_cli_bad_input_exits_2_in_one_line(tmp_path):
         ((tmp_path / "junk.bin",), "junk.bin: not a recording gfopt reads"),
         ((tmp_path / "junk.bin", "--format", "mimu"), "junk.bin: no valid MIMU packet"),
         ((tmp_path / "junk.bin", "--format", "nope"), "--format: unknown recording format 'nope'"),
-        ((DATA / "exp_1.bin.xz", "--layout", "mimu4444"), "the log has 8 IMUs per packet but layout mimu4444"),
-        ((DATA / "exp_1.bin.xz", "--static-window", "0"), "--static-window: static window must be > 0 s"),
+        (
+            (DATA / "exp_1.bin.xz", "--layout", "mimu4444"),
+            "the log has 8 IMUs per packet but layout mimu4444",
+        ),
+        (
+            (DATA / "exp_1.bin.xz", "--static-window", "0"),
+            "--static-window: static window must be > 0 s",
+        ),
     ]:
         out = run_cli("recording", "info", *args)
         assert out.returncode == 2, (args, out.stdout)
@@ -248,6 +305,10 @@ def test_cli_defaults_are_the_library_defaults():
     from gfopt.recording import DEFAULT_STATIC
 
     params = inspect.signature(info).parameters
-    given = {"window_s": "window", "acc_threshold": "acc_threshold", "gyro_threshold": "gyro_threshold",
-             "min_duration_s": "min_duration"}
+    given = {
+        "window_s": "window",
+        "acc_threshold": "acc_threshold",
+        "gyro_threshold": "gyro_threshold",
+        "min_duration_s": "min_duration",
+    }
     assert {k: params[v].default for k, v in given.items()} == {k: DEFAULT_STATIC[k] for k in given}

@@ -95,7 +95,9 @@ def test_relaxation_bounds_every_selection_from_its_candidates():
     cands = candidate_set(p, per_edge=3)
     rel = relax(p, candidates=cands, decoupled=False)
     rng = np.random.default_rng(1)
-    j = np.concatenate([np.cross(cands.points[cands.point_of], cands.directions), cands.directions], 1)
+    j = np.concatenate(
+        [np.cross(cands.points[cands.point_of], cands.directions), cands.directions], 1
+    )
     checked = 0
     for _ in range(400):
         idx = rng.choice(len(j), 8, replace=False)
@@ -304,8 +306,11 @@ def test_certificate_maximum_over_the_cube_is_at_a_corner(r, kind):
     def phi(points):
         Gt = chip_rows(np.atleast_2d(points))
         Q = np.einsum("pki,ij,plj->pkl", Gt, Y, Gt)
-        return [np.linalg.eigvalsh(Q)[:, -1], np.max(np.diagonal(Q, axis1=1, axis2=2), 1),
-                np.trace(Q, axis1=1, axis2=2)][kind]
+        return [
+            np.linalg.eigvalsh(Q)[:, -1],
+            np.max(np.diagonal(Q, axis1=1, axis2=2), 1),
+            np.trace(Q, axis1=1, axis2=2),
+        ][kind]
 
     assert phi(np.asarray(r))[0] <= np.max(phi(CORNERS)) * (1 + 1e-12)
 
@@ -369,8 +374,12 @@ def test_cached_relaxation_is_reused_and_its_bound_evaluated_afresh(tmp_path, mo
     np.testing.assert_array_equal(again.weights, fresh.weights)
     # What the cache holds is only a dual point: other weights give a weaker bound, still valid.
     c = len(fresh.weights)
-    other = {"weights": np.full(c, p.n_units / c), "multipliers": np.zeros(36),
-             "status": np.asarray("optimal"), "seconds": np.asarray(0.0)}
+    other = {
+        "weights": np.full(c, p.n_units / c),
+        "multipliers": np.zeros(36),
+        "status": np.asarray("optimal"),
+        "seconds": np.asarray(0.0),
+    }
     np.savez(entry, **other)
     weaker = relax(p, criterion="A")
     assert weaker.from_cache and weaker.value < fresh.value
@@ -393,7 +402,9 @@ def test_batched_kkt_refine_matches_a_loop_over_designs():
     space = DesignSpace(p)
     x, s, a = random_starts(p, jax.random.PRNGKey(3), 3)
     w = jnp.zeros(3)
-    out = batch_solver(p, POLISH)(x, s, a, w, jnp.zeros((3, space.n_constraints)), jnp.full(3, 10.0))
+    out = batch_solver(p, POLISH)(
+        x, s, a, w, jnp.zeros((3, space.n_constraints)), jnp.full(3, 10.0)
+    )
     best, figures = kkt_refine(p, out.x, s, a, 0.0, steps=4)
     step, score = _kkt_step(dataclasses.replace(p, weight=0.0)), scorer(p)
     for i in range(3):
@@ -409,7 +420,10 @@ def test_batched_kkt_refine_matches_a_loop_over_designs():
             if not np.all(np.isfinite(y)):
                 break
             f, v = fv(y)
-            if f <= f0 + 1e-3 * abs(f0) + 1e-9 and (max(v, 1e-14), f) < (max(keep[2], 1e-14), keep[1]):
+            if f <= f0 + 1e-3 * abs(f0) + 1e-9 and (max(v, 1e-14), f) < (
+                max(keep[2], 1e-14),
+                keep[1],
+            ):
                 keep = (y, f, v)
         # The iterates may drift apart along a degenerate direction of the
         # KKT system (batched and single SVDs round differently); what the

@@ -52,8 +52,19 @@ def test_bad_options_exit_2_with_one_line(args, needle, tmp_path):
 def test_search_writes_layout_scaled_and_front(tmp_path):
     out = tmp_path / "chips.json"
     res = run(
-        "search", "--chips", "4", "--triaxial", "--mount", "corners", "--edge", "0.05",
-        "--seed", "7", "-o", str(out), "--quiet",
+        "search",
+        "--chips",
+        "4",
+        "--triaxial",
+        "--mount",
+        "corners",
+        "--edge",
+        "0.05",
+        "--seed",
+        "7",
+        "-o",
+        str(out),
+        "--quiet",
     )
     assert res.returncode == 0, res.stderr
     assert "GDOP" in res.stdout and "1.0606602" in res.stdout
@@ -67,8 +78,18 @@ def test_search_writes_layout_scaled_and_front(tmp_path):
     assert data["format"] == "gfopt-layout"
 
     prefix = tmp_path / "front"
-    res = run("search", "--chips", "4", "--triaxial", "--mount", "corners", "--pareto",
-              "--front", str(prefix), "--quiet")
+    res = run(
+        "search",
+        "--chips",
+        "4",
+        "--triaxial",
+        "--mount",
+        "corners",
+        "--pareto",
+        "--front",
+        str(prefix),
+        "--quiet",
+    )
     assert res.returncode == 0, res.stderr
     for suffix in (".csv", ".md", ".png"):
         assert prefix.with_suffix(suffix).stat().st_size > 0
@@ -78,7 +99,9 @@ def test_search_writes_layout_scaled_and_front(tmp_path):
 
 def test_search_json_is_one_object_with_the_summary(tmp_path):
     out = tmp_path / "chips.json"
-    res = run("search", "--chips", "4", "--triaxial", "--mount", "corners", "--json", "-o", str(out))
+    res = run(
+        "search", "--chips", "4", "--triaxial", "--mount", "corners", "--json", "-o", str(out)
+    )
     assert res.returncode == 0, res.stderr
     summary = json.loads(res.stdout)  # the whole of stdout is one JSON object
     assert summary["gdop"] == pytest.approx(math.sqrt(9 / 8), abs=1e-12)
@@ -87,7 +110,9 @@ def test_search_json_is_one_object_with_the_summary(tmp_path):
     assert summary["decoupled"] is True and summary["coupling"] == "none"
     assert summary["decoupling_check"]["kind"] == "exact"
     assert summary["bound"] == pytest.approx(math.sqrt(9 / 8)) and summary["bound_source"] in (
-        "analytic", "exact")
+        "analytic",
+        "exact",
+    )
     assert summary["gap"] == pytest.approx(0.0, abs=1e-12)
     assert summary["starts"] == math.comb(8, 4) and summary["seed"] == 0
     assert summary["seconds"] > 0 and summary["layout"] == str(out)

@@ -41,10 +41,24 @@ def _poses(truth) -> list[tuple[int, int]]:
 
 
 def _fit(unit_seed, *, drift=0.0, drift_spec=None, fit_drift=True, **options):
-    run = simulate_handheld(LAYOUT, seed=100 + unit_seed, unit_seed=unit_seed, duration=DURATION,
-                            drift=drift, drift_spec=drift_spec, motion=MOTION)
-    fit = self_calibrate(LAYOUT, run.recording, _poses(run.truth), max_samples=SAMPLES,
-                         gyro_floor=0.0, drift=fit_drift, **options)
+    run = simulate_handheld(
+        LAYOUT,
+        seed=100 + unit_seed,
+        unit_seed=unit_seed,
+        duration=DURATION,
+        drift=drift,
+        drift_spec=drift_spec,
+        motion=MOTION,
+    )
+    fit = self_calibrate(
+        LAYOUT,
+        run.recording,
+        _poses(run.truth),
+        max_samples=SAMPLES,
+        gyro_floor=0.0,
+        drift=fit_drift,
+        **options,
+    )
     return run, fit
 
 
@@ -152,8 +166,9 @@ def test_too_few_poses_and_no_motion_are_refused(seeds):
     still = run.recording.slice(0, poses[-1][1])
     # without any move (every sample outside the poses dropped): no dynamic phase at all
     keep = np.concatenate([np.arange(a, b) for a, b in poses])
-    rest = still.replace(t=still.t[keep], readings=still.readings[keep], clipped=still.clipped[keep],
-                         dropped=None)
+    rest = still.replace(
+        t=still.t[keep], readings=still.readings[keep], clipped=still.clipped[keep], dropped=None
+    )
     starts = np.cumsum([0] + [b - a for a, b in poses])
     fit = self_calibrate(LAYOUT, rest, list(zip(starts[:-1], starts[1:])), gyro_floor=0.0)
     assert fit.failed and "no usable dynamic phase" in fit.failures[0]
@@ -173,18 +188,23 @@ def test_a_layout_with_the_bottom_imus_not_turned_over_is_refused(seeds):
     # every IMU's axes taken as the board's (the bottom ones not turned over)
     axes = np.tile(np.eye(3), (2 * 8, 1))
     wrong = LAYOUT.replace(directions=axes, name="unturned")
-    fit = self_calibrate(wrong, run.recording, _poses(run.truth), max_samples=SAMPLES, gyro_floor=0.0,
-                         max_steps=10)
+    fit = self_calibrate(
+        wrong, run.recording, _poses(run.truth), max_samples=SAMPLES, gyro_floor=0.0, max_steps=10
+    )
     assert fit.failed
     assert any("beyond the mpu9150 limit" in f for f in fit.failures)
 
 
 def test_datasheet_limits_are_applied(seeds):
     run, _ = seeds[2]
-    tight = QualityGate(limits=sensor_limits("mpu9150").__class__(
-        **{**sensor_limits("mpu9150").to_dict(), "acc_bias_mps2": 1e-3}))
-    fit2 = self_calibrate(LAYOUT, run.recording, _poses(run.truth), max_samples=SAMPLES, gyro_floor=0.0,
-                          gate=tight)
+    tight = QualityGate(
+        limits=sensor_limits("mpu9150").__class__(
+            **{**sensor_limits("mpu9150").to_dict(), "acc_bias_mps2": 1e-3}
+        )
+    )
+    fit2 = self_calibrate(
+        LAYOUT, run.recording, _poses(run.truth), max_samples=SAMPLES, gyro_floor=0.0, gate=tight
+    )
     assert any(f.startswith("acc_bias[") and "limit" in f for f in fit2.failures)
 
 
@@ -194,7 +214,9 @@ def test_file_round_trip_correct_and_failed_marking(seeds, tmp_path):
     write_calibration(fit.to_dict(), path)
     cal = read_calibration(path, LAYOUT)
     assert cal.status == "ok" and cal.kinds == LAYOUT.kinds
-    assert np.allclose(cal.bias, fit.calibration.bias) and np.allclose(cal.bias_drift, fit.calibration.bias_drift)
+    assert np.allclose(cal.bias, fit.calibration.bias) and np.allclose(
+        cal.bias_drift, fit.calibration.bias_drift
+    )
     # corrected noise-free readings of the true unit give the true specific force and rate
     # along each as-built direction (to the calibration's accuracy)
     truth = run.truth
@@ -218,29 +240,71 @@ def test_file_round_trip_correct_and_failed_marking(seeds, tmp_path):
 def test_cli_table_free_recording_gate_force_and_report(tmp_path):
     from gfopt.recording import write_recording
 
-    run = simulate_handheld(LAYOUT, seed=11, unit_seed=11, duration=DURATION, drift=0.0, motion=MOTION)
+    run = simulate_handheld(
+        LAYOUT, seed=11, unit_seed=11, duration=DURATION, drift=0.0, motion=MOTION
+    )
     rec = tmp_path / "rec.csv"
     write_recording(run.recording, rec)
     cal, rep = tmp_path / "cal.json", tmp_path / "report.txt"
     gravity = f"{run.truth.gravity:.6f}"
-    ok = run_cli("calibrate", "mimu4444-corners", rec, "-o", cal, "--gravity", gravity,
-                 "--max-samples", "150", "--report", rep, timeout=300)
+    ok = run_cli(
+        "calibrate",
+        "mimu4444-corners",
+        rec,
+        "-o",
+        cal,
+        "--gravity",
+        gravity,
+        "--max-samples",
+        "150",
+        "--report",
+        rep,
+        timeout=300,
+    )
     assert ok.returncode == 0, ok.stderr
-    assert re.search(r"self-calibration from .*: (9|10) static poses, 150 of \d+ usable dynamic samples used",
-                     ok.stdout), ok.stdout
-    assert "gravity: " in ok.stdout and "(given)" in ok.stdout and "quality gate: passed" in ok.stdout
+    assert re.search(
+        r"self-calibration from .*: (9|10) static poses, 150 of \d+ usable dynamic samples used",
+        ok.stdout,
+    ), ok.stdout
+    assert (
+        "gravity: " in ok.stdout and "(given)" in ok.stdout and "quality gate: passed" in ok.stdout
+    )
     record = json.loads(cal.read_text())
     assert record["version"] == 2 and record["status"] == "ok"
-    assert record["gravity"] == {"value_mps2": float(gravity), "std": None, "fitted": False, "note": "given"}
+    assert record["gravity"] == {
+        "value_mps2": float(gravity),
+        "std": None,
+        "fitted": False,
+        "note": "given",
+    }
     assert "a1x" in rep.read_text()
     # a gate the fit cannot pass: exit 2, one line, nothing written; --force writes it marked failed
     cal.unlink()
-    bad = run_cli("calibrate", "mimu4444-corners", rec, "-o", cal, "--static-only",
-                  "--chi2-max", "0.3", timeout=300)
+    bad = run_cli(
+        "calibrate",
+        "mimu4444-corners",
+        rec,
+        "-o",
+        cal,
+        "--static-only",
+        "--chi2-max",
+        "0.3",
+        timeout=300,
+    )
     assert bad.returncode == 2 and not cal.exists()
     assert len(bad.stderr.strip().splitlines()) == 1 and "quality gate" in bad.stderr
-    forced = run_cli("calibrate", "mimu4444-corners", rec, "-o", cal, "--static-only",
-                     "--chi2-max", "0.3", "--force", timeout=300)
+    forced = run_cli(
+        "calibrate",
+        "mimu4444-corners",
+        rec,
+        "-o",
+        cal,
+        "--static-only",
+        "--chi2-max",
+        "0.3",
+        "--force",
+        timeout=300,
+    )
     assert forced.returncode == 0 and "marked failed" in forced.stdout
     assert json.loads(cal.read_text())["status"] == "failed"
     with pytest.raises(GfoptError, match="marked failed"):

@@ -44,7 +44,16 @@ def tumble():
 @partial(jax.vmap, in_axes=(None, None, None, 0))
 def _filter_each(S, C, m, a):
     _, w, _, P = augmented_filter(
-        S, C, m["UK"], m["U"], m["R_inv"], m["Q"], a, 1.0 / RATE, jnp.zeros(3), m["P0"],
+        S,
+        C,
+        m["UK"],
+        m["U"],
+        m["R_inv"],
+        m["Q"],
+        a,
+        1.0 / RATE,
+        jnp.zeros(3),
+        m["P0"],
         return_covariance=True,
     )
     return w, P

@@ -97,8 +97,11 @@ def test_study_runs_into_results_with_provenance(tmp_path):
     assert "gfopt/_atomic.py" in prov["code"]
     assert not any(k.startswith("gfopt/cli") for k in prov["code"])
     # a binary read counts as a text read does
-    assert set(prov["inputs"]) == {"studies/toy/data.txt", "studies/toy/blob.bin",
-                                   "studies/toy/inputs/"}
+    assert set(prov["inputs"]) == {
+        "studies/toy/data.txt",
+        "studies/toy/blob.bin",
+        "studies/toy/inputs/",
+    }
     assert prov["lock"]["file"] == "requirements.lock"
     assert prov["packages"]["numpy"] and prov["packages"]["pyarrow"]
     assert set(prov["outputs"]) == {"sum.txt"}
@@ -110,8 +113,10 @@ def test_study_runs_into_results_with_provenance(tmp_path):
     (repo / "results" / "bench" / "bench.json").write_text("{}\n")
     done = study(repo, "--check")
     assert done.returncode == 1
-    assert ("bench                  no provenance: no provenance.json: nothing says what made "
-            "these files") in done.stdout.splitlines()
+    assert (
+        "bench                  no provenance: no provenance.json: nothing says what made "
+        "these files"
+    ) in done.stdout.splitlines()
 
 
 def test_check_finds_changed_inputs_code_and_outputs(tmp_path):
@@ -131,7 +136,8 @@ def test_check_finds_changed_inputs_code_and_outputs(tmp_path):
     (repo / "studies" / "toy" / "data.txt").write_text("1 2 4\n")
     (repo / "studies" / "toy" / "inputs" / "b.txt").write_text("b\n")
     assert states(repo)["toy"] == (
-        "stale", ("input studies/toy/data.txt changed", "input studies/toy/inputs/ changed")
+        "stale",
+        ("input studies/toy/data.txt changed", "input studies/toy/inputs/ changed"),
     )
 
     lib.run_study("toy", repo)
@@ -166,7 +172,10 @@ def test_list_all_requires_and_missing(tmp_path):
         "    (a.out / 'copy.txt').write_text(Path('results/toy/sum.txt').read_text())\n"
     )
     assert lib.study_order(repo) == ["toy", "after"]
-    assert states(repo) == {"after": ("missing", ("no results",)), "toy": ("missing", ("no results",))}
+    assert states(repo) == {
+        "after": ("missing", ("no results",)),
+        "toy": ("missing", ("no results",)),
+    }
     listed = study(repo, "--list")
     assert listed.returncode == 0
     assert "after" in listed.stdout and "missing" in listed.stdout and "toy study" in listed.stdout
@@ -207,14 +216,14 @@ def test_real_study_records_its_code_and_inputs(tmp_path):
     """gdop_vs_error on a tiny budget: the provenance names the simulator and the search layout."""
     import importlib.util
 
-    spec = importlib.util.spec_from_file_location("gdop_study", ROOT / "studies/gdop_vs_error/run.py")
+    spec = importlib.util.spec_from_file_location(
+        "gdop_study", ROOT / "studies/gdop_vs_error/run.py"
+    )
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     search = tmp_path / "search"
     search.mkdir()
-    (search / "best.json").write_text(
-        (ROOT / "results" / "search" / "best-n12.json").read_text()
-    )
+    (search / "best.json").write_text((ROOT / "results" / "search" / "best-n12.json").read_text())
     out = tmp_path / "out"
     module.main(["--seeds", "1", "--duration", "0.5", "--search", str(search), "--out", str(out)])
     prov = json.loads((out / "provenance.json").read_text())
@@ -265,20 +274,28 @@ def test_check_compares_the_environment_with_the_lock(tmp_path):
     from importlib import metadata
 
     numpy, pyarrow = metadata.version("numpy"), metadata.version("pyarrow")
-    assert states(repo)["toy"] == ("stale", (
-        f"environment: numpy 1.0.0 (locked {numpy})",
-        f"environment: pyarrow not recorded (locked {pyarrow})",
-    ))
+    assert states(repo)["toy"] == (
+        "stale",
+        (
+            f"environment: numpy 1.0.0 (locked {numpy})",
+            f"environment: pyarrow not recorded (locked {pyarrow})",
+        ),
+    )
     done = study(repo, "--check")
     assert done.returncode == 1
     line = next(x for x in done.stdout.splitlines() if x.startswith("toy"))
-    assert line == (f"toy                    stale: made in another environment than "
-                    f"requirements.lock (numpy 1.0.0 (locked {numpy}); 1 locked packages "
-                    f"not recorded)")
+    assert line == (
+        f"toy                    stale: made in another environment than "
+        f"requirements.lock (numpy 1.0.0 (locked {numpy}); 1 locked packages "
+        f"not recorded)"
+    )
     # without a lock file nothing can be current
     lib.run_study("toy", repo)
     (repo / "requirements.lock").unlink()
-    assert states(repo)["toy"] == ("stale", ("environment: no requirements.lock to compare it with",))
+    assert states(repo)["toy"] == (
+        "stale",
+        ("environment: no requirements.lock to compare it with",),
+    )
 
 
 def test_study_refuses_another_environment(tmp_path):
@@ -318,7 +335,9 @@ def test_study_refuses_inputs_from_results_that_are_not_current(tmp_path):
         lib.run_study("after", repo)
     assert (repo / "results" / "after" / "copy.txt").read_text() == before
     done = study(repo, "--check")
-    assert done.returncode == 1 and "toy                    missing: no provenance.json" in done.stdout
+    assert (
+        done.returncode == 1 and "toy                    missing: no provenance.json" in done.stdout
+    )
 
 
 def lib_error():

@@ -59,8 +59,14 @@ layout = ["hm2017-proposed", "hm2017-a2", "hm2017-a3"]
 
 
 def gfopt(*args: str, env=None, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "gfopt", *args], capture_output=True, text=True,
-                          env=env, timeout=300, **kw)
+    return subprocess.run(
+        [sys.executable, "-m", "gfopt", *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+        **kw,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -88,22 +94,43 @@ def comparable(df: pd.DataFrame) -> pd.DataFrame:
     "text,fragment",
     [
         ('name = "x"\ntask = "table"\n[grid]\nlayout = ["a"\n', "line 4: malformed TOML"),
-        ('name = "x"\ntask = "tabel"\n[grid]\nlayout = ["hm2017-a3"]\n', "line 2: task: unknown task kind 'tabel'"),
-        ('task = "simulate"\n[grid]\nlayout = ["hm2017-a3"]\nsed = [1]\n', "line 4: grid.sed: unknown parameter"),
+        (
+            'name = "x"\ntask = "tabel"\n[grid]\nlayout = ["hm2017-a3"]\n',
+            "line 2: task: unknown task kind 'tabel'",
+        ),
+        (
+            'task = "simulate"\n[grid]\nlayout = ["hm2017-a3"]\nsed = [1]\n',
+            "line 4: grid.sed: unknown parameter",
+        ),
         ('task = "table"\n[grid]\n', "empty grid"),
         ('task = "table"\n', "missing [grid]"),
         ('task = "table"\n[grid]\nlayout = []\n', "line 3: grid.layout: empty list"),
-        ('task = "simulate"\n[grid]\nlayout = ["hm2017-a3"]\nseed = [1.5]\n', "grid.seed[0]: must be an integer"),
-        ('task = "simulate"\n[grid]\nlayout = ["hm2017-a3"]\nseed = 1\n', "must be a list of values"),
-        ('task = "simulate"\n[grid]\nlayout = ["hm2017-a3"]\nscenario = ["spin"]\n', "unknown value 'spin'"),
+        (
+            'task = "simulate"\n[grid]\nlayout = ["hm2017-a3"]\nseed = [1.5]\n',
+            "grid.seed[0]: must be an integer",
+        ),
+        (
+            'task = "simulate"\n[grid]\nlayout = ["hm2017-a3"]\nseed = 1\n',
+            "must be a list of values",
+        ),
+        (
+            'task = "simulate"\n[grid]\nlayout = ["hm2017-a3"]\nscenario = ["spin"]\n',
+            "unknown value 'spin'",
+        ),
         ('task = "table"\n[grid]\nlayout = ["no-such-layout"]\n', "grid.layout[0]"),
         ('task = "table"\n[grid]\nlayout = ["missing.json"]\n', "missing.json"),
         ('task = "search"\n[grid]\nsensors = [8]\nchips = [4]\n', "exclude each other"),
         ('task = "search"\n[grid]\nseed = [1]\n', "needs 'sensors' or 'chips'"),
-        ('task = "table"\nworkers = 3\n[grid]\nlayout = ["hm2017-a3"]\n', "line 2: workers: unknown key"),
+        (
+            'task = "table"\nworkers = 3\n[grid]\nlayout = ["hm2017-a3"]\n',
+            "line 2: workers: unknown key",
+        ),
         ('task = "simulate"\n[grid]\nseed = [1]\n', "needs grid.layout"),
         ('task = "table"\n[grid]\nlayout = ["hm2017-a3", "hm2017-a3"]\n', "listed twice"),
-        ('name = "../x"\ntask = "table"\n[grid]\nlayout = ["hm2017-a3"]\n', "line 1: name: must be a plain name"),
+        (
+            'name = "../x"\ntask = "table"\n[grid]\nlayout = ["hm2017-a3"]\n',
+            "line 1: name: must be a plain name",
+        ),
     ],
 )
 def test_bad_spec_is_one_error_naming_where(tmp_path, text, fragment):
@@ -120,8 +147,10 @@ def test_tasks_are_the_product_in_order_with_stable_keys(tmp_path):
     assert len(tasks) == 2 * 2 * 2
     # The last grid entry varies fastest; unnamed parameters take the command's defaults.
     assert [(t.params["layout"], t.params["estimator"], t.params["seed"]) for t in tasks[:3]] == [
-        ("hm2017-proposed", "auto", 3), ("hm2017-proposed", "auto", 4),
-        ("hm2017-proposed", "linear", 3)]
+        ("hm2017-proposed", "auto", 3),
+        ("hm2017-proposed", "auto", 4),
+        ("hm2017-proposed", "linear", 3),
+    ]
     assert tasks[0].params["rate"] == 100.0 and tasks[0].params["edge"] is None
     assert set(tasks[0].params) == {p.name for p in KINDS["simulate"].parameters}
     keys = [t.key for t in tasks]
@@ -156,11 +185,20 @@ def test_cli_bad_input_exits_2_with_one_line(tmp_path, env):
     with socket.socket() as s:  # a port that nothing listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    done = gfopt("sweep", str(spec), "--scheduler", f"tcp://127.0.0.1:{port}", "-o",
-                 str(tmp_path / "out"), env=env)
+    done = gfopt(
+        "sweep",
+        str(spec),
+        "--scheduler",
+        f"tcp://127.0.0.1:{port}",
+        "-o",
+        str(tmp_path / "out"),
+        env=env,
+    )
     assert done.returncode == 2
-    assert done.stderr == (f"gfopt: error: scheduler tcp://127.0.0.1:{port}: cannot reach the "
-                           "scheduler (Connection refused)\n")
+    assert done.stderr == (
+        f"gfopt: error: scheduler tcp://127.0.0.1:{port}: cannot reach the "
+        "scheduler (Connection refused)\n"
+    )
 
 
 # -- the embedded cluster, through the command line ---------------------------------------
@@ -203,9 +241,22 @@ def test_rows_equal_the_serial_simulate_command(embedded, tmp_path):
     for index in (0, 5):  # a decoupled layout (linear estimator) and a coupled one (recursive)
         row = df.iloc[index]
         run_csv = tmp_path / f"run{index}.csv"
-        done = gfopt("simulate", row.layout, "--scenario", "tumble", "--duration", "1",
-                     "--seed", str(row.seed), "--estimator", row.estimator, "-o", str(run_csv),
-                     "--json", env=env)
+        done = gfopt(
+            "simulate",
+            row.layout,
+            "--scenario",
+            "tumble",
+            "--duration",
+            "1",
+            "--seed",
+            str(row.seed),
+            "--estimator",
+            row.estimator,
+            "-o",
+            str(run_csv),
+            "--json",
+            env=env,
+        )
         assert done.returncode == 0, done.stderr
         serial = json.loads(done.stdout)
         assert serial["estimator"] == row.estimator_used and serial["diverged"] == row.diverged
@@ -217,8 +268,12 @@ def test_rows_equal_the_serial_simulate_command(embedded, tmp_path):
         for q in ("wdot", "w", "p"):
             for a in "xyz":
                 err = run[f"{q}_{a}_est"].to_numpy() - run[f"{q}_{a}_true"].to_numpy()
-                assert row[f"{q}_{a}_rms"] == pytest.approx(np.sqrt(np.mean(err**2)), rel=1e-7, abs=1e-12)
-                assert row[f"{q}_{a}_max"] == pytest.approx(np.max(np.abs(err)), rel=1e-7, abs=1e-12)
+                assert row[f"{q}_{a}_rms"] == pytest.approx(
+                    np.sqrt(np.mean(err**2)), rel=1e-7, abs=1e-12
+                )
+                assert row[f"{q}_{a}_max"] == pytest.approx(
+                    np.max(np.abs(err)), rel=1e-7, abs=1e-12
+                )
 
 
 def test_one_worker_compiles_each_shape_once(embedded):
@@ -245,19 +300,51 @@ def dask_cluster(tmp_path_factory, env):
     base = tmp_path_factory.mktemp("dask")
     sched_file = base / "scheduler.json"
     dask = [sys.executable, "-m", "dask"]
-    procs = [subprocess.Popen([*dask, "scheduler", "--host", "127.0.0.1", "--port", "0",
-                               "--dashboard-address", "127.0.0.1:0", "--scheduler-file", str(sched_file)],
-                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    procs = [
+        subprocess.Popen(
+            [
+                *dask,
+                "scheduler",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                "0",
+                "--dashboard-address",
+                "127.0.0.1:0",
+                "--scheduler-file",
+                str(sched_file),
+            ],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    ]
     try:
         deadline = time.monotonic() + 60
         while not sched_file.exists() and time.monotonic() < deadline:
             time.sleep(0.2)
         address = json.loads(sched_file.read_text())["address"]
         for _ in range(2):
-            procs.append(subprocess.Popen(
-                [*dask, "worker", address, "--host", "127.0.0.1", "--nthreads", "1",
-                 "--dashboard-address", "127.0.0.1:0", "--memory-limit", "2GiB"],
-                env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+            procs.append(
+                subprocess.Popen(
+                    [
+                        *dask,
+                        "worker",
+                        address,
+                        "--host",
+                        "127.0.0.1",
+                        "--nthreads",
+                        "1",
+                        "--dashboard-address",
+                        "127.0.0.1:0",
+                        "--memory-limit",
+                        "2GiB",
+                    ],
+                    env=env,
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL,
+                )
+            )
         import distributed
 
         with distributed.Client(address, timeout=30) as client:
@@ -285,7 +372,8 @@ def test_external_cluster_rows_equal_the_local_run(embedded, dask_cluster, tmp_p
 
 
 def test_search_and_table_rows_on_two_workers_equal_the_serial_commands(
-        dask_cluster, tmp_path, env):
+    dask_cluster, tmp_path, env
+):
     search_spec = parse_spec(SEARCH_SPEC, base=tmp_path)
     table_spec = parse_spec(TABLE_SPEC, base=tmp_path)
     run_sweep(search_spec, tmp_path / "s2", scheduler=dask_cluster)
@@ -296,8 +384,23 @@ def test_search_and_table_rows_on_two_workers_equal_the_serial_commands(
     # The serial command gives the same layout, byte for byte.
     row = s2.iloc[0]  # corners, seed 1
     out = tmp_path / "serial.json"
-    done = gfopt("search", "--chips", "4", "--triaxial", "--mount", row["mount"], "--aligned",
-                 "--starts", "8", "--seed", str(row.seed), "-o", str(out), "--quiet", env=env)
+    done = gfopt(
+        "search",
+        "--chips",
+        "4",
+        "--triaxial",
+        "--mount",
+        row["mount"],
+        "--aligned",
+        "--starts",
+        "8",
+        "--seed",
+        str(row.seed),
+        "-o",
+        str(out),
+        "--quiet",
+        env=env,
+    )
     assert done.returncode == 0, done.stderr
     assert out.read_text() == row.layout_json
     assert f"{row.gdop:.7f}" in done.stdout
@@ -306,8 +409,17 @@ def test_search_and_table_rows_on_two_workers_equal_the_serial_commands(
     done = gfopt("show", "hm2017-a2", "--json", env=env)
     shown = json.loads(done.stdout)
     t_row = t2[t2.layout == "hm2017-a2"].iloc[0]
-    for key in ("kappa", "gdop", "gdop_angular", "gdop_linear", "gdop_bound", "gdop_gap", "hash",
-                "coupling", "n_sensors"):
+    for key in (
+        "kappa",
+        "gdop",
+        "gdop_angular",
+        "gdop_linear",
+        "gdop_bound",
+        "gdop_gap",
+        "hash",
+        "coupling",
+        "n_sensors",
+    ):
         assert t_row[key] == shown[key], key
     assert t_row.decoupled_angular == shown["decoupled"]["angular"]
 
@@ -331,8 +443,10 @@ def test_a_task_whose_worker_dies_is_retried_then_given_up(tmp_path):
     from gfopt.sweep._engine import _dask_outcomes
 
     with connect(workers=1, allowed_failures=1) as client:
-        futures = [client.submit(die_once, str(tmp_path / "marker"), pure=False),
-                   client.submit(die_always, pure=False)]
+        futures = [
+            client.submit(die_once, str(tmp_path / "marker"), pure=False),
+            client.submit(die_always, pure=False),
+        ]
         outcomes = sorted(_dask_outcomes(client, futures))
     (_, once_ok, pid), (_, always_ok, message) = outcomes
     assert once_ok and pid != os.getpid() and (tmp_path / "marker").exists()
@@ -346,9 +460,14 @@ def test_ctrl_c_leaves_a_consistent_table(tmp_path, env):
     # the first rows are on disk.
     spec = write(tmp_path / "slow.toml", SIMULATE_SPEC.replace("[1.0]", "[1500.0]"))
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "gfopt", "sweep", str(spec), "--workers", "1",
-                             "-o", str(out)], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gfopt", "sweep", str(spec), "--workers", "1", "-o", str(out)],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     children = []
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and proc.poll() is None:
@@ -376,7 +495,9 @@ def test_ctrl_c_leaves_a_consistent_table(tmp_path, env):
 def load_study(name: str):
     import importlib.util
 
-    spec = importlib.util.spec_from_file_location(f"study_{name}", ROOT / "studies" / name / "run.py")
+    spec = importlib.util.spec_from_file_location(
+        f"study_{name}", ROOT / "studies" / name / "run.py"
+    )
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
@@ -384,10 +505,19 @@ def load_study(name: str):
 
 def test_study_monte_carlo_on_the_cluster_equals_the_serial_one(dask_cluster):
     from gfopt import catalogue
-    from gfopt.simulate import SensorModel, augmented_observability, layout_in_metres, layout_matrices
+    from gfopt.simulate import (
+        SensorModel,
+        augmented_observability,
+        layout_in_metres,
+        layout_matrices,
+    )
     from gfopt.sweep import Engine
 
-    s5, gve, mt = load_study("section5"), load_study("gdop_vs_error"), load_study("mounting_tolerance")
+    s5, gve, mt = (
+        load_study("section5"),
+        load_study("gdop_vs_error"),
+        load_study("mounting_tolerance"),
+    )
     proposed = layout_in_metres(catalogue.load("hm2017-proposed"), 0.05)
     a2 = layout_in_metres(catalogue.load("hm2017-a2"), 0.05)
     bias = s5.table1_bias_per_element(proposed)
@@ -411,21 +541,35 @@ def test_calibrate_rows_equal_the_serial_command(dask_cluster, tmp_path, env):
     from gfopt.simulate import SensorModel, layout_in_metres, simulate
 
     nominal = layout_in_metres(catalogue.load("hm2017-proposed"))
-    run = simulate(nominal, "calibration", None, 100.0, 1,
-                   sensor_model=SensorModel.from_options(bias_mg=2.0))
+    run = simulate(
+        nominal, "calibration", None, 100.0, 1, sensor_model=SensorModel.from_options(bias_mg=2.0)
+    )
     write_recording(run, tmp_path / "rec.csv")
-    spec = parse_spec('task = "calibrate"\n[grid]\nlayout = ["hm2017-proposed"]\n'
-                      'recording = ["rec.csv"]\n', base=tmp_path)  # relative to the spec
+    spec = parse_spec(
+        'task = "calibrate"\n[grid]\nlayout = ["hm2017-proposed"]\nrecording = ["rec.csv"]\n',
+        base=tmp_path,
+    )  # relative to the spec
     run_sweep(spec, tmp_path / "out", scheduler=dask_cluster)
     row = read_results(tmp_path / "out").iloc[0]
     assert row.status == "ok", row.error
     # Dask starts workers with single-threaded BLAS (distributed.nanny.pre-spawn-environ);
     # the fit's sums then run in one order, so the serial command is run the same way.
     one_thread = dict(env, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
-    done = gfopt("calibrate", "hm2017-proposed", str(tmp_path / "rec.csv"), "-o",
-                 str(tmp_path / "cal.json"), env=one_thread)
+    done = gfopt(
+        "calibrate",
+        "hm2017-proposed",
+        str(tmp_path / "rec.csv"),
+        "-o",
+        str(tmp_path / "cal.json"),
+        env=one_thread,
+    )
     assert done.returncode == 0, done.stderr
-    serial, swept = json.loads((tmp_path / "cal.json").read_text()), json.loads(row.calibration_json)
+    serial, swept = (
+        json.loads((tmp_path / "cal.json").read_text()),
+        json.loads(row.calibration_json),
+    )
     for key in ("fit", "elements", "parameters", "estimate", "covariance", "undetermined"):
         assert swept[key] == serial[key], key
-    assert row.converged and row.chi2 == serial["fit"]["chi2"] and row.spins == serial["fit"]["spins"]
+    assert (
+        row.converged and row.chi2 == serial["fit"]["chi2"] and row.spins == serial["fit"]["spins"]
+    )

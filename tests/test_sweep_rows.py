@@ -31,8 +31,14 @@ LAYOUTS = ["hm2017-proposed", "hm2017-a2", "hm2017-a3"]
 
 
 def gfopt(*args, env=None, timeout=300, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "gfopt", *map(str, args)], capture_output=True,
-                          text=True, env=env, timeout=timeout, **kw)
+    return subprocess.run(
+        [sys.executable, "-m", "gfopt", *map(str, args)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=timeout,
+        **kw,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -48,22 +54,35 @@ def table_spec(layouts):
 
 
 # -- checked before anything starts --------------------------------------------------------
-@pytest.mark.parametrize("grid,message", [
-    ('task = "simulate"\n[grid]\nlayout = ["hm2017-proposed"]\nduration = [1.0, -5.0]',
-     "task 1 (layout = 'hm2017-proposed', duration = -5.0): duration: must be positive, got -5.0"),
-    ('task = "simulate"\n[grid]\nlayout = ["hm2017-proposed"]\nduration = [0.001]',
-     "fewer than 2 samples"),
-    ('task = "simulate"\n[grid]\nlayout = ["hm2017-proposed"]\nrate = [0.0]',
-     "rate: must be positive, got 0.0"),
-    ('task = "simulate"\n[grid]\nlayout = ["hm2017-proposed"]\nbias_mg = [-1.0]',
-     "task 0"),
-    ('task = "search"\n[grid]\nsensors = [12, 2]',
-     "task 1 (sensors = 2): --sensors: 2 sensors given; at least 6 are needed"),
-    ('task = "search"\n[grid]\nsensors = [12]\nstarts = [0]', "--starts: must be at least 1"),
-    ('task = "search"\n[grid]\nsensors = [12]\ntime_limit = [-1.0]', "--time-limit"),
-    ('task = "calibrate"\n[grid]\nlayout = ["hm2017-proposed"]\nrecording = ["r.csv"]\n'
-     'edge = [-0.05]', "edge: must be positive"),
-])
+@pytest.mark.parametrize(
+    "grid,message",
+    [
+        (
+            'task = "simulate"\n[grid]\nlayout = ["hm2017-proposed"]\nduration = [1.0, -5.0]',
+            "task 1 (layout = 'hm2017-proposed', duration = -5.0): duration: must be positive, got -5.0",
+        ),
+        (
+            'task = "simulate"\n[grid]\nlayout = ["hm2017-proposed"]\nduration = [0.001]',
+            "fewer than 2 samples",
+        ),
+        (
+            'task = "simulate"\n[grid]\nlayout = ["hm2017-proposed"]\nrate = [0.0]',
+            "rate: must be positive, got 0.0",
+        ),
+        ('task = "simulate"\n[grid]\nlayout = ["hm2017-proposed"]\nbias_mg = [-1.0]', "task 0"),
+        (
+            'task = "search"\n[grid]\nsensors = [12, 2]',
+            "task 1 (sensors = 2): --sensors: 2 sensors given; at least 6 are needed",
+        ),
+        ('task = "search"\n[grid]\nsensors = [12]\nstarts = [0]', "--starts: must be at least 1"),
+        ('task = "search"\n[grid]\nsensors = [12]\ntime_limit = [-1.0]', "--time-limit"),
+        (
+            'task = "calibrate"\n[grid]\nlayout = ["hm2017-proposed"]\nrecording = ["r.csv"]\n'
+            "edge = [-0.05]",
+            "edge: must be positive",
+        ),
+    ],
+)
 def test_out_of_range_options_fail_before_any_cluster(tmp_path, env, grid, message):
     (tmp_path / "r.csv").write_text("t\n")
     spec = tmp_path / "s.toml"
@@ -92,10 +111,13 @@ def test_dry_run_says_what_would_run_and_writes_nothing(tmp_path, env):
 
 
 # -- keys --------------------------------------------------------------------------------
-@pytest.mark.parametrize("kind,param,extra", [
-    ("calibrate", "recording", 'layout = ["hm2017-proposed"]\n'),
-    ("simulate", "trajectory", 'layout = ["hm2017-proposed"]\nscenario = ["csv"]\n'),
-])
+@pytest.mark.parametrize(
+    "kind,param,extra",
+    [
+        ("calibrate", "recording", 'layout = ["hm2017-proposed"]\n'),
+        ("simulate", "trajectory", 'layout = ["hm2017-proposed"]\nscenario = ["csv"]\n'),
+    ],
+)
 def test_a_task_key_follows_the_content_of_the_file_it_reads(tmp_path, kind, param, extra):
     data = tmp_path / "data.csv"
     text = f'name = "k"\ntask = "{kind}"\n[grid]\n{extra}{param} = ["data.csv"]\n'
@@ -188,8 +210,10 @@ def test_reordered_grid_and_code_change_keep_one_row_per_task(tmp_path, env):
 def test_every_task_failing_exits_1(tmp_path, env):
     (tmp_path / "r.csv").write_text("not a recording\n")
     spec = tmp_path / "cal.toml"
-    spec.write_text('name = "cal"\ntask = "calibrate"\n[grid]\nlayout = ["hm2017-proposed"]\n'
-                    'recording = ["r.csv"]\n')
+    spec.write_text(
+        'name = "cal"\ntask = "calibrate"\n[grid]\nlayout = ["hm2017-proposed"]\n'
+        'recording = ["r.csv"]\n'
+    )
     out = tmp_path / "out"
     done = gfopt("sweep", spec, "-o", out, "--workers", "1", "-q", env=env)
     assert done.returncode == 1, done.stderr
@@ -199,8 +223,10 @@ def test_every_task_failing_exits_1(tmp_path, env):
 
 
 def test_a_task_past_its_timeout_gets_an_error_row(tmp_path):
-    spec = parse_spec('name = "t"\ntask = "simulate"\n[grid]\nlayout = ["hm2017-proposed"]\n'
-                      'scenario = ["tumble"]\nduration = [0.5, 100000.0]\n')
+    spec = parse_spec(
+        'name = "t"\ntask = "simulate"\n[grid]\nlayout = ["hm2017-proposed"]\n'
+        'scenario = ["tumble"]\nduration = [0.5, 100000.0]\n'
+    )
     t0 = time.perf_counter()
     report = run_sweep(spec, tmp_path / "out", workers=1, task_timeout=20.0)
     assert time.perf_counter() - t0 < 150
@@ -212,12 +238,19 @@ def test_a_task_past_its_timeout_gets_an_error_row(tmp_path):
 
 def test_a_killed_sweep_is_marked_interrupted(tmp_path, env):
     spec = tmp_path / "slow.toml"
-    spec.write_text('name = "slow"\ntask = "simulate"\n[grid]\nlayout = ["hm2017-proposed"]\n'
-                    'scenario = ["tumble"]\nduration = [0.5, 100000.0]\n')
+    spec.write_text(
+        'name = "slow"\ntask = "simulate"\n[grid]\nlayout = ["hm2017-proposed"]\n'
+        'scenario = ["tumble"]\nduration = [0.5, 100000.0]\n'
+    )
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "gfopt", "sweep", str(spec), "--workers", "1",
-                             "-o", str(out)], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gfopt", "sweep", str(spec), "--workers", "1", "-o", str(out)],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and proc.poll() is None:
         if (out / "results.parquet").exists() and len(read_results(out)) >= 1:
@@ -229,9 +262,14 @@ def test_a_killed_sweep_is_marked_interrupted(tmp_path, env):
     assert json.loads((out / "provenance.json").read_text())["runs"][-1]["status"] == "running"
     assert run_status(out) == ["interrupted"]
     # SIGTERM: written on the way out, as after Ctrl-C
-    proc = subprocess.Popen([sys.executable, "-m", "gfopt", "sweep", str(spec), "--workers", "1",
-                             "-o", str(out)], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gfopt", "sweep", str(spec), "--workers", "1", "-o", str(out)],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and proc.poll() is None:
         if len(run_status(out)) == 2:

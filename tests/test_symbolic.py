@@ -152,8 +152,12 @@ def _any_layout(draw):
         return kind, _exact_triads(rng, max(2, n // 3), 5e-10 if kind == "nearly" else 0.0)
     layout = random_layout(rng, n)
     if kind == "metres":  # off a cube, small: values near many short fractions
-        layout = Layout(ids=layout.ids, positions=layout.positions * 0.01,
-                        directions=layout.directions, length_unit="m")
+        layout = Layout(
+            ids=layout.ids,
+            positions=layout.positions * 0.01,
+            directions=layout.directions,
+            length_unit="m",
+        )
     return kind, layout
 
 
@@ -200,8 +204,12 @@ def test_a_six_element_layout_in_metres_is_answered_fast():
     positions = rng.uniform(-0.01, 0.01, (6, 3))
     directions = rng.normal(size=(6, 3))
     directions /= np.linalg.norm(directions, axis=1)[:, None]
-    layout = Layout(ids=tuple(f"a{i}" for i in range(1, 7)), positions=positions,
-                    directions=directions, length_unit="m")
+    layout = Layout(
+        ids=tuple(f"a{i}" for i in range(1, 7)),
+        positions=positions,
+        directions=directions,
+        length_unit="m",
+    )
     assert symbolic.snap_value(positions[3, 1])[1]  # the accidental snap is still there
     start = time.perf_counter()
     check = symbolic.decoupling_check(layout)
@@ -214,8 +222,9 @@ def test_a_layout_moved_off_its_exact_values_is_snapped_not_exact():
     base = load("hm2017-proposed")
     moved_positions = np.array(base.positions)
     moved_positions[[0, 4, 8], [0, 1, 2]] += 5e-10  # one axis of three chips, each by 5e-10
-    moved = Layout(ids=base.ids, positions=moved_positions, directions=base.directions,
-                   cube_edge=2.0)
+    moved = Layout(
+        ids=base.ids, positions=moved_positions, directions=base.directions, cube_edge=2.0
+    )
     check = symbolic.decoupling_check(moved)
     assert check.kind == "snapped" and check.decoupled == {"angular": True, "linear": True}
     assert check.max_snap_distance == pytest.approx(5e-10, rel=1e-3)
@@ -225,8 +234,13 @@ def test_a_layout_moved_off_its_exact_values_is_snapped_not_exact():
     assert symbolic.decoupling_check(base).max_snap_distance == 0.0
 
 
-@given(st.lists(st.tuples(st.integers(-20, 20), st.integers(1, 9), st.integers(0, 3)),
-                min_size=2, max_size=2))
+@given(
+    st.lists(
+        st.tuples(st.integers(-20, 20), st.integers(1, 9), st.integers(0, 3)),
+        min_size=2,
+        max_size=2,
+    )
+)
 def test_surd_arithmetic_agrees_with_sympy(parts):
     from gfopt._surds import Surd
 

@@ -40,12 +40,25 @@ def files(tmp_path_factory):
 
 def test_csv_and_json_carry_full_precision_of_a_mix_of_inputs(files):
     folder, odd = files
-    specs = ["hm2017-proposed", str(folder / "odd.json"), str(folder / "a1.csv"),
-             str(folder / "a3.mat")]
+    specs = [
+        "hm2017-proposed",
+        str(folder / "odd.json"),
+        str(folder / "a1.csv"),
+        str(folder / "a3.mat"),
+    ]
     rows = list(csv.DictReader(io.StringIO(layout_table(specs, "csv"))))
-    assert [r["name"] for r in rows] == ["hm2017-proposed", "odd_name&50%", "hm2017-a1", "hm2017-a3"]
-    layouts = [catalogue.load("hm2017-proposed"), odd, catalogue.load("hm2017-a1"),
-               catalogue.load("hm2017-a3")]
+    assert [r["name"] for r in rows] == [
+        "hm2017-proposed",
+        "odd_name&50%",
+        "hm2017-a1",
+        "hm2017-a3",
+    ]
+    layouts = [
+        catalogue.load("hm2017-proposed"),
+        odd,
+        catalogue.load("hm2017-a1"),
+        catalogue.load("hm2017-a3"),
+    ]
     for row, layout in zip(rows, layouts):
         kappa, gdop, gdop_ang = _gdop_parts(layout)
         assert float(row["kappa"]) == pytest.approx(kappa, rel=1e-12)
@@ -77,12 +90,21 @@ def test_text_formats_share_decimals_per_column_and_sort(files):
 
 def test_latex_is_booktabs_escaped_with_units_caption_label_and_bold(files):
     folder, _ = files
-    text = layout_table(["hm2017-proposed", "hm2017-a1", str(folder / "odd.json")], "latex",
-                        caption="Layouts & their GDOP", label="tab:layouts", bold_best=True,
-                        columns="n,kappa,gdop")
+    text = layout_table(
+        ["hm2017-proposed", "hm2017-a1", str(folder / "odd.json")],
+        "latex",
+        caption="Layouts & their GDOP",
+        label="tab:layouts",
+        bold_best=True,
+        columns="n,kappa,gdop",
+    )
     lines = text.splitlines()
-    assert lines[:4] == [r"\begin{table}", r"\centering", r"\caption{Layouts \& their GDOP}",
-                         r"\label{tab:layouts}"]
+    assert lines[:4] == [
+        r"\begin{table}",
+        r"\centering",
+        r"\caption{Layouts \& their GDOP}",
+        r"\label{tab:layouts}",
+    ]
     assert r"\toprule" in lines and r"\midrule" in lines and r"\bottomrule" in lines
     assert r"layout & $N$ & $\kappa$ & GDOP \\" in lines
     assert any(line.startswith(r"odd\_name\&50\% & 9 &") for line in lines)
@@ -108,8 +130,12 @@ def test_simulated_columns_match_the_noise_prediction():
     assert errors["rms_wdot"] == pytest.approx(pred_wdot, rel=0.15)
     # At rest the rate is unobservable but wdot is not; its bound is the weighted least
     # squares covariance, below (chips' z axes are noisier) and near the unweighted prediction.
-    Jw = np.hstack([np.cross(np.asarray(m.positions), np.asarray(m.directions)),
-                    np.asarray(m.directions)]) / np.sqrt(var)[:, None]
+    Jw = (
+        np.hstack(
+            [np.cross(np.asarray(m.positions), np.asarray(m.directions)), np.asarray(m.directions)]
+        )
+        / np.sqrt(var)[:, None]
+    )
     wls = math.sqrt(np.trace(np.linalg.inv(Jw.T @ Jw)[:3, :3]))
     assert errors["crb_wdot"] == pytest.approx(wls, rel=1e-9)
     assert errors["crb_wdot"] <= pred_wdot
@@ -137,8 +163,9 @@ def test_bad_options(kwargs, message):
 
 def test_cli_writes_the_file_and_bad_input_writes_nothing(tmp_path):
     out = tmp_path / "t.tex"
-    done = run_cli("table", "hm2017-a1", "hm2017-proposed", "--format", "latex", "--bold-best",
-                   "-o", out)
+    done = run_cli(
+        "table", "hm2017-a1", "hm2017-proposed", "--format", "latex", "--bold-best", "-o", out
+    )
     assert done.returncode == 0, done.stderr
     assert out.read_text().startswith("\\begin{tabular}")
     broken = tmp_path / "broken.json"
@@ -148,16 +175,28 @@ def test_cli_writes_the_file_and_bad_input_writes_nothing(tmp_path):
     assert done.returncode == 2 and not bad.exists()
     assert done.stderr.strip().splitlines() == [
         f"gfopt: error: {broken}: is not valid JSON (line 1, column 2: Expecting property name "
-        "enclosed in double quotes)"]
+        "enclosed in double quotes)"
+    ]
 
 
 def test_a_layout_gfopt_cannot_analyse_is_named(tmp_path):
     import json as _json
 
     path = tmp_path / "flat.json"
-    sensors = [{"id": f"a{i}", "chip": None, "position": [0, 0, i / 10], "direction": [1, 0, 0]}
-               for i in range(6)]
-    path.write_text(_json.dumps({"format": "gfopt-layout", "version": 1, "name": "flat",
-                                 "length_unit": "normalised", "sensors": sensors}))
+    sensors = [
+        {"id": f"a{i}", "chip": None, "position": [0, 0, i / 10], "direction": [1, 0, 0]}
+        for i in range(6)
+    ]
+    path.write_text(
+        _json.dumps(
+            {
+                "format": "gfopt-layout",
+                "version": 1,
+                "name": "flat",
+                "length_unit": "normalised",
+                "sensors": sensors,
+            }
+        )
+    )
     with pytest.raises(GfoptError, match=re.escape(f"{path}: layout flat: regression matrix J")):
         layout_table(["hm2017-a1", str(path)], "csv")

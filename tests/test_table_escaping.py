@@ -55,14 +55,18 @@ def test_latex_escapes_every_special_character_and_unicode(odd_layout):
     text = table(odd_layout, "latex", "--caption", CAPTION, "--label", "tab:odd")
     row = next(line for line in text.splitlines() if "12 &" in line)
     name = row.split(" & ")[0]
-    assert name == (r"a\textbar{}b \#1 \textasciitilde{}x\textasciicircum{}2 "
-                    r"\ensuremath{\kappa}\_best \textless{}i\textgreater{} 50\% \& \$5 \{x\} "
-                    r"\textbackslash{}q \_y\_")
+    assert name == (
+        r"a\textbar{}b \#1 \textasciitilde{}x\textasciicircum{}2 "
+        r"\ensuremath{\kappa}\_best \textless{}i\textgreater{} 50\% \& \$5 \{x\} "
+        r"\textbackslash{}q \_y\_"
+    )
     caption = next(line for line in text.splitlines() if line.startswith(r"\caption"))
-    assert caption == (r"\caption{\ensuremath{\kappa} and GDOP \textbar{} 50 \% "
-                       r"\textasciitilde{} \# \textasciicircum{} \& \ensuremath{\mu}, 3 "
-                       r"\ensuremath{\times} 4 \ensuremath{\pm} 1 \ensuremath{\leq} 2 --- "
-                       r"\ensuremath{\Omega}}")
+    assert caption == (
+        r"\caption{\ensuremath{\kappa} and GDOP \textbar{} 50 \% "
+        r"\textasciitilde{} \# \textasciicircum{} \& \ensuremath{\mu}, 3 "
+        r"\ensuremath{\times} 4 \ensuremath{\pm} 1 \ensuremath{\leq} 2 --- "
+        r"\ensuremath{\Omega}}"
+    )
     assert all(ord(c) < 128 for c in text)  # nothing left for pdflatex's input encoding
 
 
@@ -89,10 +93,17 @@ def test_pdflatex_sets_the_latex_table(odd_layout, tmp_path):
         pytest.skip(message)
     body = table(odd_layout, "latex", "--caption", CAPTION)
     doc = tmp_path / "t.tex"
-    doc.write_text("\\documentclass{article}\\usepackage{booktabs}\\usepackage[T1]{fontenc}"
-                   "\\begin{document}\n" + body + "\\end{document}\n")
-    done = subprocess.run(["pdflatex", "-interaction=nonstopmode", "-halt-on-error", doc.name],
-                          cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    doc.write_text(
+        "\\documentclass{article}\\usepackage{booktabs}\\usepackage[T1]{fontenc}"
+        "\\begin{document}\n" + body + "\\end{document}\n"
+    )
+    done = subprocess.run(
+        ["pdflatex", "-interaction=nonstopmode", "-halt-on-error", doc.name],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert done.returncode == 0, done.stdout[-2000:]
 
 

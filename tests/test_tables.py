@@ -35,14 +35,19 @@ def test_plain_text_aligns_numbers_right_and_names_left():
 def test_markdown_marks_right_aligned_columns_unless_asked_not_to():
     text = format_table(RECORDS, COLUMNS, "markdown")
     assert text.splitlines()[:3] == [
-        "| layout | kappa | decoupled |", "|---|---:|---|", "| a_1 | 1.414 | yes |"]
+        "| layout | kappa | decoupled |",
+        "|---|---:|---|",
+        "| a_1 | 1.414 | yes |",
+    ]
     plain = format_table(RECORDS, COLUMNS, "markdown", markdown_alignment=False)
     assert plain.splitlines()[1] == "|---|---|---|"
 
 
 def test_latex_escapes_and_sets_the_column_spec():
     text = format_table(RECORDS, COLUMNS, "latex")
-    assert text.startswith("\\begin{tabular}{lrl}\n\\toprule\nlayout & $\\kappa$ & decoupled \\\\\n")
+    assert text.startswith(
+        "\\begin{tabular}{lrl}\n\\toprule\nlayout & $\\kappa$ & decoupled \\\\\n"
+    )
     assert "a\\_1 & 1.414 & yes \\\\" in text
     assert text.endswith("\\bottomrule\n\\end{tabular}\n")
 
@@ -67,11 +72,13 @@ def test_json_is_the_records_and_an_unknown_format_is_refused():
 @pytest.mark.parametrize("fmt", TABLE_FORMATS)
 def test_a_table_without_rows_has_its_header(fmt):
     assert format_table([], COLUMNS, fmt).strip() in (
-        "[]", "name,kappa,ok", "layout  kappa  decoupled\n------  -----  ---------",
+        "[]",
+        "name,kappa,ok",
+        "layout  kappa  decoupled\n------  -----  ---------",
         "| layout | kappa | decoupled |\n|---|---:|---|",
         "\\begin{tabular}{lrl}\n\\toprule\nlayout & $\\kappa$ & decoupled \\\\\n\\midrule\n"
         "\\bottomrule\n\\end{tabular}",
-        "<table>\n<thead><tr><th style=\"text-align: left\">layout</th><th style=\"text-align: right\">"
-        "kappa</th><th style=\"text-align: left\">decoupled</th></tr></thead>\n<tbody>\n</tbody>\n"
+        '<table>\n<thead><tr><th style="text-align: left">layout</th><th style="text-align: right">'
+        'kappa</th><th style="text-align: left">decoupled</th></tr></thead>\n<tbody>\n</tbody>\n'
         "</table>",
     )

@@ -229,7 +229,9 @@ class Calibration:
 
 def calibration_schema(version: int = CALIBRATION_VERSION) -> dict:
     """The JSON Schema of a calibration file of `version` (1 or 2)."""
-    text = resources.files("gfopt").joinpath(f"schema/calibration-v{version}.schema.json").read_text()
+    text = (
+        resources.files("gfopt").joinpath(f"schema/calibration-v{version}.schema.json").read_text()
+    )
     return json.loads(text)
 
 
@@ -241,8 +243,9 @@ def write_calibration(record: dict, path: str | Path) -> None:
     write_text_atomic(path, json.dumps(record, indent=2) + "\n")
 
 
-def read_calibration(path: str | Path, layout: Layout | None = None, *,
-                     allow_failed: bool = False) -> Calibration:
+def read_calibration(
+    path: str | Path, layout: Layout | None = None, *, allow_failed: bool = False
+) -> Calibration:
     """Read a calibration file; with `layout`, check that it belongs to it.
 
     Args:
@@ -264,7 +267,9 @@ def read_calibration(path: str | Path, layout: Layout | None = None, *,
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise FormatError(f"not a readable JSON file ({exc})", where=where) from None
     if not isinstance(record, dict) or record.get("format") != CALIBRATION_FORMAT:
-        raise FormatError(f"not a gfopt calibration file (format != {CALIBRATION_FORMAT!r})", where=where)
+        raise FormatError(
+            f"not a gfopt calibration file (format != {CALIBRATION_FORMAT!r})", where=where
+        )
     version = record.get("version")
     if version not in CALIBRATION_VERSIONS:
         raise FormatError(

@@ -68,7 +68,14 @@ from gfopt.errors import FormatError, GfoptError
 from gfopt.layout import Layout
 from gfopt.units import G0
 
-__all__ = ["MIN_POSES", "CalibrationFit", "SegmentMeans", "calibrate", "gauge_fixed_truth", "segment_means"]
+__all__ = [
+    "MIN_POSES",
+    "CalibrationFit",
+    "SegmentMeans",
+    "calibrate",
+    "gauge_fixed_truth",
+    "segment_means",
+]
 
 #: Static poses needed at the least (each element has 4 unknowns that the
 #: poses determine; six poses put gravity near each face of the cube).
@@ -187,8 +194,15 @@ class _Problem:
         self.S = len(means.spin) if with_spins else 0
         self.group_names, self.group = _groups(layout)
         self.G = len(self.group_names) if self.S else 0
-        sizes = [("bias", n), ("scale", n), ("tilt", 2 * n), ("dr", 3 * self.G),
-                 ("pose", 2 * self.K), ("axis", 2 * self.S), ("pbar", 3 * self.S)]
+        sizes = [
+            ("bias", n),
+            ("scale", n),
+            ("tilt", 2 * n),
+            ("dr", 3 * self.G),
+            ("pose", 2 * self.K),
+            ("axis", 2 * self.S),
+            ("pbar", 3 * self.S),
+        ]
         self.slices, start = {}, 0
         for name, size in sizes:
             self.slices[name] = slice(start, start + size)
@@ -213,9 +227,15 @@ class _Problem:
 
     def unpack(self, x):
         s = self.slices
-        return (x[s["bias"]], x[s["scale"]], x[s["tilt"]].reshape(self.n, 2),
-                x[s["dr"]].reshape(self.G, 3), x[s["pose"]].reshape(self.K, 2),
-                x[s["axis"]].reshape(self.S, 2), x[s["pbar"]].reshape(self.S, 3))
+        return (
+            x[s["bias"]],
+            x[s["scale"]],
+            x[s["tilt"]].reshape(self.n, 2),
+            x[s["dr"]].reshape(self.G, 3),
+            x[s["pose"]].reshape(self.K, 2),
+            x[s["axis"]].reshape(self.S, 2),
+            x[s["pbar"]].reshape(self.S, 3),
+        )
 
     def gauge_basis(self) -> np.ndarray:
         """Orthonormal basis ``Z`` of the null space of the gauge conditions."""
@@ -241,7 +261,7 @@ class _Problem:
         _, _, vt = np.linalg.svd(C[:, touched], full_matrices=True)
         Z = np.zeros((self.size, self.size - len(rows)))
         Z[free, np.arange(len(free))] = 1.0
-        Z[np.ix_(touched, np.arange(len(free), Z.shape[1]))] = vt[len(rows):].T
+        Z[np.ix_(touched, np.arange(len(free), Z.shape[1]))] = vt[len(rows) :].T
         return Z
 
     def residuals(self, x, data):
@@ -256,7 +276,9 @@ class _Problem:
             n = _normalise(data["n0"] + axis[:, :1] * data["f1"] + axis[:, 1:] * data["f2"])
             w = data["rate"][:, None] * n
             # [w x]^2 r = w (w . r) - |w|^2 r, for each spin and element.
-            cen = w[:, None, :] * (w @ r.T)[:, :, None] - jnp.sum(w * w, -1)[:, None, None] * r[None]
+            cen = (
+                w[:, None, :] * (w @ r.T)[:, :, None] - jnp.sum(w * w, -1)[:, None, None] * r[None]
+            )
             pred = pbar @ g.T + jnp.sum(g[None] * cen, -1) + b
             out.append(((data["spin"] - pred) * data["w_spin"]).ravel())
         return jnp.concatenate(out)
@@ -376,21 +398,23 @@ class CalibrationFit:
             group = groups[sensor]
             pos_names = [f"position_{c}[{group}]" for c in "xyz"]
             determined = all(n in index and n not in self.undetermined for n in pos_names)
-            elements.append({
-                "id": sensor,
-                "group": group,
-                "bias_mps2": float(cal.bias[i]),
-                "bias_std": std(f"bias[{sensor}]"),
-                "scale_factor": float(cal.scale_factor[i]),
-                "scale_factor_std": std(f"scale_factor[{sensor}]"),
-                "direction": [float(v) for v in cal.directions[i]],
-                "tilt_rad": [self.value(f"tilt_u[{sensor}]"), self.value(f"tilt_v[{sensor}]")],
-                "tilt_std": [std(f"tilt_u[{sensor}]"), std(f"tilt_v[{sensor}]")],
-                "nominal_direction": [float(v) for v in self.layout.directions[i]],
-                "position_m": [float(v) for v in cal.positions[i]] if determined else None,
-                "position_std": [std(n) for n in pos_names] if determined else None,
-                "nominal_position_m": [float(v) for v in self.layout.positions[i]],
-            })
+            elements.append(
+                {
+                    "id": sensor,
+                    "group": group,
+                    "bias_mps2": float(cal.bias[i]),
+                    "bias_std": std(f"bias[{sensor}]"),
+                    "scale_factor": float(cal.scale_factor[i]),
+                    "scale_factor_std": std(f"scale_factor[{sensor}]"),
+                    "direction": [float(v) for v in cal.directions[i]],
+                    "tilt_rad": [self.value(f"tilt_u[{sensor}]"), self.value(f"tilt_v[{sensor}]")],
+                    "tilt_std": [std(f"tilt_u[{sensor}]"), std(f"tilt_v[{sensor}]")],
+                    "nominal_direction": [float(v) for v in self.layout.directions[i]],
+                    "position_m": [float(v) for v in cal.positions[i]] if determined else None,
+                    "position_std": [std(n) for n in pos_names] if determined else None,
+                    "nominal_position_m": [float(v) for v in self.layout.positions[i]],
+                }
+            )
         finite = np.isfinite(self.std)
         return {
             "format": CALIBRATION_FORMAT,
@@ -466,7 +490,9 @@ def _initial_spins(theta, bias, scale, r, means, rates, noise, candidates: int =
     return np.array(best_axes).reshape(-1, 3), np.array(pbar).reshape(-1, 3)
 
 
-def calibrate(layout: Layout, recording: Recording, *, trim_s: float = 0.1, max_steps: int = 200) -> CalibrationFit:
+def calibrate(
+    layout: Layout, recording: Recording, *, trim_s: float = 0.1, max_steps: int = 200
+) -> CalibrationFit:
     """Fit bias, scale factor, direction (and, with spins, position) of each element.
 
     Args:
@@ -482,7 +508,8 @@ def calibrate(layout: Layout, recording: Recording, *, trim_s: float = 0.1, max_
     """
     if layout.length_unit != "m":
         raise GfoptError(
-            f"layout is in {layout.length_unit!r} units; calibrate in metres", where=f"layout {layout.name}"
+            f"layout is in {layout.length_unit!r} units; calibrate in metres",
+            where=f"layout {layout.name}",
         )
     if recording.readings.shape[1] != layout.n_sensors:
         raise GfoptError(
@@ -503,19 +530,29 @@ def calibrate(layout: Layout, recording: Recording, *, trim_s: float = 0.1, max_
         b, s, tilt, _, pose, _, _ = first.unpack(x)
         theta = np.asarray(_normalise(first.theta0 + tilt[:, :1] * first.U + tilt[:, 1:] * first.V))
         n0, pbar0 = _initial_spins(
-            theta, np.asarray(b), np.asarray(s), np.asarray(layout.positions), means.spin,
-            means.spin_rate, means.noise_std,
+            theta,
+            np.asarray(b),
+            np.asarray(s),
+            np.asarray(layout.positions),
+            means.spin,
+            means.spin_rate,
+            means.noise_std,
         )
         f1, f2 = _perpendicular(n0)
         x2 = np.zeros(problem.size)
         for name in ("bias", "scale", "tilt", "pose"):
             x2[problem.slices[name]] = x[first.slices[name]]
         x2[problem.slices["pbar"]] = pbar0.ravel()
-        data.update({
-            "spin": means.spin,
-            "w_spin": np.sqrt(means.spin_count)[:, None] / means.noise_std[None, :],
-            "n0": n0, "f1": f1, "f2": f2, "rate": means.spin_rate,
-        })
+        data.update(
+            {
+                "spin": means.spin,
+                "w_spin": np.sqrt(means.spin_count)[:, None] / means.noise_std[None, :],
+                "n0": n0,
+                "f1": f1,
+                "f2": f2,
+                "rate": means.spin_rate,
+            }
+        )
         x, J, M, r, converged2, steps2 = _solve(problem, x2, data, max_steps)
         converged, steps = converged and converged2, steps + steps2
     return _result(layout, problem, means, x, J, M, r, converged, steps)
@@ -585,18 +622,26 @@ def _reported(layout, problem, b, s, tilt, dr) -> tuple[list[str], list[int], li
     if problem.G:
         names += [f"position_{c}[{g}]" for g in problem.group_names for c in "xyz"]
         rows += list(range(problem.slices["dr"].start, problem.slices["dr"].stop))
-        group_r0 = np.array([layout.positions[np.flatnonzero(problem.group == g)[0]] for g in range(problem.G)])
+        group_r0 = np.array(
+            [layout.positions[np.flatnonzero(problem.group == g)[0]] for g in range(problem.G)]
+        )
         values += list((group_r0 + np.asarray(dr)).ravel())
     return names, rows, values
 
 
 def _calibration(layout, problem, b, s, tilt, dr, names, undetermined) -> Calibration:
     """The :class:`Calibration` to apply (a group with an undetermined position stays nominal)."""
-    theta = np.asarray(_normalise(problem.theta0 + tilt[:, :1] * problem.U + tilt[:, 1:] * problem.V))
+    theta = np.asarray(
+        _normalise(problem.theta0 + tilt[:, :1] * problem.U + tilt[:, 1:] * problem.V)
+    )
     positions = np.asarray(layout.positions, dtype=np.float64).copy()
     if problem.G:
         positions = positions + np.asarray(dr)[problem.group]
-        bad_groups = {nm.split("[")[1][:-1] for nm, u in zip(names, undetermined) if u and nm.startswith("position")}
+        bad_groups = {
+            nm.split("[")[1][:-1]
+            for nm, u in zip(names, undetermined)
+            if u and nm.startswith("position")
+        }
         for g, gname in enumerate(problem.group_names):
             if gname in bad_groups:
                 positions[problem.group == g] = layout.positions[problem.group == g]
@@ -608,8 +653,8 @@ def _calibration(layout, problem, b, s, tilt, dr, names, undetermined) -> Calibr
         scale_factor=np.asarray(s, dtype=np.float64),
         directions=theta,
         positions=positions,
-        positions_determined=bool(problem.G) and not any(
-            u for nm, u in zip(names, undetermined) if nm.startswith("position")),
+        positions_determined=bool(problem.G)
+        and not any(u for nm, u in zip(names, undetermined) if nm.startswith("position")),
     )
 
 

@@ -116,7 +116,9 @@ def sensor_limits(spec: str | SensorLimits | None) -> SensorLimits:
     base = SENSOR_LIMITS["mpu9150"].to_dict() | {"name": path.stem, "source": str(path)}
     unknown = sorted(set(record) - set(fields))
     if unknown:
-        raise FormatError(f"unknown field {unknown[0]!r} (fields: {', '.join(fields)})", where=str(path))
+        raise FormatError(
+            f"unknown field {unknown[0]!r} (fields: {', '.join(fields)})", where=str(path)
+        )
     merged = base | record
     for f in fields[2:]:
         v = merged[f]

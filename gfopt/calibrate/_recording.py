@@ -45,6 +45,7 @@ __all__ = [
     "write_recording",
 ]
 
+
 def is_rate_table_csv(path) -> bool:
     """True for a rate-table recording CSV: its header has ``segment`` and ``command`` columns.
 
@@ -141,7 +142,9 @@ def read_recording(path: str | os.PathLike[str], layout: Layout) -> Recording:
     source = Source(path)
     expected = recording_columns(layout)
     rec, line_no = read_table(
-        source, layout=layout, expected=expected,
+        source,
+        layout=layout,
+        expected=expected,
         default_full_scale={ACCELEROMETER: SATURATION_MPS2},
         layout_words=f"a recording of {layout.name} has {', '.join(expected)}",
     )

@@ -74,8 +74,14 @@ from gfopt.calibrate._limits import SensorLimits, sensor_limits
 from gfopt.errors import GfoptError
 from gfopt.layout import Layout
 
-__all__ = ["GAUGE_SELF", "MIN_STATIC_POSES", "QualityGate", "SelfCalibrationFit", "self_calibrate",
-           "self_calibration_truth"]
+__all__ = [
+    "GAUGE_SELF",
+    "MIN_STATIC_POSES",
+    "QualityGate",
+    "SelfCalibrationFit",
+    "self_calibrate",
+    "self_calibration_truth",
+]
 
 #: Static poses needed at the least.  To first order the static model keeps
 #: the readings when the poses' unit vectors move as ``u_k -> u_k + M u_k + c``
@@ -180,17 +186,26 @@ def _static_means(t, x, clipped, intervals, trim_s, block_s) -> _Static:
     eff = np.maximum(noise, slow)
     counts = np.array(counts, dtype=np.float64)
     std_mean = eff[None, :] / np.sqrt(counts)[:, None]
-    return _Static(np.array(means), std_mean, np.array(tmid), counts, bounds, np.maximum(noise, 1e-9))
+    return _Static(
+        np.array(means), std_mean, np.array(tmid), counts, bounds, np.maximum(noise, 1e-9)
+    )
 
 
 class _Params:
     """Index bookkeeping of the global parameter vector."""
 
     def __init__(self, na, ng, nc, K, fit_gravity, drift):
-        self.sizes = [("acc_gain", 3 * na), ("acc_bias", na), ("acc_drift", na if drift else 0),
-                      ("gravity", 1 if fit_gravity else 0), ("pose", 2 * K),
-                      ("gyro_gain", 3 * ng), ("gyro_bias", ng), ("gyro_drift", ng if drift else 0),
-                      ("dr", 3 * nc)]
+        self.sizes = [
+            ("acc_gain", 3 * na),
+            ("acc_bias", na),
+            ("acc_drift", na if drift else 0),
+            ("gravity", 1 if fit_gravity else 0),
+            ("pose", 2 * K),
+            ("gyro_gain", 3 * ng),
+            ("gyro_bias", ng),
+            ("gyro_drift", ng if drift else 0),
+            ("dr", 3 * nc),
+        ]
         self.sl, start = {}, 0
         for name, size in self.sizes:
             self.sl[name] = slice(start, start + size)
@@ -251,8 +266,14 @@ def _compiled():
 
     def per_sample(fn):
         # over elements (q, data), then over samples (z, data, tau)
-        inner = jax.vmap(lambda q, z, a, tau: (fn(q, z, a, tau), jax.grad(fn, 0)(q, z, a, tau),
-                                               jax.grad(fn, 1)(q, z, a, tau)), (0, None, 0, None))
+        inner = jax.vmap(
+            lambda q, z, a, tau: (
+                fn(q, z, a, tau),
+                jax.grad(fn, 0)(q, z, a, tau),
+                jax.grad(fn, 1)(q, z, a, tau),
+            ),
+            (0, None, 0, None),
+        )
         return jax.vmap(inner, (None, 0, 0, 0))
 
     acc_all = per_sample(acc_elem)
@@ -294,8 +315,10 @@ def _compiled():
         gl = jnp.zeros((M, 9))
         Agg = jnp.pad(Agg, ((0, 1), (0, 1)))
         gg = jnp.pad(gg, (0, 1))
-        for fn, q, data, w, idx in ((acc_all, qa(theta, D), D["A"], D["wa"], D["i_qa"]),
-                                    (gyro_all, qg(theta, D), D["Y"], D["wg"], D["i_qg"])):
+        for fn, q, data, w, idx in (
+            (acc_all, qa(theta, D), D["A"], D["wa"], D["i_qa"]),
+            (gyro_all, qg(theta, D), D["Y"], D["wg"], D["i_qg"]),
+        ):
             e, dq, dz = fn(q, Z, data, D["tau"])  # (M, n), (M, n, k), (M, n, 9); d e / d
             # fn is data - prediction, so its gradients are the residual's Jacobian
             e = e * w
@@ -313,11 +336,17 @@ def _compiled():
         """One damped Gauss-Newton step in the gauge (Zg: basis of the allowed directions)."""
         Agg, gg, Agl, All, gl = normal(theta, Z, D, dynamic)
         if dynamic:
-            Alld = All + lam * (jnp.diagonal(All, axis1=1, axis2=2)[:, :, None] * jnp.eye(9)) + 1e-18 * jnp.eye(9)
+            Alld = (
+                All
+                + lam * (jnp.diagonal(All, axis1=1, axis2=2)[:, :, None] * jnp.eye(9))
+                + 1e-18 * jnp.eye(9)
+            )
             # Li = L^-1 (L L^T = All), W = Li Agl^T: Schur S = Agg - sum W^T W,
             # rhs = gg - sum W^T Li gl (9 right-hand sides per sample, not P)
             L = jnp.linalg.cholesky(Alld)
-            Li = jax.scipy.linalg.solve_triangular(L, jnp.broadcast_to(jnp.eye(9), L.shape), lower=True)
+            Li = jax.scipy.linalg.solve_triangular(
+                L, jnp.broadcast_to(jnp.eye(9), L.shape), lower=True
+            )
             W = jnp.einsum("tab,tpb->tap", Li, Agl)  # (M, 9, P)
             v = jnp.einsum("tab,tb->ta", Li, gl)
             S = Agg - jnp.einsum("tap,taq->pq", W, W)
@@ -496,26 +525,30 @@ class SelfCalibrationFit:
             pre = "acc" if kind == "accelerometer" else "gyro"
             chip = self.layout.chips[i] or sensor
             pos = [f"position_{c}[{chip}]" for c in "xyz"]
-            determined = kind == "accelerometer" and all(n in index and n not in self.undetermined for n in pos)
-            elements.append({
-                "id": sensor,
-                "kind": kind,
-                "group": chip,
-                "bias": float(cal.bias[i]),
-                "bias_std": std(f"{pre}_bias[{sensor}]"),
-                "bias_unit": "m/s^2" if kind == "accelerometer" else "rad/s",
-                "bias_drift": float(cal.bias_drift[i]),
-                "bias_drift_std": std(f"{pre}_drift[{sensor}]"),
-                "scale_factor": float(cal.scale_factor[i]),
-                "scale_factor_std": std(f"{pre}_scale[{sensor}]"),
-                "direction": [float(v) for v in cal.directions[i]],
-                "gain": [float(v) for v in cal.gain([i])[0]],
-                "gain_std": [std(f"{pre}_gain_{c}[{sensor}]") for c in "xyz"],
-                "nominal_direction": [float(v) for v in self.layout.directions[i]],
-                "position_m": [float(v) for v in cal.positions[i]] if determined else None,
-                "position_std": [std(n) for n in pos] if determined else None,
-                "nominal_position_m": [float(v) for v in self.layout.positions[i]],
-            })
+            determined = kind == "accelerometer" and all(
+                n in index and n not in self.undetermined for n in pos
+            )
+            elements.append(
+                {
+                    "id": sensor,
+                    "kind": kind,
+                    "group": chip,
+                    "bias": float(cal.bias[i]),
+                    "bias_std": std(f"{pre}_bias[{sensor}]"),
+                    "bias_unit": "m/s^2" if kind == "accelerometer" else "rad/s",
+                    "bias_drift": float(cal.bias_drift[i]),
+                    "bias_drift_std": std(f"{pre}_drift[{sensor}]"),
+                    "scale_factor": float(cal.scale_factor[i]),
+                    "scale_factor_std": std(f"{pre}_scale[{sensor}]"),
+                    "direction": [float(v) for v in cal.directions[i]],
+                    "gain": [float(v) for v in cal.gain([i])[0]],
+                    "gain_std": [std(f"{pre}_gain_{c}[{sensor}]") for c in "xyz"],
+                    "nominal_direction": [float(v) for v in self.layout.directions[i]],
+                    "position_m": [float(v) for v in cal.positions[i]] if determined else None,
+                    "position_std": [std(n) for n in pos] if determined else None,
+                    "nominal_position_m": [float(v) for v in self.layout.positions[i]],
+                }
+            )
         finite = np.isfinite(self.std)
         return {
             "format": CALIBRATION_FORMAT,
@@ -534,9 +567,12 @@ class SelfCalibrationFit:
                 "value_mps2": self.gravity,
                 "std": self.gravity_std,
                 "fitted": self.gravity_fitted,
-                "note": ("fitted in the gauge 'mean accelerometer scale factor nominal'; its "
-                         "absolute accuracy is that of the datasheet sensitivity"
-                         if self.gravity_fitted else "given"),
+                "note": (
+                    "fitted in the gauge 'mean accelerometer scale factor nominal'; its "
+                    "absolute accuracy is that of the datasheet sensitivity"
+                    if self.gravity_fitted
+                    else "given"
+                ),
             },
             "t_ref_s": self.t_ref,
             "sensor": self.limits.to_dict(),
@@ -622,13 +658,18 @@ def self_calibrate(
     gate = gate or QualityGate()
     where = getattr(recording, "source", "recording")
     if layout.length_unit != "m":
-        raise GfoptError(f"layout is in {layout.length_unit!r} units; calibrate in metres",
-                         where=f"layout {layout.name}")
+        raise GfoptError(
+            f"layout is in {layout.length_unit!r} units; calibrate in metres",
+            where=f"layout {layout.name}",
+        )
     t = np.asarray(recording.t, dtype=np.float64)
     x = np.asarray(recording.readings, dtype=np.float64)
     if x.ndim != 2 or x.shape[1] != layout.n_sensors:
-        raise GfoptError(f"recording has {x.shape[-1]} readings per sample, layout {layout.name} "
-                         f"has {layout.n_sensors} elements", where=where)
+        raise GfoptError(
+            f"recording has {x.shape[-1]} readings per sample, layout {layout.name} "
+            f"has {layout.n_sensors} elements",
+            where=where,
+        )
     clipped = getattr(recording, "clipped", None)
     clipped = np.zeros(x.shape, bool) if clipped is None else np.asarray(clipped, bool)
     clipped = clipped | ~np.isfinite(x)
@@ -645,7 +686,9 @@ def self_calibrate(
     if K < MIN_STATIC_POSES:
         raise GfoptError(
             f"too few static poses: {K} found (calibration needs at least {MIN_STATIC_POSES}); "
-            "record more orientations at rest, or loosen the static thresholds", where=where)
+            "record more orientations at rest, or loosen the static thresholds",
+            where=where,
+        )
 
     # chips holding accelerometers: their positions are fitted
     chip_of = [layout.chips[i] or layout.ids[i] for i in range(layout.n_sensors)]
@@ -671,7 +714,8 @@ def self_calibrate(
     if use_dynamic and len(avail) < MIN_DYNAMIC_SAMPLES:
         failures.append(
             f"no usable dynamic phase: {len(avail)} moving samples without clipping (at least "
-            f"{MIN_DYNAMIC_SAMPLES} needed): positions and gyro gains are not determined")
+            f"{MIN_DYNAMIC_SAMPLES} needed): positions and gyro gains are not determined"
+        )
         use_dynamic = False
     if len(avail) > max_samples:
         pick = avail[np.round(np.linspace(0, len(avail) - 1, max_samples)).astype(int)]
@@ -683,7 +727,8 @@ def self_calibrate(
     if drift and not use_dynamic and K < MIN_STATIC_POSES_DRIFT:
         failures.append(
             f"{K} static poses cannot separate a bias drift from the poses without a dynamic "
-            f"phase (at least {MIN_STATIC_POSES_DRIFT} needed): record more poses or fit no drift")
+            f"phase (at least {MIN_STATIC_POSES_DRIFT} needed): record more poses or fit no drift"
+        )
     fit_gravity = gravity is None
     params = _Params(na, ng, nc if use_dynamic else 0, K, fit_gravity, drift)
     P = params.size
@@ -697,8 +742,14 @@ def self_calibrate(
     e1, e2 = _tangent(u0)
     ar = lambda v: np.asarray(v, dtype=np.int64)
     D = {
-        "theta0_a": theta0_a, "G0": np.float64(G0), "u0": u0, "e1": e1, "e2": e2,
-        "tk": st.t_mid - t_ref, "ma": ma, "sa": st.std_mean[:, ai],
+        "theta0_a": theta0_a,
+        "G0": np.float64(G0),
+        "u0": u0,
+        "e1": e1,
+        "e2": e2,
+        "tk": st.t_mid - t_ref,
+        "ma": ma,
+        "sa": st.std_mean[:, ai],
         "mg": st.mean[:, gi] if ng else np.zeros((K, 0)),
         "sg": np.sqrt(st.std_mean[:, gi] ** 2 + gyro_floor**2) if ng else np.ones((K, 0)),
         "i_gain_a": ar(params.idx("acc_gain")).reshape(na, 3),
@@ -715,19 +766,51 @@ def self_calibrate(
     for name in ("gyro_gain", "dr"):
         dyn_only[params.sl[name]] = True
     Zs_static = _restrict(Zs, dyn_only)
-    D_dyn_dummy = _dynamic_data(params, np.zeros((0,), int), t, x, ai, gi, chip_index, theta0_a, theta0_g,
-                                r0_c, st, t_ref, {"accelerometer": 1.0, "gyro": 1.0}, drift, use_dynamic)
+    D_dyn_dummy = _dynamic_data(
+        params,
+        np.zeros((0,), int),
+        t,
+        x,
+        ai,
+        gi,
+        chip_index,
+        theta0_a,
+        theta0_g,
+        r0_c,
+        st,
+        t_ref,
+        {"accelerometer": 1.0, "gyro": 1.0},
+        drift,
+        use_dynamic,
+    )
     theta = np.zeros(P)
     Dall = {**D, **D_dyn_dummy}
     fns = _compiled()
-    theta, _, cost, conv1, steps1 = _lm(fns, theta, np.zeros((0, 9)), Dall, Zs_static, False, max_steps)
+    theta, _, cost, conv1, steps1 = _lm(
+        fns, theta, np.zeros((0, 9)), Dall, Zs_static, False, max_steps
+    )
     steps, converged = steps1, conv1
     scale = {"accelerometer": 1.0, "gyro": 1.0}
     Z = np.zeros((0, 9))
     if use_dynamic:
         Zg = _gauge(params, theta0_a, r0_c, fit_gravity, True)
-        Dd = _dynamic_data(params, pick, t, x, ai, gi, chip_index, theta0_a, theta0_g, r0_c, st, t_ref,
-                           scale, drift, True)
+        Dd = _dynamic_data(
+            params,
+            pick,
+            t,
+            x,
+            ai,
+            gi,
+            chip_index,
+            theta0_a,
+            theta0_g,
+            r0_c,
+            st,
+            t_ref,
+            scale,
+            drift,
+            True,
+        )
         Dall = {**D, **Dd}
         Z = _initial_locals(theta, params, Dall, pick, t, x, ai, gi, theta0_g, st, t_ref)
         fns = _compiled()
@@ -747,9 +830,35 @@ def self_calibrate(
         Zgauge = Zg
     else:
         Zgauge = Zs_static
-    return _finish(layout, params, theta, Z, Dall, fns, Zgauge, use_dynamic, converged, steps, st, ai, gi,
-                   chips, chip_index, r0_c, theta0_a, theta0_g, G0, fit_gravity, drift, t_ref, scale,
-                   (len(pick), len(avail)), failures, gate, t)
+    return _finish(
+        layout,
+        params,
+        theta,
+        Z,
+        Dall,
+        fns,
+        Zgauge,
+        use_dynamic,
+        converged,
+        steps,
+        st,
+        ai,
+        gi,
+        chips,
+        chip_index,
+        r0_c,
+        theta0_a,
+        theta0_g,
+        G0,
+        fit_gravity,
+        drift,
+        t_ref,
+        scale,
+        (len(pick), len(avail)),
+        failures,
+        gate,
+        t,
+    )
 
 
 def _j(D):
@@ -768,30 +877,64 @@ def _restrict(Z: np.ndarray, fixed: np.ndarray) -> np.ndarray:
     return Z @ vt[rank:].T
 
 
-def _dynamic_data(params, pick, t, x, ai, gi, chip_index, theta0_a, theta0_g, r0_c, st, t_ref, scale, drift,
-                  with_dr):
+def _dynamic_data(
+    params,
+    pick,
+    t,
+    x,
+    ai,
+    gi,
+    chip_index,
+    theta0_a,
+    theta0_g,
+    r0_c,
+    st,
+    t_ref,
+    scale,
+    drift,
+    with_dr,
+):
     na, ng = len(ai), len(gi)
     i_qa = np.zeros((na, 8), np.int64)
     base_a = np.zeros((na, 8))
     for k in range(na):
         c = chip_index[k]
-        i_qa[k] = (params.idx("acc_gain", k, 3) + [params.idx("acc_bias")[k]]
-                   + [params.idx("acc_drift")[k] if drift else params.dummy]
-                   + (params.idx("dr", c, 3) if with_dr else [params.dummy] * 3))
+        i_qa[k] = (
+            params.idx("acc_gain", k, 3)
+            + [params.idx("acc_bias")[k]]
+            + [params.idx("acc_drift")[k] if drift else params.dummy]
+            + (params.idx("dr", c, 3) if with_dr else [params.dummy] * 3)
+        )
         base_a[k, :3] = theta0_a[k]
         base_a[k, 5:] = r0_c[c]
     i_qg = np.zeros((ng, 5), np.int64)
     base_g = np.zeros((ng, 5))
     for k in range(ng):
-        i_qg[k] = params.idx("gyro_gain", k, 3) + [params.idx("gyro_bias")[k]] + \
-            [params.idx("gyro_drift")[k] if drift else params.dummy]
+        i_qg[k] = (
+            params.idx("gyro_gain", k, 3)
+            + [params.idx("gyro_bias")[k]]
+            + [params.idx("gyro_drift")[k] if drift else params.dummy]
+        )
         base_g[k, :3] = theta0_g[k]
     A = x[np.ix_(pick, ai)]
     Y = x[np.ix_(pick, gi)] if ng else np.zeros((len(pick), 0))
     wa = np.broadcast_to(1.0 / (st.noise[ai] * scale["accelerometer"]), A.shape).copy()
-    wg = np.broadcast_to(1.0 / (st.noise[gi] * scale["gyro"]), Y.shape).copy() if ng else np.zeros(Y.shape)
-    return {"i_qa": i_qa, "base_a": base_a, "i_qg": i_qg, "base_g": base_g, "A": A, "Y": Y,
-            "wa": wa, "wg": wg, "tau": t[pick] - t_ref}
+    wg = (
+        np.broadcast_to(1.0 / (st.noise[gi] * scale["gyro"]), Y.shape).copy()
+        if ng
+        else np.zeros(Y.shape)
+    )
+    return {
+        "i_qa": i_qa,
+        "base_a": base_a,
+        "i_qg": i_qg,
+        "base_g": base_g,
+        "A": A,
+        "Y": Y,
+        "wa": wa,
+        "wg": wg,
+        "tau": t[pick] - t_ref,
+    }
 
 
 def _initial_locals(theta, params, D, pick, t, x, ai, gi, theta0_g, st, t_ref):
@@ -806,14 +949,43 @@ def _initial_locals(theta, params, D, pick, t, x, ai, gi, theta0_g, st, t_ref):
     qa = D["base_a"] + th[D["i_qa"]]
     g, b, d, r = qa[:, :3], qa[:, 3], qa[:, 4], qa[:, 5:]
     A = D["A"] - b - d * D["tau"][:, None]
-    rot = np.cross(wd[:, None, :], r[None]) + np.cross(w[:, None, :], np.cross(w[:, None, :], r[None]))
+    rot = np.cross(wd[:, None, :], r[None]) + np.cross(
+        w[:, None, :], np.cross(w[:, None, :], r[None])
+    )
     rest = A - np.einsum("ik,tik->ti", g, rot)
     p = np.linalg.lstsq(g, rest.T, rcond=None)[0].T
     return np.concatenate([w, wd, p], axis=1)
 
 
-def _finish(layout, params, theta, Z, D, fns, Zg, use_dynamic, converged, steps, st, ai, gi, chips, chip_index,
-            r0_c, theta0_a, theta0_g, G0, fit_gravity, drift, t_ref, scale, samples, failures, gate, t):
+def _finish(
+    layout,
+    params,
+    theta,
+    Z,
+    D,
+    fns,
+    Zg,
+    use_dynamic,
+    converged,
+    steps,
+    st,
+    ai,
+    gi,
+    chips,
+    chip_index,
+    r0_c,
+    theta0_a,
+    theta0_g,
+    G0,
+    fit_gravity,
+    drift,
+    t_ref,
+    scale,
+    samples,
+    failures,
+    gate,
+    t,
+):
     ids = layout.ids
     na, ng, nc = len(ai), len(gi), len(chips)
     Dj = _j(D)
@@ -870,7 +1042,11 @@ def _finish(layout, params, theta, Z, D, fns, Zg, use_dynamic, converged, steps,
         add(f"acc_misalignment[{ids[i]}]", mis, mrow)
         add(f"acc_bias[{ids[i]}]", theta[sl["acc_bias"]][k], unit_row(params.idx("acc_bias")[k]))
         if drift:
-            add(f"acc_drift[{ids[i]}]", theta[sl["acc_drift"]][k], unit_row(params.idx("acc_drift")[k]))
+            add(
+                f"acc_drift[{ids[i]}]",
+                theta[sl["acc_drift"]][k],
+                unit_row(params.idx("acc_drift")[k]),
+            )
     hg = theta0_g + theta[sl["gyro_gain"]].reshape(ng, 3) if ng else np.zeros((0, 3))
     for k, i in enumerate(gi):
         hk = hg[k]
@@ -886,7 +1062,11 @@ def _finish(layout, params, theta, Z, D, fns, Zg, use_dynamic, converged, steps,
             add(f"gyro_misalignment[{ids[i]}]", mis, mrow)
         add(f"gyro_bias[{ids[i]}]", theta[sl["gyro_bias"]][k], unit_row(params.idx("gyro_bias")[k]))
         if drift:
-            add(f"gyro_drift[{ids[i]}]", theta[sl["gyro_drift"]][k], unit_row(params.idx("gyro_drift")[k]))
+            add(
+                f"gyro_drift[{ids[i]}]",
+                theta[sl["gyro_drift"]][k],
+                unit_row(params.idx("gyro_drift")[k]),
+            )
     r_c = r0_c.copy()
     if use_dynamic:
         r_c = r0_c + theta[sl["dr"]].reshape(nc, 3)
@@ -929,7 +1109,9 @@ def _finish(layout, params, theta, Z, D, fns, Zg, use_dynamic, converged, steps,
             dirs[i] = hg[k] / np.linalg.norm(hg[k])
 
     # report: per pose and per element
-    report = _report(layout, st, D, rs, theta, ai, gi, chips, chip_index, G, ga, t_ref, drift, params)
+    report = _report(
+        layout, st, D, rs, theta, ai, gi, chips, chip_index, G, ga, t_ref, drift, params
+    )
     if use_dynamic:
         report["dynamic"] = _dynamic_report(layout, ai, gi, D, ra, rg, scale)
 
@@ -944,58 +1126,116 @@ def _finish(layout, params, theta, Z, D, fns, Zg, use_dynamic, converged, steps,
         failures.append(
             f"static chi2/dof = {red:.2f} outside [{lo:g}, {hi:g}]; worst pose {worst['pose']} "
             f"(t = {worst['start_s']:.1f}..{worst['stop_s']:.1f} s, {worst['acc_rms_mg']:.3f} mg rms, "
-            f"element {worst['acc_max_element']}); worst element {report['worst_element']['id']}")
+            f"element {worst['acc_max_element']}); worst element {report['worst_element']['id']}"
+        )
     for f, v in scale.items():
         if v > gate.max_dynamic_scale:
-            failures.append(f"dynamic {f} residuals are {v:.0f} x the static noise (> "
-                            f"{gate.max_dynamic_scale:g}): the rigid-body model does not fit the motion")
+            failures.append(
+                f"dynamic {f} residuals are {v:.0f} x the static noise (> "
+                f"{gate.max_dynamic_scale:g}): the rigid-body model does not fit the motion"
+            )
     lim = gate.limits
-    checks = [("acc_bias", lim.acc_bias_mps2, "m/s^2"), ("acc_scale", lim.acc_scale, ""),
-              ("acc_misalignment", lim.acc_misalignment_rad, "rad"), ("gyro_bias", lim.gyro_bias_rps, "rad/s"),
-              ("gyro_scale", lim.gyro_scale, ""), ("gyro_misalignment", lim.gyro_misalignment_rad, "rad")]
+    checks = [
+        ("acc_bias", lim.acc_bias_mps2, "m/s^2"),
+        ("acc_scale", lim.acc_scale, ""),
+        ("acc_misalignment", lim.acc_misalignment_rad, "rad"),
+        ("gyro_bias", lim.gyro_bias_rps, "rad/s"),
+        ("gyro_scale", lim.gyro_scale, ""),
+        ("gyro_misalignment", lim.gyro_misalignment_rad, "rad"),
+    ]
     for prefix, limit, unit in checks:
-        bad = [(n, v) for n, v in zip(names, values) if n.startswith(prefix + "[") and abs(v) > limit]
+        bad = [
+            (n, v) for n, v in zip(names, values) if n.startswith(prefix + "[") and abs(v) > limit
+        ]
         if bad:
             n, v = max(bad, key=lambda nv: abs(nv[1]))
-            failures.append(f"{n} = {v:.4g} {unit} beyond the {lim.name} limit {limit:.4g} {unit}"
-                            + (f" ({len(bad)} parameters)" if len(bad) > 1 else ""))
+            failures.append(
+                f"{n} = {v:.4g} {unit} beyond the {lim.name} limit {limit:.4g} {unit}"
+                + (f" ({len(bad)} parameters)" if len(bad) > 1 else "")
+            )
     if use_dynamic:
         # poorly determined: the recording's motion fixes a position to worse than a
         # tenth of the array's size, or a gyro scale factor to worse than its datasheet limit
         size = float(np.sqrt(np.mean(np.sum((r0_c - r0_c.mean(0)) ** 2, axis=1))))
-        weak = [(n, sd) for n, sd in zip(names, std) if math.isfinite(sd) and (
-            (n.startswith("position_") and sd > 0.1 * size)
-            or (n.startswith("gyro_scale[") and sd > lim.gyro_scale))]
+        weak = [
+            (n, sd)
+            for n, sd in zip(names, std)
+            if math.isfinite(sd)
+            and (
+                (n.startswith("position_") and sd > 0.1 * size)
+                or (n.startswith("gyro_scale[") and sd > lim.gyro_scale)
+            )
+        ]
         if weak:
             n, sd = max(weak, key=lambda v: v[1])
             failures.append(
                 f"the dynamic phase hardly determines {len(weak)} parameters (e.g. {n}, sigma "
                 f"{sd:.3g}): turn the board faster (positions need 0.1 x the array's size, gyro "
-                f"scales the {lim.name} tolerance), or use --static-only")
-    real_undet = [n for n in undetermined if not (not use_dynamic and (n.startswith("position") or
-                                                                        n.startswith("gyro_gain")))]
+                f"scales the {lim.name} tolerance), or use --static-only"
+            )
+    real_undet = [
+        n
+        for n in undetermined
+        if not (not use_dynamic and (n.startswith("position") or n.startswith("gyro_gain")))
+    ]
     if real_undet:
-        failures.append(f"the recording does not determine {', '.join(real_undet[:4])}"
-                        + (f" and {len(real_undet) - 4} more" if len(real_undet) > 4 else ""))
+        failures.append(
+            f"the recording does not determine {', '.join(real_undet[:4])}"
+            + (f" and {len(real_undet) - 4} more" if len(real_undet) > 4 else "")
+        )
     status = "failed" if failures else "ok"
     cal = Calibration(
-        layout_hash=layout.content_hash(), layout_name=layout.name, ids=tuple(ids), bias=bias,
-        scale_factor=scale_f, directions=dirs, positions=pos, positions_determined=use_dynamic,
-        kinds=tuple(layout.kinds), bias_drift=bdrift, t_ref=t_ref, gravity=float(G), status=status,
+        layout_hash=layout.content_hash(),
+        layout_name=layout.name,
+        ids=tuple(ids),
+        bias=bias,
+        scale_factor=scale_f,
+        directions=dirs,
+        positions=pos,
+        positions_determined=use_dynamic,
+        kinds=tuple(layout.kinds),
+        bias_drift=bdrift,
+        t_ref=t_ref,
+        gravity=float(G),
+        status=status,
         failures=tuple(failures),
     )
-    gauge = GAUGE_SELF.format(scale="mean accelerometer scale factor nominal (gravity fitted)"
-                              if fit_gravity else f"absolute (gravity given: {G0:.6g} m/s^2)")
+    gauge = GAUGE_SELF.format(
+        scale="mean accelerometer scale factor nominal (gravity fitted)"
+        if fit_gravity
+        else f"absolute (gravity given: {G0:.6g} m/s^2)"
+    )
     intervals = [(a, b, int(n)) for (a, b, _, _), n in zip(st.bounds, st.count)]
     return SelfCalibrationFit(
-        calibration=cal, names=tuple(names), estimate=np.array(values), std=std, covariance=cov,
-        undetermined=tuple(undetermined), converged=bool(converged), steps=int(steps), chi2=chi2, dof=dof,
-        static_chi2=static_chi2, static_dof=static_dof, dynamic_scale=scale, dynamic_samples=samples,
-        intervals=intervals, report=report, gravity=float(G),
-        gravity_std=(float(std[index["gravity"]]) if fit_gravity and math.isfinite(std[index["gravity"]])
-                     else None),
-        gravity_fitted=fit_gravity, failures=tuple(failures), layout=layout, limits=lim, gauge=gauge,
-        noise_std=st.noise, t_ref=t_ref,
+        calibration=cal,
+        names=tuple(names),
+        estimate=np.array(values),
+        std=std,
+        covariance=cov,
+        undetermined=tuple(undetermined),
+        converged=bool(converged),
+        steps=int(steps),
+        chi2=chi2,
+        dof=dof,
+        static_chi2=static_chi2,
+        static_dof=static_dof,
+        dynamic_scale=scale,
+        dynamic_samples=samples,
+        intervals=intervals,
+        report=report,
+        gravity=float(G),
+        gravity_std=(
+            float(std[index["gravity"]])
+            if fit_gravity and math.isfinite(std[index["gravity"]])
+            else None
+        ),
+        gravity_fitted=fit_gravity,
+        failures=tuple(failures),
+        layout=layout,
+        limits=lim,
+        gauge=gauge,
+        noise_std=st.noise,
+        t_ref=t_ref,
     )
 
 
@@ -1021,35 +1261,62 @@ def _report(layout, st, D, rs, theta, ai, gi, chips, chip_index, G, ga, t_ref, d
     na, ng = len(ai), len(gi)
     wa = rs[: K * na].reshape(K, na)
     res_a = wa * D["sa"]  # m/s^2
-    res_g = (rs[K * na:].reshape(K, ng) * D["sg"]) if ng else np.zeros((K, 0))
+    res_g = (rs[K * na :].reshape(K, ng) * D["sg"]) if ng else np.zeros((K, 0))
     mg, dps = units.mps2_to_mg(1.0), 180 / math.pi
     ids = layout.ids
     poses = []
     for k in range(K):
         j = int(np.argmax(np.abs(res_a[k])))
-        poses.append({
-            "pose": k, "start_s": st.bounds[k][0], "stop_s": st.bounds[k][1], "samples": int(st.count[k]),
-            "acc_rms_mg": float(np.sqrt(np.mean(res_a[k] ** 2)) * mg),
-            "acc_max_mg": float(abs(res_a[k, j]) * mg), "acc_max_element": ids[ai[j]],
-            "gyro_rms_dps": float(np.sqrt(np.mean(res_g[k] ** 2)) * dps) if ng else None,
-            "whitened_rms": float(np.sqrt(np.mean(wa[k] ** 2))),
-        })
+        poses.append(
+            {
+                "pose": k,
+                "start_s": st.bounds[k][0],
+                "stop_s": st.bounds[k][1],
+                "samples": int(st.count[k]),
+                "acc_rms_mg": float(np.sqrt(np.mean(res_a[k] ** 2)) * mg),
+                "acc_max_mg": float(abs(res_a[k, j]) * mg),
+                "acc_max_element": ids[ai[j]],
+                "gyro_rms_dps": float(np.sqrt(np.mean(res_g[k] ** 2)) * dps) if ng else None,
+                "whitened_rms": float(np.sqrt(np.mean(wa[k] ** 2))),
+            }
+        )
     elements = []
     for k, i in enumerate(ai):
-        elements.append({"id": ids[i], "kind": "accelerometer", "static_rms": float(np.sqrt(np.mean(res_a[:, k] ** 2)) * mg),
-                         "unit": "mg", "whitened_rms": float(np.sqrt(np.mean(wa[:, k] ** 2))),
-                         "noise_per_sample": float(st.noise[i] * mg)})
+        elements.append(
+            {
+                "id": ids[i],
+                "kind": "accelerometer",
+                "static_rms": float(np.sqrt(np.mean(res_a[:, k] ** 2)) * mg),
+                "unit": "mg",
+                "whitened_rms": float(np.sqrt(np.mean(wa[:, k] ** 2))),
+                "noise_per_sample": float(st.noise[i] * mg),
+            }
+        )
     for k, i in enumerate(gi):
-        elements.append({"id": ids[i], "kind": "gyro", "static_rms": float(np.sqrt(np.mean(res_g[:, k] ** 2)) * dps),
-                         "unit": "deg/s", "noise_per_sample": float(st.noise[i] * dps)})
+        elements.append(
+            {
+                "id": ids[i],
+                "kind": "gyro",
+                "static_rms": float(np.sqrt(np.mean(res_g[:, k] ** 2)) * dps),
+                "unit": "deg/s",
+                "noise_per_sample": float(st.noise[i] * dps),
+            }
+        )
     triads = []
     for c, chip in enumerate(chips):
         cols = np.flatnonzero(chip_index == c)
-        triads.append({"chip": chip, "static_rms_mg": float(np.sqrt(np.mean(res_a[:, cols] ** 2)) * mg)})
+        triads.append(
+            {"chip": chip, "static_rms_mg": float(np.sqrt(np.mean(res_a[:, cols] ** 2)) * mg)}
+        )
     worst_pose = max(poses, key=lambda p: p["whitened_rms"])
     worst_el = max(elements[:na], key=lambda e: e["whitened_rms"])
-    return {"poses": poses, "elements": elements, "triads": triads, "worst_pose": worst_pose,
-            "worst_element": {"id": worst_el["id"], "static_rms_mg": worst_el["static_rms"]}}
+    return {
+        "poses": poses,
+        "elements": elements,
+        "triads": triads,
+        "worst_pose": worst_pose,
+        "worst_element": {"id": worst_el["id"], "static_rms_mg": worst_el["static_rms"]},
+    }
 
 
 def _dynamic_report(layout, ai, gi, D, ra, rg, scale):
@@ -1062,13 +1329,18 @@ def _dynamic_report(layout, ai, gi, D, ra, rg, scale):
     return {
         "samples": int(M),
         "noise_scale": dict(scale),
-        "acc_rms_mg": {layout.ids[i]: float(np.sqrt(np.mean(ra[:, k] ** 2)) * mg) for k, i in enumerate(ai)},
-        "gyro_rms_dps": {layout.ids[i]: float(np.sqrt(np.mean(rg[:, k] ** 2)) * dps) for k, i in enumerate(gi)},
+        "acc_rms_mg": {
+            layout.ids[i]: float(np.sqrt(np.mean(ra[:, k] ** 2)) * mg) for k, i in enumerate(ai)
+        },
+        "gyro_rms_dps": {
+            layout.ids[i]: float(np.sqrt(np.mean(rg[:, k] ** 2)) * dps) for k, i in enumerate(gi)
+        },
     }
 
 
-def self_calibration_truth(layout: Layout, truth, t_ref: float, *, gravity_fitted: bool = True,
-                           dynamic: bool = True) -> dict[str, float]:
+def self_calibration_truth(
+    layout: Layout, truth, t_ref: float, *, gravity_fitted: bool = True, dynamic: bool = True
+) -> dict[str, float]:
     """The true unit of a simulated handheld run written in the self-calibration's gauge.
 
     `truth` is a :class:`gfopt.simulate.HandheldTruth` (``sensitivity``,
@@ -1120,14 +1392,18 @@ def self_calibration_truth(layout: Layout, truth, t_ref: float, *, gravity_fitte
         for c, axis in enumerate("xyz"):
             out[f"acc_gain_{axis}[{ids[i]}]"] = float(ga[k, c])
         out[f"acc_scale[{ids[i]}]"] = float(np.linalg.norm(ga[k]) - 1)
-        out[f"acc_misalignment[{ids[i]}]"] = float(np.arccos(np.clip(ga[k] @ theta0[i] / np.linalg.norm(ga[k]), -1, 1)))
+        out[f"acc_misalignment[{ids[i]}]"] = float(
+            np.arccos(np.clip(ga[k] @ theta0[i] / np.linalg.norm(ga[k]), -1, 1))
+        )
         out[f"acc_bias[{ids[i]}]"] = float(bias[i])
         out[f"acc_drift[{ids[i]}]"] = float(drift[i])
     for k, i in enumerate(gi):
         for c, axis in enumerate("xyz"):
             out[f"gyro_gain_{axis}[{ids[i]}]"] = float(hg[k, c])
         out[f"gyro_scale[{ids[i]}]"] = float(np.linalg.norm(hg[k]) - 1)
-        out[f"gyro_misalignment[{ids[i]}]"] = float(np.arccos(np.clip(hg[k] @ theta0[i] / np.linalg.norm(hg[k]), -1, 1)))
+        out[f"gyro_misalignment[{ids[i]}]"] = float(
+            np.arccos(np.clip(hg[k] @ theta0[i] / np.linalg.norm(hg[k]), -1, 1))
+        )
         out[f"gyro_bias[{ids[i]}]"] = float(bias[i])
         out[f"gyro_drift[{ids[i]}]"] = float(drift[i])
     for c, chip in enumerate(chips):

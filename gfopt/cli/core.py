@@ -99,8 +99,11 @@ def _check_phrase(record: dict) -> str:
 
 def _show_text(record: dict, equations: str) -> str:
     bound = record["gdop_bound"]
-    kinds = (f": {record['accelerometers']} accelerometers, {record['gyros']} gyros"
-             if record["gyros"] else "")
+    kinds = (
+        f": {record['accelerometers']} accelerometers, {record['gyros']} gyros"
+        if record["gyros"]
+        else ""
+    )
     lines = [
         f"layout      {record['name']}  ({record['n_sensors']} elements{kinds}, "
         f"{record['n_chips']} chips, unit {record['length_unit']}"
@@ -115,15 +118,16 @@ def _show_text(record: dict, equations: str) -> str:
     lines.append(
         f"coupling    {record['coupling']} (angular part "
         f"{'free of' if dec['angular'] else 'has'} w terms, linear part "
-        f"{'free of' if dec['linear'] else 'has'} w terms"
-        + "; " + _check_phrase(record) + ")"
+        f"{'free of' if dec['linear'] else 'has'} w terms" + "; " + _check_phrase(record) + ")"
     )
     if record["reported"]:
         rep = ", ".join(f"{k} {v}" for k, v in record["reported"].items() if k != "decoupled")
         lines.append(f"reported    {rep}")
     if record["source"].get("figure"):
         eqs = record["source"].get("equations")
-        lines.append(f"source      {record['source'].get('figure')}" + (f", eqs {eqs}" if eqs else ""))
+        lines.append(
+            f"source      {record['source'].get('figure')}" + (f", eqs {eqs}" if eqs else "")
+        )
     lines += ["", *_one_sample_lines(record["one_sample"])]
     lines += ["", "equations", *("  " + e for e in equations.splitlines())]
     return "\n".join(lines) + "\n"
@@ -134,8 +138,9 @@ def _one_sample_lines(one: dict) -> list[str]:
     from gfopt.geometry import SampleObservability
 
     weakest = tuple((w["relative_singular_value"], w["combination"]) for w in one["weakest"])
-    return SampleObservability(one["rank"], tuple(one["undetermined"]), weakest,
-                               one["gyro_rank"]).describe()
+    return SampleObservability(
+        one["rank"], tuple(one["undetermined"]), weakest, one["gyro_rank"]
+    ).describe()
 
 
 @app.command()
@@ -199,8 +204,9 @@ def export(
     output: Annotated[Path, typer.Option("--output", "-o", help="File to write.")],
     fmt: Annotated[
         ExportFormat | None,
-        typer.Option("--format", "-f",
-                     help="json, csv, c, mat or kicad-pos (default: from the file suffix)."),
+        typer.Option(
+            "--format", "-f", help="json, csv, c, mat or kicad-pos (default: from the file suffix)."
+        ),
     ] = None,
     edge: Annotated[
         float | None,
@@ -214,8 +220,9 @@ def export(
     ] = False,
     calibration: Annotated[
         Path | None,
-        typer.Option("--calibration",
-                     help="A C header for one calibrated unit, from a gfopt calibrate file."),
+        typer.Option(
+            "--calibration", help="A C header for one calibrated unit, from a gfopt calibrate file."
+        ),
     ] = None,
 ) -> None:
     """Write a layout as a JSON or CSV layout file, a C coefficient header, a MATLAB file or a
@@ -225,9 +232,12 @@ def export(
 
     _positive(edge, "--edge")
     _positive(rate, "--rate")
-    kind = fmt.value if fmt else {".json": "json", ".csv": "csv", ".h": "c", ".mat": "mat",
-                                             ".pos": "kicad-pos"}.get(
-        output.suffix.lower()
+    kind = (
+        fmt.value
+        if fmt
+        else {".json": "json", ".csv": "csv", ".h": "c", ".mat": "mat", ".pos": "kicad-pos"}.get(
+            output.suffix.lower()
+        )
     )
     if kind is None:
         raise GfoptError("cannot tell the format from the suffix; give --format", where=str(output))
@@ -240,8 +250,9 @@ def export(
         from gfopt.export.c_header import write_c_header
 
         unit = None if calibration is None else read_unit_calibration(calibration, lay, edge)
-        write_c_header(lay, output, edge_m=edge, sample_rate_hz=rate, fixed_point=fixed_point,
-                       calibration=unit)
+        write_c_header(
+            lay, output, edge_m=edge, sample_rate_hz=rate, fixed_point=fixed_point, calibration=unit
+        )
     else:
         if edge is not None:
             lay = lay.scaled_to(edge, "m")
@@ -261,8 +272,14 @@ def export(
 @app.command()
 def plot(
     layout: LayoutArg,
-    output: Annotated[Path, typer.Option(
-        "--output", "-o", help="Figure file (.png, .pdf, .svg), or .html for an interactive 3-D view.")],
+    output: Annotated[
+        Path,
+        typer.Option(
+            "--output",
+            "-o",
+            help="Figure file (.png, .pdf, .svg), or .html for an interactive 3-D view.",
+        ),
+    ],
 ) -> None:
     """Draw the cube with each sensor's position and direction arrow, labelled with its id."""
     from gfopt.catalogue import resolve

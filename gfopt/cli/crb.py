@@ -34,8 +34,8 @@ def _format_bound(layout, edge_m: float, rate_dps: float, axis, bound) -> str:
     noise = f"{sigma[0]:g}" if (sigma == sigma[0]).all() else "per element"
     lines = [
         f"{layout.name}: Cramér–Rao bound from one sample, "
-        + (f"{edge_m:g} m cube, " if edge_m == edge_m else "positions in m, ") +
-        f"w = {rate_dps:g} deg/s about ({', '.join(f'{v:.4g}' for v in axis)}), "
+        + (f"{edge_m:g} m cube, " if edge_m == edge_m else "positions in m, ")
+        + f"w = {rate_dps:g} deg/s about ({', '.join(f'{v:.4g}' for v in axis)}), "
         f"accelerometer noise {noise} m/s^2{gyro}",
         f"Fisher information rank {bound.rank} of 9",
         f"{'quantity':<9} {'unit':<8} {'std bound':>12}",
@@ -61,9 +61,11 @@ def crb(
     ],
     gyro_noise: Annotated[
         float | None,
-        typer.Option("--gyro-noise",
-                     help="Noise std of each gyro of the layout (or, where it has none, of an "
-                          "ideal gyro triad), rad/s. Without it the bound is gyro-free."),
+        typer.Option(
+            "--gyro-noise",
+            help="Noise std of each gyro of the layout (or, where it has none, of an "
+            "ideal gyro triad), rad/s. Without it the bound is gyro-free.",
+        ),
     ] = None,
     edge: Annotated[
         float | None,

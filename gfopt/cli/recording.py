@@ -16,20 +16,32 @@ app.add_typer(recording_app, name="recording")
 
 @recording_app.command("info")
 def info(
-    recording: Annotated[str, typer.Argument(help="Recording file: MIMU log (.bin, .bin.xz), CSV or HDF5.")],
+    recording: Annotated[
+        str, typer.Argument(help="Recording file: MIMU log (.bin, .bin.xz), CSV or HDF5.")
+    ],
     layout: Annotated[
-        str | None, typer.Option("--layout", help="Catalogue name or layout file: name the columns by its ids.")
+        str | None,
+        typer.Option(
+            "--layout", help="Catalogue name or layout file: name the columns by its ids."
+        ),
     ] = None,
     fmt: Annotated[
-        str | None, typer.Option("--format", help="Force a format (mimu, csv, hdf5) instead of detecting it.")
+        str | None,
+        typer.Option("--format", help="Force a format (mimu, csv, hdf5) instead of detecting it."),
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of text.")] = False,
     window: Annotated[float, typer.Option("--static-window", help="Static test window, s.")] = 1.0,
     acc_threshold: Annotated[
-        float, typer.Option("--static-acc-threshold", help="Largest accelerometer spread (std) at rest, m/s^2.")
+        float,
+        typer.Option(
+            "--static-acc-threshold", help="Largest accelerometer spread (std) at rest, m/s^2."
+        ),
     ] = 0.25,
     gyro_threshold: Annotated[
-        float, typer.Option("--static-gyro-threshold", help="Largest bias-free gyro rate (RMS) at rest, rad/s.")
+        float,
+        typer.Option(
+            "--static-gyro-threshold", help="Largest bias-free gyro rate (RMS) at rest, rad/s."
+        ),
     ] = 0.05,
     min_duration: Annotated[
         float, typer.Option("--static-min-duration", help="Shortest static interval reported, s.")
@@ -51,8 +63,14 @@ def info(
 
         nominal = resolve(layout)
     rec = read_recording(recording, layout=nominal, format=fmt)
-    report = recording_info(rec, layout=nominal, window_s=window, acc_threshold=acc_threshold,
-                            gyro_threshold=gyro_threshold, min_duration_s=min_duration)
+    report = recording_info(
+        rec,
+        layout=nominal,
+        window_s=window,
+        acc_threshold=acc_threshold,
+        gyro_threshold=gyro_threshold,
+        min_duration_s=min_duration,
+    )
     if as_json:
         print(json.dumps(report, indent=1, allow_nan=False, default=str))
     else:

@@ -38,8 +38,9 @@ def _check_options(sensors, chips, triaxial, edge, output, plot, pareto, objecti
     if plot is not None and plot.suffix.lower() not in PLOT_SUFFIXES:
         raise GfoptError("unknown figure format; use .png, .pdf or .svg", where=f"--plot {plot}")
     if pareto and objective is not None:
-        raise GfoptError("--pareto sweeps GDOP against kappa itself; drop --objective",
-                         where="--pareto")
+        raise GfoptError(
+            "--pareto sweeps GDOP against kappa itself; drop --objective", where="--pareto"
+        )
     if output is not None:
         check_writable(output, where=f"-o {output}")
     if plot is not None:
@@ -48,24 +49,76 @@ def _check_options(sensors, chips, triaxial, edge, output, plot, pareto, objecti
 
 @app.command()
 def search(
-    sensors: Annotated[int | None, typer.Option("--sensors", "-n", help="Number of single-axis elements N (>= 6).")] = None,
-    chips: Annotated[int | None, typer.Option("--chips", help="Number of chips M (with --triaxial).")] = None,
-    triaxial: Annotated[bool, typer.Option("--triaxial", help="Chips are triaxial (three orthogonal axes at one point).")] = False,
-    mount: Annotated[str, typer.Option("--mount", help=f"Where elements may sit: {', '.join(MOUNT_NAMES)}.")] = "surface",
-    aligned: Annotated[bool, typer.Option("--aligned", help="Directions along body axes; chip rotations axis-aligned.")] = False,
-    objective: Annotated[str | None, typer.Option("--objective", help=f"{', '.join(OBJECTIVES)} (default {OBJECTIVES[0]}); weighted = GDOP + weight*kappa.")] = None,
-    weight: Annotated[float, typer.Option("--weight", help="Weight of kappa in the weighted objective.")] = 0.25,
-    decouple: Annotated[str, typer.Option("--decouple", help=f"Which parts must be free of w terms (rows of C = S K that vanish): {', '.join(DECOUPLE_MODES)}.")] = "full",
-    pareto: Annotated[bool, typer.Option("--pareto", help="Sweep the kappa-GDOP trade-off; write a table and a figure.")] = False,
-    front: Annotated[Path, typer.Option("--front", help="With --pareto: write PREFIX.csv, PREFIX.md, PREFIX.png.")] = Path("pareto-front"),
-    edge: Annotated[float | None, typer.Option("--edge", metavar="METRES", help="Rescale the written layout to a cube of this edge (m).")] = None,
+    sensors: Annotated[
+        int | None, typer.Option("--sensors", "-n", help="Number of single-axis elements N (>= 6).")
+    ] = None,
+    chips: Annotated[
+        int | None, typer.Option("--chips", help="Number of chips M (with --triaxial).")
+    ] = None,
+    triaxial: Annotated[
+        bool,
+        typer.Option("--triaxial", help="Chips are triaxial (three orthogonal axes at one point)."),
+    ] = False,
+    mount: Annotated[
+        str, typer.Option("--mount", help=f"Where elements may sit: {', '.join(MOUNT_NAMES)}.")
+    ] = "surface",
+    aligned: Annotated[
+        bool,
+        typer.Option("--aligned", help="Directions along body axes; chip rotations axis-aligned."),
+    ] = False,
+    objective: Annotated[
+        str | None,
+        typer.Option(
+            "--objective",
+            help=f"{', '.join(OBJECTIVES)} (default {OBJECTIVES[0]}); weighted = GDOP + weight*kappa.",
+        ),
+    ] = None,
+    weight: Annotated[
+        float, typer.Option("--weight", help="Weight of kappa in the weighted objective.")
+    ] = 0.25,
+    decouple: Annotated[
+        str,
+        typer.Option(
+            "--decouple",
+            help=f"Which parts must be free of w terms (rows of C = S K that vanish): {', '.join(DECOUPLE_MODES)}.",
+        ),
+    ] = "full",
+    pareto: Annotated[
+        bool,
+        typer.Option(
+            "--pareto", help="Sweep the kappa-GDOP trade-off; write a table and a figure."
+        ),
+    ] = False,
+    front: Annotated[
+        Path,
+        typer.Option("--front", help="With --pareto: write PREFIX.csv, PREFIX.md, PREFIX.png."),
+    ] = Path("pareto-front"),
+    edge: Annotated[
+        float | None,
+        typer.Option(
+            "--edge",
+            metavar="METRES",
+            help="Rescale the written layout to a cube of this edge (m).",
+        ),
+    ] = None,
     starts: Annotated[int, typer.Option("--starts", help="Local-search starts.")] = DEFAULT_STARTS,
-    seed: Annotated[int, typer.Option("--seed", help="Random seed; the same seed gives the same layout.")] = 0,
-    time_limit: Annotated[float, typer.Option("--time-limit", help="Seconds after which no new batch of starts begins.")] = DEFAULT_TIME_LIMIT,
-    output: Annotated[Path | None, typer.Option("--output", "-o", help="Write the layout (.json or .csv).")] = None,
-    plot: Annotated[Path | None, typer.Option("--plot", help="Draw the layout in 3-D (.png, .pdf, .svg).")] = None,
+    seed: Annotated[
+        int, typer.Option("--seed", help="Random seed; the same seed gives the same layout.")
+    ] = 0,
+    time_limit: Annotated[
+        float,
+        typer.Option("--time-limit", help="Seconds after which no new batch of starts begins."),
+    ] = DEFAULT_TIME_LIMIT,
+    output: Annotated[
+        Path | None, typer.Option("--output", "-o", help="Write the layout (.json or .csv).")
+    ] = None,
+    plot: Annotated[
+        Path | None, typer.Option("--plot", help="Draw the layout in 3-D (.png, .pdf, .svg).")
+    ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
-    as_json: Annotated[bool, typer.Option("--json", help="Print the summary as one JSON object.")] = False,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print the summary as one JSON object.")
+    ] = False,
 ) -> None:
     """Search for the layout with the best GDOP (or kappa) on the cube, with bounds."""
     _check_options(sensors, chips, triaxial, edge, output, plot, pareto, objective)
@@ -85,8 +138,9 @@ def search(
         decouple=decouple,
     )
     enable_compilation_cache()
-    results = _run(problem, pareto=pareto, starts=starts, seed=seed, time_limit=time_limit,
-                   quiet=quiet)
+    results = _run(
+        problem, pareto=pareto, starts=starts, seed=seed, time_limit=time_limit, quiet=quiet
+    )
     from rich.console import Console
 
     out = Console()
@@ -138,10 +192,14 @@ def _run(problem, *, pareto: bool, starts: int, seed: int, time_limit: float, qu
             bar.update(task, description=stage, completed=done, total=total, best=label)
 
         if pareto:
-            return pareto_front(problem, starts=max(8, starts // 4), seed=seed,
-                                time_limit=time_limit, progress=progress)
+            return pareto_front(
+                problem,
+                starts=max(8, starts // 4),
+                seed=seed,
+                time_limit=time_limit,
+                progress=progress,
+            )
         return [search(problem, starts=starts, seed=seed, time_limit=time_limit, progress=progress)]
-
 
 
 def _write_front(problem, results, front: Path) -> tuple[list[dict], list[Path]]:
@@ -177,8 +235,13 @@ def _print_front(console, rows) -> None:
     for col in ("t", "kappa", "GDOP", "coupling", "front"):
         table.add_column(col, justify="right")
     for r in rows:
-        table.add_row(f"{r['weight']:g}", f"{r['kappa']:.6f}", f"{r['gdop']:.6f}", r["coupling"],
-                      "no" if r["dominated"] else "yes")
+        table.add_row(
+            f"{r['weight']:g}",
+            f"{r['kappa']:.6f}",
+            f"{r['gdop']:.6f}",
+            r["coupling"],
+            "no" if r["dominated"] else "yes",
+        )
     console.print(table)
 
 
@@ -189,26 +252,40 @@ def _print_summary(console, result) -> None:
     p, s = result.problem, result.summary()
     b = s["bounds"]
     what = f"{p.n_units} triaxial chips" if p.triaxial else f"{p.n_units} single-axis elements"
-    table = Table(title=f"gfopt search: {what}, mount {p.mount}"
-                  f"{', aligned' if p.aligned else ''}, decouple {p.decouple}", show_header=False)
+    table = Table(
+        title=f"gfopt search: {what}, mount {p.mount}"
+        f"{', aligned' if p.aligned else ''}, decouple {p.decouple}",
+        show_header=False,
+    )
     table.add_column("quantity")
     table.add_column("value")
     table.add_row("kappa", f"{s['kappa']:.6f}")
-    table.add_row("GDOP", f"{s['gdop']:.7f} (angular {s['gdop_angular']:.6f}, "
-                  f"linear {s['gdop_linear']:.6f})")
-    parts = [f"{name} {b[name]:.6f}" for name in ("analytic", "certified", "relaxation", "exact")
-             if b[name] is not None]
+    table.add_row(
+        "GDOP", f"{s['gdop']:.7f} (angular {s['gdop_angular']:.6f}, linear {s['gdop_linear']:.6f})"
+    )
+    parts = [
+        f"{name} {b[name]:.6f}"
+        for name in ("analytic", "certified", "relaxation", "exact")
+        if b[name] is not None
+    ]
     table.add_row("lower bound", f"{s['bound']:.7f} ({s['bound_source']}; {', '.join(parts)})")
     gap = s["gap"]
-    table.add_row("gap", "none reported: no decoupled layout was found" if gap is None
-                  else f"{gap:.7f} ({100 * gap / s['bound']:.3f} %)")
+    table.add_row(
+        "gap",
+        "none reported: no decoupled layout was found"
+        if gap is None
+        else f"{gap:.7f} ({100 * gap / s['bound']:.3f} %)",
+    )
     coupling = s["coupling"]
     if not s["decoupled"]:
-        coupling += (f" (RECURSIVE: no {p.decouple}-decoupled layout found; "
-                     f"residual {s['violation']:.2g})")
+        coupling += (
+            f" (RECURSIVE: no {p.decouple}-decoupled layout found; residual {s['violation']:.2g})"
+        )
     table.add_row("coupling (w terms in)", coupling)
     table.add_row("decoupling check", result.check.describe())
     table.add_row("starts", f"{s['starts']} ({s['method']})")
-    table.add_row("time", f"{s['seconds']:.1f} s" + (" (time limit reached)" if s["time_limited"] else ""))
+    table.add_row(
+        "time", f"{s['seconds']:.1f} s" + (" (time limit reached)" if s["time_limited"] else "")
+    )
     table.add_row("seed", str(s["seed"]))
     console.print(table)

@@ -32,7 +32,9 @@ def simulate(
     seed: Annotated[int, typer.Option("--seed", help="Seed of every random term.")] = 0,
     unit_seed: Annotated[
         int | None,
-        typer.Option("--unit-seed", help="Seed of the unit's constant errors alone (--seed: noise)."),
+        typer.Option(
+            "--unit-seed", help="Seed of the unit's constant errors alone (--seed: noise)."
+        ),
     ] = None,
     calibration: Annotated[
         str,
@@ -56,7 +58,9 @@ def simulate(
     output: Annotated[
         Path | None,
         typer.Option(
-            "-o", "--output", help="Write the run here (CSV, or .mat for MATLAB; handheld: a recording, .csv or .h5)."
+            "-o",
+            "--output",
+            help="Write the run here (CSV, or .mat for MATLAB; handheld: a recording, .csv or .h5).",
         ),
     ] = None,
     plot: Annotated[
@@ -124,12 +128,28 @@ def simulate(
     """
     if scenario in RECORDING_SCENARIOS:
         with _named_as_flags():
-            _handheld(layout, duration=duration, seed=seed, unit_seed=unit_seed,
-                      calibration=calibration, as_json=as_json, rate=rate, edge=edge,
-                      output=output, truth=truth, drift=drift, gravity=gravity, poses=poses,
-                      refused={"--sensor": None if sensor == "adxl345" else sensor,
-                               "--plot": plot, "--trajectory": trajectory, "--tilt-deg": tilt_deg,
-                               "--table-rate-dps": table_rate_dps})
+            _handheld(
+                layout,
+                duration=duration,
+                seed=seed,
+                unit_seed=unit_seed,
+                calibration=calibration,
+                as_json=as_json,
+                rate=rate,
+                edge=edge,
+                output=output,
+                truth=truth,
+                drift=drift,
+                gravity=gravity,
+                poses=poses,
+                refused={
+                    "--sensor": None if sensor == "adxl345" else sensor,
+                    "--plot": plot,
+                    "--trajectory": trajectory,
+                    "--tilt-deg": tilt_deg,
+                    "--table-rate-dps": table_rate_dps,
+                },
+            )
         return
     handheld_only = {"--truth": truth, "--drift": drift, "--gravity": gravity, "--poses": poses}
     for flag, value in handheld_only.items():
@@ -181,8 +201,9 @@ def simulate(
             cal = Calibration.exact(run)
         # The augmented filter weights by the ADXL345's noise unless another chip is simulated.
         noise_std = None if sensor == "adxl345" else run.noise_std
-        est = estimate(nominal, run.readings, rate, estimator=estimator, calibration=cal,
-                       noise_std=noise_std)
+        est = estimate(
+            nominal, run.readings, rate, estimator=estimator, calibration=cal, noise_std=noise_std
+        )
     if plot is not None:
         plot_run(run, est, plot)
     if output is not None and scenario == "calibration":
@@ -202,8 +223,23 @@ def simulate(
         print(format_summary(run, est, summary))
 
 
-def _handheld(layout, *, duration, seed, unit_seed, calibration, as_json, rate, edge, output,
-              truth, drift, gravity, poses, refused) -> None:
+def _handheld(
+    layout,
+    *,
+    duration,
+    seed,
+    unit_seed,
+    calibration,
+    as_json,
+    rate,
+    edge,
+    output,
+    truth,
+    drift,
+    gravity,
+    poses,
+    refused,
+) -> None:
     """`gfopt simulate --scenario handheld`: write a recording (and its truth), print a summary."""
     from gfopt._atomic import check_writable
     from gfopt.catalogue import resolve
@@ -216,16 +252,23 @@ def _handheld(layout, *, duration, seed, unit_seed, calibration, as_json, rate, 
     if calibration != "none":
         raise GfoptError(
             "the handheld scenario simulates an uncalibrated board; estimate from its "
-            "recording with gfopt estimate --calibration", where="--calibration")
+            "recording with gfopt estimate --calibration",
+            where="--calibration",
+        )
     for path in (output, truth):
         if path is not None:
             check_writable(path)
     nominal = layout_in_metres(resolve(layout), edge)
     motion = HandheldMotion() if poses is None else HandheldMotion(poses=poses)
     run = simulate_handheld(
-        nominal, seed=seed, unit_seed=unit_seed, duration=600.0 if duration is None else duration,
-        rate_hz=62.5 if rate is None else rate, drift=1.0 if drift is None else drift,
-        gravity=gravity, motion=motion,
+        nominal,
+        seed=seed,
+        unit_seed=unit_seed,
+        duration=600.0 if duration is None else duration,
+        rate_hz=62.5 if rate is None else rate,
+        drift=1.0 if drift is None else drift,
+        gravity=gravity,
+        motion=motion,
     )
     if output is not None:
         from gfopt.recording import write_recording

@@ -14,7 +14,9 @@ def study(
         str | None, typer.Argument(metavar="[NAME]", help="A study: a folder of studies/.")
     ] = None,
     run_all: Annotated[bool, typer.Option("--all", help="Run every study.")] = False,
-    list_: Annotated[bool, typer.Option("--list", help="List the studies and their state.")] = False,
+    list_: Annotated[
+        bool, typer.Option("--list", help="List the studies and their state.")
+    ] = False,
     check: Annotated[
         bool,
         typer.Option(
@@ -29,15 +31,26 @@ def study(
     ] = False,
     unlocked: Annotated[
         bool,
-        typer.Option("--unlocked", help="Run although this environment differs from "
-                     "requirements.lock (the result is then stale for --check)."),
+        typer.Option(
+            "--unlocked",
+            help="Run although this environment differs from "
+            "requirements.lock (the result is then stale for --check).",
+        ),
     ] = False,
 ) -> None:
     """Run studies/NAME into results/NAME (atomically, with provenance.json)."""
     from gfopt import study as lib
 
-    chosen = [flag for flag, on in (("NAME", name is not None), ("--all", run_all),
-                                    ("--list", list_), ("--check", check)) if on]
+    chosen = [
+        flag
+        for flag, on in (
+            ("NAME", name is not None),
+            ("--all", run_all),
+            ("--list", list_),
+            ("--check", check),
+        )
+        if on
+    ]
     if len(chosen) != 1:
         raise GfoptError(
             "give exactly one of NAME, --all, --list, --check"
@@ -73,6 +86,9 @@ def study(
                 typer.echo(f"    {change}")
         failing |= status.failing
     if failing:
-        typer.echo("results not current: remake them with 'gfopt study NAME' (or their "
-                   "benchmark) in the locked environment", err=True)
+        typer.echo(
+            "results not current: remake them with 'gfopt study NAME' (or their "
+            "benchmark) in the locked environment",
+            err=True,
+        )
         raise typer.Exit(1)

@@ -23,13 +23,18 @@ class Format(str, Enum):
 def table(
     layouts: Annotated[
         list[str],
-        typer.Argument(metavar="LAYOUT...",
-                       help="Catalogue names and .json/.csv/.mat layout files (a search's -o too)."),
+        typer.Argument(
+            metavar="LAYOUT...",
+            help="Catalogue names and .json/.csv/.mat layout files (a search's -o too).",
+        ),
     ],
     columns: Annotated[
         str | None,
-        typer.Option("--columns", help="Comma-separated: name, n, kappa, gdop, gdop_angular, "
-                     "gdop_linear, bound, gap, coupling, decided, rms_wdot, rms_w, rms_p, crb_wdot."),
+        typer.Option(
+            "--columns",
+            help="Comma-separated: name, n, kappa, gdop, gdop_angular, "
+            "gdop_linear, bound, gap, coupling, decided, rms_wdot, rms_w, rms_p, crb_wdot.",
+        ),
     ] = None,
     sort: Annotated[str | None, typer.Option("--sort", help="Sort rows by this column.")] = None,
     fmt: Annotated[Format, typer.Option("--format", "-f", help="Output format.")] = Format.markdown,
@@ -41,9 +46,12 @@ def table(
     digits: Annotated[int, typer.Option("--digits", help="Significant digits shown.")] = 4,
     scenario: Annotated[
         str | None,
-        typer.Option("--simulate", metavar="SCENARIO",
-                     help="Add RMS errors of wdot, w, p from a Monte Carlo run and the "
-                     "Cramér–Rao bound on wdot (static, rotating-table, tumble)."),
+        typer.Option(
+            "--simulate",
+            metavar="SCENARIO",
+            help="Add RMS errors of wdot, w, p from a Monte Carlo run and the "
+            "Cramér–Rao bound on wdot (static, rotating-table, tumble).",
+        ),
     ] = None,
     seeds: Annotated[int | None, typer.Option("--seeds", help="Seeds 0..K-1 (default 10).")] = None,
     edge: Annotated[
@@ -63,8 +71,11 @@ def table(
 
     spec = None
     if scenario is not None:
-        given = {k: v for k, v in (("seeds", seeds), ("edge_m", edge), ("duration_s", duration))
-                 if v is not None}
+        given = {
+            k: v
+            for k, v in (("seeds", seeds), ("edge_m", edge), ("duration_s", duration))
+            if v is not None
+        }
         spec = SimulationSpec(scenario=scenario, **given)
     else:
         for value, option in ((seeds, "--seeds"), (edge, "--edge"), (duration, "--duration")):
@@ -72,8 +83,17 @@ def table(
                 raise GfoptError("needs --simulate SCENARIO", where=option)
     if output is not None:
         check_writable(output)
-    text = layout_table(layouts, fmt.value, columns=columns, sort=sort, caption=caption,
-                        label=label, bold_best=bold_best, simulate=spec, digits=digits)
+    text = layout_table(
+        layouts,
+        fmt.value,
+        columns=columns,
+        sort=sort,
+        caption=caption,
+        label=label,
+        bold_best=bold_best,
+        simulate=spec,
+        digits=digits,
+    )
     if output is None:
         sys.stdout.write(text)
     else:

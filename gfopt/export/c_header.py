@@ -70,8 +70,14 @@ ADXL345_LSB_MPS2 = units.mg_to_mps2(3.9)
 _AXES = ("X", "Y", "Z")
 #: Entries of S below this fraction of its scale are round-off and written as 0.
 _SNAP = 1e-12
-_ROWS = ("wdot_x [rad/s^2]", "wdot_y [rad/s^2]", "wdot_z [rad/s^2]",
-         "a_x [m/s^2]", "a_y [m/s^2]", "a_z [m/s^2]")
+_ROWS = (
+    "wdot_x [rad/s^2]",
+    "wdot_y [rad/s^2]",
+    "wdot_z [rad/s^2]",
+    "a_x [m/s^2]",
+    "a_y [m/s^2]",
+    "a_z [m/s^2]",
+)
 
 
 class ChipChannel(tuple):
@@ -155,15 +161,18 @@ def metric_layout(layout: Layout, edge_m: float | None) -> Layout:
         raise GfoptError(f"expected a Layout, got {type(layout).__name__}", where="export")
     if edge_m is not None:
         if not isinstance(edge_m, (int, float)) or not math.isfinite(edge_m) or edge_m <= 0:
-            raise GfoptError(f"cube edge must be a positive number of metres, got {edge_m}",
-                             where="--edge")
+            raise GfoptError(
+                f"cube edge must be a positive number of metres, got {edge_m}", where="--edge"
+            )
         if layout.cube_edge is None:
-            raise GfoptError("layout does not live on a cube; it cannot be rescaled",
-                             where=layout.name)
+            raise GfoptError(
+                "layout does not live on a cube; it cannot be rescaled", where=layout.name
+            )
         return layout.scaled_to(float(edge_m), "m")
     if layout.length_unit == "normalised":
-        raise GfoptError("layout is normalised (L/2 = 1); give the cube edge in metres",
-                         where="--edge")
+        raise GfoptError(
+            "layout is normalised (L/2 = 1); give the cube edge in metres", where="--edge"
+        )
     scale = units.metres_per(layout.length_unit)
     if scale == 1.0:
         return layout
@@ -171,7 +180,9 @@ def metric_layout(layout: Layout, edge_m: float | None) -> Layout:
     return layout.replace(positions=layout.positions * scale, length_unit="m", cube_edge=edge)
 
 
-def layout_coefficients(layout: Layout, edge_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def layout_coefficients(
+    layout: Layout, edge_m: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """(S (6, N), C (6, 6)) in SI units, float64, for `layout` on a cube of edge `edge_m`.
 
     An entry of C at or below the decoupling tolerance of its part
@@ -183,8 +194,13 @@ def layout_coefficients(layout: Layout, edge_m: float | None = None) -> tuple[np
     Raises:
         GfoptError: J has rank below 6 (the message names what is not observed).
     """
-    from gfopt.geometry import (centripetal_matrix, check_rank, coupling_tolerance,
-                                estimator_matrix, regression_matrix)
+    from gfopt.geometry import (
+        centripetal_matrix,
+        check_rank,
+        coupling_tolerance,
+        estimator_matrix,
+        regression_matrix,
+    )
 
     metric = metric_layout(layout, edge_m)
     J = np.asarray(regression_matrix(metric.positions, metric.directions))
@@ -210,8 +226,9 @@ def fixed_point_frac_bits(matrix: np.ndarray) -> int:
 _FULL_SCALE_COUNTS = 4096
 
 
-def fixed_point_rate_format(metric: Layout, S: np.ndarray, C: np.ndarray,
-                            sample_rate_hz: float) -> tuple[int, float]:
+def fixed_point_rate_format(
+    metric: Layout, S: np.ndarray, C: np.ndarray, sample_rate_hz: float
+) -> tuple[int, float]:
     """(W, rate_max): w in Q(W) int32 and ``wdot``, ``p`` in Q(2W) int64 never overflow.
 
     ``rate_max`` is 4 x the angular rate at which the outermost element reads
@@ -224,8 +241,7 @@ def fixed_point_rate_format(metric: Layout, S: np.ndarray, C: np.ndarray,
         GfoptError: a rate of 1 Hz or less (h must fit Q31), or no W > 0.
     """
     if sample_rate_hz <= 1.0:
-        raise GfoptError("the fixed-point estimator needs a sample rate above 1 Hz",
-                         where="--rate")
+        raise GfoptError("the fixed-point estimator needs a sample rate above 1 Hz", where="--rate")
     full = _FULL_SCALE_COUNTS * ADXL345_LSB_MPS2
     r_max = float(np.max(np.linalg.norm(metric.positions, axis=1)))
     rate_max = 4.0 * math.sqrt(full / r_max)
@@ -234,8 +250,9 @@ def fixed_point_rate_format(metric: Layout, S: np.ndarray, C: np.ndarray,
     bound = float(np.max(np.abs(S).sum(1) * full + np.abs(C).sum(1) * rate_max**2))
     bits = min(bits, int(math.floor((62 - math.log2(4 * bound)) / 2)), 30)
     if bits <= 0:
-        raise GfoptError(f"no fixed-point format holds rates up to {rate_max:.3g} rad/s",
-                         where=metric.name)
+        raise GfoptError(
+            f"no fixed-point format holds rates up to {rate_max:.3g} rad/s", where=metric.name
+        )
     return bits, rate_max
 
 
@@ -255,8 +272,10 @@ def _float_literal(x: float) -> str:
 
 def _rows(matrix: np.ndarray, fmt) -> str:
     """Matrix rows as C initialisers, one per line, each named in a comment."""
-    return "\n".join(f"    {{{', '.join(fmt(v) for v in row)}}}, /* {_ROWS[r]} */"
-                     for r, row in enumerate(matrix))
+    return "\n".join(
+        f"    {{{', '.join(fmt(v) for v in row)}}}, /* {_ROWS[r]} */"
+        for r, row in enumerate(matrix)
+    )
 
 
 def _guard(name: str) -> str:
@@ -273,19 +292,30 @@ def _int32_literal(v: int) -> str:
     return f"{int(v)}" if v != -(2**31) else "INT32_MIN"
 
 
-def _fixed_point_block(metric: Layout, S: np.ndarray, C: np.ndarray,
-                       sample_rate_hz: float, scale_correction: np.ndarray | None) -> str:
+def _fixed_point_block(
+    metric: Layout,
+    S: np.ndarray,
+    C: np.ndarray,
+    sample_rate_hz: float,
+    scale_correction: np.ndarray | None,
+) -> str:
     counts = S * ADXL345_LSB_MPS2
     fs, fc = fixed_point_frac_bits(S), fixed_point_frac_bits(C)
     # With a calibration the core folds k_i into the counts coefficients at init
     # (S diag(k)): their format leaves room for the largest k (and its rounding).
-    folded = counts if scale_correction is None else (
-        np.abs(counts) * np.maximum(scale_correction, 1.0)[None, :] * (1.0 + 2.0**-20))
+    folded = (
+        counts
+        if scale_correction is None
+        else (np.abs(counts) * np.maximum(scale_correction, 1.0)[None, :] * (1.0 + 2.0**-20))
+    )
     fn = fixed_point_frac_bits(folded)
     rate_bits, rate_max = fixed_point_rate_format(metric, S, C, sample_rate_hz)
     return _template("gfopt_layout_fixed.h.in").substitute(
-        estimator_frac_bits=fs, centripetal_frac_bits=fc, counts_frac_bits=fn,
-        rate_frac_bits=rate_bits, rate_max=_float_literal(rate_max),
+        estimator_frac_bits=fs,
+        centripetal_frac_bits=fc,
+        counts_frac_bits=fn,
+        rate_frac_bits=rate_bits,
+        rate_max=_float_literal(rate_max),
         estimator_q_rows=_rows(_quantise(S, fs), _int32_literal),
         centripetal_q_rows=_rows(_quantise(C, fc), _int32_literal),
         estimator_counts_q_rows=_rows(_quantise(counts, fn), _int32_literal),
@@ -305,8 +335,9 @@ def _checked_corrections(calibration: Calibration) -> tuple[np.ndarray, np.ndarr
     for sensor, b, s in zip(calibration.ids, bias, scale):
         where = f"calibration element {sensor}"
         if not math.isfinite(b) or abs(b) >= _MAX_BIAS_COUNTS * ADXL345_LSB_MPS2:
-            raise GfoptError(f"bias {b:g} m/s^2 is not finite or beyond the ADXL345's 16 g",
-                             where=where)
+            raise GfoptError(
+                f"bias {b:g} m/s^2 is not finite or beyond the ADXL345's 16 g", where=where
+            )
         if not math.isfinite(s) or not -0.5 < s < 1.0:
             raise GfoptError(f"scale-factor error {s:g} is outside (-0.5, 1)", where=where)
     return bias, 1.0 / (1.0 + scale)
@@ -340,15 +371,20 @@ def _calibration_block(calibration: Calibration, bias: np.ndarray, k: np.ndarray
         scale_correction_frac_bits=SCALE_CORRECTION_FRAC_BITS,
         bias_counts_q=", ".join(_int32_literal(v) for v in _quantise(counts, fb)),
         scale_correction_q=", ".join(
-            _int32_literal(v) for v in _quantise(k, SCALE_CORRECTION_FRAC_BITS)),
+            _int32_literal(v) for v in _quantise(k, SCALE_CORRECTION_FRAC_BITS)
+        ),
     )
 
 
 def _check_rate(sample_rate_hz) -> None:
-    if (not isinstance(sample_rate_hz, (int, float)) or not math.isfinite(sample_rate_hz)
-            or sample_rate_hz <= 0):
-        raise GfoptError(f"sample rate must be a positive number of hertz, got {sample_rate_hz}",
-                         where="--rate")
+    if (
+        not isinstance(sample_rate_hz, (int, float))
+        or not math.isfinite(sample_rate_hz)
+        or sample_rate_hz <= 0
+    ):
+        raise GfoptError(
+            f"sample rate must be a positive number of hertz, got {sample_rate_hz}", where="--rate"
+        )
 
 
 def _chip_map_rows(layout: Layout, channels: list[ChipChannel]) -> str:
@@ -356,7 +392,8 @@ def _chip_map_rows(layout: Layout, channels: list[ChipChannel]) -> str:
     return "\n".join(
         f"    {{{ch.chip}u, {ch.axis}u, {ch.sign:+d}}}, /* {sensor} = "
         f"{'+' if ch.sign > 0 else '-'}chip {ch.chip} {_AXES[ch.axis]} */"
-        for sensor, ch in zip(layout.ids, channels))
+        for sensor, ch in zip(layout.ids, channels)
+    )
 
 
 def render_c_header(

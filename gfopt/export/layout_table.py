@@ -88,8 +88,10 @@ class SimulationSpec:
 
         usable = [s for s in SCENARIOS if s != "csv"]
         if self.scenario not in usable:
-            raise GfoptError(f"unknown scenario {self.scenario!r}; use one of {', '.join(usable)}",
-                             where="--simulate")
+            raise GfoptError(
+                f"unknown scenario {self.scenario!r}; use one of {', '.join(usable)}",
+                where="--simulate",
+            )
         if self.seeds < 1:
             raise GfoptError(f"must be at least 1, got {self.seeds}", where="--seeds")
         for value, option in ((self.edge_m, "--edge"), (self.duration_s, "--duration")):
@@ -110,11 +112,15 @@ def simulated_errors(layout, spec: SimulationSpec) -> dict[str, float]:
         for seed in range(spec.seeds):
             run = simulate(m, spec.scenario, spec.duration_s, spec.rate_hz, seed, model)
             est = estimate(m, run.readings, spec.rate_hz, estimator="auto")
-            for key, truth, value in (("rms_wdot", run.wdot_true, est.wdot),
-                                      ("rms_w", run.w_true, est.w), ("rms_p", run.p_true, est.p)):
+            for key, truth, value in (
+                ("rms_wdot", run.wdot_true, est.wdot),
+                ("rms_w", run.w_true, est.w),
+                ("rms_p", run.p_true, est.p),
+            ):
                 sums[key] += float(np.mean(np.sum((value - truth) ** 2, axis=1)))
-    out = {k: math.sqrt(v / spec.seeds) if math.isfinite(v) else float("nan")
-           for k, v in sums.items()}
+    out = {
+        k: math.sqrt(v / spec.seeds) if math.isfinite(v) else float("nan") for k, v in sums.items()
+    }
     out["crb_wdot"] = crb_wdot(m, spec, model)
     return out
 
@@ -186,8 +192,9 @@ def _columns(names: Sequence[str], records: list[dict], digits: int) -> list[Col
                 return f"{v:.{places}f}" if math.isfinite(v) else "—"
         else:
             text = str
-        cols.append(Column(name, spec.header, text, align=spec.align, latex=spec.latex,
-                           best=spec.best))
+        cols.append(
+            Column(name, spec.header, text, align=spec.align, latex=spec.latex, best=spec.best)
+        )
     return cols
 
 
@@ -199,8 +206,10 @@ def parse_columns(text: str | None, *, simulate: bool) -> tuple[str, ...]:
     names = [c.strip() for c in text.split(",") if c.strip()]
     unknown = [c for c in names if c not in _SPECS]
     if unknown or not names:
-        raise GfoptError(f"unknown column {', '.join(unknown) or '(none given)'}; "
-                         f"use {', '.join(COLUMN_NAMES)}", where="--columns")
+        raise GfoptError(
+            f"unknown column {', '.join(unknown) or '(none given)'}; use {', '.join(COLUMN_NAMES)}",
+            where="--columns",
+        )
     if not simulate and (sim := [c for c in names if c in SIMULATED_COLUMNS]):
         raise GfoptError(f"{', '.join(sim)} need --simulate SCENARIO", where="--columns")
     if "name" not in names:
@@ -213,6 +222,7 @@ def _sort_key(name: str):
         value = record.get(name)
         missing = value is None or (isinstance(value, float) and not math.isfinite(value))
         return (missing, 0 if missing else value)
+
     return key
 
 
@@ -238,8 +248,9 @@ def layout_table(
     from gfopt.export.tables import TABLE_FORMATS
 
     if fmt not in TABLE_FORMATS:
-        raise GfoptError(f"unknown format {fmt!r}; use {', '.join(TABLE_FORMATS)}",
-                         where="--format")
+        raise GfoptError(
+            f"unknown format {fmt!r}; use {', '.join(TABLE_FORMATS)}", where="--format"
+        )
     names = parse_columns(columns, simulate=simulate is not None)
     if sort is not None and sort not in names:
         raise GfoptError(f"not a column of this table ({', '.join(names)})", where="--sort")
@@ -262,7 +273,18 @@ def layout_table(
     if sort is not None:
         records.sort(key=_sort_key(sort))
     if fmt == "json":
-        records = [{k: (None if isinstance(r.get(k), float) and not math.isfinite(r[k]) else r.get(k))
-                    for k in names} for r in records]
-    return format_table(records, _columns(names, records, digits), fmt, caption=caption,
-                        label=label, bold_best=bold_best)
+        records = [
+            {
+                k: (None if isinstance(r.get(k), float) and not math.isfinite(r[k]) else r.get(k))
+                for k in names
+            }
+            for r in records
+        ]
+    return format_table(
+        records,
+        _columns(names, records, digits),
+        fmt,
+        caption=caption,
+        label=label,
+        bold_best=bold_best,
+    )

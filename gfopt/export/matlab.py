@@ -70,15 +70,42 @@ from gfopt._atomic import atomic_open
 from gfopt.errors import FormatError, GfoptError
 from gfopt.layout import Layout
 
-__all__ = ["MAT_FIELDS", "REQUIRED_FIELDS", "mat_variables", "read_mat", "run_variables",
-           "sweep_variables", "write_mat", "write_run_mat", "write_sweep_mat"]
+__all__ = [
+    "MAT_FIELDS",
+    "REQUIRED_FIELDS",
+    "mat_variables",
+    "read_mat",
+    "run_variables",
+    "sweep_variables",
+    "write_mat",
+    "write_run_mat",
+    "write_sweep_mat",
+]
 
 #: Every variable :func:`write_mat` writes.
 MAT_FIELDS = (
-    "format", "version", "name", "length_unit", "cube_edge", "ids", "chips", "kinds",
-    "accelerometers", "positions",
-    "directions", "J", "K", "S", "C", "kappa", "gdop", "gdop_angular", "gdop_linear",
-    "source", "reported", "notes",
+    "format",
+    "version",
+    "name",
+    "length_unit",
+    "cube_edge",
+    "ids",
+    "chips",
+    "kinds",
+    "accelerometers",
+    "positions",
+    "directions",
+    "J",
+    "K",
+    "S",
+    "C",
+    "kappa",
+    "gdop",
+    "gdop_angular",
+    "gdop_linear",
+    "source",
+    "reported",
+    "notes",
 )
 #: What :func:`read_mat` needs.
 REQUIRED_FIELDS = ("positions", "directions", "ids")
@@ -166,12 +193,14 @@ def _column(values: list) -> np.ndarray:
         if len(present) == len(values):
             return np.array(values, dtype=bool).reshape(-1, 1)
         return np.array([np.nan if v is None else float(v) for v in values]).reshape(-1, 1)
-    if all(isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
-           for v in present):
-        return np.array([np.nan if v is None else float(v) for v in values],
-                        dtype=float).reshape(-1, 1)
-    return _cell(["" if v is None or (isinstance(v, float) and v != v) else str(v)
-                  for v in values])
+    if all(
+        isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+        for v in present
+    ):
+        return np.array([np.nan if v is None else float(v) for v in values], dtype=float).reshape(
+            -1, 1
+        )
+    return _cell(["" if v is None or (isinstance(v, float) and v != v) else str(v) for v in values])
 
 
 def sweep_variables(directory: str | os.PathLike[str]) -> dict[str, Any]:
@@ -262,8 +291,13 @@ def read_mat(path: str | os.PathLike[str]) -> Layout:
         raise FormatError("is a directory, not a layout file", where=where)
     try:
         data = scipy.io.loadmat(p, simplify_cells=True)
-    except (scipy.io.matlab.MatReadError, ValueError, TypeError, OSError,
-            NotImplementedError) as exc:
+    except (
+        scipy.io.matlab.MatReadError,
+        ValueError,
+        TypeError,
+        OSError,
+        NotImplementedError,
+    ) as exc:
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise FormatError(f"is not a readable MAT file ({reason})", where=where) from None
     missing = [f for f in REQUIRED_FIELDS if f not in data]
@@ -280,8 +314,9 @@ def read_mat(path: str | os.PathLike[str]) -> Layout:
         n = len(ids)
         for field, arr in (("positions", positions), ("directions", directions)):
             if arr.shape != (n, 3):
-                raise FormatError(f"{field!r} must be {n}x3 (one row per id), got "
-                                  f"{'x'.join(map(str, arr.shape))}")
+                raise FormatError(
+                    f"{field!r} must be {n}x3 (one row per id), got {'x'.join(map(str, arr.shape))}"
+                )
         chips = _strings(data["chips"], "chips") if "chips" in data else [""] * n
         if len(chips) != n:
             raise FormatError(f"'chips' must have {n} entries, got {len(chips)}")

@@ -55,10 +55,16 @@ def _draw_elements(ax, layout: Layout, pos, dirs, arrow: float, chip_index) -> N
         chip = layout.chips[i]
         # Chips differ in marker shape and lightness (greyscale print), then in hue.
         colour, marker = _chip_style(chip_index[chip] if chip is not None else None)
-        ax.scatter(*pos[i], color=colour, marker=marker, s=22, edgecolors="black",
-                   linewidths=0.4, depthshade=False)
-        ax.quiver(*pos[i], *(dirs[i] * arrow), color=colour, arrow_length_ratio=0.25,
-                  linewidth=1.0)
+        ax.scatter(
+            *pos[i],
+            color=colour,
+            marker=marker,
+            s=22,
+            edgecolors="black",
+            linewidths=0.4,
+            depthshade=False,
+        )
+        ax.quiver(*pos[i], *(dirs[i] * arrow), color=colour, arrow_length_ratio=0.25, linewidth=1.0)
         tip = pos[i] + dirs[i] * arrow * 1.18
         ax.text(*tip, sensor, fontsize=6, color="black")
 
@@ -75,10 +81,20 @@ def _separate_labels(fig, ax, *, step_pt: float = 1.5, rounds: int = 60) -> None
         hom = ax.get_proj() @ np.array([x, y, z, 1.0])  # the view's projection
         x2, y2 = hom[0] / hom[3], hom[1] / hom[3]
         xa, ya = to_axes.transform(ax.transData.transform((x2, y2)))
-        bbox = ({"facecolor": "white", "edgecolor": "none", "alpha": 0.7, "pad": 0.5}
-                if t.get_bbox_patch() is not None else None)
-        flat = ax.text2D(xa, ya, t.get_text(), transform=ax.transAxes, fontsize=t.get_fontsize(),
-                         color=t.get_color(), bbox=bbox)
+        bbox = (
+            {"facecolor": "white", "edgecolor": "none", "alpha": 0.7, "pad": 0.5}
+            if t.get_bbox_patch() is not None
+            else None
+        )
+        flat = ax.text2D(
+            xa,
+            ya,
+            t.get_text(),
+            transform=ax.transAxes,
+            fontsize=t.get_fontsize(),
+            color=t.get_color(),
+            bbox=bbox,
+        )
         t.remove()
         texts.append(flat)
     width, height = ax.bbox.width, ax.bbox.height
@@ -107,14 +123,33 @@ def _label_chips(ax, layout: Layout, pos, chip_index) -> None:
     """Each chip's name at its centre, and a legend of the chips' markers."""
     for chip, k in chip_index.items():
         centre = pos[layout.chip_members(chip)[0]]
-        ax.text(*(centre * 1.14), chip, fontsize=7, color="black",
-                bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.7, "pad": 0.5})
+        ax.text(
+            *(centre * 1.14),
+            chip,
+            fontsize=7,
+            color="black",
+            bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.7, "pad": 0.5},
+        )
         colour, marker = _chip_style(k)
-        ax.scatter([], [], [], color=colour, marker=marker, edgecolors="black",
-                   linewidths=0.4, label=f"chip {chip}")
+        ax.scatter(
+            [],
+            [],
+            [],
+            color=colour,
+            marker=marker,
+            edgecolors="black",
+            linewidths=0.4,
+            label=f"chip {chip}",
+        )
     if chip_index:
-        ax.legend(loc="upper left", ncol=min(4, len(chip_index)), fontsize=6,
-                  handletextpad=0.2, columnspacing=0.8, borderaxespad=0.0)
+        ax.legend(
+            loc="upper left",
+            ncol=min(4, len(chip_index)),
+            fontsize=6,
+            handletextpad=0.2,
+            columnspacing=0.8,
+            borderaxespad=0.0,
+        )
 
 
 def _frame(ax, layout: Layout, half: float, title: str | None) -> None:

@@ -191,15 +191,20 @@ def format_table(
     rows = [[c.cell(r) for c in columns] for r in records]
     best = _best_cells(records, columns) if bold_best else set()
     if fmt == "markdown":
-        rows = [[f"**{c}**" if (i, j) in best else c for j, c in enumerate(r)]
-                for i, r in enumerate(rows)]
+        rows = [
+            [f"**{c}**" if (i, j) in best else c for j, c in enumerate(r)]
+            for i, r in enumerate(rows)
+        ]
         return _markdown(headers, rows, align if markdown_alignment else None)
     if fmt == "latex":
         if label is not None and not re.fullmatch(r"[A-Za-z0-9:._/-]+", label):
-            raise GfoptError(f"a LaTeX label is letters, digits and ':._/-', got {label!r}",
-                             where="--label")
-        latex_headers = [c.latex if c.latex is not None else
-                         latex_escape(c.header).replace("kappa", r"$\kappa$") for c in columns]
+            raise GfoptError(
+                f"a LaTeX label is letters, digits and ':._/-', got {label!r}", where="--label"
+            )
+        latex_headers = [
+            c.latex if c.latex is not None else latex_escape(c.header).replace("kappa", r"$\kappa$")
+            for c in columns
+        ]
         return _latex(latex_headers, rows, align, best, caption, label)
     if fmt == "html":
         return _html(headers, rows, align, best, caption)
@@ -237,8 +242,11 @@ def _best_cells(records: Sequence[Mapping[str, Any]], columns: Sequence[Column])
         if col.best is None:
             continue
         values = [(i, col.value(r)) for i, r in enumerate(records)]
-        values = [(i, v) for i, v in values
-                  if isinstance(v, (int, float)) and not isinstance(v, bool) and v == v]
+        values = [
+            (i, v)
+            for i, v in values
+            if isinstance(v, (int, float)) and not isinstance(v, bool) and v == v
+        ]
         if not values:
             continue
         pick = min if col.best == "min" else max
@@ -249,24 +257,59 @@ def _best_cells(records: Sequence[Mapping[str, Any]], columns: Sequence[Column])
 
 
 _LATEX_SPECIAL = {
-    "\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_",
-    "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}",
-    "|": r"\textbar{}", "<": r"\textless{}", ">": r"\textgreater{}",
+    "\\": r"\textbackslash{}",
+    "&": r"\&",
+    "%": r"\%",
+    "$": r"\$",
+    "#": r"\#",
+    "_": r"\_",
+    "{": r"\{",
+    "}": r"\}",
+    "~": r"\textasciitilde{}",
+    "^": r"\textasciicircum{}",
+    "|": r"\textbar{}",
+    "<": r"\textless{}",
+    ">": r"\textgreater{}",
 }
 
 
 #: Characters beyond Latin-1 that pdflatex cannot set from UTF-8 input, as LaTeX.
 _LATEX_UNICODE = {
-    "×": r"\ensuremath{\times}", "±": r"\ensuremath{\pm}", "√": r"\ensuremath{\surd}",
-    "≤": r"\ensuremath{\leq}", "≥": r"\ensuremath{\geq}", "≈": r"\ensuremath{\approx}",
-    "≠": r"\ensuremath{\neq}", "∞": r"\ensuremath{\infty}", "−": r"\ensuremath{-}",
-    "·": r"\ensuremath{\cdot}", "→": r"\ensuremath{\rightarrow}",
-    "←": r"\ensuremath{\leftarrow}", "∑": r"\ensuremath{\sum}", "∂": r"\ensuremath{\partial}",
-    "°": r"\ensuremath{^\circ}", "µ": r"\ensuremath{\mu}", "²": r"\ensuremath{^2}",
-    "³": r"\ensuremath{^3}", "¹": r"\ensuremath{^1}", "½": r"\ensuremath{\frac12}",
-    "–": "--", "—": "---", "‘": "`", "’": "'", "“": "``", "”": "''", "…": r"\ldots{}",
-    "\u00a0": "~", "\u2009": r"\,", "\u202f": r"\,", "§": r"\S{}", "¶": r"\P{}",
-    "©": r"\copyright{}", "•": r"\textbullet{}", "€": "EUR",
+    "×": r"\ensuremath{\times}",
+    "±": r"\ensuremath{\pm}",
+    "√": r"\ensuremath{\surd}",
+    "≤": r"\ensuremath{\leq}",
+    "≥": r"\ensuremath{\geq}",
+    "≈": r"\ensuremath{\approx}",
+    "≠": r"\ensuremath{\neq}",
+    "∞": r"\ensuremath{\infty}",
+    "−": r"\ensuremath{-}",
+    "·": r"\ensuremath{\cdot}",
+    "→": r"\ensuremath{\rightarrow}",
+    "←": r"\ensuremath{\leftarrow}",
+    "∑": r"\ensuremath{\sum}",
+    "∂": r"\ensuremath{\partial}",
+    "°": r"\ensuremath{^\circ}",
+    "µ": r"\ensuremath{\mu}",
+    "²": r"\ensuremath{^2}",
+    "³": r"\ensuremath{^3}",
+    "¹": r"\ensuremath{^1}",
+    "½": r"\ensuremath{\frac12}",
+    "–": "--",
+    "—": "---",
+    "‘": "`",
+    "’": "'",
+    "“": "``",
+    "”": "''",
+    "…": r"\ldots{}",
+    "\u00a0": "~",
+    "\u2009": r"\,",
+    "\u202f": r"\,",
+    "§": r"\S{}",
+    "¶": r"\P{}",
+    "©": r"\copyright{}",
+    "•": r"\textbullet{}",
+    "€": "EUR",
 }
 #: Greek capitals that look like Latin letters, and so have no LaTeX command.
 _LATIN_LOOKALIKES = dict(zip("ΑΒΕΖΗΙΚΜΝΟΡΤΧ", "ABEZHIKMNOPTX"))
@@ -296,8 +339,10 @@ def _latex_char(ch: str) -> str:
         return rf"\ensuremath{{\{command}}}"
     if unicodedata.category(ch).startswith("L") and ord(ch) < 0x180:
         return ch  # Latin-1 and Latin Extended-A letters: pdflatex's UTF-8 input sets them
-    raise GfoptError(f"cannot be set by pdflatex: the character {ch!r} "
-                     f"({name or f'U+{ord(ch):04X}'})", where="LaTeX table")
+    raise GfoptError(
+        f"cannot be set by pdflatex: the character {ch!r} ({name or f'U+{ord(ch):04X}'})",
+        where="LaTeX table",
+    )
 
 
 def latex_escape(text: str) -> str:
@@ -310,8 +355,14 @@ def latex_escape(text: str) -> str:
     return "".join(_latex_char(ch) for ch in str(text))
 
 
-def _latex(headers: list[str], rows: list[list[str]], align: list[str], best: set,
-           caption: str | None, label: str | None) -> str:
+def _latex(
+    headers: list[str],
+    rows: list[list[str]],
+    align: list[str],
+    best: set,
+    caption: str | None,
+    label: str | None,
+) -> str:
     spec = "".join("r" if a == "right" else "l" for a in align)
     body = [
         rf"\begin{{tabular}}{{{spec}}}",
@@ -320,8 +371,11 @@ def _latex(headers: list[str], rows: list[list[str]], align: list[str], best: se
         r"\midrule",
     ]
     body += [
-        " & ".join(rf"\textbf{{{latex_escape(c)}}}" if (i, j) in best else latex_escape(c)
-                   for j, c in enumerate(r)) + r" \\"
+        " & ".join(
+            rf"\textbf{{{latex_escape(c)}}}" if (i, j) in best else latex_escape(c)
+            for j, c in enumerate(r)
+        )
+        + r" \\"
         for i, r in enumerate(rows)
     ]
     body += [r"\bottomrule", r"\end{tabular}"]
@@ -335,24 +389,32 @@ def _latex(headers: list[str], rows: list[list[str]], align: list[str], best: se
     return "\n".join([*lines, *body, r"\end{table}"]) + "\n"
 
 
-def _html(headers: list[str], rows: list[list[str]], align: list[str], best: set,
-          caption: str | None) -> str:
+def _html(
+    headers: list[str], rows: list[list[str]], align: list[str], best: set, caption: str | None
+) -> str:
     from html import escape
 
     def cell(tag: str, text: str, a: str, bold: bool = False) -> str:
         text = escape(text)
-        return f'<{tag} style="text-align: {a}">' + (f"<strong>{text}</strong>" if bold else text) \
+        return (
+            f'<{tag} style="text-align: {a}">'
+            + (f"<strong>{text}</strong>" if bold else text)
             + f"</{tag}>"
+        )
 
     lines = ["<table>"]
     if caption is not None:
         lines.append(f"<caption>{escape(caption)}</caption>")
-    lines.append("<thead><tr>" + "".join(cell("th", h, a) for h, a in zip(headers, align))
-                 + "</tr></thead>")
+    lines.append(
+        "<thead><tr>" + "".join(cell("th", h, a) for h, a in zip(headers, align)) + "</tr></thead>"
+    )
     lines.append("<tbody>")
-    lines += ["<tr>" + "".join(cell("td", c, a, (i, j) in best)
-                               for j, (c, a) in enumerate(zip(r, align))) + "</tr>"
-              for i, r in enumerate(rows)]
+    lines += [
+        "<tr>"
+        + "".join(cell("td", c, a, (i, j) in best) for j, (c, a) in enumerate(zip(r, align)))
+        + "</tr>"
+        for i, r in enumerate(rows)
+    ]
     lines += ["</tbody>", "</table>"]
     return "\n".join(lines) + "\n"
 

@@ -42,9 +42,15 @@ QEMU_PTY_SETTLE_S = 1.1
 class Board:
     """An open serial link to a board, plus the process behind it (if any)."""
 
-    def __init__(self, name: str, port: serial.Serial, device: str,
-                 process: subprocess.Popen | None = None, cleanup=None,
-                 reader: _OutputReader | None = None) -> None:
+    def __init__(
+        self,
+        name: str,
+        port: serial.Serial,
+        device: str,
+        process: subprocess.Popen | None = None,
+        cleanup=None,
+        reader: _OutputReader | None = None,
+    ) -> None:
         self.name = name
         self.reader = reader
         self._pending = bytearray()
@@ -68,7 +74,7 @@ class Board:
         deadline = time.monotonic() + self.WRITE_TIMEOUT_S
         try:
             with contextlib.suppress(BlockingIOError):  # the usual case: room for all of it
-                view = view[os.write(fd, view):]
+                view = view[os.write(fd, view) :]
             while view:
                 readable, writable, _ = select.select([fd], [fd], [], 0.05)
                 if readable:
@@ -82,8 +88,9 @@ class Board:
                         view = view[n:]
                         deadline = time.monotonic() + self.WRITE_TIMEOUT_S
                 if time.monotonic() > deadline:
-                    raise GfoptError(f"write made no progress for {self.WRITE_TIMEOUT_S:g} s",
-                                     where=self.device)
+                    raise GfoptError(
+                        f"write made no progress for {self.WRITE_TIMEOUT_S:g} s", where=self.device
+                    )
         except (serial.SerialException, OSError) as exc:
             raise GfoptError(f"write failed: {exc}", where=self.device) from None
 
@@ -131,8 +138,7 @@ class Board:
 
 def _open_serial(device: str, baud: int) -> serial.Serial:
     try:
-        port = serial.Serial(device, baudrate=baud, timeout=0, write_timeout=0,
-                             exclusive=False)
+        port = serial.Serial(device, baudrate=baud, timeout=0, write_timeout=0, exclusive=False)
     except (serial.SerialException, OSError, ValueError) as exc:
         reason = getattr(exc, "strerror", None) or str(exc)
         raise GfoptError(f"cannot open serial port: {reason}", where=device) from None
@@ -166,8 +172,7 @@ class _OutputReader:
                 return match
             if process.poll() is not None:
                 tail = text.decode(errors="replace").strip().splitlines()[-1:] or ["no output"]
-                raise GfoptError(f"exited with status {process.returncode}: {tail[0]}",
-                                 where=what)
+                raise GfoptError(f"exited with status {process.returncode}: {tail[0]}", where=what)
             time.sleep(0.005)
         raise GfoptError(f"did not report its pty within {_START_TIMEOUT_S:g} s", where=what)
 
@@ -181,8 +186,9 @@ def _kill(process: subprocess.Popen, reader: _OutputReader) -> None:
 
 
 def _start(cmd: list[str], what: str) -> tuple[subprocess.Popen, str, _OutputReader]:
-    process = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                               stderr=subprocess.STDOUT)
+    process = subprocess.Popen(
+        cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT
+    )
     reader = _OutputReader(process.stdout)
     try:
         device = reader.wait_for(_PTY_LINE, process, what).group(1).decode()
@@ -216,12 +222,29 @@ def _qmp(sock: socket.socket, command: str) -> dict:
 def _open_qemu(elf: Path, baud: int) -> Board:
     qemu = shutil.which("qemu-system-arm")
     if qemu is None:
-        raise GfoptError("qemu-system-arm not found; install it with "
-                         ".ci/install-firmware-deps.sh (Debian: qemu-system-arm)", where="qemu")
+        raise GfoptError(
+            "qemu-system-arm not found; install it with "
+            ".ci/install-firmware-deps.sh (Debian: qemu-system-arm)",
+            where="qemu",
+        )
     tmp = tempfile.mkdtemp(prefix="gfopt-qemu-")
     qmp_path = os.path.join(tmp, "qmp.sock")
-    cmd = [qemu, "-M", "mps2-an385", "-display", "none", "-monitor", "none", "-serial", "pty",
-           "-S", "-qmp", f"unix:{qmp_path},server=on,wait=off", "-kernel", str(elf)]
+    cmd = [
+        qemu,
+        "-M",
+        "mps2-an385",
+        "-display",
+        "none",
+        "-monitor",
+        "none",
+        "-serial",
+        "pty",
+        "-S",
+        "-qmp",
+        f"unix:{qmp_path},server=on,wait=off",
+        "-kernel",
+        str(elf),
+    ]
     process, device, reader = _start(cmd, "qemu")
     sock = None
     try:
@@ -251,8 +274,16 @@ def _open_qemu(elf: Path, baud: int) -> Board:
     return Board("qemu", port, device, process, cleanup, reader)
 
 
-def open_board(kind: str | None, layout, *, edge_m: float | None, sample_rate_hz: float,
-               port: str | None = None, baud: int = 115200, calibration=None) -> Board:
+def open_board(
+    kind: str | None,
+    layout,
+    *,
+    edge_m: float | None,
+    sample_rate_hz: float,
+    port: str | None = None,
+    baud: int = 115200,
+    calibration=None,
+) -> Board:
     """Start (or open) a board running `layout`'s firmware.
 
     Args:
@@ -270,10 +301,17 @@ def open_board(kind: str | None, layout, *, edge_m: float | None, sample_rate_hz
             raise GfoptError("give either --board or --port, not both", where="--port")
         return Board("serial", _open_serial(port, baud), port)
     if kind not in BOARDS:
-        raise GfoptError(f"unknown board {kind!r} (known: {', '.join(BOARDS)}, or --port DEV)",
-                         where="--board")
-    built = build_firmware(layout, kind, edge_m=edge_m, sample_rate_hz=sample_rate_hz, baud=baud,
-                           calibration=calibration)
+        raise GfoptError(
+            f"unknown board {kind!r} (known: {', '.join(BOARDS)}, or --port DEV)", where="--board"
+        )
+    built = build_firmware(
+        layout,
+        kind,
+        edge_m=edge_m,
+        sample_rate_hz=sample_rate_hz,
+        baud=baud,
+        calibration=calibration,
+    )
     if kind == "qemu":
         return _open_qemu(built.program, baud)
     process, device, reader = _start([str(built.program)], "host board")

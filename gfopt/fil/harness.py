@@ -59,8 +59,19 @@ from gfopt.fil.protocol import (
     sample_payload,
 )
 
-__all__ = ["FilReport", "Tolerance", "handshake", "stream", "run_fil", "reference_frames",
-           "missing_policy_counts", "compare", "LINK_8N1_BYTES_PER_S", "board_lines", "fil_edge"]
+__all__ = [
+    "FilReport",
+    "Tolerance",
+    "handshake",
+    "stream",
+    "run_fil",
+    "reference_frames",
+    "missing_policy_counts",
+    "compare",
+    "LINK_8N1_BYTES_PER_S",
+    "board_lines",
+    "fil_edge",
+]
 
 QUANTITIES = ("wdot", "w", "p")
 UNITS = {"wdot": "rad/s^2", "w": "rad/s", "p": "m/s^2"}
@@ -81,9 +92,11 @@ class Tolerance:
     """
 
     rtol: dict[str, float] = dataclasses.field(
-        default_factory=lambda: {"wdot": 1e-5, "w": 1e-4, "p": 1e-5})
+        default_factory=lambda: {"wdot": 1e-5, "w": 1e-4, "p": 1e-5}
+    )
     atol: dict[str, float] = dataclasses.field(
-        default_factory=lambda: {"wdot": 1e-5, "w": 1e-6, "p": 1e-5})
+        default_factory=lambda: {"wdot": 1e-5, "w": 1e-6, "p": 1e-5}
+    )
 
     def limit(self, quantity: str, reference: np.ndarray) -> float:
         return self.rtol[quantity] * float(np.max(np.abs(reference))) + self.atol[quantity]
@@ -164,12 +177,15 @@ class FilReport:
             f"scenario {self.scenario}, {self.frames} frames at {self.hello.sample_rate_hz:g} Hz, "
             f"seed {self.seed}, faults {self.faults}",
             "error vs Python reference (gfopt.simulate.estimate, recursive"
-            + ("" if self.calibration is None else f", {self.calibration} calibration") + "):",
+            + ("" if self.calibration is None else f", {self.calibration} calibration")
+            + "):",
         ]
         for q in QUANTITIES:
             e = self.errors[q]
-            out.append(f"  {q:<5} max {e['max']:.3e}  rms {e['rms']:.3e}  limit {self.limits[q]:.3e}"
-                       f" {UNITS[q]}")
+            out.append(
+                f"  {q:<5} max {e['max']:.3e}  rms {e['rms']:.3e}  limit {self.limits[q]:.3e}"
+                f" {UNITS[q]}"
+            )
         out += [
             f"frames: sent {s.frames_sent} ({s.frames_per_sample:.2f} per sample: samples "
             f"{s.sent}, resent {s.resent}, estimate requests {s.requests}), bad at host "
@@ -190,34 +206,53 @@ class FilReport:
             "result: " + ("PASS" if self.passed else "FAIL (error out of tolerance)"),
         ]
         if self.undetected_expected >= 0.01:
-            out.insert(-1, f"corrupt blocks: {s.bad_at_host} at the host, "
-                           f"{self.board_stats.bad if self.board_stats else 0} at the board; "
-                           f"CRC-16 passes about 1 in {CRC16_PASS}: "
-                           f"{self.undetected_expected:.2f} expected to have passed"
-                           + ("" if self.passed else " (a corrupt frame accepted can put the "
-                              "run out of tolerance: the link is too poor for CRC-16)"))
+            out.insert(
+                -1,
+                f"corrupt blocks: {s.bad_at_host} at the host, "
+                f"{self.board_stats.bad if self.board_stats else 0} at the board; "
+                f"CRC-16 passes about 1 in {CRC16_PASS}: "
+                f"{self.undetected_expected:.2f} expected to have passed"
+                + (
+                    ""
+                    if self.passed
+                    else " (a corrupt frame accepted can put the "
+                    "run out of tolerance: the link is too poor for CRC-16)"
+                ),
+            )
         return out
 
 
 def board_lines(hello: Hello, stats: Stats | None) -> list[str]:
     """What the board says about itself: chips, reset cause, link and per-chip counters."""
     present = [k for k in range(hello.n_chips) if hello.chips_present >> k & 1]
-    chips = (f"{len(present)} of {hello.n_chips} chips answered (DEVID 0xE5): "
-             + (", ".join(f"chip {k}" for k in present) or "none")) if hello.n_chips else \
-        "no sensors wired"
-    calibration = (f"calibrated (digest {hello.calibration_digest})" if hello.calibrated
-                   else "not calibrated")
-    out = [f"board:  {chips}; mode {MODE_NAMES.get(hello.mode, hello.mode)}; {calibration}; "
-           f"last reset: {hello.reset_text()}"]
+    chips = (
+        (
+            f"{len(present)} of {hello.n_chips} chips answered (DEVID 0xE5): "
+            + (", ".join(f"chip {k}" for k in present) or "none")
+        )
+        if hello.n_chips
+        else "no sensors wired"
+    )
+    calibration = (
+        f"calibrated (digest {hello.calibration_digest})" if hello.calibrated else "not calibrated"
+    )
+    out = [
+        f"board:  {chips}; mode {MODE_NAMES.get(hello.mode, hello.mode)}; {calibration}; "
+        f"last reset: {hello.reset_text()}"
+    ]
     if stats is None:
         return out
-    out.append(f"board:  good {stats.good}, bad {stats.bad}, estimates resent {stats.resent}, "
-               f"kept ahead {stats.out_of_order}, duplicates {stats.duplicates}, samples "
-               f"{stats.samples}, missing {stats.missing}, restarts {stats.restarts}, "
-               f"sample periods overrun {stats.overruns}")
+    out.append(
+        f"board:  good {stats.good}, bad {stats.bad}, estimates resent {stats.resent}, "
+        f"kept ahead {stats.out_of_order}, duplicates {stats.duplicates}, samples "
+        f"{stats.samples}, missing {stats.missing}, restarts {stats.restarts}, "
+        f"sample periods overrun {stats.overruns}"
+    )
     for k, c in enumerate(stats.chips):
-        out.append(f"chip {k}: errors {c.errors} (last code {c.last_error}), duplicates "
-                   f"{c.duplicates}, skips {c.skips}, bus recoveries {c.recoveries}")
+        out.append(
+            f"chip {k}: errors {c.errors} (last code {c.last_error}), duplicates "
+            f"{c.duplicates}, skips {c.skips}, bus recoveries {c.recoveries}"
+        )
     return out
 
 
@@ -269,8 +304,18 @@ class _Link:
         return frames
 
 
-def _request(link: _Link, msg: int, seq: int, want: int, *, attempts: int, wait: float,
-             payload: bytes = b"", what: str, valid=None):
+def _request(
+    link: _Link,
+    msg: int,
+    seq: int,
+    want: int,
+    *,
+    attempts: int,
+    wait: float,
+    payload: bytes = b"",
+    what: str,
+    valid=None,
+):
     """Send a command until a reply of type `want` with the same seq comes back.
 
     `valid(payload)` says whether the reply's payload has a length the message has;
@@ -287,18 +332,30 @@ def _request(link: _Link, msg: int, seq: int, want: int, *, attempts: int, wait:
                     return frame
         if not link.board.alive():
             raise GfoptError("board process exited", where=link.board.device)
-    raise GfoptError(f"board never answered the {what} ({attempts} tries, "
-                     f"{attempts * wait:g} s)", where=link.board.device)
+    raise GfoptError(
+        f"board never answered the {what} ({attempts} tries, {attempts * wait:g} s)",
+        where=link.board.device,
+    )
 
 
 def reset(link: _Link, mode: int, seq: int = 0) -> int:
     """RESET into `mode`; returns the board's ACK status (0 done, 1 refused: no sensors)."""
-    frame = _request(link, MSG.RESET, seq, MSG.ACK, attempts=20, wait=0.25, payload=bytes([mode]),
-                     what="reset", valid=lambda p: len(p) == 1)
+    frame = _request(
+        link,
+        MSG.RESET,
+        seq,
+        MSG.ACK,
+        attempts=20,
+        wait=0.25,
+        payload=bytes([mode]),
+        what="reset",
+        valid=lambda p: len(p) == 1,
+    )
     status = frame.payload[0]
     if mode == MODE_FIL and status != 0:
-        raise GfoptError(f"board refused FIL mode ({ACK_STATUS.get(status, status)})",
-                         where=link.board.device)
+        raise GfoptError(
+            f"board refused FIL mode ({ACK_STATUS.get(status, status)})", where=link.board.device
+        )
     return status
 
 
@@ -310,20 +367,32 @@ def handshake(link: _Link, *, timeout: float = 5.0, probes: int = 20) -> tuple[H
     """
     attempts = max(1, int(timeout / 0.25))
     offer = hello_payload()
-    frame = _request(link, MSG.HELLO, 0, MSG.HELLO_REPLY, attempts=attempts, wait=0.25,
-                     payload=offer, what="hello",
-                     valid=lambda p: len(p) in HELLO_REPLY_LENGTHS)
+    frame = _request(
+        link,
+        MSG.HELLO,
+        0,
+        MSG.HELLO_REPLY,
+        attempts=attempts,
+        wait=0.25,
+        payload=offer,
+        what="hello",
+        valid=lambda p: len(p) in HELLO_REPLY_LENGTHS,
+    )
     hello = parse_hello(frame.payload)
     if hello is None:
         raise GfoptError("malformed hello reply", where=link.board.device)
     if not PROTOCOL_VERSION_MIN <= hello.version <= PROTOCOL_VERSION:
-        raise GfoptError(f"board speaks protocol v{hello.version}, harness "
-                         f"v{PROTOCOL_VERSION_MIN}-v{PROTOCOL_VERSION}", where=link.board.device)
+        raise GfoptError(
+            f"board speaks protocol v{hello.version}, harness "
+            f"v{PROTOCOL_VERSION_MIN}-v{PROTOCOL_VERSION}",
+            where=link.board.device,
+        )
     times = []
     for k in range(1, probes + 1):
         t0 = time.perf_counter()
-        _request(link, MSG.HELLO, k, MSG.HELLO_REPLY, attempts=10, wait=0.25, payload=offer,
-                 what="hello")
+        _request(
+            link, MSG.HELLO, k, MSG.HELLO_REPLY, attempts=10, wait=0.25, payload=offer, what="hello"
+        )
         times.append(time.perf_counter() - t0)
     return hello, float(np.median(times)) if times else math.nan
 
@@ -378,14 +447,23 @@ class _SelectiveRepeat:
     silence, when that probe or its answer was lost too, waits on a timer.
     """
 
-    def __init__(self, link: _Link, frames: list[bytes], *, window: int, retry_s: float,
-                 dead_timeout_s: float, hello: Hello | None = None,
-                 progress_timeout_s: float | None = None) -> None:
+    def __init__(
+        self,
+        link: _Link,
+        frames: list[bytes],
+        *,
+        window: int,
+        retry_s: float,
+        dead_timeout_s: float,
+        hello: Hello | None = None,
+        progress_timeout_s: float | None = None,
+    ) -> None:
         total = len(frames)
         self.hello = hello  # the board's hello before the stream (to tell a reset)
         # The oldest unacknowledged sample must be delivered within this long.
-        self.progress_timeout_s = (PROGRESS_TIMEOUTS * dead_timeout_s
-                                   if progress_timeout_s is None else progress_timeout_s)
+        self.progress_timeout_s = (
+            PROGRESS_TIMEOUTS * dead_timeout_s if progress_timeout_s is None else progress_timeout_s
+        )
         self.regressions = 0  # SACKs expecting a sample the board had acknowledged
         self.link, self.frames, self.total = link, frames, total
         self.window, self.retry_s, self.dead_timeout_s = window, retry_s, dead_timeout_s
@@ -441,9 +519,20 @@ class _SelectiveRepeat:
             self.check_alive(now)
         seconds = time.monotonic() - self.t_start
         est, flags = _parse_estimates(self.payloads)
-        return StreamResult(est, flags, seconds, self.sent, self.resent, self.requests,
-                            self.timeouts, self.sacks, self.link.decoder.bad,
-                            np.asarray(self.latencies), self.idle_s, self.timer_wait_s)
+        return StreamResult(
+            est,
+            flags,
+            seconds,
+            self.sent,
+            self.resent,
+            self.requests,
+            self.timeouts,
+            self.sacks,
+            self.link.decoder.bad,
+            np.asarray(self.latencies),
+            self.idle_s,
+            self.timer_wait_s,
+        )
 
     def fill_window(self) -> None:
         """Send new samples while the window and the board's estimate ring allow.
@@ -459,8 +548,11 @@ class _SelectiveRepeat:
 
     def blocked(self) -> bool:
         """Nothing new may be sent: every sample sent, or the window or the ring full."""
-        return (self.nxt >= self.total or self.nxt - self.held_base >= self.window
-                or self.nxt - self.base >= ESTIMATE_RING)
+        return (
+            self.nxt >= self.total
+            or self.nxt - self.held_base >= self.window
+            or self.nxt - self.base >= ESTIMATE_RING
+        )
 
     def index(self, seq: int) -> int:
         return self.base + ((seq - self.base) & 0xFFFF)
@@ -502,12 +594,11 @@ class _SelectiveRepeat:
         self.lost.discard(k)
         was_asked = self.asked.pop(k, None) is not None
         if k >= self.held_base:
-            self.held[self.held_base:k + 1] = b"\x01" * (k + 1 - self.held_base)  # in order
+            self.held[self.held_base : k + 1] = b"\x01" * (k + 1 - self.held_base)  # in order
         # Timed only if sent once, never asked for, nothing resent since: a sample
         # kept by the board while a gap before it filled would look like a slow link.
         sent_before = self.first_sent[k]
-        if (self.last_sent[k] == sent_before and not was_asked
-                and self.last_resend < sent_before):
+        if self.last_sent[k] == sent_before and not was_asked and self.last_resend < sent_before:
             self.rtt_sample(time.monotonic() - self.first_time[k])
         self.answered(sent_before)
         self.estimates_lost_before(k, sent_before)
@@ -524,8 +615,10 @@ class _SelectiveRepeat:
             # The board expects a sample before one it has acknowledged (its
             # estimates came in order): it lost its state, a reset.
             self.regressions += 1
-            self.fail_reset(f"it expects sample {sack.next_seq} again after acknowledging "
-                            f"{self.base}", confirm=self.regressions < 3)
+            self.fail_reset(
+                f"it expects sample {sack.next_seq} again after acknowledging {self.base}",
+                confirm=self.regressions < 3,
+            )
             return
         nxt_board = min(self.index(sack.next_seq), self.nxt)
         if sack.kind == SACK_AHEAD:
@@ -541,7 +634,7 @@ class _SelectiveRepeat:
             self.rtt_sample(time.monotonic() - at)
         self.answered(sent_before)
         if nxt_board > self.held_base:
-            self.held[self.held_base:nxt_board] = b"\x01" * (nxt_board - self.held_base)
+            self.held[self.held_base : nxt_board] = b"\x01" * (nxt_board - self.held_base)
         bits = sack.held
         while bits:
             j = nxt_board + (bits & -bits).bit_length()  # bit i: sample nxt_board + 1 + i
@@ -597,7 +690,7 @@ class _SelectiveRepeat:
         while wanted:
             batch = [j for j in wanted if j - wanted[0] <= 32]
             self.request(batch[0], batch[1:])
-            wanted = wanted[len(batch):]
+            wanted = wanted[len(batch) :]
 
     def request(self, first: int | None, also: list[int]) -> None:
         """One EST_REQ naming `first` and `also` (each within 33 after it); None: a probe.
@@ -661,9 +754,13 @@ class _SelectiveRepeat:
 
     def probe_if_blocked(self) -> None:
         """Blocked while repairs are under way: a probe right behind the last frame sent."""
-        if (self.blocked() and self.base < self.total and not self.request_outstanding()
-                and self.link.tx_count - 1 > self.answered_upto
-                and self.nxt - self.last_loss <= 2 * self.window):
+        if (
+            self.blocked()
+            and self.base < self.total
+            and not self.request_outstanding()
+            and self.link.tx_count - 1 > self.answered_upto
+            and self.nxt - self.last_loss <= 2 * self.window
+        ):
             self.probe()
 
     def silence(self) -> float:
@@ -676,8 +773,9 @@ class _SelectiveRepeat:
         timeout: ten probes at least before a board counts as dead.
         """
         first = max(self.retry_s, 2 * self.shortest) if self.latencies else self.retry_s
-        return min(first * self.silence_scale * 2.0 ** max(self.backoff - 2, 0),
-                   self.dead_timeout_s / 10)
+        return min(
+            first * self.silence_scale * 2.0 ** max(self.backoff - 2, 0), self.dead_timeout_s / 10
+        )
 
     def silence_deadline(self) -> float:
         if not self.blocked():
@@ -714,9 +812,12 @@ class _SelectiveRepeat:
             self.fail_link(now)
         if self.link.last_rx > heard_before or now - heard_before < self.dead_timeout_s:
             self.fail_link(now)  # bytes arrive, but not even a hello gets through
-        raise GfoptError(f"board stopped answering after {self.delivered()} of {self.total} "
-                         f"samples ({why}; nothing arrived for {now - heard_before:.1f} s, "
-                         f"and no answer to a hello)", where=self.link.board.device)
+        raise GfoptError(
+            f"board stopped answering after {self.delivered()} of {self.total} "
+            f"samples ({why}; nothing arrived for {now - heard_before:.1f} s, "
+            f"and no answer to a hello)",
+            where=self.link.board.device,
+        )
 
     def delivered(self) -> int:
         return sum(p is not None for p in self.payloads)
@@ -741,14 +842,19 @@ class _SelectiveRepeat:
         if hello.mode != MODE_FIL:
             return True
         return before is not None and (hello.reset_cause, hello.fault, hello.fault_pc) != (
-            before.reset_cause, before.fault, before.fault_pc)
+            before.reset_cause,
+            before.fault,
+            before.fault_pc,
+        )
 
     def fail_if_reset(self, hello: Hello, why: str, *, always: bool = False) -> None:
         if always or self.reset_seen(hello):
             raise GfoptError(
                 f"board reset during the stream after {self.delivered()} of {self.total} "
                 f"samples ({why}; last reset: {hello.reset_text()}; now in "
-                f"{MODE_NAMES.get(hello.mode, hello.mode)} mode)", where=self.link.board.device)
+                f"{MODE_NAMES.get(hello.mode, hello.mode)} mode)",
+                where=self.link.board.device,
+            )
 
     def fail_reset(self, why: str, *, confirm: bool = False) -> None:
         """Evidence of a reset: report it with the hello's reset cause.
@@ -758,9 +864,11 @@ class _SelectiveRepeat:
         for a reset."""
         hello = self.ask_hello()
         if hello is None:
-            raise GfoptError(f"board stopped answering after {self.delivered()} of "
-                             f"{self.total} samples ({why}; no answer to a hello)",
-                             where=self.link.board.device)
+            raise GfoptError(
+                f"board stopped answering after {self.delivered()} of "
+                f"{self.total} samples ({why}; no answer to a hello)",
+                where=self.link.board.device,
+            )
         self.fail_if_reset(hello, why, always=not confirm)
 
     def fail_link(self, now: float) -> None:
@@ -769,16 +877,23 @@ class _SelectiveRepeat:
         corrupt = bad / max(bad + good, 1)
         delivered = self.delivered()
         per_sample = f"{self.sent / delivered:.2f} per sample, " if delivered else ""
-        loss = (f"measured loss: {100 * corrupt:.1f} % of the blocks from the board corrupt "
-                f"({bad} of {bad + good}), {self.sent} samples sent for {delivered} delivered "
-                f"({per_sample}{self.resent} resent)")
+        loss = (
+            f"measured loss: {100 * corrupt:.1f} % of the blocks from the board corrupt "
+            f"({bad} of {bad + good}), {self.sent} samples sent for {delivered} delivered "
+            f"({per_sample}{self.resent} resent)"
+        )
         stuck = now - self.base_progress
         if corrupt > 0.01:
-            raise GfoptError(f"link too poor to carry the stream: sample {self.base} made no "
-                             f"progress for {stuck:.1f} s ({loss})", where=self.link.board.device)
-        raise GfoptError(f"board answers but sample {self.base} made no progress for "
-                         f"{stuck:.1f} s on a clean link ({loss}): a protocol fault",
-                         where=self.link.board.device)
+            raise GfoptError(
+                f"link too poor to carry the stream: sample {self.base} made no "
+                f"progress for {stuck:.1f} s ({loss})",
+                where=self.link.board.device,
+            )
+        raise GfoptError(
+            f"board answers but sample {self.base} made no progress for "
+            f"{stuck:.1f} s on a clean link ({loss}): a protocol fault",
+            where=self.link.board.device,
+        )
 
 
 def _parse_estimates(payloads: list[bytes | None]) -> tuple[np.ndarray, np.ndarray]:
@@ -789,9 +904,17 @@ def _parse_estimates(payloads: list[bytes | None]) -> tuple[np.ndarray, np.ndarr
     return values, raw[:, 0].copy()
 
 
-def stream(link: _Link, counts: np.ndarray, *, window: int, retry_s: float,
-           dead_timeout_s: float, chips: np.ndarray | None = None,
-           hello: Hello | None = None, progress_timeout_s: float | None = None) -> StreamResult:
+def stream(
+    link: _Link,
+    counts: np.ndarray,
+    *,
+    window: int,
+    retry_s: float,
+    dead_timeout_s: float,
+    chips: np.ndarray | None = None,
+    hello: Hello | None = None,
+    progress_timeout_s: float | None = None,
+) -> StreamResult:
     """Deliver every row of `counts` (chip bitmaps `chips`) and return the board's estimates.
 
     Selective repeat: a sample is sent again only when its last copy is known to
@@ -801,15 +924,23 @@ def stream(link: _Link, counts: np.ndarray, *, window: int, retry_s: float,
     """
     total = counts.shape[0]
     chips = np.full(total, 0xFF, dtype=np.uint8) if chips is None else np.asarray(chips)
-    frames = [encode_frame(MSG.SAMPLE, k, sample_payload(counts[k], int(chips[k])))
-              for k in range(total)]
-    return _SelectiveRepeat(link, frames, window=window, retry_s=retry_s,
-                            dead_timeout_s=dead_timeout_s, hello=hello,
-                            progress_timeout_s=progress_timeout_s).run()
+    frames = [
+        encode_frame(MSG.SAMPLE, k, sample_payload(counts[k], int(chips[k]))) for k in range(total)
+    ]
+    return _SelectiveRepeat(
+        link,
+        frames,
+        window=window,
+        retry_s=retry_s,
+        dead_timeout_s=dead_timeout_s,
+        hello=hello,
+        progress_timeout_s=progress_timeout_s,
+    ).run()
 
 
-def reference_frames(layout_m, scenario: str, frames: int, rate_hz: float, seed: int,
-                     calibration=None):
+def reference_frames(
+    layout_m, scenario: str, frames: int, rate_hz: float, seed: int, calibration=None
+):
     """(counts (T, N) int16, reference (T, 9)) from the simulator and its estimator.
 
     With a `calibration`, the counts are those of the unit it describes (its
@@ -822,17 +953,29 @@ def reference_frames(layout_m, scenario: str, frames: int, rate_hz: float, seed:
         raise GfoptError(f"need at least 2 frames, got {frames}", where="--frames")
     model = SensorModel.adxl345()
     unit = layout_m if calibration is None else calibration.as_built(layout_m)
-    run = simulate(unit, scenario=scenario, duration=(frames - 1) / rate_hz,
-                   rate_hz=rate_hz, seed=seed, sensor_model=model)
+    run = simulate(
+        unit,
+        scenario=scenario,
+        duration=(frames - 1) / rate_hz,
+        rate_hz=rate_hz,
+        seed=seed,
+        sensor_model=model,
+    )
     counts = np.asarray(run.counts)
     if calibration is not None:  # the unit's own bias and scale factor
-        _, counts = model.finish(run.exact, calibration.bias, calibration.scale_factor,
-                                 run.noise_std, model.hold_times(run.t)[1],
-                                 np.random.default_rng(seed))
+        _, counts = model.finish(
+            run.exact,
+            calibration.bias,
+            calibration.scale_factor,
+            run.noise_std,
+            model.hold_times(run.t)[1],
+            np.random.default_rng(seed),
+        )
     counts = counts[:frames]
     if counts.shape[0] != frames:
-        raise GfoptError(f"simulator gave {counts.shape[0]} samples, expected {frames}",
-                         where="--frames")
+        raise GfoptError(
+            f"simulator gave {counts.shape[0]} samples, expected {frames}", where="--frames"
+        )
     counts = counts.astype(np.int16)
     return counts, reference_estimates(layout_m, counts, rate_hz, calibration=calibration)
 
@@ -872,8 +1015,9 @@ def missing_policy_counts(counts: np.ndarray, whole: np.ndarray) -> list[tuple[i
     return segments
 
 
-def reference_estimates(layout_m, counts: np.ndarray, rate_hz: float,
-                        whole: np.ndarray | None = None, calibration=None) -> np.ndarray:
+def reference_estimates(
+    layout_m, counts: np.ndarray, rate_hz: float, whole: np.ndarray | None = None, calibration=None
+) -> np.ndarray:
     """(T, 9) reference estimates under the missing-sample policy (NaN where missing)."""
     from gfopt.simulate import SensorModel, estimate
 
@@ -882,10 +1026,11 @@ def reference_estimates(layout_m, counts: np.ndarray, rate_hz: float,
     out = np.full((len(counts), 9), np.nan)
     w0 = np.zeros(3)
     for start, rows in missing_policy_counts(counts, whole):
-        ref = estimate(layout_m, rows * lsb, rate_hz, estimator="recursive", w0=w0,
-                       calibration=calibration)
+        ref = estimate(
+            layout_m, rows * lsb, rate_hz, estimator="recursive", w0=w0, calibration=calibration
+        )
         block = np.hstack([ref.wdot, ref.w, ref.p])
-        out[start:start + len(rows)] = block
+        out[start : start + len(rows)] = block
         w0 = block[-1, 3:6]
     out[~whole] = np.nan
     return out
@@ -898,8 +1043,8 @@ def compare(board: np.ndarray, reference: np.ndarray, tol: Tolerance):
     rows = ~np.isnan(reference[:, 0])
     passed &= bool(np.all(np.isnan(board[~rows])))
     for i, q in enumerate(QUANTITIES):
-        ref = reference[rows, 3 * i:3 * i + 3]
-        err = np.abs(board[rows, 3 * i:3 * i + 3] - ref)
+        ref = reference[rows, 3 * i : 3 * i + 3]
+        err = np.abs(board[rows, 3 * i : 3 * i + 3] - ref)
         errors[q] = {"max": float(np.max(err)), "rms": float(np.sqrt(np.mean(err**2)))}
         limits[q] = tol.limit(q, ref)
         passed &= bool(np.all(np.isfinite(err))) and errors[q]["max"] <= limits[q]
@@ -912,25 +1057,32 @@ def _check_run_options(frames, window, dead_timeout_s) -> None:
     if not isinstance(window, int) or not 1 <= window <= 64:
         raise GfoptError(f"must be an integer from 1 to 64, got {window}", where="--window")
     if not (isinstance(dead_timeout_s, (int, float)) and dead_timeout_s > 0):
-        raise GfoptError(f"must be a positive number of seconds, got {dead_timeout_s}",
-                         where="--timeout")
+        raise GfoptError(
+            f"must be a positive number of seconds, got {dead_timeout_s}", where="--timeout"
+        )
 
 
 def _check_board_runs(hello: Hello, layout, layout_m, rate_hz: float, device: str) -> None:
     """Refuse a board built for another geometry (layout and edge) or sample rate."""
     expected = layout_m.content_hash()[:16]
     if hello.layout_hash != expected or hello.n_sensors != layout.n_sensors:
-        raise GfoptError(f"board runs geometry {hello.layout_hash} ({hello.n_sensors} signals), "
-                         f"not {layout.name} at this edge ({expected})", where=device)
+        raise GfoptError(
+            f"board runs geometry {hello.layout_hash} ({hello.n_sensors} signals), "
+            f"not {layout.name} at this edge ({expected})",
+            where=device,
+        )
     if abs(hello.sample_rate_hz - rate_hz) > 1e-3 * rate_hz:
-        raise GfoptError(f"board samples at {hello.sample_rate_hz:g} Hz, not {rate_hz:g} Hz",
-                         where=device)
+        raise GfoptError(
+            f"board samples at {hello.sample_rate_hz:g} Hz, not {rate_hz:g} Hz", where=device
+        )
 
 
 def _frame_bytes(n_sensors: int) -> tuple[int, int]:
     """Wire bytes of (a SAMPLE frame of `n_sensors` counts, an ESTIMATE frame)."""
-    return (len(encode_frame(MSG.SAMPLE, 0, sample_payload(np.zeros(n_sensors)))),
-            len(encode_frame(MSG.ESTIMATE, 0, bytes(37))))
+    return (
+        len(encode_frame(MSG.SAMPLE, 0, sample_payload(np.zeros(n_sensors)))),
+        len(encode_frame(MSG.ESTIMATE, 0, bytes(37))),
+    )
 
 
 def _retry_s(rtt_s: float, window: int, n_sensors: int, baud: int | None) -> float:
@@ -939,8 +1091,11 @@ def _retry_s(rtt_s: float, window: int, n_sensors: int, baud: int | None) -> flo
     Timers scale with the time a real link (`baud`; None for a pseudo-terminal,
     which is not held to the baud rate) needs to carry the window.
     """
-    link_time = 0.0 if baud is None else (
-        window * sum(_frame_bytes(n_sensors)) / LINK_8N1_BYTES_PER_S(baud))
+    link_time = (
+        0.0
+        if baud is None
+        else (window * sum(_frame_bytes(n_sensors)) / LINK_8N1_BYTES_PER_S(baud))
+    )
     return max(0.0002, 2 * rtt_s + link_time)
 
 
@@ -949,13 +1104,21 @@ def _check_calibration(hello: Hello, expected: str, device: str) -> None:
     if hello.calibration_digest == expected:
         return
     if not hello.calibrated:
-        raise GfoptError(f"board carries no calibration; this run is for the calibration "
-                         f"with digest {expected}", where=device)
+        raise GfoptError(
+            f"board carries no calibration; this run is for the calibration with digest {expected}",
+            where=device,
+        )
     if expected.strip("0") == "":
-        raise GfoptError(f"board carries a calibration (digest {hello.calibration_digest}); "
-                         "this run is nominal (give its --calibration)", where=device)
-    raise GfoptError(f"board carries another calibration (digest {hello.calibration_digest}), "
-                     f"not this one ({expected})", where=device)
+        raise GfoptError(
+            f"board carries a calibration (digest {hello.calibration_digest}); "
+            "this run is nominal (give its --calibration)",
+            where=device,
+        )
+    raise GfoptError(
+        f"board carries another calibration (digest {hello.calibration_digest}), "
+        f"not this one ({expected})",
+        where=device,
+    )
 
 
 def expected_calibration_digest(layout, edge_m, rate_hz: float, calibration) -> str:
@@ -965,12 +1128,16 @@ def expected_calibration_digest(layout, edge_m, rate_hz: float, calibration) -> 
 
     if calibration is None:
         return "0" * 16
-    return calibration_digest(render_c_header(layout, edge_m=edge_m, sample_rate_hz=rate_hz,
-                                              fixed_point=True, calibration=calibration))
+    return calibration_digest(
+        render_c_header(
+            layout, edge_m=edge_m, sample_rate_hz=rate_hz, fixed_point=True, calibration=calibration
+        )
+    )
 
 
-def _connect(link: _Link, layout, layout_m, rate_hz: float,
-             digest: str = "0" * 16) -> tuple[Hello, float]:
+def _connect(
+    link: _Link, layout, layout_m, rate_hz: float, digest: str = "0" * 16
+) -> tuple[Hello, float]:
     """Handshake, check that the board runs this geometry, rate and calibration, RESET into
     FIL mode."""
     hello, rtt = handshake(link)
@@ -984,8 +1151,9 @@ def _board_stats(link: _Link) -> Stats | None:
     """The board's STATS, asked for over a clean link (no faults injected)."""
     link.injector = None
     link.decoder.bad = 0
-    frame = _request(link, MSG.STATS_REQ, 0xFFFF, MSG.STATS, attempts=20, wait=0.25,
-                     what="stats request")
+    frame = _request(
+        link, MSG.STATS_REQ, 0xFFFF, MSG.STATS, attempts=20, wait=0.25, what="stats request"
+    )
     return parse_stats(frame.payload)
 
 
@@ -1061,24 +1229,55 @@ def run_fil(
     if missing is not None:
         chips, reference = _missing_chips(missing, counts, layout_m, rate_hz, calibration)
     injector = Injector(faults, seed) if faults.any else None
-    with open_board(board if port is None else None, layout, edge_m=edge_m,
-                    sample_rate_hz=rate_hz, port=port, baud=baud, calibration=calibration) as dev:
+    with open_board(
+        board if port is None else None,
+        layout,
+        edge_m=edge_m,
+        sample_rate_hz=rate_hz,
+        port=port,
+        baud=baud,
+        calibration=calibration,
+    ) as dev:
         link = _Link(dev, None)
-        hello, rtt = _connect(link, layout, layout_m, rate_hz,
-                              expected_calibration_digest(layout, edge_m, rate_hz, calibration))
+        hello, rtt = _connect(
+            link,
+            layout,
+            layout_m,
+            rate_hz,
+            expected_calibration_digest(layout, edge_m, rate_hz, calibration),
+        )
         window = min(window, hello.window)
         link.injector = injector
-        result = stream(link, counts, window=window, dead_timeout_s=dead_timeout_s, chips=chips,
-                        hello=hello,
-                        retry_s=_retry_s(rtt, window, layout.n_sensors,
-                                         None if port is None else baud))
+        result = stream(
+            link,
+            counts,
+            window=window,
+            dead_timeout_s=dead_timeout_s,
+            chips=chips,
+            hello=hello,
+            retry_s=_retry_s(rtt, window, layout.n_sensors, None if port is None else baud),
+        )
         board_stats = _board_stats(link)
     errors, limits, passed = compare(result.estimates, reference, tolerance or Tolerance())
     sample_bytes, estimate_bytes = _frame_bytes(layout.n_sensors)
     return FilReport(
-        board=board if port is None else "serial", device=dev.device, layout=layout.name,
-        scenario=scenario, frames=frames, seed=seed, faults=faults, hello=hello,
-        errors=errors, limits=limits, passed=passed, stream=result, board_stats=board_stats,
-        rtt_s=rtt, injected=dict(injector.counts) if injector else {}, baud=baud,
-        sample_bytes=sample_bytes, estimate_bytes=estimate_bytes,
-        calibration=None if calibration is None else calibration.label)
+        board=board if port is None else "serial",
+        device=dev.device,
+        layout=layout.name,
+        scenario=scenario,
+        frames=frames,
+        seed=seed,
+        faults=faults,
+        hello=hello,
+        errors=errors,
+        limits=limits,
+        passed=passed,
+        stream=result,
+        board_stats=board_stats,
+        rtt_s=rtt,
+        injected=dict(injector.counts) if injector else {},
+        baud=baud,
+        sample_bytes=sample_bytes,
+        estimate_bytes=estimate_bytes,
+        calibration=None if calibration is None else calibration.label,
+    )

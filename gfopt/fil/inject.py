@@ -37,7 +37,9 @@ class Faults:
         return any(getattr(self, k) > 0 for k in _KINDS)
 
     def __str__(self) -> str:
-        return ",".join(f"{k}={getattr(self, k):g}" for k in _KINDS if getattr(self, k) > 0) or "none"
+        return (
+            ",".join(f"{k}={getattr(self, k):g}" for k in _KINDS if getattr(self, k) > 0) or "none"
+        )
 
 
 def parse_faults(spec: str | None) -> Faults:
@@ -49,8 +51,9 @@ def parse_faults(spec: str | None) -> Faults:
         key, sep, text = item.partition("=")
         key = key.strip()
         if not sep or key not in _KINDS:
-            raise GfoptError(f"{item!r} is not KIND=P with KIND one of {', '.join(_KINDS)}",
-                             where="--inject")
+            raise GfoptError(
+                f"{item!r} is not KIND=P with KIND one of {', '.join(_KINDS)}", where="--inject"
+            )
         try:
             p = float(text)
         except ValueError:
@@ -126,16 +129,18 @@ class Injector:
             self.counts["stalls"] += 1
         prefix = b""
         if f.burst > 0 and self.rng.random() < f.burst:
-            prefix = self.rng.integers(0, 256, size=int(self.rng.integers(1, 33)),
-                                       dtype=np.uint8).tobytes()
+            prefix = self.rng.integers(
+                0, 256, size=int(self.rng.integers(1, 33)), dtype=np.uint8
+            ).tobytes()
             self.counts["bursts"] += 1
         return prefix + self._mangle(frame), stall
 
     def incoming(self, data: bytes) -> bytes:
         f = self.faults
         if f.burst > 0 and data and self.rng.random() < f.burst * len(data) / 40.0:
-            garbage = self.rng.integers(0, 256, size=int(self.rng.integers(1, 33)),
-                                        dtype=np.uint8).tobytes()
+            garbage = self.rng.integers(
+                0, 256, size=int(self.rng.integers(1, 33)), dtype=np.uint8
+            ).tobytes()
             self.counts["bursts"] += 1
             data = garbage + data
         return self._mangle(data)

@@ -81,11 +81,23 @@ BOARD_NAMES = {1: "host", 2: "qemu", 3: "lpc1768"}
 MODE_SENSORS, MODE_FIL = 0, 1
 MODE_NAMES = {MODE_SENSORS: "sensors", MODE_FIL: "FIL"}
 #: Reset-cause bits of the hello reply (LPC17xx RSID, plus a fault handler's reset).
-RESET_CAUSES = {0x01: "power-on", 0x02: "reset pin", 0x04: "watchdog", 0x08: "brown-out",
-                0x10: "fault handler"}
+RESET_CAUSES = {
+    0x01: "power-on",
+    0x02: "reset pin",
+    0x04: "watchdog",
+    0x08: "brown-out",
+    0x10: "fault handler",
+}
 #: Fault codes the fault handlers record before they reset the core.
-FAULTS = {0: "none", 1: "NMI", 2: "hard fault", 3: "memory management fault", 4: "bus fault",
-          5: "usage fault", 6: "unexpected interrupt"}
+FAULTS = {
+    0: "none",
+    1: "NMI",
+    2: "hard fault",
+    3: "memory management fault",
+    4: "bus fault",
+    5: "usage fault",
+    6: "unexpected interrupt",
+}
 
 
 def crc16(data: bytes) -> int:
@@ -121,7 +133,7 @@ def cobs_decode(data: bytes) -> bytes | None:
         code = data[i]
         if code == 0 or i + code > n:
             return None
-        chunk = data[i + 1:i + code]
+        chunk = data[i + 1 : i + code]
         if 0 in chunk:
             return None
         out += chunk
@@ -163,11 +175,15 @@ class FrameDecoder:
                     self.bad += 1
                 break
             block = bytes(self._buf[:end])
-            del self._buf[:end + 1]
+            del self._buf[: end + 1]
             if not block:
                 continue
             body = cobs_decode(block) if len(block) <= self.MAX_BLOCK else None
-            if body is None or len(body) < 5 or crc16(body[:-2]) != int.from_bytes(body[-2:], "big"):
+            if (
+                body is None
+                or len(body) < 5
+                or crc16(body[:-2]) != int.from_bytes(body[-2:], "big")
+            ):
                 self.bad += 1
                 continue
             msg_type, seq = struct.unpack_from("<BH", body)
@@ -263,17 +279,32 @@ def parse_hello(payload: bytes) -> Hello | None:
     if len(payload) not in HELLO_REPLY_LENGTHS:
         return None
     version, n, mode, board = payload[:4]
-    rate, = struct.unpack_from("<f", payload, 4)
+    (rate,) = struct.unpack_from("<f", payload, 4)
     extra = {}
     if len(payload) >= 27:
         lo, hi, chips, present, cause, fault = payload[17:23]
-        pc, = struct.unpack_from("<I", payload, 23)
-        extra = dict(version_min=lo, version_max=hi, n_chips=chips, chips_present=present,
-                     reset_cause=cause, fault=fault, fault_pc=pc)
+        (pc,) = struct.unpack_from("<I", payload, 23)
+        extra = dict(
+            version_min=lo,
+            version_max=hi,
+            n_chips=chips,
+            chips_present=present,
+            reset_cause=cause,
+            fault=fault,
+            fault_pc=pc,
+        )
     if len(payload) == 35:
         extra["calibration_digest"] = payload[27:35].hex()
-    return Hello(version, n, mode, BOARD_NAMES.get(board, f"board {board}"), rate,
-                 payload[8:16].hex(), payload[16], **extra)
+    return Hello(
+        version,
+        n,
+        mode,
+        BOARD_NAMES.get(board, f"board {board}"),
+        rate,
+        payload[8:16].hex(),
+        payload[16],
+        **extra,
+    )
 
 
 def parse_estimate(payload: bytes) -> tuple[int, np.ndarray] | None:
@@ -302,6 +333,5 @@ def parse_stats(payload: bytes) -> Stats | None:
     n = payload[head - 1]
     if len(payload) != head + 17 * n:
         return None
-    chips = tuple(ChipStats(*struct.unpack_from("<4IB", payload, head + 17 * k))
-                  for k in range(n))
+    chips = tuple(ChipStats(*struct.unpack_from("<4IB", payload, head + 17 * k)) for k in range(n))
     return Stats(*link, chips=chips)

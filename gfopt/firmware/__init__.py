@@ -46,6 +46,7 @@ __all__ = [
     "verify_elf",
 ]
 
+
 def _int_table(header: str, name: str) -> list[int]:
     match = re.search(rf"\b{name}\[[^\]]*\]\s*=\s*\{{([^}}]*)\}}", header)
     if match is None:
@@ -65,10 +66,14 @@ def calibration_digest(header: str) -> str:
         return "0" * 16
     frac = re.search(r"#define GFOPT_BIAS_COUNTS_Q_FRAC_BITS (\d+)", header)
     if frac is None:
-        raise GfoptError("no GFOPT_BIAS_COUNTS_Q_FRAC_BITS in the header",
-                         where="calibration digest")
-    words = (_int_table(header, "gfopt_bias_counts_q")
-             + _int_table(header, "gfopt_scale_correction_q") + [int(frac.group(1))])
+        raise GfoptError(
+            "no GFOPT_BIAS_COUNTS_Q_FRAC_BITS in the header", where="calibration digest"
+        )
+    words = (
+        _int_table(header, "gfopt_bias_counts_q")
+        + _int_table(header, "gfopt_scale_correction_q")
+        + [int(frac.group(1))]
+    )
     h = 0xCBF29CE484222325
     for word in words:
         for byte in (word & 0xFFFFFFFF).to_bytes(4, "little"):
@@ -120,8 +125,14 @@ def build_firmware(
         The :class:`Build` (paths inside `out_dir` when it is given).
     """
     _check_baud(baud)
-    header = render_c_header(layout, edge_m=edge_m, sample_rate_hz=sample_rate_hz,
-                             fixed_point=True, chip_map=chip_map, calibration=calibration)
+    header = render_c_header(
+        layout,
+        edge_m=edge_m,
+        sample_rate_hz=sample_rate_hz,
+        fixed_point=True,
+        chip_map=chip_map,
+        calibration=calibration,
+    )
     _check_sensor_mode_fits(layout.n_sensors, sample_rate_hz, baud)
     if target == "lpc1768":
         _check_board_chips(layout, chip_map)
@@ -133,8 +144,9 @@ def build_firmware(
 
 def _check_baud(baud) -> None:
     if not isinstance(baud, int) or not 1200 <= baud <= 4_000_000:
-        raise GfoptError(f"baud rate must be an integer from 1200 to 4000000, got {baud}",
-                         where="--baud")
+        raise GfoptError(
+            f"baud rate must be an integer from 1200 to 4000000, got {baud}", where="--baud"
+        )
 
 
 def _check_sensor_mode_fits(n_sensors: int, sample_rate_hz: float, baud: int) -> None:
@@ -145,7 +157,9 @@ def _check_sensor_mode_fits(n_sensors: int, sample_rate_hz: float, baud: int) ->
             f"{baud} baud cannot carry sensor mode: {n_sensors} signals at "
             f"{sample_rate_hz:g} Hz need {math.ceil(needed)} baud (a MEASURED and an ESTIMATE "
             f"frame of {sensor_mode_bits_per_sample(n_sensors) // 10} bytes per sample, "
-            "8N1)", where="--baud")
+            "8N1)",
+            where="--baud",
+        )
 
 
 def _check_board_chips(layout, chip_map) -> None:
@@ -156,7 +170,9 @@ def _check_board_chips(layout, chip_map) -> None:
     if n_chips > MAX_CHIPS_LPC1768:
         raise GfoptError(
             f"layout needs {n_chips} ADXL345 chips; the board wires at most "
-            f"{MAX_CHIPS_LPC1768} (two I2C buses x addresses 0x53, 0x1D)", where=layout.name)
+            f"{MAX_CHIPS_LPC1768} (two I2C buses x addresses 0x53, 0x1D)",
+            where=layout.name,
+        )
 
 
 def _copy_build(result: Build, out: Path) -> Build:
@@ -164,8 +180,13 @@ def _copy_build(result: Build, out: Path) -> Build:
     if out.exists() and not out.is_dir():
         raise GfoptError("exists and is not a directory", where=str(out))
     copies = {}
-    for src in (result.program, result.binary, result.map_file, result.size_report,
-                result.directory / "gfopt_layout.h"):
+    for src in (
+        result.program,
+        result.binary,
+        result.map_file,
+        result.size_report,
+        result.directory / "gfopt_layout.h",
+    ):
         if src is not None:
             write_bytes_atomic(out / src.name, src.read_bytes())
             copies[src] = out / src.name
@@ -175,6 +196,13 @@ def _copy_build(result: Build, out: Path) -> Build:
     def moved(p: Path | None) -> Path | None:
         return None if p is None else copies[p]
 
-    return Build(result.target, out, moved(result.program), moved(result.binary),
-                 moved(result.map_file), moved(result.size_report), result.flash_bytes,
-                 result.ram_bytes)
+    return Build(
+        result.target,
+        out,
+        moved(result.program),
+        moved(result.binary),
+        moved(result.map_file),
+        moved(result.size_report),
+        result.flash_bytes,
+        result.ram_bytes,
+    )

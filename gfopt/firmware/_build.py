@@ -39,42 +39,88 @@ from gfopt.firmware import checksum
 
 __all__ = ["TARGETS", "Build", "build", "source_root", "cache_root", "require_tool"]
 
-TARGETS = ("host", "qemu", "lpc1768", "host-vectors", "host-lib", "host-lpc-model", "qemu-bench",
-           "fuzz")
+TARGETS = (
+    "host",
+    "qemu",
+    "lpc1768",
+    "host-vectors",
+    "host-lib",
+    "host-lpc-model",
+    "qemu-bench",
+    "fuzz",
+)
 
 _PORTABLE = ["src/gfopt_estimator.c", "src/gfopt_protocol.c"]
 _FIRMWARE = _PORTABLE + ["src/gfopt_layout_config.c", "src/gfopt_app.c", "src/gfopt_main.c"]
 _CORTEX_M = ["src/cortexm_startup.c", "src/cortexm_faults.c"]
-_LPC1768 = ["boards/lpc1768/board_lpc1768.c", "boards/lpc1768/lpc1768_clock.c",
-            "boards/lpc1768/lpc1768_i2c.c", "boards/lpc1768/lpc1768_time.c",
-            "boards/lpc1768/lpc1768_baud.c", "src/adxl345.c", "src/gfopt_sensors.c",
-            "src/gfopt_sensor_board.c"]
+_LPC1768 = [
+    "boards/lpc1768/board_lpc1768.c",
+    "boards/lpc1768/lpc1768_clock.c",
+    "boards/lpc1768/lpc1768_i2c.c",
+    "boards/lpc1768/lpc1768_time.c",
+    "boards/lpc1768/lpc1768_baud.c",
+    "src/adxl345.c",
+    "src/gfopt_sensors.c",
+    "src/gfopt_sensor_board.c",
+]
 _QEMU = ["boards/qemu/startup_mps2_an385.c"]
 _SOURCES = {
     "host": _FIRMWARE + ["boards/host/board_host.c"],
-    "qemu": _FIRMWARE + _CORTEX_M + _QEMU + ["src/adxl345.c", "src/gfopt_sensors.c",
-                                             "src/gfopt_sensor_board.c", "boards/qemu/adxl345_sim.c",
-                                             "boards/qemu/board_qemu.c"],
+    "qemu": _FIRMWARE
+    + _CORTEX_M
+    + _QEMU
+    + [
+        "src/adxl345.c",
+        "src/gfopt_sensors.c",
+        "src/gfopt_sensor_board.c",
+        "boards/qemu/adxl345_sim.c",
+        "boards/qemu/board_qemu.c",
+    ],
     "lpc1768": _FIRMWARE + _CORTEX_M + ["boards/lpc1768/startup_lpc1768.c"] + _LPC1768,
-    "host-lpc-model": _LPC1768 + ["src/gfopt_app.c", "src/gfopt_estimator.c", "src/gfopt_protocol.c",
-                                  "src/gfopt_layout_config.c", "boards/model/lpc17xx_model.c"],
-    "host-vectors": ["src/gfopt_estimator.c", "src/gfopt_layout_config.c",
-                     "boards/host/vector_runner.c"],
+    "host-lpc-model": _LPC1768
+    + [
+        "src/gfopt_app.c",
+        "src/gfopt_estimator.c",
+        "src/gfopt_protocol.c",
+        "src/gfopt_layout_config.c",
+        "boards/model/lpc17xx_model.c",
+    ],
+    "host-vectors": [
+        "src/gfopt_estimator.c",
+        "src/gfopt_layout_config.c",
+        "boards/host/vector_runner.c",
+    ],
     "host-lib": _PORTABLE + ["boards/lpc1768/lpc1768_baud.c"],
-    "qemu-bench": ["src/gfopt_estimator.c", "src/gfopt_layout_config.c"] + _CORTEX_M + _QEMU
+    "qemu-bench": ["src/gfopt_estimator.c", "src/gfopt_layout_config.c"]
+    + _CORTEX_M
+    + _QEMU
     + ["bench/bench_update.c"],
     "fuzz": ["src/gfopt_protocol.c", "fuzz/fuzz_decoder.c"],
 }
 #: The board directory on the include path (its regs/ headers come with it).
-_BOARD_DIR = {"host": "boards/host", "host-vectors": "boards/host", "qemu": "boards/qemu",
-              "qemu-bench": "boards/qemu", "lpc1768": "boards/lpc1768",
-              "host-lpc-model": "boards/lpc1768", "host-lib": "boards/lpc1768",
-              "fuzz": "fuzz"}
+_BOARD_DIR = {
+    "host": "boards/host",
+    "host-vectors": "boards/host",
+    "qemu": "boards/qemu",
+    "qemu-bench": "boards/qemu",
+    "lpc1768": "boards/lpc1768",
+    "host-lpc-model": "boards/lpc1768",
+    "host-lib": "boards/lpc1768",
+    "fuzz": "fuzz",
+}
 _LINKER = {"qemu": "boards/qemu", "qemu-bench": "boards/qemu", "lpc1768": "boards/lpc1768"}
 _SCRIPT = {"qemu": "mps2_an385.ld", "qemu-bench": "mps2_an385.ld", "lpc1768": "lpc1768.ld"}
 _WARN = ["-std=c99", "-Wall", "-Wextra", "-Werror"]
-_ARM = ["-mcpu=cortex-m3", "-mthumb", "-O2", "-ffunction-sections", "-fdata-sections",
-        "-nostartfiles", "--specs=nano.specs", "-Wl,--gc-sections"]
+_ARM = [
+    "-mcpu=cortex-m3",
+    "-mthumb",
+    "-O2",
+    "-ffunction-sections",
+    "-fdata-sections",
+    "-nostartfiles",
+    "--specs=nano.specs",
+    "-Wl,--gc-sections",
+]
 #: The estimator's update is the hot path: on the Cortex-M3 it is built at -O3 (fewer
 #: instructions per update, benchmarks/bench_firmware.py), everything else at -O2 (smaller).
 _HOT = "src/gfopt_estimator.c"
@@ -85,10 +131,15 @@ _INSTALL_HINT = "install it with .ci/install-firmware-deps.sh (Debian: {pkg})"
 #: The Debian package that provides each tool the builds and the board runners need.
 #: ``libfuzzer`` is clang's libFuzzer runtime, which Debian ships apart from clang
 #: (``libclang-rt-dev`` tracks the default clang, as the ``clang`` package does).
-TOOL_PACKAGES = {"gcc": "gcc", "arm-none-eabi-gcc": "gcc-arm-none-eabi",
-                 "arm-none-eabi-objcopy": "binutils-arm-none-eabi",
-                 "arm-none-eabi-size": "binutils-arm-none-eabi", "clang": "clang",
-                 "libfuzzer": "libclang-rt-dev", "qemu-system-arm": "qemu-system-arm"}
+TOOL_PACKAGES = {
+    "gcc": "gcc",
+    "arm-none-eabi-gcc": "gcc-arm-none-eabi",
+    "arm-none-eabi-objcopy": "binutils-arm-none-eabi",
+    "arm-none-eabi-size": "binutils-arm-none-eabi",
+    "clang": "clang",
+    "libfuzzer": "libclang-rt-dev",
+    "qemu-system-arm": "qemu-system-arm",
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -175,33 +226,82 @@ def _compile(target: str, work: Path, defines: dict[str, str]) -> Build:
     name = f"gfopt-{target}"
     if target in ("host", "host-vectors"):
         out = work / name
-        _run([require_tool("gcc"), *_WARN, "-O2", *incs, *dflags, *srcs, "-o", str(out), "-lm"],
-             work)
+        _run(
+            [require_tool("gcc"), *_WARN, "-O2", *incs, *dflags, *srcs, "-o", str(out), "-lm"], work
+        )
         return Build(target, work, out)
     if target in ("host-lib", "host-lpc-model"):
         out = work / f"lib{name}.so"
         model = ["-DGFOPT_MMIO_MODEL"] if target == "host-lpc-model" else []
-        _run([require_tool("gcc"), *_WARN, "-O2", "-shared", "-fPIC", *model, *incs, *dflags,
-              *srcs, "-o", str(out)], work)
+        _run(
+            [
+                require_tool("gcc"),
+                *_WARN,
+                "-O2",
+                "-shared",
+                "-fPIC",
+                *model,
+                *incs,
+                *dflags,
+                *srcs,
+                "-o",
+                str(out),
+            ],
+            work,
+        )
         return Build(target, work, out)
     if target == "fuzz":
         out = work / name
         require_tool("libfuzzer")
-        _run([require_tool("clang"), *_WARN, "-g", "-O1",
-              "-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=all",
-              *incs, *dflags, *srcs, "-o", str(out)], work)
+        _run(
+            [
+                require_tool("clang"),
+                *_WARN,
+                "-g",
+                "-O1",
+                "-fsanitize=fuzzer,address,undefined",
+                "-fno-sanitize-recover=all",
+                *incs,
+                *dflags,
+                *srcs,
+                "-o",
+                str(out),
+            ],
+            work,
+        )
         return Build(target, work, out)
     elf = work / f"{name}.elf"
     map_file = work / f"{name}.map"
     cc = require_tool("arm-none-eabi-gcc")
     if _HOT in _SOURCES[target]:
         hot = work / "gfopt_estimator.o"
-        _run([cc, *_WARN, *_ARM, _HOT_OPT, *incs, *dflags, "-c", str(root / _HOT), "-o", str(hot)],
-             work)
+        _run(
+            [cc, *_WARN, *_ARM, _HOT_OPT, *incs, *dflags, "-c", str(root / _HOT), "-o", str(hot)],
+            work,
+        )
         srcs = [str(hot) if src == str(root / _HOT) else src for src in srcs]
-    _run([cc, *_WARN, *_ARM, *incs, *dflags, *srcs,
-          "-L", str(root / "src"), "-L", str(root / _LINKER[target]),
-          "-T", _SCRIPT[target], f"-Wl,-Map={map_file}", "-o", str(elf), "-lc", "-lgcc"], work)
+    _run(
+        [
+            cc,
+            *_WARN,
+            *_ARM,
+            *incs,
+            *dflags,
+            *srcs,
+            "-L",
+            str(root / "src"),
+            "-L",
+            str(root / _LINKER[target]),
+            "-T",
+            _SCRIPT[target],
+            f"-Wl,-Map={map_file}",
+            "-o",
+            str(elf),
+            "-lc",
+            "-lgcc",
+        ],
+        work,
+    )
     if target != "lpc1768":
         return Build(target, work, elf, map_file=map_file)
     binary = work / f"{name}.bin"
@@ -233,16 +333,18 @@ def _berkeley_size(elf: Path, cwd: Path) -> tuple[int, int, int]:
     return text, data, bss
 
 
-def build(target: str, header: str, *, defines: dict[str, str] | None = None,
-          cache: bool = True) -> Build:
+def build(
+    target: str, header: str, *, defines: dict[str, str] | None = None, cache: bool = True
+) -> Build:
     """Compile `target` with `header` as ``gfopt_layout.h``; return the (cached) build.
 
     Raises:
         GfoptError: unknown target, missing tool, or a compiler error.
     """
     if target not in TARGETS:
-        raise GfoptError(f"unknown target {target!r} (known: {', '.join(TARGETS)})",
-                         where="--target")
+        raise GfoptError(
+            f"unknown target {target!r} (known: {', '.join(TARGETS)})", where="--target"
+        )
     defines = dict(defines or {})
     if _CALIBRATED_HEADER in header:  # the core compiles its corrections in
         defines["GFOPT_CALIBRATED"] = "1"
@@ -278,5 +380,13 @@ def _load(target: str, directory: Path) -> Build:
     if target != "lpc1768":
         return Build(target, directory, elf, map_file=map_file)
     text, data, bss = _berkeley_size(elf, directory)
-    return Build(target, directory, elf, directory / f"{name}.bin", map_file,
-                 directory / f"{name}-size.txt", text + data, data + bss)
+    return Build(
+        target,
+        directory,
+        elf,
+        directory / f"{name}.bin",
+        map_file,
+        directory / f"{name}-size.txt",
+        text + data,
+        data + bss,
+    )

@@ -26,11 +26,12 @@ def vector_checksum(words: tuple[int, ...] | list[int]) -> int:
 def patch_bin(image: bytes) -> bytes:
     """`image` (a raw binary loaded at address 0) with word 7 set to the checksum."""
     if len(image) < _WORDS.size:
-        raise GfoptError(f"image is {len(image)} bytes, shorter than a vector table",
-                         where="firmware image")
+        raise GfoptError(
+            f"image is {len(image)} bytes, shorter than a vector table", where="firmware image"
+        )
     words = list(_WORDS.unpack_from(image))
     words[CHECKSUM_INDEX] = vector_checksum(words)
-    return _WORDS.pack(*words) + image[_WORDS.size:]
+    return _WORDS.pack(*words) + image[_WORDS.size :]
 
 
 def verify_bin(image: bytes) -> bool:
@@ -42,15 +43,17 @@ def _vector_offset(elf: bytes) -> int:
     """File offset of load address 0 in a little-endian ELF32 image."""
     if elf[:4] != b"\x7fELF" or elf[4] != 1 or elf[5] != 1:
         raise GfoptError("not a little-endian 32-bit ELF file", where="firmware image")
-    e_phoff, = struct.unpack_from("<I", elf, 28)
+    (e_phoff,) = struct.unpack_from("<I", elf, 28)
     e_phentsize, e_phnum = struct.unpack_from("<HH", elf, 42)
     for k in range(e_phnum):
         p_type, p_offset, _vaddr, p_paddr, p_filesz = struct.unpack_from(
-            "<5I", elf, e_phoff + k * e_phentsize)
+            "<5I", elf, e_phoff + k * e_phentsize
+        )
         if p_type == 1 and p_paddr <= 0 < p_paddr + p_filesz - _WORDS.size + 1:
             return p_offset - p_paddr
-    raise GfoptError("no loadable segment holds the vector table at address 0",
-                     where="firmware image")
+    raise GfoptError(
+        "no loadable segment holds the vector table at address 0", where="firmware image"
+    )
 
 
 def elf_words_at(elf: bytes) -> tuple[int, ...]:
@@ -61,8 +64,8 @@ def elf_words_at(elf: bytes) -> tuple[int, ...]:
 def patch_elf(elf: bytes) -> bytes:
     """`elf` with vector-table word 7 set to the checksum (in the segment loaded at 0)."""
     offset = _vector_offset(elf)
-    patched = patch_bin(elf[offset:offset + _WORDS.size])
-    return elf[:offset] + patched + elf[offset + _WORDS.size:]
+    patched = patch_bin(elf[offset : offset + _WORDS.size])
+    return elf[:offset] + patched + elf[offset + _WORDS.size :]
 
 
 def verify_elf(elf: bytes) -> bool:

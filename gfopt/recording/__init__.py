@@ -17,7 +17,13 @@ compression is undone on the fly); :func:`write_recording` writes CSV or HDF5.
 See ``docs/recording.md``.
 """
 
-from gfopt.recording._io import FORMATS, FormatPlugin, detect_format, read_recording, write_recording
+from gfopt.recording._io import (
+    FORMATS,
+    FormatPlugin,
+    detect_format,
+    read_recording,
+    write_recording,
+)
 from gfopt.recording._recording import ACCELEROMETER, GYRO, KINDS, UNITS, Recording
 from gfopt.recording._static import (
     DEFAULT_STATIC,

@@ -45,8 +45,16 @@ from gfopt.errors import FormatError
 from gfopt.recording._io import MAX_BYTES, FormatPlugin, Source
 from gfopt.recording._recording import ACCELEROMETER, GYRO, Recording
 
-__all__ = ["MAX_HEADER_BYTES", "PLUGIN", "PREFIX", "csv_columns", "detect", "read", "read_table",
-           "write"]
+__all__ = [
+    "MAX_HEADER_BYTES",
+    "PLUGIN",
+    "PREFIX",
+    "csv_columns",
+    "detect",
+    "read",
+    "read_table",
+    "write",
+]
 
 #: The longest header line read (bytes); longer is refused without reading on.
 MAX_HEADER_BYTES = 1 << 20
@@ -66,7 +74,7 @@ def csv_columns(ids, kinds) -> list[str]:
 def detect(head: bytes) -> bool:
     """True when the first line that is not a comment is a header with a ``t`` column."""
     if head.startswith(_BOM):
-        head = head[len(_BOM):]
+        head = head[len(_BOM) :]
     for raw in head.split(b"\n")[:64]:
         line = raw.strip()
         if not line or line.startswith(b"#"):
@@ -94,14 +102,22 @@ def _full_scale_items(text: str, where: str) -> dict[str, float]:
         except ValueError:
             number = float("nan")
         if not sep or not (number > 0):
-            raise FormatError(f"full_scale item {item!r}: expected name=positive number", where=where)
+            raise FormatError(
+                f"full_scale item {item!r}: expected name=positive number", where=where
+            )
         out[name] = number
     return out
 
 
-def read_table(source: Source, *, layout=None, expected: tuple[str, ...] | None = None,
-               require: tuple[str, ...] = (), default_full_scale: dict[str, float] | None = None,
-               layout_words: str | None = None) -> tuple[Recording, np.ndarray]:
+def read_table(
+    source: Source,
+    *,
+    layout=None,
+    expected: tuple[str, ...] | None = None,
+    require: tuple[str, ...] = (),
+    default_full_scale: dict[str, float] | None = None,
+    layout_words: str | None = None,
+) -> tuple[Recording, np.ndarray]:
     """The recording in a CSV file and the file line number of each sample.
 
     Args:
@@ -124,11 +140,14 @@ def read_table(source: Source, *, layout=None, expected: tuple[str, ...] | None 
     try:
         text = rest.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise FormatError(f"cannot read recording (not UTF-8: {exc.reason} at byte {exc.start})",
-                          where=where) from None
+        raise FormatError(
+            f"cannot read recording (not UTF-8: {exc.reason} at byte {exc.start})", where=where
+        ) from None
     header_no = consumed  # 1-based line number of the header
     names = [c.strip() for c in header_line.split(",")]
-    kinds_wanted = tuple(getattr(layout, "kinds", ()) or (ACCELEROMETER,) * layout.n_sensors) if layout else ()
+    kinds_wanted = (
+        tuple(getattr(layout, "kinds", ()) or (ACCELEROMETER,) * layout.n_sensors) if layout else ()
+    )
     if expected is None and layout is not None:
         expected = ("t", *csv_columns(layout.ids, kinds_wanted))
     _check_header(names, expected, require, layout, where, header_no, layout_words)
@@ -141,19 +160,26 @@ def read_table(source: Source, *, layout=None, expected: tuple[str, ...] | None 
     for name in names:
         bad = ~np.isfinite(columns[name])
         if bad.any():
-            raise FormatError(f"column {name}: non-finite values at {_rows(line_no[bad])}", where=where)
+            raise FormatError(
+                f"column {name}: non-finite values at {_rows(line_no[bad])}", where=where
+            )
     reading_names = [n for n in names if n not in AUX_COLUMNS]
     if layout is not None:
         reading_names = list(csv_columns(layout.ids, kinds_wanted))
     ids = tuple(n[2:] for n in reading_names)
     kinds = tuple(_KIND_OF_PREFIX[n[:2]] for n in reading_names)
-    readings = (np.column_stack([columns[c] for c in reading_names]) if reading_names
-                else np.zeros((len(body), 0)))
+    readings = (
+        np.column_stack([columns[c] for c in reading_names])
+        if reading_names
+        else np.zeros((len(body), 0))
+    )
     full_scale = _full_scales(comments, reading_names, kinds, default_full_scale or {}, where)
     t = columns["t"]
     back = np.flatnonzero(np.diff(t) <= 0)
     if len(back):
-        raise FormatError(f"column t: times must increase strictly ({_rows(line_no[back + 1])})", where=where)
+        raise FormatError(
+            f"column t: times must increase strictly ({_rows(line_no[back + 1])})", where=where
+        )
     dropped = None
     if "sample" in columns:
         sample = columns["sample"]
@@ -162,21 +188,37 @@ def read_table(source: Source, *, layout=None, expected: tuple[str, ...] | None 
         if (sample[0] != np.round(sample[0])) or sample[0] < 0:
             bad = np.r_[0, bad]
         if len(bad):
-            raise FormatError(f"column sample: must be whole numbers >= 0 that increase ({_rows(line_no[bad])})",
-                              where=where)
+            raise FormatError(
+                f"column sample: must be whole numbers >= 0 that increase ({_rows(line_no[bad])})",
+                where=where,
+            )
         dropped = np.concatenate([[0], step - 1]).astype(np.int64)
     segment = columns.get("segment")
     if segment is not None:
         bad = (segment != np.round(segment)) | (segment < -1)
         if bad.any():
-            raise FormatError(f"column segment: must be -1 or a whole number >= 0 ({_rows(line_no[bad])})",
-                              where=where)
+            raise FormatError(
+                f"column segment: must be -1 or a whole number >= 0 ({_rows(line_no[bad])})",
+                where=where,
+            )
         segment = segment.astype(np.int64)
-    meta = {"header_line": header_no, "comment_lines": len(comments),
-            "first_sample": int(columns["sample"][0]) if "sample" in columns else 0}
+    meta = {
+        "header_line": header_no,
+        "comment_lines": len(comments),
+        "first_sample": int(columns["sample"][0]) if "sample" in columns else 0,
+    }
     rec = Recording(
-        t=t, ids=ids, kinds=kinds, readings=readings, dropped=dropped, full_scale=full_scale,
-        segment=segment, command=columns.get("command"), source=where, format="csv", meta=meta,
+        t=t,
+        ids=ids,
+        kinds=kinds,
+        readings=readings,
+        dropped=dropped,
+        full_scale=full_scale,
+        segment=segment,
+        command=columns.get("command"),
+        source=where,
+        format="csv",
+        meta=meta,
     )
     return rec, line_no
 
@@ -188,16 +230,20 @@ def _header(fh, where: str) -> tuple[str, list[str], int]:
         raw = fh.readline(MAX_HEADER_BYTES + 1)
         number += 1
         if number == 1 and raw.startswith(_BOM):
-            raw = raw[len(_BOM):]
+            raw = raw[len(_BOM) :]
         if len(raw) > MAX_HEADER_BYTES:
-            raise FormatError(f"line {number} is longer than {MAX_HEADER_BYTES} bytes; not a recording header",
-                              where=where)
+            raise FormatError(
+                f"line {number} is longer than {MAX_HEADER_BYTES} bytes; not a recording header",
+                where=where,
+            )
         if not raw:
             raise FormatError("empty recording (no header)", where=where)
         try:
             line = raw.decode("utf-8")
         except UnicodeDecodeError:
-            raise FormatError(f"line {number} is not UTF-8 text; not a recording CSV", where=where) from None
+            raise FormatError(
+                f"line {number} is not UTF-8 text; not a recording CSV", where=where
+            ) from None
         if line.lstrip().startswith("#"):
             comments.append(line.strip().lstrip("#").strip())
             continue
@@ -218,22 +264,36 @@ def _check_header(names, expected, require, layout, where, header_no, layout_wor
         raise FormatError("missing column t (the time in s)", where=at)
     if expected is not None:
         missing = [c for c in (*expected, *require) if c not in names]
-        allowed = set(expected) | set(require) | ({"sample", "segment", "command"} if layout_words is None else set())
+        allowed = (
+            set(expected)
+            | set(require)
+            | ({"sample", "segment", "command"} if layout_words is None else set())
+        )
         extra = [c for c in names if c not in allowed]
         if missing:
-            why = layout_words or (f"layout {layout.name} has these elements" if layout is not None else "required")
+            why = layout_words or (
+                f"layout {layout.name} has these elements" if layout is not None else "required"
+            )
             raise FormatError(
-                f"missing column{'s' if len(missing) > 1 else ''} {', '.join(missing)} ({why})", where=at)
+                f"missing column{'s' if len(missing) > 1 else ''} {', '.join(missing)} ({why})",
+                where=at,
+            )
         if extra:
             raise FormatError(
                 f"unexpected column{'s' if len(extra) > 1 else ''} {', '.join(extra)} "
-                + (f"(layout {layout.name} has no such element)" if layout is not None else "(not expected)"),
+                + (
+                    f"(layout {layout.name} has no such element)"
+                    if layout is not None
+                    else "(not expected)"
+                ),
                 where=at,
             )
     else:
         missing = [c for c in require if c not in names]
         if missing:
-            raise FormatError(f"missing column{'s' if len(missing) > 1 else ''} {', '.join(missing)}", where=at)
+            raise FormatError(
+                f"missing column{'s' if len(missing) > 1 else ''} {', '.join(missing)}", where=at
+            )
         odd = [n for n in names if n not in AUX_COLUMNS and n[:2] not in _KIND_OF_PREFIX]
         if odd:
             raise FormatError(
@@ -248,8 +308,12 @@ def _check_header(names, expected, require, layout, where, header_no, layout_wor
 def _parse_body(body: list[tuple[int, str]], names: list[str], where: str) -> np.ndarray:
     """The ``(T, columns)`` numbers; only when NumPy fails are lines read one by one to name the bad one."""
     try:
-        data = np.loadtxt(io.StringIO("\n".join(line for _, line in body)), delimiter=",", ndmin=2,
-                          dtype=np.float64)
+        data = np.loadtxt(
+            io.StringIO("\n".join(line for _, line in body)),
+            delimiter=",",
+            ndmin=2,
+            dtype=np.float64,
+        )
     except ValueError:
         data = None
     if data is None or data.shape[1] != len(names):
@@ -284,8 +348,13 @@ def _format_number(values: np.ndarray, digits: int) -> np.ndarray:
     return np.char.mod(f"%.{digits}g", values)
 
 
-def write(recording: Recording, path: str | os.PathLike[str], *, comments: bool = True,
-          sample: bool | None = None) -> None:
+def write(
+    recording: Recording,
+    path: str | os.PathLike[str],
+    *,
+    comments: bool = True,
+    sample: bool | None = None,
+) -> None:
     """Write `recording` as CSV, atomically.
 
     Args:
@@ -296,7 +365,11 @@ def write(recording: Recording, path: str | os.PathLike[str], *, comments: bool 
     names = ["t"]
     cols: list[tuple[np.ndarray, str]] = [(rec.t, "%.12g")]
     if sample if sample is not None else rec.n_dropped > 0:
-        first = int(rec.meta.get("first_sample", 0)) if isinstance(rec.meta.get("first_sample", 0), int) else 0
+        first = (
+            int(rec.meta.get("first_sample", 0))
+            if isinstance(rec.meta.get("first_sample", 0), int)
+            else 0
+        )
         names.append("sample")
         cols.append((first + np.arange(rec.n_samples) + np.cumsum(rec.dropped), "%d"))
     if rec.segment is not None:

@@ -46,8 +46,14 @@ def detect(head: bytes) -> bool:
 
 
 def _json(value) -> str:
-    return json.dumps(value, default=lambda o: o.tolist() if isinstance(o, np.ndarray) else
-                      (o.item() if isinstance(o, np.generic) else str(o)))
+    return json.dumps(
+        value,
+        default=lambda o: (
+            o.tolist()
+            if isinstance(o, np.ndarray)
+            else (o.item() if isinstance(o, np.generic) else str(o))
+        ),
+    )
 
 
 def read(source: Source, *, layout=None) -> Recording:
@@ -62,16 +68,23 @@ def read(source: Source, *, layout=None) -> Recording:
     try:
         with source.stream() as fh, h5py.File(fh, "r") as f:
             if f.attrs.get("format") != "gfopt-recording":
-                raise FormatError("an HDF5 file but not a gfopt recording (attribute format is not "
-                                  "'gfopt-recording')", where=where)
+                raise FormatError(
+                    "an HDF5 file but not a gfopt recording (attribute format is not "
+                    "'gfopt-recording')",
+                    where=where,
+                )
             version = int(f.attrs.get("version", 0))
             if version > VERSION:
-                raise FormatError(f"recording version {version} is newer than this gfopt reads ({VERSION})",
-                                  where=where)
+                raise FormatError(
+                    f"recording version {version} is newer than this gfopt reads ({VERSION})",
+                    where=where,
+                )
             missing = [k for k in _REQUIRED if k not in f]
             if missing:
-                raise FormatError(f"missing dataset{'s' if len(missing) > 1 else ''} {', '.join(missing)}",
-                                  where=where)
+                raise FormatError(
+                    f"missing dataset{'s' if len(missing) > 1 else ''} {', '.join(missing)}",
+                    where=where,
+                )
             get = {k: f[k][()] for k in f.keys() if isinstance(f[k], h5py.Dataset)}
             attrs = dict(f.attrs)
     except GfoptError:
@@ -80,18 +93,31 @@ def read(source: Source, *, layout=None) -> Recording:
         raise FormatError(f"cannot read HDF5 recording ({exc})", where=where) from None
 
     def strings(key):
-        return tuple(v.decode() if isinstance(v, bytes) else str(v) for v in np.asarray(get[key]).ravel())
+        return tuple(
+            v.decode() if isinstance(v, bytes) else str(v) for v in np.asarray(get[key]).ravel()
+        )
 
     try:
         meta = json.loads(attrs.get("meta", "{}"))
         annotations = json.loads(attrs.get("annotations", "{}"))
     except (TypeError, json.JSONDecodeError) as exc:
-        raise FormatError(f"attribute meta or annotations is not JSON ({exc})", where=where) from None
+        raise FormatError(
+            f"attribute meta or annotations is not JSON ({exc})", where=where
+        ) from None
     rec = Recording(
-        t=get["t"], ids=strings("ids"), kinds=strings("kinds"), readings=get["readings"],
-        clipped=get.get("clipped"), dropped=get.get("dropped"), full_scale=get.get("full_scale"),
-        segment=get.get("segment"), command=get.get("command"), source=where, format="hdf5",
-        meta={**meta, "written_from": attrs.get("source", "")}, annotations=annotations,
+        t=get["t"],
+        ids=strings("ids"),
+        kinds=strings("kinds"),
+        readings=get["readings"],
+        clipped=get.get("clipped"),
+        dropped=get.get("dropped"),
+        full_scale=get.get("full_scale"),
+        segment=get.get("segment"),
+        command=get.get("command"),
+        source=where,
+        format="hdf5",
+        meta={**meta, "written_from": attrs.get("source", "")},
+        annotations=annotations,
     )
     return rec if layout is None else rec.select(layout)
 

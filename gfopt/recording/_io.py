@@ -21,8 +21,16 @@ from typing import IO
 from gfopt.errors import FormatError, GfoptError
 from gfopt.recording._recording import Recording
 
-__all__ = ["FORMATS", "HEAD_BYTES", "MAX_BYTES", "FormatPlugin", "Source", "detect_format",
-           "read_recording", "write_recording"]
+__all__ = [
+    "FORMATS",
+    "HEAD_BYTES",
+    "MAX_BYTES",
+    "FormatPlugin",
+    "Source",
+    "detect_format",
+    "read_recording",
+    "write_recording",
+]
 
 #: How much of a file the detectors see.
 HEAD_BYTES = 65536
@@ -47,7 +55,9 @@ class Source:
         except IsADirectoryError:
             raise FormatError("is a directory, not a recording", where=self.where) from None
         except OSError as exc:
-            raise FormatError(f"cannot read recording ({exc.strerror or exc})", where=self.where) from None
+            raise FormatError(
+                f"cannot read recording ({exc.strerror or exc})", where=self.where
+            ) from None
         self.compressed = magic == XZ_MAGIC
         with self.open() as fh:
             self.head = self._read(fh, HEAD_BYTES)
@@ -57,7 +67,9 @@ class Source:
         try:
             return lzma.open(self.path, "rb") if self.compressed else open(self.path, "rb")
         except OSError as exc:
-            raise FormatError(f"cannot read recording ({exc.strerror or exc})", where=self.where) from None
+            raise FormatError(
+                f"cannot read recording ({exc.strerror or exc})", where=self.where
+            ) from None
 
     def _read(self, fh: IO[bytes], limit: int) -> bytes:
         try:
@@ -65,14 +77,18 @@ class Source:
         except (lzma.LZMAError, EOFError) as exc:
             raise FormatError(f"corrupt xz compression ({exc})", where=self.where) from None
         except OSError as exc:
-            raise FormatError(f"cannot read recording ({exc.strerror or exc})", where=self.where) from None
+            raise FormatError(
+                f"cannot read recording ({exc.strerror or exc})", where=self.where
+            ) from None
 
     def data(self) -> bytes:
         """The whole content, at most :data:`MAX_BYTES` (a larger file is refused)."""
         with self.open() as fh:
             data = self._read(fh, MAX_BYTES + 1)
         if len(data) > MAX_BYTES:
-            raise FormatError(f"larger than {MAX_BYTES >> 30} GiB; not a recording gfopt reads", where=self.where)
+            raise FormatError(
+                f"larger than {MAX_BYTES >> 30} GiB; not a recording gfopt reads", where=self.where
+            )
         return data
 
     def stream(self) -> IO[bytes]:
@@ -131,7 +147,9 @@ def _detect(source: Source) -> str:
     )
 
 
-def read_recording(path: str | os.PathLike[str], *, layout=None, format: str | None = None) -> Recording:
+def read_recording(
+    path: str | os.PathLike[str], *, layout=None, format: str | None = None
+) -> Recording:
     """Read a recording in any supported format (see :data:`FORMATS`).
 
     Args:
@@ -145,8 +163,9 @@ def read_recording(path: str | os.PathLike[str], *, layout=None, format: str | N
     """
     formats = _formats()
     if format is not None and format not in formats:
-        raise FormatError(f"unknown recording format {format!r} (known: {', '.join(formats)})",
-                          where="--format")
+        raise FormatError(
+            f"unknown recording format {format!r} (known: {', '.join(formats)})", where="--format"
+        )
     source = Source(path)
     name = format if format is not None else _detect(source)
     try:
@@ -157,7 +176,9 @@ def read_recording(path: str | os.PathLike[str], *, layout=None, format: str | N
         raise exc.located(source.where) from None
 
 
-def write_recording(recording: Recording, path: str | os.PathLike[str], *, format: str | None = None) -> None:
+def write_recording(
+    recording: Recording, path: str | os.PathLike[str], *, format: str | None = None
+) -> None:
     """Write `recording` atomically: HDF5 for ``.h5``/``.hdf5`` names, else gfopt's CSV.
 
     Args:
@@ -169,5 +190,7 @@ def write_recording(recording: Recording, path: str | os.PathLike[str], *, forma
     plugin = _formats().get(format)
     if plugin is None or plugin.write is None:
         writable = [n for n, p in _formats().items() if p.write is not None]
-        raise FormatError(f"cannot write format {format!r} (writable: {', '.join(writable)})", where=str(path))
+        raise FormatError(
+            f"cannot write format {format!r} (writable: {', '.join(writable)})", where=str(path)
+        )
     plugin.write(recording, path)

@@ -40,8 +40,17 @@ from gfopt.errors import FormatError
 from gfopt.recording._io import FormatPlugin, Source
 from gfopt.recording._recording import ACCELEROMETER, GYRO, Recording
 
-__all__ = ["ACC_SCALE", "CLIP_COUNTS", "GYRO_SCALE", "HEADER", "TICK_HZ", "PLUGIN", "detect",
-           "encode_packets", "read"]
+__all__ = [
+    "ACC_SCALE",
+    "CLIP_COUNTS",
+    "GYRO_SCALE",
+    "HEADER",
+    "TICK_HZ",
+    "PLUGIN",
+    "detect",
+    "encode_packets",
+    "read",
+]
 
 HEADER = 0xAA
 #: The timestamp clock, ticks per second.
@@ -71,7 +80,7 @@ def detect(head: bytes) -> bool:
         if p < 0 or p + 4 > len(head):
             return False
         size = head[p + 3]
-        if _valid_size(size) and p + size + 6 <= len(head) and _checksum_ok(head[p:p + size + 6]):
+        if _valid_size(size) and p + size + 6 <= len(head) and _checksum_ok(head[p : p + size + 6]):
             return True
         start = p + 1
 
@@ -158,14 +167,19 @@ def read(source: Source, *, layout=None) -> Recording:
     gaps = starts[1:] - ends[:-1]
     gap_at = ends[:-1][gaps > 0]
     in_file = gap_at + length <= len(data)
-    bad_checksums = int(np.sum(in_file & (data[np.minimum(gap_at, len(data) - 4)] == HEADER)
-                               & (data[np.minimum(gap_at + 3, len(data) - 1)] == size)))
+    bad_checksums = int(
+        np.sum(
+            in_file
+            & (data[np.minimum(gap_at, len(data) - 4)] == HEADER)
+            & (data[np.minimum(gap_at + 3, len(data) - 1)] == size)
+        )
+    )
     trailing = len(data) - int(ends[-1])
 
     packets = data[starts[:, None] + np.arange(length)]
     number = packets[:, 1].astype(np.int64) * 256 + packets[:, 2]
     ticks = (packets[:, 4:8].astype(np.int64) * np.array([1 << 24, 1 << 16, 1 << 8, 1])).sum(axis=1)
-    counts = np.ascontiguousarray(packets[:, 8:8 + 12 * n_imu]).view(">i2").astype(np.int64)
+    counts = np.ascontiguousarray(packets[:, 8 : 8 + 12 * n_imu]).view(">i2").astype(np.int64)
 
     step = np.diff(number) % 65536
     duplicates = np.flatnonzero(step == 0) + 1
@@ -230,14 +244,23 @@ def read(source: Source, *, layout=None) -> Recording:
         "gyro_scale_radps_per_count": float(GYRO_SCALE),
     }
     rec = Recording(
-        t=t, ids=tuple(ids), kinds=tuple(kinds), readings=readings, clipped=clipped, dropped=dropped,
-        full_scale=full_scale, source=where, format="mimu", meta=meta,
+        t=t,
+        ids=tuple(ids),
+        kinds=tuple(kinds),
+        readings=readings,
+        clipped=clipped,
+        dropped=dropped,
+        full_scale=full_scale,
+        source=where,
+        format="mimu",
+        meta=meta,
     )
     return rec if layout is None else rec.select(layout)
 
 
-def encode_packets(counts: np.ndarray, *, numbers: np.ndarray | None = None,
-                   ticks: np.ndarray | None = None) -> bytes:
+def encode_packets(
+    counts: np.ndarray, *, numbers: np.ndarray | None = None, ticks: np.ndarray | None = None
+) -> bytes:
     """Packets of the MIMU log for int16 `counts` ``(T, 6 M)`` (for tests and tools).
 
     Args:
@@ -255,10 +278,12 @@ def encode_packets(counts: np.ndarray, *, numbers: np.ndarray | None = None,
     out[:, 0] = HEADER
     out[:, 1:3] = (np.asarray(numbers, np.int64) % 65536).astype(">u2").view(np.uint8).reshape(n, 2)
     out[:, 3] = size
-    out[:, 4:8] = (np.asarray(ticks, np.int64) % (1 << 32)).astype(">u4").view(np.uint8).reshape(n, 4)
-    out[:, 8:size + 4] = counts.astype(">i2").view(np.uint8).reshape(n, 2 * width)
+    out[:, 4:8] = (
+        (np.asarray(ticks, np.int64) % (1 << 32)).astype(">u4").view(np.uint8).reshape(n, 4)
+    )
+    out[:, 8 : size + 4] = counts.astype(">i2").view(np.uint8).reshape(n, 2 * width)
     total = out[:, : size + 4].astype(np.int64).sum(axis=1) & 0xFFFF
-    out[:, size + 4:] = total.astype(">u2").view(np.uint8).reshape(n, 2)
+    out[:, size + 4 :] = total.astype(">u2").view(np.uint8).reshape(n, 2)
     return out.tobytes()
 
 

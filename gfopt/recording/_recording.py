@@ -83,19 +83,25 @@ class Recording:
     def __post_init__(self) -> None:
         where = str(self.source)
         ids = tuple(str(i) for i in self.ids)
-        kinds = tuple(str(k) for k in self.kinds) if len(self.kinds) else (ACCELEROMETER,) * len(ids)
+        kinds = (
+            tuple(str(k) for k in self.kinds) if len(self.kinds) else (ACCELEROMETER,) * len(ids)
+        )
         t = np.asarray(self.t, dtype=np.float64)
         readings = np.asarray(self.readings, dtype=np.float64)
         n = len(ids)
         if t.ndim != 1 or len(t) == 0:
             raise FormatError("a recording needs at least one sample (t must be 1-D)", where=where)
         if readings.shape != (len(t), n):
-            raise FormatError(f"readings have shape {readings.shape}, expected ({len(t)}, {n})", where=where)
+            raise FormatError(
+                f"readings have shape {readings.shape}, expected ({len(t)}, {n})", where=where
+            )
         if len(kinds) != n:
             raise FormatError(f"{len(kinds)} kinds for {n} columns", where=where)
         bad = sorted(set(kinds) - set(KINDS))
         if bad:
-            raise FormatError(f"unknown element kind {bad[0]!r} (expected one of {', '.join(KINDS)})", where=where)
+            raise FormatError(
+                f"unknown element kind {bad[0]!r} (expected one of {', '.join(KINDS)})", where=where
+            )
         if len(set(ids)) != n:
             dup = next(i for i in ids if ids.count(i) > 1)
             raise FormatError(f"duplicate element id {dup!r}", where=where)
@@ -103,20 +109,35 @@ class Recording:
             raise FormatError("non-finite time", where=where)
         back = np.flatnonzero(np.diff(t) <= 0)
         if len(back):
-            raise FormatError(f"times must increase strictly (sample {int(back[0]) + 1})", where=where)
+            raise FormatError(
+                f"times must increase strictly (sample {int(back[0]) + 1})", where=where
+            )
         if not np.all(np.isfinite(readings)):
             row, col = np.argwhere(~np.isfinite(readings))[0]
-            raise FormatError(f"non-finite reading at sample {row}, element {ids[col]}", where=where)
-        full_scale = (np.full(n, np.inf) if self.full_scale is None
-                      else np.asarray(self.full_scale, dtype=np.float64))
+            raise FormatError(
+                f"non-finite reading at sample {row}, element {ids[col]}", where=where
+            )
+        full_scale = (
+            np.full(n, np.inf)
+            if self.full_scale is None
+            else np.asarray(self.full_scale, dtype=np.float64)
+        )
         if full_scale.shape != (n,) or np.any(~(full_scale > 0)):
             raise FormatError("full_scale must be one positive value per column", where=where)
-        clipped = (np.abs(readings) >= full_scale * (1 - 1e-9) if self.clipped is None
-                   else np.asarray(self.clipped, dtype=bool))
-        dropped = (np.zeros(len(t), np.int64) if self.dropped is None
-                   else np.asarray(self.dropped, dtype=np.int64))
+        clipped = (
+            np.abs(readings) >= full_scale * (1 - 1e-9)
+            if self.clipped is None
+            else np.asarray(self.clipped, dtype=bool)
+        )
+        dropped = (
+            np.zeros(len(t), np.int64)
+            if self.dropped is None
+            else np.asarray(self.dropped, dtype=np.int64)
+        )
         if clipped.shape != readings.shape:
-            raise FormatError(f"clipped has shape {clipped.shape}, expected {readings.shape}", where=where)
+            raise FormatError(
+                f"clipped has shape {clipped.shape}, expected {readings.shape}", where=where
+            )
         if dropped.shape != t.shape or np.any(dropped < 0):
             raise FormatError("dropped must be one count >= 0 per sample", where=where)
         for name in ("segment", "command"):
@@ -124,7 +145,9 @@ class Recording:
             if value is not None:
                 arr = np.asarray(value, dtype=np.int64 if name == "segment" else np.float64)
                 if arr.shape != t.shape:
-                    raise FormatError(f"{name} has shape {arr.shape}, expected {t.shape}", where=where)
+                    raise FormatError(
+                        f"{name} has shape {arr.shape}, expected {t.shape}", where=where
+                    )
                 object.__setattr__(self, name, _frozen(arr, arr.dtype))
         object.__setattr__(self, "ids", ids)
         object.__setattr__(self, "kinds", kinds)
@@ -191,7 +214,9 @@ class Recording:
         try:
             return self.ids.index(element_id)
         except ValueError:
-            raise FormatError(f"no element {element_id!r} in the recording", where=self.source) from None
+            raise FormatError(
+                f"no element {element_id!r} in the recording", where=self.source
+            ) from None
 
     # -- views ------------------------------------------------------------------
     def replace(self, **changes: Any) -> Recording:
@@ -205,9 +230,12 @@ class Recording:
     def columns(self, indices: Sequence[int]) -> Recording:
         """A recording of the columns `indices` only, in that order."""
         idx = np.asarray(list(indices), dtype=np.int64)
+        assert self.clipped is not None and self.full_scale is not None  # set by __post_init__
         return self.replace(
-            ids=tuple(self.ids[i] for i in idx), kinds=tuple(self.kinds[i] for i in idx),
-            readings=self.readings[:, idx], clipped=self.clipped[:, idx],
+            ids=tuple(self.ids[i] for i in idx),
+            kinds=tuple(self.kinds[i] for i in idx),
+            readings=self.readings[:, idx],
+            clipped=self.clipped[:, idx],
             full_scale=self.full_scale[idx],
         )
 
@@ -222,8 +250,12 @@ class Recording:
     def slice(self, start: int | None = None, stop: int | None = None) -> Recording:
         """Samples ``start:stop`` (times keep their origin; annotations are not carried)."""
         sl = slice(start, stop)
+        assert self.clipped is not None and self.dropped is not None  # set by __post_init__
         return self.replace(
-            t=self.t[sl], readings=self.readings[sl], clipped=self.clipped[sl], dropped=self.dropped[sl],
+            t=self.t[sl],
+            readings=self.readings[sl],
+            clipped=self.clipped[sl],
+            dropped=self.dropped[sl],
             segment=None if self.segment is None else self.segment[sl],
             command=None if self.command is None else self.command[sl],
             annotations={},
@@ -238,7 +270,9 @@ class Recording:
         """
         missing = [i for i in layout.ids if i not in self.ids]
         if missing:
-            shown = ", ".join(missing[:6]) + (f" (and {len(missing) - 6} more)" if len(missing) > 6 else "")
+            shown = ", ".join(missing[:6]) + (
+                f" (and {len(missing) - 6} more)" if len(missing) > 6 else ""
+            )
             raise FormatError(
                 f"the recording has no column for element{'s' if len(missing) > 1 else ''} {shown} "
                 f"of layout {layout.name}",

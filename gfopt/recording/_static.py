@@ -36,8 +36,15 @@ import numpy as np
 from gfopt.errors import FormatError
 from gfopt.recording._recording import Recording
 
-__all__ = ["DEFAULT_STATIC", "DynamicPhase", "StaticInterval", "annotate", "find_dynamic_phase",
-           "find_static_intervals", "stillness"]
+__all__ = [
+    "DEFAULT_STATIC",
+    "DynamicPhase",
+    "StaticInterval",
+    "annotate",
+    "find_dynamic_phase",
+    "find_static_intervals",
+    "stillness",
+]
 
 #: The default thresholds of :func:`find_static_intervals` and :func:`find_dynamic_phase`.
 DEFAULT_STATIC = {
@@ -84,10 +91,15 @@ class StaticInterval:
 
     def to_dict(self) -> dict[str, Any]:
         return {
-            "start": self.start, "stop": self.stop, "t_start": self.t_start, "t_stop": self.t_stop,
-            "samples": self.n_samples, "duration_s": self.duration_s,
+            "start": self.start,
+            "stop": self.stop,
+            "t_start": self.t_start,
+            "t_stop": self.t_stop,
+            "samples": self.n_samples,
+            "duration_s": self.duration_s,
             "direction": None if self.direction is None else list(self.direction),
-            "acc_std": self.acc_std, "gyro_rate": self.gyro_rate,
+            "acc_std": self.acc_std,
+            "gyro_rate": self.gyro_rate,
         }
 
 
@@ -107,9 +119,15 @@ class DynamicPhase:
         return self.t_stop - self.t_start
 
     def to_dict(self) -> dict[str, Any]:
-        return {"start": self.start, "stop": self.stop, "t_start": self.t_start, "t_stop": self.t_stop,
-                "duration_s": self.duration_s, "peak_gyro": self.peak_gyro,
-                "clipped_samples": self.clipped_samples}
+        return {
+            "start": self.start,
+            "stop": self.stop,
+            "t_start": self.t_start,
+            "t_stop": self.t_stop,
+            "duration_s": self.duration_s,
+            "peak_gyro": self.peak_gyro,
+            "clipped_samples": self.clipped_samples,
+        }
 
 
 def _window(recording: Recording, window_s: float) -> int:
@@ -133,23 +151,31 @@ def _moving(x: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray]:
     h = w // 2
     m = (c[w:] - c[:-w]) / w
     v = (c2[w:] - c2[:-w]) / w - m * m
-    out_m[h:t - h] = m + centre
-    out_s[h:t - h] = np.sqrt(np.maximum(v, 0.0) * w / (w - 1))
+    out_m[h : t - h] = m + centre
+    out_s[h : t - h] = np.sqrt(np.maximum(v, 0.0) * w / (w - 1))
     return out_m, out_s
 
 
-def stillness(recording: Recording, *, window_s: float = DEFAULT_STATIC["window_s"],
-              acc_threshold: float = DEFAULT_STATIC["acc_threshold"],
-              gyro_threshold: float = DEFAULT_STATIC["gyro_threshold"]) -> dict[str, np.ndarray]:
+def stillness(
+    recording: Recording,
+    *,
+    window_s: float = DEFAULT_STATIC["window_s"],
+    acc_threshold: float = DEFAULT_STATIC["acc_threshold"],
+    gyro_threshold: float = DEFAULT_STATIC["gyro_threshold"],
+) -> dict[str, np.ndarray]:
     """Per sample: the accelerometer spread, the gyro rate and the still mask (module docstring)."""
     acc = list(recording.accelerometer_indices)
     gyr = list(recording.gyro_indices)
     if not acc:
-        raise FormatError("the recording has no accelerometer columns; cannot find static poses",
-                          where=recording.source)
+        raise FormatError(
+            "the recording has no accelerometer columns; cannot find static poses",
+            where=recording.source,
+        )
     for name, value in (("acc_threshold", acc_threshold), ("gyro_threshold", gyro_threshold)):
         if not value > 0:
-            raise FormatError(f"must be > 0, got {value}", where=f"--static-{name.replace('_', '-')}")
+            raise FormatError(
+                f"must be > 0, got {value}", where=f"--static-{name.replace('_', '-')}"
+            )
     w = _window(recording, window_s)
     _, sd = _moving(recording.readings[:, acc], w)
     spread = np.max(sd, axis=1)
@@ -188,12 +214,16 @@ def _direction(recording: Recording, mean: np.ndarray, layout) -> tuple[float, f
     return None if n == 0 else tuple(float(v) for v in f / n)
 
 
-def find_static_intervals(recording: Recording, *, layout=None,
-                          window_s: float = DEFAULT_STATIC["window_s"],
-                          acc_threshold: float = DEFAULT_STATIC["acc_threshold"],
-                          gyro_threshold: float = DEFAULT_STATIC["gyro_threshold"],
-                          min_duration_s: float = DEFAULT_STATIC["min_duration_s"],
-                          min_count: int = 0) -> list[StaticInterval]:
+def find_static_intervals(
+    recording: Recording,
+    *,
+    layout=None,
+    window_s: float = DEFAULT_STATIC["window_s"],
+    acc_threshold: float = DEFAULT_STATIC["acc_threshold"],
+    gyro_threshold: float = DEFAULT_STATIC["gyro_threshold"],
+    min_duration_s: float = DEFAULT_STATIC["min_duration_s"],
+    min_count: int = 0,
+) -> list[StaticInterval]:
     """The static poses of `recording` (module docstring for the test and its defaults).
 
     Args:
@@ -204,7 +234,9 @@ def find_static_intervals(recording: Recording, *, layout=None,
         FormatError: bad thresholds, no accelerometers, or fewer than
             `min_count` intervals (the message gives the thresholds used).
     """
-    s = stillness(recording, window_s=window_s, acc_threshold=acc_threshold, gyro_threshold=gyro_threshold)
+    s = stillness(
+        recording, window_s=window_s, acc_threshold=acc_threshold, gyro_threshold=gyro_threshold
+    )
     out = []
     acc = list(recording.accelerometer_indices)
     gyr = list(recording.gyro_indices)
@@ -216,12 +248,20 @@ def find_static_intervals(recording: Recording, *, layout=None,
         gyro_rate = None
         if gyr:
             gyro_rate = float(np.sqrt(np.mean((mean[gyr] - s["gyro_bias"]) ** 2)))
-        out.append(StaticInterval(
-            start=start, stop=stop, t_start=float(recording.t[start]), t_stop=float(recording.t[stop - 1]),
-            mean=tuple(float(v) for v in mean), direction=_direction(recording, mean, layout),
-            acc_std=float(np.max(block[:, acc].std(axis=0, ddof=1))) if stop - start > 1 else 0.0,
-            gyro_rate=gyro_rate,
-        ))
+        out.append(
+            StaticInterval(
+                start=start,
+                stop=stop,
+                t_start=float(recording.t[start]),
+                t_stop=float(recording.t[stop - 1]),
+                mean=tuple(float(v) for v in mean),
+                direction=_direction(recording, mean, layout),
+                acc_std=float(np.max(block[:, acc].std(axis=0, ddof=1)))
+                if stop - start > 1
+                else 0.0,
+                gyro_rate=gyro_rate,
+            )
+        )
     if len(out) < min_count:
         raise FormatError(
             f"found {len(out)} static interval{'s' if len(out) != 1 else ''}, need at least {min_count} "
@@ -233,22 +273,30 @@ def find_static_intervals(recording: Recording, *, layout=None,
     return out
 
 
-def find_dynamic_phase(recording: Recording, *, window_s: float = DEFAULT_STATIC["window_s"],
-                       acc_threshold: float = DEFAULT_STATIC["acc_threshold"],
-                       gyro_threshold: float = DEFAULT_STATIC["gyro_threshold"],
-                       min_dynamic_s: float = DEFAULT_STATIC["min_dynamic_s"],
-                       required: bool = False) -> DynamicPhase | None:
+def find_dynamic_phase(
+    recording: Recording,
+    *,
+    window_s: float = DEFAULT_STATIC["window_s"],
+    acc_threshold: float = DEFAULT_STATIC["acc_threshold"],
+    gyro_threshold: float = DEFAULT_STATIC["gyro_threshold"],
+    min_dynamic_s: float = DEFAULT_STATIC["min_dynamic_s"],
+    required: bool = False,
+) -> DynamicPhase | None:
     """The longest run of moving samples, if it lasts `min_dynamic_s` (else ``None``).
 
     Raises:
         FormatError: with `required`, a recording without such a run ("no motion").
     """
-    s = stillness(recording, window_s=window_s, acc_threshold=acc_threshold, gyro_threshold=gyro_threshold)
+    s = stillness(
+        recording, window_s=window_s, acc_threshold=acc_threshold, gyro_threshold=gyro_threshold
+    )
     h = s["window"] // 2
     moving = ~s["still"]
     moving[:h] = False  # the edges are undecided, not moving
-    moving[len(moving) - h:] = False
-    runs = [(a, b) for a, b in _runs(moving) if recording.t[b - 1] - recording.t[a] >= min_dynamic_s]
+    moving[len(moving) - h :] = False
+    runs = [
+        (a, b) for a, b in _runs(moving) if recording.t[b - 1] - recording.t[a] >= min_dynamic_s
+    ]
     if not runs:
         if required:
             raise FormatError(
@@ -262,9 +310,14 @@ def find_dynamic_phase(recording: Recording, *, window_s: float = DEFAULT_STATIC
     peak = None
     if gyr:
         peak = float(np.max(np.abs(recording.readings[start:stop, gyr] - s["gyro_bias"])))
-    return DynamicPhase(start=start, stop=stop, t_start=float(recording.t[start]),
-                        t_stop=float(recording.t[stop - 1]), peak_gyro=peak,
-                        clipped_samples=int(recording.clipped[start:stop].any(axis=1).sum()))
+    return DynamicPhase(
+        start=start,
+        stop=stop,
+        t_start=float(recording.t[start]),
+        t_stop=float(recording.t[stop - 1]),
+        peak_gyro=peak,
+        clipped_samples=int(recording.clipped[start:stop].any(axis=1).sum()),
+    )
 
 
 def annotate(recording: Recording, *, layout=None, **thresholds: float) -> Recording:
@@ -274,7 +327,9 @@ def annotate(recording: Recording, *, layout=None, **thresholds: float) -> Recor
     if unknown:
         raise TypeError(f"unknown threshold {sorted(unknown)[0]}")
     common = {k: options[k] for k in ("window_s", "acc_threshold", "gyro_threshold")}
-    intervals = find_static_intervals(recording, layout=layout, min_duration_s=options["min_duration_s"], **common)
+    intervals = find_static_intervals(
+        recording, layout=layout, min_duration_s=options["min_duration_s"], **common
+    )
     phase = find_dynamic_phase(recording, min_dynamic_s=options["min_dynamic_s"], **common)
     return recording.with_annotations(
         static_intervals=[iv.to_dict() for iv in intervals],

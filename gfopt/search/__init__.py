@@ -26,8 +26,7 @@ _HOMES = {
     "gfopt.search._candidates": ("CandidateSet",),
     "gfopt.search._discrete": ("ExactResult", "exact_search"),
     "gfopt.search._relax": ("Relaxation", "candidate_set", "certified_bound", "relax"),
-    "gfopt.search._search": ("Bounds", "SearchResult", "analytic_bound",
-                             "check_budget", "search"),
+    "gfopt.search._search": ("Bounds", "SearchResult", "analytic_bound", "check_budget", "search"),
     "gfopt.search._pareto": ("PARETO_WEIGHTS", "front_rows", "pareto_front", "write_front"),
 }
 _WHERE = _lazy.exports_by_name(_HOMES)

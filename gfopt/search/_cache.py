@@ -187,8 +187,10 @@ class PersistentJit:
                 out = fn(*args)
                 return tuple(getattr(out, n) for n in names)
         else:
+
             def flat(*args):
                 return tuple(fn(*args))
+
         self.jitted = jax.jit(flat)
         self._calls: dict = {}
 
@@ -230,8 +232,9 @@ class PersistentJit:
         from jax import export
 
         platform = jax.default_backend()
-        digest = hashlib.sha256(repr((self.name, self.key, signature, platform,
-                                      _source_digest())).encode()).hexdigest()[:32]
+        digest = hashlib.sha256(
+            repr((self.name, self.key, signature, platform, _source_digest())).encode()
+        ).hexdigest()[:32]
         path = folder / f"{self.name}-{digest}.bin"
         exported = None
         if path.is_file():

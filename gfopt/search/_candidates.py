@@ -55,7 +55,9 @@ class CandidateSet:
         return self.points[self.point_of]
 
 
-def element_candidates(points: np.ndarray, directions: np.ndarray, capacity: float = math.inf) -> CandidateSet:
+def element_candidates(
+    points: np.ndarray, directions: np.ndarray, capacity: float = math.inf
+) -> CandidateSet:
     """Every point of `points` with every direction of `directions` (point-major order)."""
     points = np.asarray(points, float)
     point_of = np.repeat(np.arange(len(points)), len(directions))

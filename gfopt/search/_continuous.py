@@ -26,8 +26,16 @@ from gfopt.search._cache import PersistentJit
 from gfopt.search._model import DesignSpace
 from gfopt.search._problem import SearchProblem
 
-__all__ = ["EXPLORE", "MU0", "POLISH", "Settings", "Solved", "batch_solver", "prepare_solver",
-           "random_starts"]
+__all__ = [
+    "EXPLORE",
+    "MU0",
+    "POLISH",
+    "Settings",
+    "Solved",
+    "batch_solver",
+    "prepare_solver",
+    "random_starts",
+]
 
 
 class Settings(NamedTuple):
@@ -127,9 +135,13 @@ def prepare_solver(problem: SearchProblem, settings: Settings, batch_size: int) 
     n, f64, i32 = problem.n_units, jnp.float64, jnp.int32
     b = batch_size
     batch_solver(problem, settings).prepare(
-        jax.ShapeDtypeStruct((b, space.n_params), f64), jax.ShapeDtypeStruct((b, n), i32),
-        jax.ShapeDtypeStruct((b, n), i32), jax.ShapeDtypeStruct((b,), f64),
-        jax.ShapeDtypeStruct((b, space.n_constraints), f64), jax.ShapeDtypeStruct((b,), f64))
+        jax.ShapeDtypeStruct((b, space.n_params), f64),
+        jax.ShapeDtypeStruct((b, n), i32),
+        jax.ShapeDtypeStruct((b, n), i32),
+        jax.ShapeDtypeStruct((b,), f64),
+        jax.ShapeDtypeStruct((b, space.n_constraints), f64),
+        jax.ShapeDtypeStruct((b,), f64),
+    )
 
 
 @functools.cache

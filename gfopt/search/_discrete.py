@@ -133,5 +133,6 @@ def exact_search(problem: SearchProblem, *, chunk: int = 1 << 18, progress=None)
         res = exact_search(relaxed, chunk=chunk)
         return dataclasses.replace(res, feasible=False, designs=scored, feasible_designs=0)
     chosen = [k for k in range(c) if (best_mask >> k) & 1]
-    return ExactResult(cands.positions[chosen], cands.directions[chosen], best_f, True, scored,
-                       feasible_count)
+    return ExactResult(
+        cands.positions[chosen], cands.directions[chosen], best_f, True, scored, feasible_count
+    )

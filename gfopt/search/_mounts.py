@@ -71,7 +71,9 @@ class Mount:
         if self.discrete:
             return self.base.copy()
         ticks = np.linspace(-1.0, 1.0, per_edge)
-        coefs = np.stack(np.meshgrid(*[ticks] * self.n_free, indexing="ij"), -1).reshape(-1, self.n_free)
+        coefs = np.stack(np.meshgrid(*[ticks] * self.n_free, indexing="ij"), -1).reshape(
+            -1, self.n_free
+        )
         # (slots, grid points, 3): every slot's base plus every combination of its tangents.
         pts = self.base[:, None, :] + np.einsum("gk,skd->sgd", coefs, self.tangents)
         pts = np.round(pts.reshape(-1, 3), 12) + 0.0

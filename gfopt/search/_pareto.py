@@ -107,8 +107,13 @@ def write_front(rows: list[dict], prefix: str | Path, *, title: str = "") -> lis
     ax.scatter(k[~front], g[~front], c="0.6", label="dominated or not decoupled")
     ax.plot(k[front], g[front], "o-", c="C0", label="front")
     for r in rows:
-        ax.annotate(f"t={r['weight']:g}", (r["kappa"], r["gdop"]), fontsize=7,
-                    xytext=(3, 3), textcoords="offset points")
+        ax.annotate(
+            f"t={r['weight']:g}",
+            (r["kappa"], r["gdop"]),
+            fontsize=7,
+            xytext=(3, 3),
+            textcoords="offset points",
+        )
     ax.set_xlabel("condition number kappa")
     ax.set_ylabel("GDOP")
     ax.set_title(title or "kappa-GDOP trade-off")

@@ -77,7 +77,9 @@ def _kkt_step(problem: SearchProblem):
         lam = jnp.linalg.lstsq(A.T, -g)[0]
 
         def lagrangian(y):
-            return objective(y, slots, axes, weight) + jnp.dot(lam, constraint(y, slots, axes, weight))
+            return objective(y, slots, axes, weight) + jnp.dot(
+                lam, constraint(y, slots, axes, weight)
+            )
 
         H = jax.hessian(lagrangian)(x)
         n, m = x.shape[0], c.shape[0]
@@ -108,9 +110,14 @@ def _refiner(problem: SearchProblem, steps: int):
             y_new = step(y, slots, axes, weight)
             alive = alive & jnp.all(jnp.isfinite(y_new))
             s = score(y_new, slots, axes, weight)
-            take = alive & (s.objective <= ceiling) & _better(s.objective, s.violation, best_f, best_v)
-            best = (jnp.where(take, y_new, best_x), jnp.where(take, s.objective, best_f),
-                    jnp.where(take, s.violation, best_v))
+            take = (
+                alive & (s.objective <= ceiling) & _better(s.objective, s.violation, best_f, best_v)
+            )
+            best = (
+                jnp.where(take, y_new, best_x),
+                jnp.where(take, s.objective, best_f),
+                jnp.where(take, s.violation, best_v),
+            )
             return (jnp.where(alive, y_new, y), alive) + best, None
 
         init = (x, jnp.array(True), x, f0, s0.violation)
@@ -129,8 +136,11 @@ def prepare_refiner(problem: SearchProblem, *, steps: int = 10) -> None:
         return
     n, f64, i32 = problem.n_units, jnp.float64, jnp.int32
     _refiner(dataclasses.replace(problem, weight=0.0), steps).prepare(
-        jax.ShapeDtypeStruct((space.n_params,), f64), jax.ShapeDtypeStruct((n,), i32),
-        jax.ShapeDtypeStruct((n,), i32), jax.ShapeDtypeStruct((), f64))
+        jax.ShapeDtypeStruct((space.n_params,), f64),
+        jax.ShapeDtypeStruct((n,), i32),
+        jax.ShapeDtypeStruct((n,), i32),
+        jax.ShapeDtypeStruct((), f64),
+    )
 
 
 def kkt_refine(problem: SearchProblem, x, slots, axes, weight=None, *, steps: int = 10):

@@ -8,8 +8,15 @@ from typing import Literal, get_args
 
 from gfopt.errors import GfoptError
 
-__all__ = ["DECOUPLE_MODES", "MIN_CHIPS", "MOUNT_NAMES", "OBJECTIVES",
-           "Decouple", "Objective", "SearchProblem"]
+__all__ = [
+    "DECOUPLE_MODES",
+    "MIN_CHIPS",
+    "MOUNT_NAMES",
+    "OBJECTIVES",
+    "Decouple",
+    "Objective",
+    "SearchProblem",
+]
 
 #: The mount sets of :data:`gfopt.search.MOUNTS`, named without building them (NumPy),
 #: so that the command line lists them at start-up.

@@ -190,8 +190,9 @@ def _multiplier_shifts(cands: CandidateSet, decoupled: bool, nu) -> list[np.ndar
     return shifts
 
 
-def a_dual_bound(cands: CandidateSet, n: int, Y: np.ndarray, *, decoupled: bool = False,
-                 nu=None) -> float | None:
+def a_dual_bound(
+    cands: CandidateSet, n: int, Y: np.ndarray, *, decoupled: bool = False, nu=None
+) -> float | None:
     """The dual lower bound on GDOP over selections of `n` candidates, from ``Y >= 0``.
 
     See the module docstring; `nu` (36 entries) multiplies ``J^T K = 0`` when
@@ -200,7 +201,9 @@ def a_dual_bound(cands: CandidateSet, n: int, Y: np.ndarray, *, decoupled: bool 
     Y, evals = _psd_part(Y)
     tr_sqrt = float(np.sum(np.sqrt(evals)))
     a = np.einsum("ij,cij->c", Y, cands.info)
-    phis = [_polytope_max(a + shift, cands, n) for shift in _multiplier_shifts(cands, decoupled, nu)]
+    phis = [
+        _polytope_max(a + shift, cands, n) for shift in _multiplier_shifts(cands, decoupled, nu)
+    ]
     phi = min(phis) * (1 + BOUND_MARGIN)
     if not (tr_sqrt > 0 and 0 < phi < math.inf):
         return None
@@ -238,18 +241,39 @@ def relax(
     if decoupled is None:
         decoupled = problem.decouple == "full"
     n = problem.n_units
-    key = (criterion, bool(decoupled), n, float(cands.capacity), cands.info, cands.coupling,
-           cands.point_of)
-    solution, cached = cached_arrays("relaxations", key,
-                                     lambda: _solve(cands, n, criterion, bool(decoupled)),
-                                     versions=("cvxpy", "clarabel", "scs"))
+    key = (
+        criterion,
+        bool(decoupled),
+        n,
+        float(cands.capacity),
+        cands.info,
+        cands.coupling,
+        cands.point_of,
+    )
+    solution, cached = cached_arrays(
+        "relaxations",
+        key,
+        lambda: _solve(cands, n, criterion, bool(decoupled)),
+        versions=("cvxpy", "clarabel", "scs"),
+    )
     weights = np.clip(solution["weights"], 0.0, 1.0)
     info = np.einsum("c,cij->ij", weights, cands.info)
     nu = solution["multipliers"] if decoupled and solution["multipliers"].size else None
     status = str(solution["status"])
     value, gap = _dual_value(status, criterion, cands, n, info, nu, decoupled)
-    return Relaxation(criterion, bool(decoupled), value, weights, cands, info, status,
-                      float(solution["seconds"]), problem.n_sensors, gap, cached)
+    return Relaxation(
+        criterion,
+        bool(decoupled),
+        value,
+        weights,
+        cands,
+        info,
+        status,
+        float(solution["seconds"]),
+        problem.n_sensors,
+        gap,
+        cached,
+    )
 
 
 def _solve(cands: CandidateSet, n: int, criterion: str, decoupled: bool) -> dict[str, np.ndarray]:

@@ -31,8 +31,15 @@ from gfopt._blas import one_blas_thread
 from gfopt.errors import GfoptError
 from gfopt.geometry import COUPLING_TOL, DecouplingCheck, LayoutMetrics, analyse, coupling_matrix
 from gfopt.layout import Layout
-from gfopt.search._continuous import (EXPLORE, MU0, POLISH, Settings, batch_solver, prepare_solver,
-                                      random_starts)
+from gfopt.search._continuous import (
+    EXPLORE,
+    MU0,
+    POLISH,
+    Settings,
+    batch_solver,
+    prepare_solver,
+    random_starts,
+)
 from gfopt.search._discrete import exact_search, n_designs
 from gfopt.search._model import DesignSpace
 from gfopt.search._mounts import MOUNTS, proper_axis_rotations
@@ -106,9 +113,12 @@ class Bounds:
     def _valid(self, coupled: bool) -> dict[str, float]:
         """The bounds valid over the whole design space, by name."""
         rel = self.relaxation_uncoupled if coupled else self.relaxation
-        vals = {"analytic": self.analytic, "certified": self.certified,
-                "relaxation": rel if self.candidates_exhaustive else None,
-                "exact": None if coupled else self.exact}
+        vals = {
+            "analytic": self.analytic,
+            "certified": self.certified,
+            "relaxation": rel if self.candidates_exhaustive else None,
+            "exact": None if coupled else self.exact,
+        }
         return {k: v for k, v in vals.items() if v is not None}
 
     @property
@@ -240,8 +250,13 @@ class Designs:
         return Designs(*(getattr(self, f.name)[idx] for f in dataclasses.fields(self)))
 
     def design(self, i: int) -> Design:
-        return Design(self.x[i], self.slots[i], self.axes[i], float(self.objective[i]),
-                      float(self.violation[i]))
+        return Design(
+            self.x[i],
+            self.slots[i],
+            self.axes[i],
+            float(self.objective[i]),
+            float(self.violation[i]),
+        )
 
     def ranked(self, tol: float) -> np.ndarray:
         """Indices: residual <= tol by objective, then the rest by residual."""
@@ -257,8 +272,12 @@ class Designs:
 
     @staticmethod
     def concat(parts: list[Designs]) -> Designs:
-        return Designs(*(np.concatenate([getattr(p, f.name) for p in parts])
-                         for f in dataclasses.fields(Designs)))
+        return Designs(
+            *(
+                np.concatenate([getattr(p, f.name) for p in parts])
+                for f in dataclasses.fields(Designs)
+            )
+        )
 
 
 class Relaxed(NamedTuple):
@@ -333,8 +352,13 @@ def analytic_bound(problem: SearchProblem) -> float:
     return math.sqrt(9.0 / n + 9.0 / (n * rho2))
 
 
-def relax_stage(problem: SearchProblem, *, exact: float | None = None, relaxation: bool = True,
-                certify: bool = True) -> Relaxed:
+def relax_stage(
+    problem: SearchProblem,
+    *,
+    exact: float | None = None,
+    relaxation: bool = True,
+    certify: bool = True,
+) -> Relaxed:
     """Bounds (analytic, relaxation duals, certificate) and the relaxation that seeds the search."""
     analytic = analytic_bound(problem)
     if not relaxation:
@@ -365,8 +389,9 @@ def relax_stage(problem: SearchProblem, *, exact: float | None = None, relaxatio
 # -- seeds --------------------------------------------------------------------------
 def _no_starts(space: DesignSpace) -> Starts:
     n = space.problem.n_units
-    return Starts(np.zeros((0, space.n_params)), np.zeros((0, n), np.int32),
-                  np.zeros((0, n), np.int32))
+    return Starts(
+        np.zeros((0, space.n_params)), np.zeros((0, n), np.int32), np.zeros((0, n), np.int32)
+    )
 
 
 def _relaxation_seeds(space: DesignSpace, rel: Relaxation, count: int, rng) -> list[Starts]:
@@ -374,8 +399,11 @@ def _relaxation_seeds(space: DesignSpace, rel: Relaxation, count: int, rng) -> l
     p = space.problem
     picks = [rel.rounded(p.n_units)] + [rel.sampled(p.n_units, rng) for _ in range(count - 1)]
     c = rel.candidates
-    return [Starts(*(v[None] for v in space.encode(c.positions[idx], c.directions[idx])))
-            for idx in picks if len(idx) == p.n_units]
+    return [
+        Starts(*(v[None] for v in space.encode(c.positions[idx], c.directions[idx])))
+        for idx in picks
+        if len(idx) == p.n_units
+    ]
 
 
 def _corner_seeds(space: DesignSpace) -> list[Starts]:
@@ -411,8 +439,13 @@ def seed_stage(space: DesignSpace, seeding: Relaxation | None, starts: int, rng)
 
 
 # -- local solves ---------------------------------------------------------------------
-def solve_batches(problem: SearchProblem, starts: Starts, weight: float, batch_size: int,
-                  settings: Settings = EXPLORE) -> tuple[Designs, np.ndarray]:
+def solve_batches(
+    problem: SearchProblem,
+    starts: Starts,
+    weight: float,
+    batch_size: int,
+    settings: Settings = EXPLORE,
+) -> tuple[Designs, np.ndarray]:
     """Solve designs in fixed-size batches (padding the last), so one compilation serves all.
 
     Returns the solved designs and their GDOP.
@@ -428,12 +461,24 @@ def solve_batches(problem: SearchProblem, starts: Starts, weight: float, batch_s
     for start in range(0, n, batch_size):
         stop = min(n, start + batch_size)
         idx = np.concatenate([np.arange(start, stop), np.full(batch_size - (stop - start), start)])
-        out = fn(jnp.asarray(starts.x[idx]), jnp.asarray(starts.slots[idx]),
-                 jnp.asarray(starts.axes[idx]), w, lam, mu)
+        out = fn(
+            jnp.asarray(starts.x[idx]),
+            jnp.asarray(starts.slots[idx]),
+            jnp.asarray(starts.axes[idx]),
+            w,
+            lam,
+            mu,
+        )
         keep = slice(0, stop - start)
-        parts.append(Designs(np.asarray(out.x)[keep], starts.slots[start:stop],
-                             starts.axes[start:stop], np.asarray(out.objective)[keep],
-                             np.asarray(out.violation)[keep]))
+        parts.append(
+            Designs(
+                np.asarray(out.x)[keep],
+                starts.slots[start:stop],
+                starts.axes[start:stop],
+                np.asarray(out.objective)[keep],
+                np.asarray(out.violation)[keep],
+            )
+        )
         gdops.append(np.asarray(out.gdop)[keep])
     return Designs.concat(parts), np.concatenate(gdops)
 
@@ -449,9 +494,18 @@ def _batch_starts(problem: SearchProblem, key, b: int, batch_size: int, seeds: S
     return Starts(x, s, a)
 
 
-def explore_stage(problem: SearchProblem, seeds: Starts, *, starts: int, seed: int,
-                  batch_size: int, weight: float, t0: float, time_limit: float | None,
-                  report: Progress) -> Exploration:
+def explore_stage(
+    problem: SearchProblem,
+    seeds: Starts,
+    *,
+    starts: int,
+    seed: int,
+    batch_size: int,
+    weight: float,
+    t0: float,
+    time_limit: float | None,
+    report: Progress,
+) -> Exploration:
     """Batched multistart from `seeds` and random starts; no batch begins after the time limit."""
     import jax
 
@@ -483,7 +537,11 @@ def polish_stage(problem: SearchProblem, designs: Designs, weight: float) -> Des
     n = len(solved)
     pad = np.concatenate([np.arange(n), np.zeros(POLISH_COUNT - n, int)])
     x, figures = kkt_refine(problem, solved.x[pad], solved.slots[pad], solved.axes[pad], weight)
-    x, f, v = np.array(x[:n]), figures.objective[:n].astype(float), figures.violation[:n].astype(float)
+    x, f, v = (
+        np.array(x[:n]),
+        figures.objective[:n].astype(float),
+        figures.violation[:n].astype(float),
+    )
     return Designs(x, solved.slots, solved.axes, f, v)
 
 
@@ -509,17 +567,25 @@ def _neighbours(problem: SearchProblem, slots: np.ndarray, axes: np.ndarray) -> 
     return out
 
 
-def swap_stage(problem: SearchProblem, best: Design, *, weight: float, batch_size: int,
-               report: Callable[[int], None]) -> Swapped:
+def swap_stage(
+    problem: SearchProblem,
+    best: Design,
+    *,
+    weight: float,
+    batch_size: int,
+    report: Callable[[int], None],
+) -> Swapped:
     """Local swaps of the discrete choices around `best`, while they improve (at most SWAP_ROUNDS)."""
     tried = 0
     for _ in range(SWAP_ROUNDS):
         nb = _neighbours(problem, best.slots, best.axes)
         if not nb:
             break
-        starts = Starts(np.repeat(best.x[None], len(nb), axis=0),
-                        np.stack([n[0] for n in nb]).astype(np.int32),
-                        np.stack([n[1] for n in nb]).astype(np.int32))
+        starts = Starts(
+            np.repeat(best.x[None], len(nb), axis=0),
+            np.stack([n[0] for n in nb]).astype(np.int32),
+            np.stack([n[1] for n in nb]).astype(np.int32),
+        )
         explored, _ = solve_batches(problem, starts, weight, batch_size)
         tried += len(nb)
         candidate = polish_stage(problem, explored, weight).best()
@@ -530,8 +596,13 @@ def swap_stage(problem: SearchProblem, best: Design, *, weight: float, batch_siz
     return Swapped(best, tried)
 
 
-def _continuous_outcome(problem: SearchProblem, space: DesignSpace, seeds: Starts,
-                        exploration: Exploration, swapped: Swapped) -> Outcome:
+def _continuous_outcome(
+    problem: SearchProblem,
+    space: DesignSpace,
+    seeds: Starts,
+    exploration: Exploration,
+    swapped: Swapped,
+) -> Outcome:
     """The search's answer; with nothing decoupled, the best objective of everything tried."""
     import jax.numpy as jnp
 
@@ -545,10 +616,19 @@ def _continuous_outcome(problem: SearchProblem, space: DesignSpace, seeds: Start
             best = explored.design(j)
     pos, dirs = space.geometry(jnp.asarray(best.x), jnp.asarray(best.slots), jnp.asarray(best.axes))
     n_starts = len(exploration.designs) + swapped.tried
-    method = (f"multistart ({n_starts} starts, {len(seeds.x)} seeded by the relaxation or the exact "
-              "corner optimum) + KKT polish")
-    return Outcome(np.asarray(pos), np.asarray(dirs), best.objective,
-                   best.violation <= COUPLING_TOL, best.violation, n_starts, method)
+    method = (
+        f"multistart ({n_starts} starts, {len(seeds.x)} seeded by the relaxation or the exact "
+        "corner optimum) + KKT polish"
+    )
+    return Outcome(
+        np.asarray(pos),
+        np.asarray(dirs),
+        best.objective,
+        best.violation <= COUPLING_TOL,
+        best.violation,
+        n_starts,
+        method,
+    )
 
 
 def enumerate_stage(problem: SearchProblem, report: Progress) -> tuple[Outcome, float | None]:
@@ -560,8 +640,15 @@ def enumerate_stage(problem: SearchProblem, report: Progress) -> tuple[Outcome, 
     violation, (lo, hi) = 0.0, problem.coupling_rows
     if not res.feasible and hi > lo:
         violation = float(np.max(np.abs(coupling_matrix(positions, directions)[lo:hi])))
-    outcome = Outcome(positions, directions, res.objective, res.feasible, violation, res.designs,
-                      f"exact enumeration of {n_designs(problem)} designs")
+    outcome = Outcome(
+        positions,
+        directions,
+        res.objective,
+        res.feasible,
+        violation,
+        res.designs,
+        f"exact enumeration of {n_designs(problem)} designs",
+    )
     return outcome, exact
 
 
@@ -614,22 +701,30 @@ def _snap(layout: Layout) -> Layout:
     except GfoptError:  # snapping broke the layout (a direction, the rank): keep the floats
         return layout
     if abs(after.gdop - before.gdop) <= 1e-9 and after.coupling_label in (
-        before.coupling_label, "none"):
+        before.coupling_label,
+        "none",
+    ):
         return candidate
     return layout
 
 
 def verify_stage(problem: SearchProblem, outcome: Outcome, *, name: str, source: dict) -> Verified:
     """Build the layout; snap it and decide its decoupling exactly where it snaps."""
-    notes = "" if outcome.feasible else (
-        f"recursive: no layout decoupled in the {problem.decouple} sense was found; "
-        f"this is the best found (largest residual {outcome.violation:.3g})")
+    notes = (
+        ""
+        if outcome.feasible
+        else (
+            f"recursive: no layout decoupled in the {problem.decouple} sense was found; "
+            f"this is the best found (largest residual {outcome.violation:.3g})"
+        )
+    )
     if not outcome.feasible:
         source = {**source, "recursive": True}
     from gfopt import symbolic
 
-    layout = _build_layout(problem, outcome.positions, outcome.directions, name=name,
-                           source=source, notes=notes)
+    layout = _build_layout(
+        problem, outcome.positions, outcome.directions, name=name, source=source, notes=notes
+    )
     if outcome.feasible:
         layout = _snap(layout)
     return Verified(layout, symbolic.decoupling_check(layout))
@@ -670,32 +765,59 @@ def _compile_ahead(problem: SearchProblem, batch_size: int) -> Compiled:
 
     pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="gfopt-compile")
     try:
-        return Compiled(pool.submit(prepare_solver, problem, EXPLORE, batch_size),
-                        pool.submit(_compile_polish, problem))
+        return Compiled(
+            pool.submit(prepare_solver, problem, EXPLORE, batch_size),
+            pool.submit(_compile_polish, problem),
+        )
     finally:
         pool.shutdown(wait=False)
 
 
-def _continuous_search(problem: SearchProblem, relaxed: Relaxed, ready: Compiled, *, starts: int,
-                       seed: int, batch_size: int, weight: float, t0: float,
-                       time_limit: float | None, report: Progress) -> Found:
+def _continuous_search(
+    problem: SearchProblem,
+    relaxed: Relaxed,
+    ready: Compiled,
+    *,
+    starts: int,
+    seed: int,
+    batch_size: int,
+    weight: float,
+    t0: float,
+    time_limit: float | None,
+    report: Progress,
+) -> Found:
     """seed -> explore -> polish -> swap, for a design space with continuous parameters."""
     space = DesignSpace(problem)
     seeds = seed_stage(space, relaxed.seeding, starts, np.random.default_rng(seed))
     ready.explore.result()
-    exploration = explore_stage(problem, seeds, starts=starts, seed=seed, batch_size=batch_size,
-                                weight=weight, t0=t0, time_limit=time_limit, report=report)
+    exploration = explore_stage(
+        problem,
+        seeds,
+        starts=starts,
+        seed=seed,
+        batch_size=batch_size,
+        weight=weight,
+        t0=t0,
+        time_limit=time_limit,
+        report=report,
+    )
     ready.polish.result()
     best = polish_stage(problem, exploration.designs, weight).best()
     n, shown = len(exploration.designs), exploration.history[-1][2]
-    swapped = swap_stage(problem, best, weight=weight, batch_size=batch_size,
-                         report=lambda k: report("swaps", n + k, n + k, shown))
+    swapped = swap_stage(
+        problem,
+        best,
+        weight=weight,
+        batch_size=batch_size,
+        report=lambda k: report("swaps", n + k, n + k, shown),
+    )
     outcome = _continuous_outcome(problem, space, seeds, exploration, swapped)
     return Found(outcome, relaxed.bounds, exploration.history, exploration.time_limited)
 
 
-def _discrete_search(problem: SearchProblem, *, relaxation: bool, certify: bool, t0: float,
-                     report: Progress) -> Found:
+def _discrete_search(
+    problem: SearchProblem, *, relaxation: bool, certify: bool, t0: float, report: Progress
+) -> Found:
     """enumerate, then the bounds, for a finite design space."""
     outcome, exact = enumerate_stage(problem, report)
     bounds = relax_stage(problem, exact=exact, relaxation=relaxation, certify=certify).bounds
@@ -708,8 +830,9 @@ def check_budget(starts: int, seed: int, time_limit: float | None) -> None:
     if seed < 0:
         raise GfoptError(f"must be a non-negative integer, got {seed}", where="--seed")
     if time_limit is not None and not (math.isfinite(time_limit) and time_limit > 0):
-        raise GfoptError(f"must be a positive number of seconds, got {time_limit}",
-                         where="--time-limit")
+        raise GfoptError(
+            f"must be a positive number of seconds, got {time_limit}", where="--time-limit"
+        )
 
 
 def search(
@@ -757,25 +880,43 @@ def search(
     # Tiny systems only: a second BLAS thread spins more than it computes (gfopt/_blas.py).
     with one_blas_thread():
         if problem.discrete:
-            found = _discrete_search(problem, relaxation=relaxation, certify=certify, t0=t0,
-                                     report=report)
+            found = _discrete_search(
+                problem, relaxation=relaxation, certify=certify, t0=t0, report=report
+            )
         else:
             ready = _compile_ahead(problem, batch_size)
             relaxed = relax_stage(problem, relaxation=relaxation, certify=certify)
-            found = _continuous_search(problem, relaxed, ready, starts=starts, seed=seed,
-                                       batch_size=batch_size, weight=weight, t0=t0,
-                                       time_limit=time_limit, report=report)
+            found = _continuous_search(
+                problem,
+                relaxed,
+                ready,
+                starts=starts,
+                seed=seed,
+                batch_size=batch_size,
+                weight=weight,
+                t0=t0,
+                time_limit=time_limit,
+                report=report,
+            )
         return _verified_result(problem, found, name=name, seed=seed, weight=weight, t0=t0)
 
 
-def _verified_result(problem: SearchProblem, found: Found, *, name: str | None, seed: int,
-                     weight: float, t0: float) -> SearchResult:
+def _verified_result(
+    problem: SearchProblem, found: Found, *, name: str | None, seed: int, weight: float, t0: float
+) -> SearchResult:
     """verify, then the :class:`SearchResult` of what the stages found."""
     outcome = found.outcome
     options = {**problem.options(), "weight": weight}
-    source = {"generator": "gfopt search", "options": options, "seed": seed,
-              "starts": outcome.starts, "method": outcome.method}
-    default_name = f"search-chips{problem.n_units}" if problem.triaxial else f"search-n{problem.n_units}"
+    source = {
+        "generator": "gfopt search",
+        "options": options,
+        "seed": seed,
+        "starts": outcome.starts,
+        "method": outcome.method,
+    }
+    default_name = (
+        f"search-chips{problem.n_units}" if problem.triaxial else f"search-n{problem.n_units}"
+    )
     verified = verify_stage(problem, outcome, name=name or default_name, source=source)
     return SearchResult(
         problem=problem,

@@ -61,7 +61,6 @@ __all__ = ["ESTIMATORS", *_HOMES[__name__]]
 UNROLL = 1
 
 
-
 @dataclasses.dataclass(frozen=True)
 class Estimate:
     """Estimated motion at each sample (NumPy float64, SI units).

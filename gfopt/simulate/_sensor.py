@@ -136,8 +136,9 @@ class SensorModel:
     def named(cls, name: str, **changes) -> SensorModel:
         """The model called `name` (one of :data:`SENSOR_NAMES`) with `changes`."""
         if name not in SENSOR_NAMES:
-            raise GfoptError(f"unknown sensor {name!r} (known: {', '.join(SENSOR_NAMES)})",
-                             where="sensor")
+            raise GfoptError(
+                f"unknown sensor {name!r} (known: {', '.join(SENSOR_NAMES)})", where="sensor"
+            )
         return getattr(cls, name)(**changes)
 
     @classmethod
@@ -174,8 +175,9 @@ class SensorModel:
         """
         odr = check_positive(odr, "odr")
         if sensor not in SENSOR_NAMES:
-            raise GfoptError(f"unknown sensor {sensor!r} (known: {', '.join(SENSOR_NAMES)})",
-                             where="sensor")
+            raise GfoptError(
+                f"unknown sensor {sensor!r} (known: {', '.join(SENSOR_NAMES)})", where="sensor"
+            )
         stds = {
             name: check_nonnegative(value, name)
             for name, value in (

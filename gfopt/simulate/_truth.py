@@ -402,8 +402,16 @@ def from_csv(t: np.ndarray, *, path: str | Path) -> Trajectory:
 #: diagonals (without them a layout of lone corner elements such as the search's
 #: best-n12 leaves some spin axes and positions nearly confounded).
 CALIBRATION_AXES = (
-    (1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 0), (1, 0, 1), (0, 1, 1),
-    (1, 1, 1), (1, -1, 1), (1, 1, -1), (-1, 1, 1),
+    (1, 0, 0),
+    (0, 1, 0),
+    (0, 0, 1),
+    (1, 1, 0),
+    (1, 0, 1),
+    (0, 1, 1),
+    (1, 1, 1),
+    (1, -1, 1),
+    (1, 1, -1),
+    (-1, 1, 1),
 )
 
 
@@ -478,7 +486,12 @@ def calibration_schedule(
     :data:`CALIBRATION_AXES`, at the rates of `rates_dps` in turn (none when
     `rates_dps` is empty); the table axis is `tilt_deg` off the vertical.
     """
-    for name, value in (("hold_s", hold_s), ("move_s", move_s), ("spin_s", spin_s), ("ramp_s", ramp_s)):
+    for name, value in (
+        ("hold_s", hold_s),
+        ("move_s", move_s),
+        ("spin_s", spin_s),
+        ("ramp_s", ramp_s),
+    ):
         check_positive(value, name)
     rng = np.random.default_rng(seed)
     up = np.array([0.0, 0.0, 1.0])

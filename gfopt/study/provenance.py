@@ -81,8 +81,17 @@ LOCK_FILE = "requirements.lock"
 FORMAT_NAME = "gfopt-provenance"
 #: Distributions whose versions every provenance records (those installed).
 PACKAGES = (
-    "numpy", "scipy", "jax", "jaxlib", "optimistix", "equinox", "cvxpy", "clarabel", "sympy",
-    "matplotlib", "pandas",
+    "numpy",
+    "scipy",
+    "jax",
+    "jaxlib",
+    "optimistix",
+    "equinox",
+    "cvxpy",
+    "clarabel",
+    "sympy",
+    "matplotlib",
+    "pandas",
 )
 _GFOPT_DIR = Path(__file__).resolve().parents[1]
 #: Paths under these top-level names are never inputs (tool state, caches, environments).
@@ -119,7 +128,7 @@ def _strip_comments(source: bytes) -> bytes:
         if tok.type == tokenize.COMMENT:
             row, col = tok.start
             line = lines[row - 1]
-            lines[row - 1] = line[:col] + line[tok.end[1]:]
+            lines[row - 1] = line[:col] + line[tok.end[1] :]
     kept = [line.rstrip() for line in lines if line.strip()]
     return ("\n".join(kept) + "\n").encode()
 
@@ -150,7 +159,7 @@ def _key(path: Path, root: Path) -> str | None:
 
 def _resolve_key(key: str, root: Path) -> Path:
     if key.startswith("gfopt/"):
-        return _GFOPT_DIR / key[len("gfopt/"):]
+        return _GFOPT_DIR / key[len("gfopt/") :]
     return root / key
 
 
@@ -237,13 +246,18 @@ def check_environment(root: Path) -> None:
     lock = read_lock(root)
     where = str(Path(root) / LOCK_FILE)
     if lock is None:
-        raise GfoptError("missing: results must be made in the locked environment "
-                         "(see README, Set-up)", where=where)
+        raise GfoptError(
+            "missing: results must be made in the locked environment (see README, Set-up)",
+            where=where,
+        )
     diff = environment_differences(installed_versions(), lock)
     if diff:
-        raise GfoptError(f"this environment differs from the lock in {len(diff)} packages "
-                         f"({', '.join(diff[:3])}{', ...' if len(diff) > 3 else ''}); install "
-                         "it with the README's test command", where=where)
+        raise GfoptError(
+            f"this environment differs from the lock in {len(diff)} packages "
+            f"({', '.join(diff[:3])}{', ...' if len(diff) > 3 else ''}); install "
+            "it with the README's test command",
+            where=where,
+        )
 
 
 class Recorder:
@@ -349,9 +363,12 @@ class Recorder:
         on_path = {Path(p or ".").resolve() for p in sys.path}
         for folder in self.listed:
             # The import system lists sys.path entries and package folders: not inputs.
-            if folder.is_dir() and folder.resolve() not in on_path and not (
-                folder / "__init__.py"
-            ).exists() and folder.name != "__pycache__":
+            if (
+                folder.is_dir()
+                and folder.resolve() not in on_path
+                and not (folder / "__init__.py").exists()
+                and folder.name != "__pycache__"
+            ):
                 key = self._input_key(folder, out_dir)
                 if key is not None and not key.startswith("gfopt/"):
                     out[key + "/"] = _listing_hash(folder)
@@ -394,8 +411,9 @@ class Recorder:
             "python": sys.version.split()[0],
             "packages": package_versions(),
             "lock": _lock_record(self.root),
-            "started_utc": _dt.datetime.fromtimestamp(self.started, _dt.UTC)
-            .isoformat(timespec="seconds"),
+            "started_utc": _dt.datetime.fromtimestamp(self.started, _dt.UTC).isoformat(
+                timespec="seconds"
+            ),
             "wall_s": round(time.time() - self.started, 3),
             "code": code,
             "inputs": self._inputs(out, code),
@@ -438,7 +456,9 @@ def _package_data(package: Path) -> list[Path]:
             continue
         if entry.is_dir():
             if not (entry / "__init__.py").exists():
-                out.extend(p for p in entry.rglob("*") if p.is_file() and "__pycache__" not in p.parts)
+                out.extend(
+                    p for p in entry.rglob("*") if p.is_file() and "__pycache__" not in p.parts
+                )
         elif entry.suffix not in (".py", ".pyc"):
             out.append(entry)
     return out
@@ -460,7 +480,10 @@ def _outputs(out_dir: Path) -> dict[str, str]:
 
 
 def start(
-    argv: list[str] | None = None, *, command: str | None = None, root: str | os.PathLike[str] | None = None
+    argv: list[str] | None = None,
+    *,
+    command: str | None = None,
+    root: str | os.PathLike[str] | None = None,
 ) -> Recorder:
     """Start watching a run, or join the one already being watched.
 
@@ -511,8 +534,9 @@ def staleness(folder: Path, root: Path, lock: dict[str, str] | None = None) -> l
     if lock is None:
         changes.append(f"environment: no {LOCK_FILE} to compare it with")
     else:
-        changes.extend(f"environment: {d}"
-                       for d in environment_differences(data.get("packages") or {}, lock))
+        changes.extend(
+            f"environment: {d}" for d in environment_differences(data.get("packages") or {}, lock)
+        )
     for section, hasher in (("code", code_hash), ("inputs", None)):
         for key, recorded in data.get(section, {}).items():
             if key.endswith("/"):
@@ -539,13 +563,19 @@ def staleness(folder: Path, root: Path, lock: dict[str, str] | None = None) -> l
 def summary(changes: Iterable[str], *, shown: int = 3) -> str:
     """`changes` (from :func:`staleness`) on one line: environment, code, inputs, outputs."""
     changes = list(changes)
-    env = [c[len("environment: "):] for c in changes if c.startswith("environment: ")]
+    env = [c[len("environment: ") :] for c in changes if c.startswith("environment: ")]
     parts = []
     if env:
         differ = [i for i in env if " not recorded " not in i]
         unrecorded = len(env) - len(differ)
-        bits = [", ".join(differ[:shown]) + (f", {len(differ) - shown} more"
-                                             if len(differ) > shown else "")] if differ else []
+        bits = (
+            [
+                ", ".join(differ[:shown])
+                + (f", {len(differ) - shown} more" if len(differ) > shown else "")
+            ]
+            if differ
+            else []
+        )
         if unrecorded:
             bits.append(f"{unrecorded} locked packages not recorded")
         parts.append(f"made in another environment than {LOCK_FILE} ({'; '.join(bits)})")
@@ -553,18 +583,33 @@ def summary(changes: Iterable[str], *, shown: int = 3) -> str:
     for change in changes:
         if change.startswith("environment: "):
             continue
-        group = ("code" if change.startswith("code ") else "inputs" if change.startswith("input ")
-                 else "outputs" if change.startswith("output ") else "other")
+        group = (
+            "code"
+            if change.startswith("code ")
+            else "inputs"
+            if change.startswith("input ")
+            else "outputs"
+            if change.startswith("output ")
+            else "other"
+        )
         groups.setdefault(group, []).append(change)
-    words = {"code": "code files changed", "inputs": "inputs changed",
-             "outputs": "outputs differ", "other": "files gone"}
+    words = {
+        "code": "code files changed",
+        "inputs": "inputs changed",
+        "outputs": "outputs differ",
+        "other": "files gone",
+    }
     for group in ("code", "inputs", "outputs", "other"):
         items = groups.get(group, [])
         if len(items) == 1:
             parts.append(items[0])
         elif items:
-            names = [i.split(" ", 1)[1].rsplit(" ", 1)[0] if group != "other" else
-                     i.removesuffix(" is gone") for i in items]
+            names = [
+                i.split(" ", 1)[1].rsplit(" ", 1)[0]
+                if group != "other"
+                else i.removesuffix(" is gone")
+                for i in items
+            ]
             if group == "outputs":
                 names = [i.split(" ", 1)[1].split(" ", 1)[0] for i in items]
             more = f", {len(items) - shown} more" if len(items) > shown else ""

@@ -108,8 +108,9 @@ def _cwd(path: Path):
         os.chdir(before)
 
 
-def run_study(name: str, root: Path, *, results: Path | None = None,
-              unlocked: bool = False) -> Path:
+def run_study(
+    name: str, root: Path, *, results: Path | None = None, unlocked: bool = False
+) -> Path:
     """Run ``studies/NAME`` into ``results/NAME`` (or ``results/NAME`` under `results`).
 
     The study runs with the repository root as working directory.  Returns the
@@ -163,8 +164,13 @@ def _check_result_inputs(name: str, fresh: Path, root: Path, results: Path) -> N
         prefix = results.relative_to(root.resolve()).as_posix() + "/"
     except ValueError:
         return
-    read = sorted({k[len(prefix):].split("/")[0] for k in data.get("inputs", {})
-                   if k.startswith(prefix) and "/" in k[len(prefix):]})
+    read = sorted(
+        {
+            k[len(prefix) :].split("/")[0]
+            for k in data.get("inputs", {})
+            if k.startswith(prefix) and "/" in k[len(prefix) :]
+        }
+    )
     for other in read:
         if other == name:
             continue
@@ -174,7 +180,8 @@ def _check_result_inputs(name: str, fresh: Path, root: Path, results: Path) -> N
                 f"read results/{other}/, which is {status.state} "
                 f"({provenance.summary(status.changes) or status.state}); "
                 f"remake it first (gfopt study {other}, or its benchmark)",
-                where=f"study {name}")
+                where=f"study {name}",
+            )
 
 
 def _swap_in(fresh: Path, target: Path) -> None:
@@ -220,15 +227,17 @@ class Status:
         return "; ".join(self.changes)
 
 
-def _status(name: str, folder: Path, root: Path, *, known: bool,
-            lock: dict[str, str] | None = None) -> Status:
+def _status(
+    name: str, folder: Path, root: Path, *, known: bool, lock: dict[str, str] | None = None
+) -> Status:
     if not (folder / provenance.FILE_NAME).is_file():
         if not folder.is_dir():
             return Status(name, "missing", ("no results",))
         if known:
             return Status(name, "missing", ("no provenance.json",))
-        return Status(name, "no provenance",
-                      ("no provenance.json: nothing says what made these files",))
+        return Status(
+            name, "no provenance", ("no provenance.json: nothing says what made these files",)
+        )
     return _from_changes(name, provenance.staleness(folder, root, lock))
 
 
@@ -250,9 +259,11 @@ def check(root: Path, *, results: Path | None = None) -> list[Status]:
     results = (results or root / "results").resolve()
     out = []
     studies = study_names(root)
-    others = sorted(
-        p.name for p in results.iterdir() if p.is_dir() and not p.name.startswith(".")
-    ) if results.is_dir() else []
+    others = (
+        sorted(p.name for p in results.iterdir() if p.is_dir() and not p.name.startswith("."))
+        if results.is_dir()
+        else []
+    )
     lock = provenance.read_lock(root)
     for name in sorted(set(studies) | set(others)):
         out.append(_status(name, results / name, root, known=name in studies, lock=lock))

@@ -39,8 +39,9 @@ def default_memory_limit(workers: int) -> int:
 def _parse_address(address: str) -> tuple[str, int]:
     match = _ADDRESS.match(address)
     if match is None:
-        raise GfoptError("not a scheduler address; give tcp://HOST:PORT",
-                         where=f"scheduler {address}")
+        raise GfoptError(
+            "not a scheduler address; give tcp://HOST:PORT", where=f"scheduler {address}"
+        )
     host, port = match.group(2).strip("[]"), int(match.group(3))
     if not 0 < port < 65536:
         raise GfoptError(f"port {port} is out of range", where=f"scheduler {address}")
@@ -90,8 +91,9 @@ def connect(
     """
     if scheduler is not None:
         if workers is not None:
-            raise GfoptError("an external scheduler brings its own workers; give one of the two",
-                             where="workers")
+            raise GfoptError(
+                "an external scheduler brings its own workers; give one of the two", where="workers"
+            )
         cluster, client = None, _external_client(scheduler, connect_timeout)
     else:
         cluster, client = _embedded_cluster(workers, memory_limit, allowed_failures)
@@ -112,17 +114,21 @@ def _external_client(scheduler: str, connect_timeout: float):
         socket.create_connection((host, port), timeout=connect_timeout).close()
     except OSError as exc:
         reason = exc.strerror or type(exc).__name__.replace("Error", "").lower() or str(exc)
-        raise GfoptError(f"cannot reach the scheduler ({reason})",
-                         where=f"scheduler {scheduler}") from None
+        raise GfoptError(
+            f"cannot reach the scheduler ({reason})", where=f"scheduler {scheduler}"
+        ) from None
     try:
         return distributed.Client(scheduler, timeout=connect_timeout)
     except (OSError, TimeoutError) as exc:
-        raise GfoptError(f"cannot reach the scheduler ({' '.join(str(exc).split())})",
-                         where=f"scheduler {scheduler}") from None
+        raise GfoptError(
+            f"cannot reach the scheduler ({' '.join(str(exc).split())})",
+            where=f"scheduler {scheduler}",
+        ) from None
 
 
-def _embedded_cluster(workers: int | None, memory_limit: int | str | None,
-                      allowed_failures: int) -> tuple[object, object]:
+def _embedded_cluster(
+    workers: int | None, memory_limit: int | str | None, allowed_failures: int
+) -> tuple[object, object]:
     """``(cluster, client)``: a :class:`distributed.LocalCluster` on loopback and its client."""
     import dask
     import distributed
@@ -133,8 +139,12 @@ def _embedded_cluster(workers: int | None, memory_limit: int | str | None,
     limit = default_memory_limit(n) if memory_limit is None else memory_limit
     # Saturation 1.0: a worker holds only the task it runs, so when a task takes
     # its worker down no queued neighbour is counted as a suspect with it.
-    with dask.config.set({"distributed.scheduler.allowed-failures": allowed_failures,
-                          "distributed.scheduler.worker-saturation": 1.0}):
+    with dask.config.set(
+        {
+            "distributed.scheduler.allowed-failures": allowed_failures,
+            "distributed.scheduler.worker-saturation": 1.0,
+        }
+    ):
         with _workers_ignore_ctrl_c():
             cluster = distributed.LocalCluster(
                 n_workers=n,

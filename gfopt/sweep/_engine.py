@@ -24,8 +24,15 @@ from gfopt.study.provenance import find_root, git_state
 from gfopt.sweep._version import code_version, package_versions
 from gfopt.sweep._worker import error_message, run_task, setup_process
 
-__all__ = ["Engine", "SweepPlan", "SweepReport", "add_engine_arguments", "plan_sweep",
-           "run_sweep", "validate_tasks"]
+__all__ = [
+    "Engine",
+    "SweepPlan",
+    "SweepReport",
+    "add_engine_arguments",
+    "plan_sweep",
+    "run_sweep",
+    "validate_tasks",
+]
 
 Progress = Callable[[int, int], None]
 
@@ -95,28 +102,36 @@ def validate_tasks(spec: SweepSpec, tasks: Sequence | None = None) -> None:
         except GfoptError as exc:
             values = ", ".join(f"{k} = {task.params[k]!r}" for k in spec.grid)
             where = f"{spec.source}: task {task.index} ({values})"
-            raise GfoptError(exc.message, where=f"{where}: {exc.where}" if exc.where else where
-                             ) from None
+            raise GfoptError(
+                exc.message, where=f"{where}: {exc.where}" if exc.where else where
+            ) from None
 
 
-def plan_sweep(spec: SweepSpec, directory: str | Path, *, table_format: str | None = None
-               ) -> SweepPlan:
+def plan_sweep(
+    spec: SweepSpec, directory: str | Path, *, table_format: str | None = None
+) -> SweepPlan:
     """What a run of `spec` in `directory` would do; it checks every task and writes nothing."""
     tasks = spec.tasks(code_version())
     validate_tasks(spec, tasks)
     table = ResultTable(Path(directory), spec.task_kind, table_format)
     _, other = table.split(tasks)
     done = {k for k in table.done_keys() if k not in set(other)}
-    return SweepPlan(total=len(tasks), done=len(done), todo=[t for t in tasks if t.key not in done],
-                     superseded=len(other), table=table.path)
+    return SweepPlan(
+        total=len(tasks),
+        done=len(done),
+        todo=[t for t in tasks if t.key not in done],
+        superseded=len(other),
+        table=table.path,
+    )
 
 
 def _now() -> str:
     return datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
 
 
-def _dask_outcomes(client, futures: list, position: int | None = None
-                   ) -> Iterator[tuple[int, bool, Any]]:
+def _dask_outcomes(
+    client, futures: list, position: int | None = None
+) -> Iterator[tuple[int, bool, Any]]:
     """``(position, ok, value or one-line message)`` for `futures`, as they finish
     (`position`: that of a single future)."""
     import distributed
@@ -129,9 +144,11 @@ def _dask_outcomes(client, futures: list, position: int | None = None
         else:
             exc = future.exception()
             if isinstance(exc, distributed.KilledWorker):
-                message = (f"the worker running this task died {exc.allowed_failures + 1} times "
-                           f"(last: {exc.last_worker.address if exc.last_worker else 'unknown'}); "
-                           "given up")
+                message = (
+                    f"the worker running this task died {exc.allowed_failures + 1} times "
+                    f"(last: {exc.last_worker.address if exc.last_worker else 'unknown'}); "
+                    "given up"
+                )
             else:
                 message = error_message(exc)
             yield i, False, message
@@ -191,8 +208,9 @@ def run_sweep(
     if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
         raise GfoptError(f"must be zero or more, got {retries}", where="retries")
     if task_timeout is not None and not (task_timeout > 0):
-        raise GfoptError(f"must be a positive number of seconds, got {task_timeout}",
-                         where="task timeout")
+        raise GfoptError(
+            f"must be a positive number of seconds, got {task_timeout}", where="task timeout"
+        )
     t0 = time.perf_counter()
     directory = Path(directory)
     version = code_version()
@@ -203,9 +221,18 @@ def run_sweep(
     done = table.done_keys()
     todo = [t for t in tasks if t.key not in done]
     report = progress or (lambda *_: None)
-    record = _provenance_record(spec, table, version, command, n_tasks=len(tasks),
-                                n_todo=len(todo), scheduler=scheduler, workers=workers,
-                                retries=retries, memory_limit=memory_limit)
+    record = _provenance_record(
+        spec,
+        table,
+        version,
+        command,
+        n_tasks=len(tasks),
+        n_todo=len(todo),
+        scheduler=scheduler,
+        workers=workers,
+        retries=retries,
+        memory_limit=memory_limit,
+    )
     record["run"].update(superseded=superseded, task_timeout=task_timeout)
     table.flush()
     write_provenance(directory, record)
@@ -215,27 +242,55 @@ def run_sweep(
         with _sigterm_interrupts():
             report(0, len(todo))
             if todo:
-                with connect(scheduler=scheduler, workers=workers, memory_limit=memory_limit,
-                             allowed_failures=retries, connect_timeout=connect_timeout) as client:
+                with connect(
+                    scheduler=scheduler,
+                    workers=workers,
+                    memory_limit=memory_limit,
+                    allowed_failures=retries,
+                    connect_timeout=connect_timeout,
+                ) as client:
                     address = client.scheduler.address
                     n_workers = len(client.scheduler_info()["workers"])
                     _warm_workers(client)
                     started = time.perf_counter() - t0
-                    record["run"].update(scheduler=address, workers=n_workers,
-                                         start_seconds=round(started, 3))
-                    _run_tasks(client, spec.kind, todo, version, table=table, counts=counts,
-                               flush_seconds=flush_seconds, report=report,
-                               task_timeout=task_timeout)
+                    record["run"].update(
+                        scheduler=address, workers=n_workers, start_seconds=round(started, 3)
+                    )
+                    _run_tasks(
+                        client,
+                        spec.kind,
+                        todo,
+                        version,
+                        table=table,
+                        counts=counts,
+                        flush_seconds=flush_seconds,
+                        report=report,
+                        task_timeout=task_timeout,
+                    )
             status = "complete"
     finally:
         table.flush()
-        record["run"].update(ok=counts["ok"], errors=counts["error"], status=status,
-                             finished=_now(), wall_seconds=round(time.perf_counter() - t0, 3))
+        record["run"].update(
+            ok=counts["ok"],
+            errors=counts["error"],
+            status=status,
+            finished=_now(),
+            wall_seconds=round(time.perf_counter() - t0, 3),
+        )
         write_provenance(directory, record)
-    return SweepReport(directory=directory, table=table.path, total=len(tasks),
-                       skipped=len(tasks) - len(todo), ok=counts["ok"], errors=counts["error"],
-                       wall_seconds=time.perf_counter() - t0, scheduler=address,
-                       workers=n_workers, superseded=superseded, start_seconds=started)
+    return SweepReport(
+        directory=directory,
+        table=table.path,
+        total=len(tasks),
+        skipped=len(tasks) - len(todo),
+        ok=counts["ok"],
+        errors=counts["error"],
+        wall_seconds=time.perf_counter() - t0,
+        scheduler=address,
+        workers=n_workers,
+        superseded=superseded,
+        start_seconds=started,
+    )
 
 
 @contextlib.contextmanager
@@ -262,10 +317,19 @@ def _warm_workers(client) -> None:
     client.run(setup_process)
 
 
-def _provenance_record(spec: SweepSpec, table: ResultTable, version: str,
-                       command: Sequence[str] | None, *, n_tasks: int, n_todo: int,
-                       scheduler: str | None, workers: int | None, retries: int,
-                       memory_limit: int | str | None) -> dict[str, Any]:
+def _provenance_record(
+    spec: SweepSpec,
+    table: ResultTable,
+    version: str,
+    command: Sequence[str] | None,
+    *,
+    n_tasks: int,
+    n_todo: int,
+    scheduler: str | None,
+    workers: int | None,
+    retries: int,
+    memory_limit: int | str | None,
+) -> dict[str, Any]:
     """``provenance.json`` as a run starts; its ``run`` entry is updated as it goes."""
     run: dict[str, Any] = {
         "started": _now(),
@@ -287,13 +351,30 @@ def _provenance_record(spec: SweepSpec, table: ResultTable, version: str,
         "pid": os.getpid(),
         "host": socket.gethostname(),
     }
-    return {"format": "gfopt-sweep-provenance", "version": 1, "sweep": spec.name, "kind": spec.kind,
-            "spec_file": spec.source, "spec": spec.as_dict(), "table": table.path.name, "run": run}
+    return {
+        "format": "gfopt-sweep-provenance",
+        "version": 1,
+        "sweep": spec.name,
+        "kind": spec.kind,
+        "spec_file": spec.source,
+        "spec": spec.as_dict(),
+        "table": table.path.name,
+        "run": run,
+    }
 
 
-def _run_tasks(client, kind: str, todo: list, version: str, *, table: ResultTable,
-               counts: dict[str, int], flush_seconds: float, report: Progress,
-               task_timeout: float | None = None) -> None:
+def _run_tasks(
+    client,
+    kind: str,
+    todo: list,
+    version: str,
+    *,
+    table: ResultTable,
+    counts: dict[str, int],
+    flush_seconds: float,
+    report: Progress,
+    task_timeout: float | None = None,
+) -> None:
     """Submit `todo` to `client` and add each row to `table` as its task finishes.
 
     The table is flushed at most every `flush_seconds`; `counts` (rows by
@@ -302,14 +383,22 @@ def _run_tasks(client, kind: str, todo: list, version: str, *, table: ResultTabl
     """
     placement = _placement(client, KINDS[kind], todo)
     futures = [
-        client.submit(run_task, task, version, key=f"gfopt-{kind}-{task.key}", pure=False,
-                      **({"workers": [placement[i]], "allow_other_workers": True}
-                         if placement else {}))
+        client.submit(
+            run_task,
+            task,
+            version,
+            key=f"gfopt-{kind}-{task.key}",
+            pure=False,
+            **({"workers": [placement[i]], "allow_other_workers": True} if placement else {}),
+        )
         for i, task in enumerate(todo)
     ]
     last = time.perf_counter()
-    outcomes = (_dask_outcomes(client, futures) if task_timeout is None
-                else _timed_outcomes(client, futures, task_timeout))
+    outcomes = (
+        _dask_outcomes(client, futures)
+        if task_timeout is None
+        else _timed_outcomes(client, futures, task_timeout)
+    )
     try:
         for n, (i, ok, value) in enumerate(outcomes, 1):
             row = value if ok else _failed_row(todo[i], value, version)
@@ -346,8 +435,8 @@ def _placement(client, kind, todo: list) -> list[str | None] | None:
         members = list(members)
         while members:
             worker = min(workers, key=lambda w: (load[w], w))
-            take = members[:max(1, share - load[worker])]
-            members = members[len(take):]
+            take = members[: max(1, share - load[worker])]
+            members = members[len(take) :]
             for i in take:
                 out[i] = worker
             load[worker] += len(take)
@@ -364,8 +453,9 @@ def _timed_outcomes(client, futures: list, timeout: float) -> Iterator[tuple[int
     began: dict[str, float] = {}
     while pending:
         try:
-            distributed.wait(list(pending.values()), timeout=min(0.5, timeout),
-                             return_when="FIRST_COMPLETED")
+            distributed.wait(
+                list(pending.values()), timeout=min(0.5, timeout), return_when="FIRST_COMPLETED"
+            )
         except TimeoutError:
             pass
         for future in [f for f in pending.values() if f.done()]:
@@ -381,16 +471,28 @@ def _timed_outcomes(client, futures: list, timeout: float) -> Iterator[tuple[int
                         future = pending.pop(key)
                         future.cancel()
                         client.restart_workers([worker])
-                        yield (position[key], False,
-                               f"timed out after {timeout:g} s (task timeout); its worker "
-                               "was restarted")
+                        yield (
+                            position[key],
+                            False,
+                            f"timed out after {timeout:g} s (task timeout); its worker "
+                            "was restarted",
+                        )
 
 
 def _failed_row(task, message: str, version: str) -> dict[str, Any]:
     """The error row of a task that did not return (its worker died, or it was lost)."""
-    return {"index": task.index, "key": task.key, "status": "error", "error": message,
-            **task.params, "seconds": None, "worker": None, "jax_compiles": None,
-            "jax_cache_hits": None, "code_version": version}
+    return {
+        "index": task.index,
+        "key": task.key,
+        "status": "error",
+        "error": message,
+        **task.params,
+        "seconds": None,
+        "worker": None,
+        "jax_compiles": None,
+        "jax_cache_hits": None,
+        "code_version": version,
+    }
 
 
 def _ship_by_value(fn: Callable) -> None:
@@ -425,12 +527,23 @@ class Engine:
     existing cluster.  The other arguments are :func:`run_sweep`'s.
     """
 
-    def __init__(self, *, scheduler: str | None = None, workers: int | None = None,
-                 retries: int = 2, memory_limit: int | str | None = None,
-                 connect_timeout: float = 10.0) -> None:
+    def __init__(
+        self,
+        *,
+        scheduler: str | None = None,
+        workers: int | None = None,
+        retries: int = 2,
+        memory_limit: int | str | None = None,
+        connect_timeout: float = 10.0,
+    ) -> None:
         self.local = scheduler is None and workers is None
-        self._connect = dict(scheduler=scheduler, workers=workers, memory_limit=memory_limit,
-                             allowed_failures=retries, connect_timeout=connect_timeout)
+        self._connect = dict(
+            scheduler=scheduler,
+            workers=workers,
+            memory_limit=memory_limit,
+            allowed_failures=retries,
+            connect_timeout=connect_timeout,
+        )
         self._context = None
         self.client = None
 
@@ -481,13 +594,16 @@ def add_engine_arguments(parser) -> None:
     """Add ``--scheduler`` and ``--workers`` (see :class:`Engine`) to an argparse parser."""
     group = parser.add_argument_group("where the Monte Carlo runs (docs/sweep.md)")
     where = group.add_mutually_exclusive_group()
-    where.add_argument("--scheduler", metavar="tcp://HOST:PORT",
-                       help="a running dask scheduler (default: this process)")
-    where.add_argument("--workers", type=int, metavar="N",
-                       help="an embedded cluster of N worker processes")
+    where.add_argument(
+        "--scheduler",
+        metavar="tcp://HOST:PORT",
+        help="a running dask scheduler (default: this process)",
+    )
+    where.add_argument(
+        "--workers", type=int, metavar="N", help="an embedded cluster of N worker processes"
+    )
 
 
 def _call(fn: Callable, args: tuple):
     setup_process()
     return fn(*args)
-

@@ -116,13 +116,16 @@ def _check_search(grid: dict[str, list]) -> None:
     from gfopt.errors import GfoptError
 
     if "sensors" not in grid and "chips" not in grid:
-        raise GfoptError("a search grid needs 'sensors' or 'chips' (with triaxial = [true])",
-                         where="grid")
+        raise GfoptError(
+            "a search grid needs 'sensors' or 'chips' (with triaxial = [true])", where="grid"
+        )
     if "sensors" in grid and "chips" in grid:
         raise GfoptError("'sensors' and 'chips' exclude each other", where="grid")
     if "chips" in grid and grid.get("triaxial") != [True]:
-        raise GfoptError("'chips' needs triaxial = [true] (only triaxial chips are supported)",
-                         where="grid.chips")
+        raise GfoptError(
+            "'chips' needs triaxial = [true] (only triaxial chips are supported)",
+            where="grid.chips",
+        )
     if "sensors" in grid and True in grid.get("triaxial", []):
         raise GfoptError("triaxial = true needs 'chips', not 'sensors'", where="grid.triaxial")
 
@@ -186,15 +189,33 @@ SEARCH = TaskKind(
         Parameter("time_limit", float, 30.0),
     ),
     results=_columns(
-        kappa=float, gdop=float, gdop_angular=float, gdop_linear=float, bound=float, gap=float,
-        feasible=bool, violation=float, coupling=str, exact_check=str, starts_run=int,
-        method=str, time_limited=bool, layout_json=str,
+        kappa=float,
+        gdop=float,
+        gdop_angular=float,
+        gdop_linear=float,
+        bound=float,
+        gap=float,
+        feasible=bool,
+        violation=float,
+        coupling=str,
+        exact_check=str,
+        starts_run=int,
+        method=str,
+        time_limited=bool,
+        layout_json=str,
     ),
     run=_run_search,
     check=_check_search,
     validate=_search_problem,
-    shape=lambda p: (p["sensors"], p["chips"], p["triaxial"], p["mount"], p["aligned"],
-                     p["objective"], p["decouple"]),
+    shape=lambda p: (
+        p["sensors"],
+        p["chips"],
+        p["triaxial"],
+        p["mount"],
+        p["aligned"],
+        p["objective"],
+        p["decouple"],
+    ),
 )
 
 
@@ -228,8 +249,12 @@ def _simulate_setup(p: dict[str, Any]):
         bias_mg=p["bias_mg"], scale_ppm=p["scale_ppm"], misalign_mrad=p["misalign_mrad"],
         mount_mm=p["mount_mm"], mount_mrad=p["mount_mrad"],
     )  # fmt: skip
-    options = scenario_options(p["scenario"], trajectory=p["trajectory"], tilt_deg=p["tilt_deg"],
-                               table_rate_dps=p["table_rate_dps"])
+    options = scenario_options(
+        p["scenario"],
+        trajectory=p["trajectory"],
+        tilt_deg=p["tilt_deg"],
+        table_rate_dps=p["table_rate_dps"],
+    )
     return model, options, layout_in_metres(p["layout"], p["edge"])
 
 
@@ -239,12 +264,24 @@ def _run_simulate(p: dict[str, Any]) -> dict[str, Any]:
     from gfopt.simulate._output import summary_record
 
     model, options, nominal = _simulate_setup(p)
-    run = simulate(nominal, p["scenario"], p["duration"], p["rate"], p["seed"], sensor_model=model,
-                   unit_seed=p["unit_seed"], **options)
+    run = simulate(
+        nominal,
+        p["scenario"],
+        p["duration"],
+        p["rate"],
+        p["seed"],
+        sensor_model=model,
+        unit_seed=p["unit_seed"],
+        **options,
+    )
     est = estimate(nominal, run.readings, p["rate"], estimator=p["estimator"])
     record = summary_record(run, est, error_summary(run, est))
-    row: dict[str, Any] = {"estimator_used": record["estimator"], "samples": int(len(run.t)),
-                           "duration_s": record["duration_s"], "diverged": record["diverged"]}
+    row: dict[str, Any] = {
+        "estimator_used": record["estimator"],
+        "samples": int(len(run.t)),
+        "duration_s": record["duration_s"],
+        "diverged": record["diverged"],
+    }
     for stat in ("rms", "max"):
         for q in ("wdot", "w", "p"):
             for j, axis in enumerate("xyz"):
@@ -278,8 +315,12 @@ SIMULATE = TaskKind(
     ),
     results=(
         *_columns(estimator_used=str, samples=int, duration_s=float),
-        *(Column(f"{q}_{axis}_{stat}", float)
-          for stat in ("rms", "max") for q in ("wdot", "w", "p") for axis in "xyz"),
+        *(
+            Column(f"{q}_{axis}_{stat}", float)
+            for stat in ("rms", "max")
+            for q in ("wdot", "w", "p")
+            for axis in "xyz"
+        ),
         *_columns(diverged=bool),
     ),
     run=_run_simulate,
@@ -317,13 +358,26 @@ TABLE = TaskKind(
     name="table",
     parameters=(Parameter("layout", str, REQUIRED, layout=True),),
     results=_columns(
-        name=str, n_sensors=int, n_chips=int, kappa=float, gdop=float, gdop_angular=float,
-        gdop_linear=float, gdop_bound=float, gdop_gap=float, decoupled_angular=bool,
-        decoupled_linear=bool, decoupling_check=str, coupling=str,
-        coupling_residual_angular=float, coupling_residual_linear=float, hash=str,
+        name=str,
+        n_sensors=int,
+        n_chips=int,
+        kappa=float,
+        gdop=float,
+        gdop_angular=float,
+        gdop_linear=float,
+        gdop_bound=float,
+        gdop_gap=float,
+        decoupled_angular=bool,
+        decoupled_linear=bool,
+        decoupling_check=str,
+        coupling=str,
+        coupling_residual_angular=float,
+        coupling_residual_linear=float,
+        hash=str,
     ),
     run=_run_table,
 )
+
 
 # -- calibrate ----------------------------------------------------------------------
 def _check_calibrate(p: dict[str, Any]) -> None:
@@ -368,8 +422,16 @@ CALIBRATE = TaskKind(
         Parameter("edge", float),
     ),
     results=_columns(
-        converged=bool, steps=int, chi2=float, dof=int, reduced_chi2=float, residual_rms=float,
-        static_poses=int, spins=int, undetermined=int, calibration_json=str,
+        converged=bool,
+        steps=int,
+        chi2=float,
+        dof=int,
+        reduced_chi2=float,
+        residual_rms=float,
+        static_poses=int,
+        spins=int,
+        undetermined=int,
+        calibration_json=str,
     ),
     run=_run_calibrate,
     validate=_check_calibrate,

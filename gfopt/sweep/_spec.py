@@ -163,20 +163,31 @@ def parse_spec(text: str, *, source: str = "<spec>", base: str | Path = ".") -> 
             raise GfoptError(f"unknown key (expected {', '.join(_TOP_KEYS)})", where=at(key))
     name = data.get("name", Path(source).stem if source != "<spec>" else "sweep")
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", name):
-        raise GfoptError("must be a plain name (letters, digits, '-', '_', '.'): it names the "
-                         "default output folder sweep-NAME", where=at("name"))
+        raise GfoptError(
+            "must be a plain name (letters, digits, '-', '_', '.'): it names the "
+            "default output folder sweep-NAME",
+            where=at("name"),
+        )
     if "task" not in data:
         raise GfoptError(f"missing 'task' (one of {', '.join(KINDS)})", where=source)
     kind_name = data["task"]
     if kind_name not in KINDS:
-        raise GfoptError(f"unknown task kind {kind_name!r} (known: {', '.join(KINDS)})",
-                         where=at("task"))
+        raise GfoptError(
+            f"unknown task kind {kind_name!r} (known: {', '.join(KINDS)})", where=at("task")
+        )
     kind = KINDS[kind_name]
     grid = _check_grid(data.get("grid"), kind, source, at)
     base = Path(base)
     layouts, hashes = _read_files(grid, kind, base, at)
-    return SweepSpec(name=name, kind=kind_name, grid=grid, source=source, base=base,
-                     layouts=layouts, file_hashes=hashes)
+    return SweepSpec(
+        name=name,
+        kind=kind_name,
+        grid=grid,
+        source=source,
+        base=base,
+        layouts=layouts,
+        file_hashes=hashes,
+    )
 
 
 def _load_toml(text: str, source: str) -> dict[str, Any]:
@@ -192,8 +203,9 @@ def _load_toml(text: str, source: str) -> dict[str, Any]:
         raise GfoptError(f"malformed TOML: {message or exc}", where=where) from None
 
 
-def _check_grid(grid_in: Any, kind: TaskKind, source: str,
-                at: Callable[..., str]) -> dict[str, list]:
+def _check_grid(
+    grid_in: Any, kind: TaskKind, source: str, at: Callable[..., str]
+) -> dict[str, list]:
     """The checked ``[grid]`` table: each entry a non-empty list of distinct allowed values.
 
     `at(key, line_key)` says where `key` is written (file and line).
@@ -210,8 +222,9 @@ def _check_grid(grid_in: Any, kind: TaskKind, source: str,
         param = kind.parameter(key)
         if param is None:
             known = ", ".join(p.name for p in kind.parameters)
-            raise GfoptError(f"unknown parameter of task {kind.name!r} (known: {known})",
-                             where=where)
+            raise GfoptError(
+                f"unknown parameter of task {kind.name!r} (known: {known})", where=where
+            )
         grid[key] = _check_values(values, param, key, where)
     for param in kind.parameters:
         if param.default is REQUIRED and param.name not in grid:
@@ -226,8 +239,9 @@ def _check_grid(grid_in: Any, kind: TaskKind, source: str,
 def _check_values(values: Any, param, key: str, where: str) -> list:
     """One grid entry: a non-empty list of distinct values of `param`'s type and choices."""
     if not isinstance(values, list):
-        raise GfoptError(f"must be a list of values, e.g. {key} = [{_example(param.type)}]",
-                         where=where)
+        raise GfoptError(
+            f"must be a list of values, e.g. {key} = [{_example(param.type)}]", where=where
+        )
     if not values:
         raise GfoptError("empty list: the grid gives no task", where=where)
     allowed = param.allowed()
@@ -235,17 +249,19 @@ def _check_values(values: Any, param, key: str, where: str) -> list:
     for i, value in enumerate(values):
         value = _coerce(value, param.type, f"{where}[{i}]")
         if allowed is not None and value not in allowed:
-            raise GfoptError(f"unknown value {value!r} (expected one of {', '.join(allowed)})",
-                             where=f"{where}[{i}]")
+            raise GfoptError(
+                f"unknown value {value!r} (expected one of {', '.join(allowed)})",
+                where=f"{where}[{i}]",
+            )
         checked.append(value)
     if len(set(checked)) != len(checked):
-        raise GfoptError("a value is listed twice (it would run the same task twice)",
-                         where=where)
+        raise GfoptError("a value is listed twice (it would run the same task twice)", where=where)
     return checked
 
 
-def _read_files(grid: dict[str, list], kind: TaskKind, base: Path,
-                at: Callable[..., str]) -> tuple[dict[str, Any], dict[str, str]]:
+def _read_files(
+    grid: dict[str, list], kind: TaskKind, base: Path, at: Callable[..., str]
+) -> tuple[dict[str, Any], dict[str, str]]:
     """``(layouts, hashes)``: the layouts the grid names, read; the SHA-256 of its other files."""
     layouts: dict[str, Any] = {}
     hashes: dict[str, str] = {}
@@ -258,8 +274,9 @@ def _read_files(grid: dict[str, list], kind: TaskKind, base: Path,
                 try:
                     hashes[value] = hashlib.sha256((base / value).read_bytes()).hexdigest()
                 except OSError as exc:
-                    raise GfoptError(f"cannot read {value} ({exc.strerror or exc})",
-                                     where=where) from None
+                    raise GfoptError(
+                        f"cannot read {value} ({exc.strerror or exc})", where=where
+                    ) from None
     return layouts, hashes
 
 
@@ -280,8 +297,14 @@ def _read_layout(value: str, base: Path, where: str):
     from gfopt.catalogue import resolve
 
     candidate = base / value
-    spec = str(candidate) if Path(value).suffix.lower() in (".json", ".csv") or candidate.exists() else value
+    spec = (
+        str(candidate)
+        if Path(value).suffix.lower() in (".json", ".csv") or candidate.exists()
+        else value
+    )
     try:
         return resolve(spec)
     except GfoptError as exc:
-        raise GfoptError(exc.message, where=f"{where}: {exc.where}" if exc.where else where) from None
+        raise GfoptError(
+            exc.message, where=f"{where}: {exc.where}" if exc.where else where
+        ) from None

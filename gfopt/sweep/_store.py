@@ -18,8 +18,14 @@ from gfopt._atomic import write_bytes_atomic, write_text_atomic
 from gfopt.errors import GfoptError
 from gfopt.sweep._kinds import TaskKind
 
-__all__ = ["FORMATS", "META_COLUMNS", "RUN_COLUMNS", "ResultTable", "read_results",
-           "write_provenance"]
+__all__ = [
+    "FORMATS",
+    "META_COLUMNS",
+    "RUN_COLUMNS",
+    "ResultTable",
+    "read_results",
+    "write_provenance",
+]
 
 #: Rows of other code versions or other specs, kept apart from the result table.
 SUPERSEDED_NAME = "superseded"
@@ -28,8 +34,13 @@ FORMATS = ("parquet", "csv")
 #: Columns before a kind's parameters.
 META_COLUMNS = (("index", int), ("key", str), ("status", str), ("error", str))
 #: Columns after its results: how and where the row was computed (they vary between runs).
-RUN_COLUMNS = (("seconds", float), ("worker", str), ("jax_compiles", int),
-               ("jax_cache_hits", int), ("code_version", str))
+RUN_COLUMNS = (
+    ("seconds", float),
+    ("worker", str),
+    ("jax_compiles", int),
+    ("jax_cache_hits", int),
+    ("code_version", str),
+)
 TABLE_NAME = "results"
 PROVENANCE = "provenance.json"
 
@@ -39,8 +50,12 @@ def schema(kind: TaskKind):
     import pyarrow as pa
 
     types = {int: pa.int64(), float: pa.float64(), str: pa.string(), bool: pa.bool_()}
-    fields = [*META_COLUMNS, *((p.name, p.type) for p in kind.parameters),
-              *((c.name, c.type) for c in kind.results), *RUN_COLUMNS]
+    fields = [
+        *META_COLUMNS,
+        *((p.name, p.type) for p in kind.parameters),
+        *((c.name, c.type) for c in kind.results),
+        *RUN_COLUMNS,
+    ]
     return pa.schema([(name, types[t]) for name, t in fields])
 
 
@@ -53,8 +68,9 @@ def table_path(directory: Path, name_or_fmt: str, fmt: str | None = None) -> Pat
 def existing_format(directory: Path) -> str | None:
     found = [fmt for fmt in FORMATS if table_path(directory, fmt).exists()]
     if len(found) > 1:
-        raise GfoptError("holds both results.parquet and results.csv; keep one",
-                         where=str(directory))
+        raise GfoptError(
+            "holds both results.parquet and results.csv; keep one", where=str(directory)
+        )
     return found[0] if found else None
 
 
@@ -68,15 +84,22 @@ def _read(path: Path, fmt: str, kind: TaskKind):
         if fmt == "parquet":
             table = pq.read_table(path)
         else:
-            table = pcsv.read_csv(path, convert_options=pcsv.ConvertOptions(
-                column_types=expected, strings_can_be_null=True))
+            table = pcsv.read_csv(
+                path,
+                convert_options=pcsv.ConvertOptions(
+                    column_types=expected, strings_can_be_null=True
+                ),
+            )
     except (OSError, pa.ArrowException) as exc:
-        raise GfoptError(f"cannot read the result table ({' '.join(str(exc).split())})",
-                         where=str(path)) from None
+        raise GfoptError(
+            f"cannot read the result table ({' '.join(str(exc).split())})", where=str(path)
+        ) from None
     if table.schema.names != expected.names:
-        raise GfoptError(f"holds rows of another kind of sweep (columns "
-                         f"{', '.join(table.schema.names[4:7])}, ...); use another output folder",
-                         where=str(path))
+        raise GfoptError(
+            f"holds rows of another kind of sweep (columns "
+            f"{', '.join(table.schema.names[4:7])}, ...); use another output folder",
+            where=str(path),
+        )
     return table.cast(expected)
 
 
@@ -118,8 +141,10 @@ class ResultTable:
         if fmt is not None and fmt not in FORMATS:
             raise GfoptError(f"unknown table format {fmt!r} (use parquet or csv)", where="format")
         if fmt is not None and found is not None and fmt != found:
-            raise GfoptError(f"holds results.{found}; resume it as {found} or use another folder",
-                             where=str(self.directory))
+            raise GfoptError(
+                f"holds results.{found}; resume it as {found} or use another folder",
+                where=str(self.directory),
+            )
         self.fmt = fmt or found or "parquet"
         self.kind = kind
         self.path = table_path(self.directory, self.fmt)
@@ -146,8 +171,11 @@ class ResultTable:
                 self.dirty = True
         if other:
             path = table_path(self.directory, SUPERSEDED_NAME, self.fmt)
-            old = {r["key"]: r for r in _read(path, self.fmt, self.kind).to_pylist()} \
-                if path.exists() else {}
+            old = (
+                {r["key"]: r for r in _read(path, self.fmt, self.kind).to_pylist()}
+                if path.exists()
+                else {}
+            )
             old.update((k, self.rows.pop(k)) for k in other)
             _write(path, self.fmt, self.kind, list(old.values()))
             self.dirty = True

@@ -15,8 +15,17 @@ from gfopt.study.provenance import PACKAGES, code_hash
 __all__ = ["ENGINE_PACKAGES", "NUMERIC_PACKAGES", "code_version", "package_versions"]
 
 #: Packages whose version can change a task's numbers; part of the code version.
-NUMERIC_PACKAGES = ("numpy", "scipy", "jax", "jaxlib", "optimistix", "equinox", "cvxpy",
-                    "clarabel", "sympy")
+NUMERIC_PACKAGES = (
+    "numpy",
+    "scipy",
+    "jax",
+    "jaxlib",
+    "optimistix",
+    "equinox",
+    "cvxpy",
+    "clarabel",
+    "sympy",
+)
 #: The engine's packages, recorded in provenance.json besides :data:`PACKAGES`.
 ENGINE_PACKAGES = ("dask", "distributed", "pyarrow", "cloudpickle")
 #: Parts of the package that no task runs (the command line, firmware, the serial
@@ -53,8 +62,10 @@ def code_version() -> str:
     root = _package_dir()
     h = hashlib.sha256()
     files = sorted(
-        p for p in root.rglob("*")
-        if p.suffix in (".py", ".json") and p.is_file()
+        p
+        for p in root.rglob("*")
+        if p.suffix in (".py", ".json")
+        and p.is_file()
         and p.relative_to(root).parts[0] not in _NOT_COMPUTING
         and "__pycache__" not in p.parts
     )

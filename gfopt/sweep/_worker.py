@@ -88,8 +88,10 @@ def run_task(task: Task, client_version: str) -> dict[str, Any]:
     version = code_version()
     if version != client_version:
         status = "error"
-        error = (f"worker {worker_name()} runs other gfopt code (version {version}, "
-                 f"the client has {client_version}); install the same gfopt on every worker")
+        error = (
+            f"worker {worker_name()} runs other gfopt code (version {version}, "
+            f"the client has {client_version}); install the same gfopt on every worker"
+        )
     else:
         try:
             results = kind.run(task.inputs)

@@ -73,18 +73,22 @@ def efficiency(layout) -> list[dict]:
     model = SensorModel.adxl345()
     rows = []
     for rate_dps in EFFICIENCY_RATES_DPS:
-        run = simulate(layout, "rotating-table", DURATION, RATE, 0, model, **{**TABLE, "rate_dps": rate_dps})
+        run = simulate(
+            layout, "rotating-table", DURATION, RATE, 0, model, **{**TABLE, "rate_dps": rate_dps}
+        )
         est = estimate(layout, run.readings, RATE, estimator="augmented", noise_std=run.noise_std)
         hold = (run.t >= 0.10 * DURATION + TABLE["ramp_s"]) & (run.t <= 0.45 * DURATION)
         err = est.w[hold] - run.w_true[hold]
         bound = cramer_rao_bound(layout, run.w_true[hold][0], run.noise_std)
         rms = np.sqrt(np.mean(err**2, axis=0))
-        rows.append({
-            "rate_dps": rate_dps,
-            "rms_error_w": [float(v) for v in rms],
-            "crb_std_w": [float(v) for v in bound.std_w],
-            "ratio": [float(v) for v in rms / bound.std_w],
-        })
+        rows.append(
+            {
+                "rate_dps": rate_dps,
+                "rms_error_w": [float(v) for v in rms],
+                "crb_std_w": [float(v) for v in bound.std_w],
+                "ratio": [float(v) for v in rms / bound.std_w],
+            }
+        )
     return rows
 
 
@@ -103,15 +107,30 @@ def truth_of(layout, run) -> dict[str, float]:
 
 def one_unit(layout, unit_seed: int, model, **recording) -> dict:
     """Calibrate one unit, then run the table test three ways."""
-    rec_run = simulate(layout, "calibration", None, RATE, 1000 + unit_seed, model, unit_seed=unit_seed, **recording)
+    rec_run = simulate(
+        layout, "calibration", None, RATE, 1000 + unit_seed, model, unit_seed=unit_seed, **recording
+    )
     t0 = time.perf_counter()
     fit = calibrate(layout, recording_from_run(rec_run))
     fit_s = time.perf_counter() - t0
     truth = truth_of(layout, rec_run)
     z = {n: (fit.estimate[k] - truth[n]) / fit.std[k] for k, n in enumerate(fit.names)}
-    table = simulate(layout, "rotating-table", DURATION, RATE, 2000 + unit_seed, model, unit_seed=unit_seed, **TABLE)
+    table = simulate(
+        layout,
+        "rotating-table",
+        DURATION,
+        RATE,
+        2000 + unit_seed,
+        model,
+        unit_seed=unit_seed,
+        **TABLE,
+    )
     rms = {}
-    for name, cal in (("uncalibrated", None), ("calibrated", fit.calibration), ("oracle", Calibration.exact(table))):
+    for name, cal in (
+        ("uncalibrated", None),
+        ("calibrated", fit.calibration),
+        ("oracle", Calibration.exact(table)),
+    ):
         est = estimate(layout, table.readings, RATE, estimator=ESTIMATOR, calibration=cal)
         rms[name] = rate_rms(est, table)
     return {
@@ -171,8 +190,15 @@ def main(argv=None) -> None:
     record = provenance.start(argv)
     out: Path = args.out
     model = SensorModel.adxl345(**UNIT)
-    summary: dict = {"unit": UNIT, "table": TABLE, "duration_s": DURATION, "rate_hz": RATE,
-                     "estimator": ESTIMATOR, "edge_m": EDGE, "layouts": {}}
+    summary: dict = {
+        "unit": UNIT,
+        "table": TABLE,
+        "duration_s": DURATION,
+        "rate_hz": RATE,
+        "estimator": ESTIMATOR,
+        "edge_m": EDGE,
+        "layouts": {},
+    }
     all_units = []
     for name, load in LAYOUTS.items():
         layout = layout_in_metres(load(), EDGE)
@@ -191,13 +217,27 @@ def main(argv=None) -> None:
     layout = layout_in_metres(LAYOUTS["hm2017-proposed"](), EDGE)
     sweep_len, sweep_poses = [], []
     for f in LENGTH_FACTORS:
-        units = [one_unit(layout, u, model, hold_s=8.0 * f, spin_s=10.0 * f) for u in range(SWEEP_SEEDS)]
-        sweep_len.append({"factor": f, "recording_s": units[0]["recording_s"], **aggregate(units),
-                          "coverage": coverage(units)})
+        units = [
+            one_unit(layout, u, model, hold_s=8.0 * f, spin_s=10.0 * f) for u in range(SWEEP_SEEDS)
+        ]
+        sweep_len.append(
+            {
+                "factor": f,
+                "recording_s": units[0]["recording_s"],
+                **aggregate(units),
+                "coverage": coverage(units),
+            }
+        )
     for k in POSE_COUNTS:
         units = [one_unit(layout, u, model, poses=k) for u in range(SWEEP_SEEDS)]
-        sweep_poses.append({"poses": k, "recording_s": units[0]["recording_s"], **aggregate(units),
-                            "coverage": coverage(units)})
+        sweep_poses.append(
+            {
+                "poses": k,
+                "recording_s": units[0]["recording_s"],
+                **aggregate(units),
+                "coverage": coverage(units),
+            }
+        )
     summary["length_sweep"] = sweep_len
     summary["pose_sweep"] = sweep_poses
     summary["crb_efficiency"] = efficiency(layout)
@@ -227,30 +267,64 @@ def markdown(s: dict, seeds: int) -> str:
             f"{r['ratio_of_rms']:.3f} ({r['ratio_median']:.3f}, {r['ratio_max']:.3f}) | "
             f"{'all' if d['all_converged'] else 'NOT all'} | {d['fit_s_median']:.2f} |"
         )
-    lines += ["", "2-sigma coverage (fraction of parameters whose truth lies within 2 std of the estimate):", "",
-              "| parameter | " + " | ".join(s["layouts"]) + " | both |", "|---|" + "---|" * (len(s["layouts"]) + 1)]
+    lines += [
+        "",
+        "2-sigma coverage (fraction of parameters whose truth lies within 2 std of the estimate):",
+        "",
+        "| parameter | " + " | ".join(s["layouts"]) + " | both |",
+        "|---|" + "---|" * (len(s["layouts"]) + 1),
+    ]
     for k in s["coverage_all"]:
-        cells = [f"{d['coverage'][k]['within_2sigma']:.3f} (n={d['coverage'][k]['n']})" if k in d["coverage"] else "-"
-                 for d in s["layouts"].values()]
+        cells = [
+            f"{d['coverage'][k]['within_2sigma']:.3f} (n={d['coverage'][k]['n']})"
+            if k in d["coverage"]
+            else "-"
+            for d in s["layouts"].values()
+        ]
         c = s["coverage_all"][k]
-        lines.append(f"| {k} | " + " | ".join(cells) + f" | {c['within_2sigma']:.3f} (rms z {c['rms_z']:.2f}) |")
-    lines += ["", f"Against recording length (hm2017-proposed, {SWEEP_SEEDS} seeds; factor on the 8-s holds and 10-s spins):", "",
-              "| factor | recording (s) | calibrated | oracle | ratio |", "|---|---|---|---|---|"]
+        lines.append(
+            f"| {k} | "
+            + " | ".join(cells)
+            + f" | {c['within_2sigma']:.3f} (rms z {c['rms_z']:.2f}) |"
+        )
+    lines += [
+        "",
+        f"Against recording length (hm2017-proposed, {SWEEP_SEEDS} seeds; factor on the 8-s holds and 10-s spins):",
+        "",
+        "| factor | recording (s) | calibrated | oracle | ratio |",
+        "|---|---|---|---|---|",
+    ]
     for row in s["length_sweep"]:
-        lines.append(f"| {row['factor']:g} | {row['recording_s']:g} | {row['calibrated_rms']:.4g} | "
-                     f"{row['oracle_rms']:.4g} | {row['ratio_of_rms']:.3f} |")
-    lines += ["", f"Against the number of static poses (default holds and spins, {SWEEP_SEEDS} seeds):", "",
-              "| poses | recording (s) | calibrated | oracle | ratio |", "|---|---|---|---|---|"]
+        lines.append(
+            f"| {row['factor']:g} | {row['recording_s']:g} | {row['calibrated_rms']:.4g} | "
+            f"{row['oracle_rms']:.4g} | {row['ratio_of_rms']:.3f} |"
+        )
+    lines += [
+        "",
+        f"Against the number of static poses (default holds and spins, {SWEEP_SEEDS} seeds):",
+        "",
+        "| poses | recording (s) | calibrated | oracle | ratio |",
+        "|---|---|---|---|---|",
+    ]
     for row in s["pose_sweep"]:
-        lines.append(f"| {row['poses']} | {row['recording_s']:g} | {row['calibrated_rms']:.4g} | "
-                     f"{row['oracle_rms']:.4g} | {row['ratio_of_rms']:.3f} |")
-    lines += ["", "Augmented estimator on an error-free unit (datasheet noise) against the one-sample "
-              "Cramér–Rao bound, hm2017-proposed, +rate hold of the table run (rad/s, axes x, y, z):", "",
-              "| rate (deg/s) | RMS error | CRB std, one sample | error / bound |", "|---|---|---|---|"]
+        lines.append(
+            f"| {row['poses']} | {row['recording_s']:g} | {row['calibrated_rms']:.4g} | "
+            f"{row['oracle_rms']:.4g} | {row['ratio_of_rms']:.3f} |"
+        )
+    lines += [
+        "",
+        "Augmented estimator on an error-free unit (datasheet noise) against the one-sample "
+        "Cramér–Rao bound, hm2017-proposed, +rate hold of the table run (rad/s, axes x, y, z):",
+        "",
+        "| rate (deg/s) | RMS error | CRB std, one sample | error / bound |",
+        "|---|---|---|---|",
+    ]
     for row in s["crb_efficiency"]:
         fmt = lambda v: ", ".join(f"{x:.3g}" for x in v)
-        lines.append(f"| {row['rate_dps']:g} | {fmt(row['rms_error_w'])} | {fmt(row['crb_std_w'])} | "
-                     f"{fmt(row['ratio'])} |")
+        lines.append(
+            f"| {row['rate_dps']:g} | {fmt(row['rms_error_w'])} | {fmt(row['crb_std_w'])} | "
+            f"{fmt(row['ratio'])} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -270,13 +344,22 @@ def figures(s: dict, out: Path) -> None:
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
     rows = s["length_sweep"]
-    axes[0].plot([r["recording_s"] for r in rows], [r["calibrated_rms"] for r in rows], "o-", label="calibrated")
-    axes[0].plot([r["recording_s"] for r in rows], [r["oracle_rms"] for r in rows], "k--", label="oracle")
+    axes[0].plot(
+        [r["recording_s"] for r in rows],
+        [r["calibrated_rms"] for r in rows],
+        "o-",
+        label="calibrated",
+    )
+    axes[0].plot(
+        [r["recording_s"] for r in rows], [r["oracle_rms"] for r in rows], "k--", label="oracle"
+    )
     axes[0].set_xlabel("recording length, s")
     axes[0].set_ylabel("RMS rate error, rad/s")
     axes[0].legend(fontsize=8)
     rows = s["pose_sweep"]
-    axes[1].plot([r["poses"] for r in rows], [r["calibrated_rms"] for r in rows], "o-", label="calibrated")
+    axes[1].plot(
+        [r["poses"] for r in rows], [r["calibrated_rms"] for r in rows], "o-", label="calibrated"
+    )
     axes[1].plot([r["poses"] for r in rows], [r["oracle_rms"] for r in rows], "k--", label="oracle")
     axes[1].set_xlabel("static poses")
     fig.suptitle("hm2017-proposed: error after calibration against the recording")

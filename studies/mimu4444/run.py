@@ -63,6 +63,8 @@ CLIP_FRACTION = 0.9
 RATE_BINS_DPS = (300, 500, 750, 1000, 1250, 1500, 1750, 2000)
 #: Every this many dynamic samples, the CRB is evaluated.
 CRB_STRIDE = 25
+
+
 def cross_source(name: str, passed: list[str]) -> str:
     """The recording whose calibration `name` borrows: the next one (cyclically) that passed the gate."""
     k = RECORDINGS.index(name)
@@ -79,8 +81,10 @@ def _std_or_none(v: float) -> float | None:
 
 def calibration_table(fit) -> dict:
     """The fitted parameters with their std, grouped for the table."""
-    params = {n: {"value": float(v), "std": _std_or_none(s)}
-              for n, v, s in zip(fit.names, fit.estimate, fit.std)}
+    params = {
+        n: {"value": float(v), "std": _std_or_none(s)}
+        for n, v, s in zip(fit.names, fit.estimate, fit.std)
+    }
     return {
         "parameters": params,
         "undetermined": list(fit.undetermined),
@@ -107,7 +111,7 @@ def crb_along(layout, reference, noise, samples: np.ndarray) -> np.ndarray:
     out = []
     for k in samples:
         bound = cramer_rao_bound(acc, reference.w[k], noise)
-        out.append(float(np.sqrt(np.nansum(bound.std_w ** 2))))
+        out.append(float(np.sqrt(np.nansum(bound.std_w**2))))
     return np.array(out)
 
 
@@ -115,8 +119,14 @@ def binned(rate_dps: np.ndarray, values: np.ndarray) -> list[dict]:
     rows = []
     for lo, hi in zip(RATE_BINS_DPS[:-1], RATE_BINS_DPS[1:]):
         sel = (rate_dps >= lo) & (rate_dps < hi)
-        rows.append({"lo_dps": lo, "hi_dps": hi, "n": int(sel.sum()),
-                     "rms": float(np.sqrt(np.mean(values[sel] ** 2))) if sel.any() else None})
+        rows.append(
+            {
+                "lo_dps": lo,
+                "hi_dps": hi,
+                "n": int(sel.sum()),
+                "rms": float(np.sqrt(np.mean(values[sel] ** 2))) if sel.any() else None,
+            }
+        )
     return rows
 
 
@@ -127,8 +137,16 @@ def one_recording(layout, name: str) -> dict:
     fit = self_calibrate(layout, rec, intervals)
     cal_s = time.perf_counter() - t0
     ref = gyro_reference(layout, rec, intervals=intervals)
-    run = {"recording": rec, "intervals": intervals, "fit": fit, "reference": ref,
-           "calibrate_s": cal_s, "estimate": None, "fused": None, "estimate_s": None}
+    run = {
+        "recording": rec,
+        "intervals": intervals,
+        "fit": fit,
+        "reference": ref,
+        "calibrate_s": cal_s,
+        "estimate": None,
+        "fused": None,
+        "estimate_s": None,
+    }
     if fit.failures:  # the gate refused it: nothing downstream uses it
         return run
     t1 = time.perf_counter()
@@ -174,12 +192,22 @@ def main(argv=None) -> None:
     layout = catalogue.load(LAYOUT)
     runs = {name: one_recording(layout, name) for name in RECORDINGS}
     passed = [name for name, run in runs.items() if not run["fit"].failures]
-    summary: dict = {"layout": LAYOUT, "min_rate_dps": MIN_RATE_DPS, "clip_fraction": CLIP_FRACTION,
-                     "recordings": {}}
+    summary: dict = {
+        "layout": LAYOUT,
+        "min_rate_dps": MIN_RATE_DPS,
+        "clip_fraction": CLIP_FRACTION,
+        "recordings": {},
+    }
     for name, run in runs.items():
         rec, fit = run["recording"], run["fit"]
-        compare = lambda est: None if est is None else compare_to_reference(  # noqa: E731
-            est, run["reference"], min_rate=MIN_RATE_DPS * DEG, clip_fraction=CLIP_FRACTION)  # noqa: B023 (called in this iteration)
+
+        def compare(est, reference=run["reference"]):
+            if est is None:
+                return None
+            return compare_to_reference(
+                est, reference, min_rate=MIN_RATE_DPS * DEG, clip_fraction=CLIP_FRACTION
+            )
+
         own, fused = compare(run["estimate"]), compare(run["fused"])
         source = cross_source(name, passed)
         other = runs[source]["fit"].calibration
@@ -240,8 +268,18 @@ def markdown(s: dict) -> str:
             f"{_f(None if r['estimate_s'] is None else r['calibrate_s'] + r['estimate_s'], '{:.1f}')} |"
         )
     first = next(r for r in s["recordings"].values() if not r["calibration"]["failures"])
-    lines += ["", "Undetermined by the recordings: " + (", ".join(first["calibration"]["undetermined"]) or "nothing"), ""]
-    lines += ["Calibration of the first recording that passed the gate (value ± std):", "", "| parameter | value | std |", "|---|---|---|"]
+    lines += [
+        "",
+        "Undetermined by the recordings: "
+        + (", ".join(first["calibration"]["undetermined"]) or "nothing"),
+        "",
+    ]
+    lines += [
+        "Calibration of the first recording that passed the gate (value ± std):",
+        "",
+        "| parameter | value | std |",
+        "|---|---|---|",
+    ]
     for n, p in first["calibration"]["parameters"].items():
         lines.append(f"| {n} | {p['value']:.6g} | {_f(p['std'], '{:.2g}')} |")
     return "\n".join(lines) + "\n"
@@ -264,7 +302,10 @@ def figures(runs: dict, s: dict, out: Path, name: str) -> None:
         ax.set_ylabel(f"w_{'xyz'[j]}, deg/s")
     axes[0].legend(fontsize=7, loc="upper right")
     axes[-1].set_xlabel("t, s")
-    fig.suptitle(f"{name}: dynamic phase, gyro-free estimate against the gyros (±2000 deg/s clip dotted)", fontsize=9)
+    fig.suptitle(
+        f"{name}: dynamic phase, gyro-free estimate against the gyros (±2000 deg/s clip dotted)",
+        fontsize=9,
+    )
     fig.tight_layout()
     save_figure(fig, out / "fig_dynamic.pdf")
     save_figure(fig, out / "fig_dynamic.png")
@@ -275,11 +316,23 @@ def figures(runs: dict, s: dict, out: Path, name: str) -> None:
             continue
         rows = r["error_vs_rate"]["achieved"]
         mids = [(b["lo_dps"] + b["hi_dps"]) / 2 for b in rows if b["rms"] is not None]
-        ax.plot(mids, [b["rms"] for b in rows if b["rms"] is not None], "o-", color=f"C{k}", label=f"{nm} achieved")
+        ax.plot(
+            mids,
+            [b["rms"] for b in rows if b["rms"] is not None],
+            "o-",
+            color=f"C{k}",
+            label=f"{nm} achieved",
+        )
         rows = r["error_vs_rate"]["crb"]
         mids = [(b["lo_dps"] + b["hi_dps"]) / 2 for b in rows if b["rms"] is not None]
-        ax.plot(mids, [b["rms"] for b in rows if b["rms"] is not None], "--", color=f"C{k}", lw=0.8,
-                label=f"{nm} one-sample CRB")
+        ax.plot(
+            mids,
+            [b["rms"] for b in rows if b["rms"] is not None],
+            "--",
+            color=f"C{k}",
+            lw=0.8,
+            label=f"{nm} one-sample CRB",
+        )
     ax.set_yscale("log")
     ax.set_xlabel("|w|, deg/s (gyro reference)")
     ax.set_ylabel("RMS |w error|, deg/s")

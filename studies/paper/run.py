@@ -46,8 +46,21 @@ RESULTS = ROOT / "results"
 #: The one name of the search's twelve-element layout, in every table, figure and sentence.
 BEST_NAME = "best-n12"
 BEST12 = RESULTS / "search" / f"{BEST_NAME}.json"
-_WORDS = ("no", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten",
-          "eleven", "twelve")
+_WORDS = (
+    "no",
+    "one",
+    "two",
+    "three",
+    "four",
+    "five",
+    "six",
+    "seven",
+    "eight",
+    "nine",
+    "ten",
+    "eleven",
+    "twelve",
+)
 SECTION5_SEEDS = 12
 DEG_H = 180 / math.pi * 3600
 
@@ -107,9 +120,13 @@ def placement_words(layout) -> str:
         parts.append(f"{_word(corners)} elements at the corners")
     if mid.any():
         axes = {int(np.flatnonzero(~at_face[i])[0]) for i in np.flatnonzero(mid)}
-        edges = len({tuple(np.sign(np.asarray(layout.positions)[i]).astype(int))
-                     for i in np.flatnonzero(mid)})
-        where = (f"of {_word(edges)} parallel edges" if len(axes) == 1 else "of edges")
+        edges = len(
+            {
+                tuple(np.sign(np.asarray(layout.positions)[i]).astype(int))
+                for i in np.flatnonzero(mid)
+            }
+        )
+        where = f"of {_word(edges)} parallel edges" if len(axes) == 1 else "of edges"
         parts.append(f"{_word(int(mid.sum()))} at the midpoints {where}")
     if centres.any():
         parts.append(f"{_word(int(centres.sum()))} at face centres")
@@ -125,8 +142,12 @@ def placement_words(layout) -> str:
 def catalogue_part(num: Numbers, out: Path) -> None:
     from gfopt import analyse
 
-    short = {"hm2017-proposed": "Proposed", "hm2017-a1": "AOne", "hm2017-a2": "ATwo",
-             "hm2017-a3": "AThree"}
+    short = {
+        "hm2017-proposed": "Proposed",
+        "hm2017-a1": "AOne",
+        "hm2017-a2": "ATwo",
+        "hm2017-a3": "AThree",
+    }
     for name, tag in short.items():
         m = analyse(catalogue.load(name))
         num.add(f"Kappa{tag}", m.kappa, "{:.3f}")
@@ -147,9 +168,15 @@ def catalogue_part(num: Numbers, out: Path) -> None:
         named = Path(tmp) / f"{BEST_NAME}.json"
         write_layout(best_layout(), named)
         specs = [*short, str(named)]
-        write_text_atomic(out / "tab_catalogue.tex", layout_table(
-            specs, "latex", bold_best=True,
-            columns="n,kappa,gdop,gdop_angular,gdop_linear,bound,coupling,decided"))
+        write_text_atomic(
+            out / "tab_catalogue.tex",
+            layout_table(
+                specs,
+                "latex",
+                bold_best=True,
+                columns="n,kappa,gdop,gdop_angular,gdop_linear,bound,coupling,decided",
+            ),
+        )
 
 
 def search_part(num: Numbers, out: Path) -> None:
@@ -194,10 +221,22 @@ def search_part(num: Numbers, out: Path) -> None:
             if not sel:
                 continue
             ns = [r["N"] for r in sel]
-            ax.plot(ns, [r["gdop"] for r in sel], marker=marker, linestyle="none", color=shade,
-                    label=f"best found, {directions}")
-            ax.plot(ns, [r["bound"] for r in sel], linestyle="--" if directions == "free" else ":",
-                    color=shade, marker="", label=f"bound, {directions}")
+            ax.plot(
+                ns,
+                [r["gdop"] for r in sel],
+                marker=marker,
+                linestyle="none",
+                color=shade,
+                label=f"best found, {directions}",
+            )
+            ax.plot(
+                ns,
+                [r["bound"] for r in sel],
+                linestyle="--" if directions == "free" else ":",
+                color=shade,
+                marker="",
+                label=f"bound, {directions}",
+            )
         ax.set_xticks(sorted({r["N"] for r in rows}))
         ax.set_xlabel("elements $N$")
         ax.set_ylabel("GDOP ($L/2 = 1$)")
@@ -228,15 +267,25 @@ def gdop_error_part(num: Numbers, out: Path) -> None:
     num.add("GeWATwo", by["hm2017-a2"]["rms_w"], "{:.3f}")
     num.add("GeWAOne", by["hm2017-a1"]["rms_w"], "{:.3f}")
     # Which layout has the best kappa, and where its angular-acceleration error ranks.
-    shown = {"hm2017-proposed": "the proposed layout", "hm2017-a1": "A1", "hm2017-a2": "A2",
-             "hm2017-a3": "A3", f"search:{BEST_NAME}": BEST_NAME}
+    shown = {
+        "hm2017-proposed": "the proposed layout",
+        "hm2017-a1": "A1",
+        "hm2017-a2": "A2",
+        "hm2017-a3": "A3",
+        f"search:{BEST_NAME}": BEST_NAME,
+    }
     best_kappa = min(rows, key=lambda r: r["kappa"])
     worst = sorted(rows, key=lambda r: r["rms_wdot"], reverse=True)
     rank = worst.index(best_kappa)
     num.add("GeBestKappaName", shown.get(best_kappa["layout"], best_kappa["layout"]))
-    num.add("GeBestKappaWdotRank", "the largest" if rank == 0 else
-            f"the {('second', 'third', 'fourth', 'fifth')[rank - 1]} largest"
-            if rank <= 4 else "not the largest")
+    num.add(
+        "GeBestKappaWdotRank",
+        "the largest"
+        if rank == 0
+        else f"the {('second', 'third', 'fourth', 'fifth')[rank - 1]} largest"
+        if rank <= 4
+        else "not the largest",
+    )
     num.add("GeWorstWdotName", shown.get(worst[0]["layout"], worst[0]["layout"]))
     num.add("GeLayoutCount", _word(len(rows)))
     for r in rows:
@@ -247,25 +296,35 @@ def gdop_error_part(num: Numbers, out: Path) -> None:
         Column("gdop_angular", "GDOP ang", _fmt(3), latex=r"GDOP$_{\dot\omega}$"),
         Column("coupling", "coupled", align="left"),
         Column("diverged_of", "diverged", latex="diverged"),
-        Column("rms_wdot", "wdot rms", _fmt(3), latex=r"$\dot\omega$ RMS",
-               best="min"),
+        Column("rms_wdot", "wdot rms", _fmt(3), latex=r"$\dot\omega$ RMS", best="min"),
         Column("pred_wdot", "wdot pred", _fmt(3), latex=r"$\dot\omega$ pred."),
         Column("rms_w", "w rms", _fmt(3), latex=r"$\omega$ RMS", best="min"),
         Column("rms_p", "p rms", _fmt(4), latex=r"$p$ RMS", best="min"),
         Column("pred_p", "p pred", _fmt(4), latex=r"$p$ pred."),
     )
-    write_text_atomic(out / "tab_gdop_error.tex", format_table(rows, cols, "latex",
-                                                               bold_best=True))
+    write_text_atomic(out / "tab_gdop_error.tex", format_table(rows, cols, "latex", bold_best=True))
     with print_style():
         fig, ax = plt.subplots(figsize=figure_size("column", 0.7))
         x = np.array([r["gdop_angular"] for r in rows])
-        ax.plot(x, [r["rms_wdot"] for r in rows], marker="o", linestyle="none",
-                label="simulated RMS")
-        ax.plot(x, [r["pred_wdot"] for r in rows], marker="x", linestyle="none", color="0.45",
-                label="predicted from $S$ and the noise")
+        ax.plot(
+            x, [r["rms_wdot"] for r in rows], marker="o", linestyle="none", label="simulated RMS"
+        )
+        ax.plot(
+            x,
+            [r["pred_wdot"] for r in rows],
+            marker="x",
+            linestyle="none",
+            color="0.45",
+            label="predicted from $S$ and the noise",
+        )
         for r in rows:
-            ax.annotate(r["name"].replace("hm2017-", ""), (r["gdop_angular"], r["rms_wdot"]),
-                        xytext=(3, -8), textcoords="offset points", fontsize=6)
+            ax.annotate(
+                r["name"].replace("hm2017-", ""),
+                (r["gdop_angular"], r["rms_wdot"]),
+                xytext=(3, -8),
+                textcoords="offset points",
+                fontsize=6,
+            )
         ax.set_xlabel(r"GDOP$_{\dot\omega}$ (angular part, $L/2 = 1$)")
         ax.set_ylabel(r"$\dot\omega$ error RMS (rad\,s$^{-2}$)")
         ax.legend(loc="upper left")
@@ -294,16 +353,24 @@ def mounting_part(num: Numbers, out: Path) -> None:
         Column("kappa", "kappa", _fmt(4), latex=r"$\kappa$"),
         Column("gdop", "GDOP", _fmt(4)),
         Column("coupling_w", "max |C_w|", sci, latex=r"$\max|C_{\dot\omega}|$"),
-        Column("rate_error_30s_dps", "rate error 30 s", _fmt(0),
-               latex=r"$\omega$ error at 30\,s (deg\,s$^{-1}$)"),
+        Column(
+            "rate_error_30s_dps",
+            "rate error 30 s",
+            _fmt(0),
+            latex=r"$\omega$ error at 30\,s (deg\,s$^{-1}$)",
+        ),
     )
     write_text_atomic(out / "tab_mounting.tex", format_table(shown, cols, "latex"))
     with print_style():
         fig, ax = plt.subplots(figsize=figure_size("column", 0.62))
         for kind, label in (("angle", "chip rotation"), ("axis", "single-axis tilt")):
             sel = [r for r in rows if r["kind"] == kind and r["level"] > 0]
-            ax.loglog([r["level"] for r in sel], [r["rate_error_30s_dps"] for r in sel],
-                      marker="o" if kind == "angle" else "s", label=f"{label} (median)")
+            ax.loglog(
+                [r["level"] for r in sel],
+                [r["rate_error_30s_dps"] for r in sel],
+                marker="o" if kind == "angle" else "s",
+                label=f"{label} (median)",
+            )
         ax.set_xlabel("mounting error std (mrad)")
         ax.set_ylabel(r"rate error after 30\,s (deg\,s$^{-1}$)")
         ax.legend()
@@ -345,8 +412,14 @@ def section5_part(num: Numbers, out: Path) -> None:
         for seed in range(SECTION5_SEEDS):
             run, est, _ = s5.one_run(layout, seed, bias)
             err = np.degrees(est.w[:, 2] - run.reference["tachometer"])
-            ax.plot(run.t, err, color="0.55", linewidth=0.5, linestyle="-",
-                    label="simulated runs" if seed == 0 else None)
+            ax.plot(
+                run.t,
+                err,
+                color="0.55",
+                linewidth=0.5,
+                linestyle="-",
+                label="simulated runs" if seed == 0 else None,
+            )
         sd = claim["rate_error_sd_at_30s_deg_h_pred"] / 3600 * np.sqrt(run.t / run.t[-1])
         ax.plot(run.t, sd, color="black", linestyle="--", label=r"$\pm 1\sigma$ predicted")
         ax.plot(run.t, -sd, color="black", linestyle="--")
@@ -436,7 +509,9 @@ def mimu4444_part(num: Numbers, out: Path) -> None:
     for name, tag in tags.items():
         num.add(f"MimuPoses{tag}", recs[name]["static_poses"], "{:d}")
     num.add("MimuPassed", len(passed), "{:d}")
-    num.add("MimuRefused", ", ".join(n.replace("_", r"\_") for n in tags if n not in passed) or "none")
+    num.add(
+        "MimuRefused", ", ".join(n.replace("_", r"\_") for n in tags if n not in passed) or "none"
+    )
     num.add("MimuErrMin", min(own), "{:.1f}")
     num.add("MimuErrMax", max(own), "{:.1f}")
     num.add("MimuFusedMax", max(fused), "{:.1f}")
@@ -451,9 +526,14 @@ def mimu4444_part(num: Numbers, out: Path) -> None:
     num.add("MimuCrbDynMedian", first["error_vs_rate"]["crb_dynamic_median_dps"], "{:.0f}")
     num.add("MimuDynFactor", first["error_vs_rate"]["dynamic_noise_factor"], "{:.0f}")
     achieved = [b["rms"] for b in first["error_vs_rate"]["achieved"] if b["rms"] is not None]
-    num.add("MimuDynRatio", float(np.median(achieved)) / first["error_vs_rate"]["crb_dynamic_median_dps"],
-            "{:.1f}")
-    num.add("MimuWall", max(recs[n]["calibrate_s"] + recs[n]["estimate_s"] for n in passed), "{:.0f}")
+    num.add(
+        "MimuDynRatio",
+        float(np.median(achieved)) / first["error_vs_rate"]["crb_dynamic_median_dps"],
+        "{:.1f}",
+    )
+    num.add(
+        "MimuWall", max(recs[n]["calibrate_s"] + recs[n]["estimate_s"] for n in passed), "{:.0f}"
+    )
     from gfopt.geometry import sample_observability
 
     weak = sample_observability(catalogue.load("mimu4444-corners")).weakest
@@ -467,15 +547,22 @@ def main(argv=None) -> None:
     record = provenance.start(argv)
     out: Path = args.out
     num = Numbers()
-    plot_layout(catalogue.load("hm2017-proposed"), out / "fig_layouts_hm2017-proposed.pdf",
-                title="hm2017-proposed")
+    plot_layout(
+        catalogue.load("hm2017-proposed"),
+        out / "fig_layouts_hm2017-proposed.pdf",
+        title="hm2017-proposed",
+    )
     plot_layout(best_layout(), out / f"fig_layouts_{BEST_NAME}.pdf", title=BEST_NAME)
     catalogue_part(num, out)
     from gfopt import symbolic
 
     exact = symbolic.analyse(catalogue.load("hm2017-proposed"))
-    write_text_atomic(out / "eq_proposed.tex", "\\begin{equation}\n\\label{eq:proposed}\n"
-                      + symbolic.equations_latex(exact) + "\n\\end{equation}\n")
+    write_text_atomic(
+        out / "eq_proposed.tex",
+        "\\begin{equation}\n\\label{eq:proposed}\n"
+        + symbolic.equations_latex(exact)
+        + "\n\\end{equation}\n",
+    )
     search_part(num, out)
     gdop_error_part(num, out)
     mounting_part(num, out)

@@ -263,7 +263,10 @@ def summary_table(summary: dict) -> list[str]:
     """The Markdown table of the seed-0 runs and the Monte Carlo, and the Table 1 lines."""
     main_err, aug_err = summary["run_seed0_linear"], summary["run_seed0_augmented"]
     bias_only, mc = summary["table1_bias_only_no_noise"], summary["monte_carlo"]
-    recovered, pred = summary["table1_recovered_from_rest_mg"], summary["eq27_static_b_only_at_30s_m"]
+    recovered, pred = (
+        summary["table1_recovered_from_rest_mg"],
+        summary["eq27_static_b_only_at_30s_m"],
+    )
     return [
         f"# Section 5 reproduction ({summary['layout']}, edge {summary['edge_m']} m, {DURATION:g} s at {RATE:g} Hz)",
         "",
