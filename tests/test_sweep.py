@@ -453,6 +453,26 @@ def test_a_task_whose_worker_dies_is_retried_then_given_up(tmp_path):
     assert not always_ok and "died 2 times" in message and "given up" in message
 
 
+def _worker_threads_env() -> dict[str, str | None]:
+    import jax
+
+    jax.numpy.zeros(1).block_until_ready()  # XLA started with the flags it was given
+    return {k: os.environ.get(k) for k in ("XLA_FLAGS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
+
+
+def test_embedded_workers_run_xla_and_blas_on_one_thread(monkeypatch):
+    from gfopt.sweep._cluster import WORKER_ENV, connect
+
+    for name in WORKER_ENV:
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")  # the user's setting is kept
+    with connect(workers=1) as client:
+        (seen,) = client.run(_worker_threads_env).values()
+    assert seen["XLA_FLAGS"] == WORKER_ENV["XLA_FLAGS"]
+    assert "intra_op_parallelism_threads=1" in seen["XLA_FLAGS"]
+    assert seen["OPENBLAS_NUM_THREADS"] == "1" and seen["OMP_NUM_THREADS"] == "3"
+
+
 def test_ctrl_c_leaves_a_consistent_table(tmp_path, env):
     import psutil
 

@@ -13,11 +13,28 @@ from collections.abc import Iterator
 
 from gfopt.errors import GfoptError
 
-__all__ = ["DEFAULT_MEMORY_LIMIT", "available_cores", "connect", "default_memory_limit"]
+__all__ = [
+    "DEFAULT_MEMORY_LIMIT",
+    "WORKER_ENV",
+    "available_cores",
+    "connect",
+    "default_memory_limit",
+    "worker_env",
+]
 
 #: Memory limit of each embedded worker unless told otherwise (at most the machine's
 #: memory shared out between the workers).  docs/sweep.md gives the measured need.
 DEFAULT_MEMORY_LIMIT = 4 * 2**30
+#: The environment of an embedded cluster's worker processes: each worker has one thread
+#: (``threads_per_worker=1``), so XLA's CPU kernels and OpenBLAS get one thread each too;
+#: otherwise every worker starts a thread pool per core and two workers on two cores slow
+#: each other down (``benchmarks/bench_sweep_cold.py``: 1.44x with them, 1.7x without).
+#: A variable the user set is kept.
+WORKER_ENV = {
+    "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "OMP_NUM_THREADS": "1",
+}
 _ADDRESS = re.compile(r"^(tcp|tls)://(\[[0-9a-fA-F:]+\]|[^:/\s]+):(\d{1,5})$")
 
 
@@ -126,6 +143,11 @@ def _external_client(scheduler: str, connect_timeout: float):
         ) from None
 
 
+def worker_env() -> dict[str, str]:
+    """:data:`WORKER_ENV` less the variables already set in this process's environment."""
+    return {k: v for k, v in WORKER_ENV.items() if k not in os.environ}
+
+
 def _embedded_cluster(
     workers: int | None, memory_limit: int | str | None, allowed_failures: int
 ) -> tuple[object, object]:
@@ -156,6 +178,7 @@ def _embedded_cluster(
                 dashboard_address="127.0.0.1:0",
                 memory_limit=limit,
                 silence_logs=logging.ERROR,
+                env=worker_env(),
             )
         try:
             client = distributed.Client(cluster)
