@@ -48,3 +48,78 @@ def test_mimu4444_figures_are_the_studys():
     assert _block("mimu4444-figures") == _first_table(summary), (
         "copy the table of results/mimu4444/summary.md"
     )
+
+
+def _flat(text: str) -> str:
+    return " ".join(text.split())
+
+
+def _results(*parts: str) -> dict:
+    import json
+
+    return json.loads((ROOT / "results" / Path(*parts)).read_text(encoding="utf-8"))
+
+
+def test_search_figures_are_the_benchmarks():
+    """The README's search timings and ratios are those of results/search/bench_search.json."""
+    bench = _results("search", "bench_search.json")
+    import statistics
+
+    first, second, *_ = runs = bench["default_runs"]
+    # The benchmark's own medians (benchmarks/bench_search.py): warm runs, and ratios over seeds.
+    warm = statistics.median(r["wall"] for r in runs[1:])
+    ratio = {
+        name: statistics.median(b[name]["ratio_lower"] for b in bench["baselines"])
+        for name in ("SLSQP", "IPOPT")
+    }
+    expected = [
+        f"{first['wall']:.1f} s the first time",
+        f"{second['wall']:.1f} s the second time (median of {len(runs) - 1} warm runs {warm:.1f} s",
+        f"GDOP {bench['best12']['gdop']:.7f}",
+        f"at least {ratio['SLSQP']:.2f}× and {ratio['IPOPT']:.2f}× later",
+    ]
+    readme = _flat(README)
+    missing = [e for e in expected if e not in readme]
+    assert not missing, f"README.md: update from results/search/bench_search.md: {missing}"
+
+
+def test_search_doc_tables_are_the_benchmarks():
+    """docs/search.md's tables of the last run are the tables of results/search/bench_search.md."""
+    bench = (ROOT / "results" / "search" / "bench_search.md").read_text(encoding="utf-8")
+    doc = (ROOT / "docs" / "search.md").read_text(encoding="utf-8")
+    tables = re.findall(r"((?:^\|.*\|\n)+)", bench, re.MULTILINE)
+    assert len(tables) == 3
+    for table in tables:
+        assert table in doc, "docs/search.md: copy the tables of results/search/bench_search.md"
+
+
+def test_firmware_figures_are_the_benchmarks():
+    """The README's firmware figures are those of results/firmware/bench_firmware.json."""
+    bench = _results("firmware", "bench_firmware.json")
+    ins, faults, heavy = bench["instructions"], bench["faults"], bench["heavy_faults"]
+
+    def kb(n: int) -> str:
+        return f"{n / 1000:.1f} KB"
+
+    def rates(board: str) -> list[str]:
+        return [f"{h['goodput_median']:.0f}" for h in heavy if h["board"] == board and h["passed"]]
+
+    host, qemu = rates("host"), rates("qemu")
+    per_sample = max(faults[b]["per_sample_max"] for b in ("host", "qemu"))
+    expected = [
+        f"{ins['hm2017-proposed']['counts']:.0f} for `hm2017-proposed`",
+        f"{ins['hm2017-a3']['counts']:.0f} for the fully coupled `hm2017-a3`",
+        f"{ins['hm2017-proposed calibrated']['counts']:.0f} for a calibrated unit",
+        f"at most {per_sample:.2f} frames sent per sample",
+        f"goodput on QEMU {faults['qemu']['ratio']:.0%}".replace("%", " %"),
+        f"worst seed's pair {faults['qemu']['ratio_min']:.0%}".replace("%", " %"),
+        f"on the host board {faults['host']['ratio']:.0%}".replace("%", " %"),
+        "the host board delivers " + ", ".join(host[:-1]) + " and " + host[-1],
+        "QEMU " + ", ".join(qemu[:-1]) + " and " + qemu[-1] + " samples/s",
+        f"{kb(bench['image']['flash_bytes'])} of flash and {kb(bench['image']['ram_bytes'])} of RAM",
+        f"{kb(bench['image_calibrated']['flash_bytes'])} and "
+        f"{kb(bench['image_calibrated']['ram_bytes'])} for a calibrated unit",
+    ]
+    readme = _flat(README)
+    missing = [e for e in expected if e not in readme]
+    assert not missing, f"README.md: update from results/firmware/bench_firmware.json: {missing}"
