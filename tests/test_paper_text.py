@@ -143,3 +143,17 @@ def catalogue_layout(name):
     from gfopt import catalogue
 
     return catalogue.load(name)
+
+
+def test_exact_gdop_in_the_text_is_the_numeric_gdop():
+    """The symbolic GDOP the manuscript prints for A3 agrees with the float GDOP of the layout."""
+    import sympy as sp
+
+    from gfopt import analyse, catalogue
+
+    paper = _paper_module()
+    layout = catalogue.load("hm2017-a3")
+    text = paper.exact_gdop_latex(layout)
+    assert text == r"\sqrt{26} / 4"
+    value = float(sp.sympify(text.replace(r"\sqrt{26}", "sqrt(26)")))
+    assert abs(value - analyse(layout).gdop) < 1e-12

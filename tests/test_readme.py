@@ -78,6 +78,11 @@ def test_search_figures_are_the_benchmarks():
         f"GDOP {bench['best12']['gdop']:.7f}",
         f"at least {ratio['SLSQP']:.2f}× and {ratio['IPOPT']:.2f}× later",
     ]
+    spent = [b[m]["spent_s"] for b in bench["baselines"] for m in ("SLSQP", "IPOPT")]
+    if all(b[m]["reached_s"] is None for b in bench["baselines"] for m in ("SLSQP", "IPOPT")):
+        expected.append(f"within {min(spent):.0f}–{max(spent):.0f} s")
+    loads = [r["load_1min"] for r in runs]
+    expected.append(f"(load average {min(loads):.1f}–{max(loads):.1f})")
     readme = _flat(README)
     missing = [e for e in expected if e not in readme]
     assert not missing, f"README.md: update from results/search/bench_search.md: {missing}"

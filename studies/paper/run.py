@@ -139,6 +139,17 @@ def placement_words(layout) -> str:
     return " and ".join([", ".join(parts[:-1]), parts[-1]] if len(parts) > 2 else parts)
 
 
+def exact_gdop_latex(layout) -> str:
+    """The exact GDOP of `layout` at L/2 = 1, from the symbolic J, as LaTeX (e.g. ``\\sqrt{26} / 4``)."""
+    import sympy as sp
+
+    from gfopt import symbolic
+
+    J = symbolic.analyse(layout).J
+    gdop = sp.sqrt(sp.nsimplify((J.T * J).inv().trace())).subs(symbolic.L, 2)
+    return sp.latex(sp.radsimp(sp.simplify(gdop)), fold_short_frac=True)
+
+
 def catalogue_part(num: Numbers, out: Path) -> None:
     from gfopt import analyse
 
@@ -154,6 +165,7 @@ def catalogue_part(num: Numbers, out: Path) -> None:
         num.add(f"Gdop{tag}", m.gdop, "{:.3f}")
         num.add(f"GdopAng{tag}", m.gdop_angular, "{:.3f}")
         num.add(f"Bound{tag}", m.gdop_bound, "{:.3f}")
+    num.add("GdopExactAThree", exact_gdop_latex(catalogue.load("hm2017-a3")))
     best = analyse(best_layout())
     num.add("KappaBest", best.kappa, "{:.3f}")
     num.add("GdopBest", best.gdop, "{:.4f}")
