@@ -211,22 +211,6 @@ class PersistentJit:
             call = self._calls[signature] = self._load(folder, args, signature)
         return call(*args)
 
-    def prepare(self, *specs) -> None:
-        """Trace and compile for arguments shaped like `specs` (``jax.ShapeDtypeStruct``), without running.
-
-        A later call with arguments of that signature runs the executable
-        compiled here: the same computation, compiled once, so it can be
-        compiled in a thread while other work runs
-        (:func:`gfopt.search._search.search` overlaps it with the relaxation
-        and the exploration).
-        """
-        signature = _signature(specs)
-        if signature in self._calls:
-            return
-        folder = exported_dir()
-        call = self.jitted if folder is None else self._load(folder, specs, signature)
-        self._calls[signature] = call.lower(*specs).compile()
-
     def _load(self, folder: Path, args, signature):
         import jax
         from jax import export

@@ -33,7 +33,6 @@ __all__ = [
     "Settings",
     "Solved",
     "batch_solver",
-    "prepare_solver",
     "random_starts",
 ]
 
@@ -127,21 +126,6 @@ def _batch_solver(problem: SearchProblem, settings: Settings):
     if space.n_params == 0:
         return PersistentJit("finish", jax.vmap(finish), key, Solved)
     return PersistentJit("solve", jax.vmap(solve_one), key, Solved)
-
-
-def prepare_solver(problem: SearchProblem, settings: Settings, batch_size: int) -> None:
-    """Compile :func:`batch_solver` for batches of `batch_size` now (see ``PersistentJit.prepare``)."""
-    space = DesignSpace(problem)
-    n, f64, i32 = problem.n_units, jnp.float64, jnp.int32
-    b = batch_size
-    batch_solver(problem, settings).prepare(
-        jax.ShapeDtypeStruct((b, space.n_params), f64),
-        jax.ShapeDtypeStruct((b, n), i32),
-        jax.ShapeDtypeStruct((b, n), i32),
-        jax.ShapeDtypeStruct((b,), f64),
-        jax.ShapeDtypeStruct((b, space.n_constraints), f64),
-        jax.ShapeDtypeStruct((b,), f64),
-    )
 
 
 @functools.cache

@@ -25,7 +25,7 @@ from gfopt.search._cache import PersistentJit
 from gfopt.search._model import DesignSpace
 from gfopt.search._problem import SearchProblem
 
-__all__ = ["Score", "kkt_refine", "prepare_refiner", "scorer"]
+__all__ = ["Score", "kkt_refine", "scorer"]
 
 
 class Score(NamedTuple):
@@ -127,20 +127,6 @@ def _refiner(problem: SearchProblem, steps: int):
     # One design per call: under vmap the batched least-squares solves (LAPACK
     # through XLA's thread pool) inside the scan deadlocked on two cores.
     return PersistentJit("refine", refine, (problem, steps))
-
-
-def prepare_refiner(problem: SearchProblem, *, steps: int = 10) -> None:
-    """Compile the one-design refiner of :func:`kkt_refine` now (see ``PersistentJit.prepare``)."""
-    space = DesignSpace(problem)
-    if space.n_params == 0:
-        return
-    n, f64, i32 = problem.n_units, jnp.float64, jnp.int32
-    _refiner(dataclasses.replace(problem, weight=0.0), steps).prepare(
-        jax.ShapeDtypeStruct((space.n_params,), f64),
-        jax.ShapeDtypeStruct((n,), i32),
-        jax.ShapeDtypeStruct((n,), i32),
-        jax.ShapeDtypeStruct((), f64),
-    )
 
 
 def kkt_refine(problem: SearchProblem, x, slots, axes, weight=None, *, steps: int = 10):

@@ -21,7 +21,6 @@ import dataclasses
 import math
 import time
 from collections.abc import Callable
-from concurrent.futures import Future
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -37,13 +36,12 @@ from gfopt.search._continuous import (
     POLISH,
     Settings,
     batch_solver,
-    prepare_solver,
     random_starts,
 )
 from gfopt.search._discrete import exact_search, n_designs
 from gfopt.search._model import DesignSpace
 from gfopt.search._mounts import MOUNTS, proper_axis_rotations
-from gfopt.search._polish import kkt_refine, prepare_refiner
+from gfopt.search._polish import kkt_refine
 from gfopt.search._problem import SearchProblem
 from gfopt.search._relax import Relaxation, certified_bound, relax
 
@@ -740,43 +738,9 @@ class Found(NamedTuple):
     time_limited: bool
 
 
-class Compiled(NamedTuple):
-    """Compilations running in a thread (:func:`_compile_ahead`); ``result()`` waits for one."""
-
-    explore: Future
-    polish: Future
-
-
-def _compile_polish(problem: SearchProblem) -> None:
-    prepare_solver(problem, POLISH, POLISH_COUNT)
-    prepare_refiner(problem)
-
-
-def _compile_ahead(problem: SearchProblem, batch_size: int) -> Compiled:
-    """Compile the exploration's solver, then the polish's solver and refiner, in a thread.
-
-    XLA compiles without holding the GIL, so on a second core the compiling
-    overlaps the relaxation (cvxpy) and then the exploration; a stage waits
-    for its own before its first call.  Each is compiled once either way, and
-    the stages run the very executables compiled here, so the numbers do not
-    change.
-    """
-    from concurrent.futures import ThreadPoolExecutor
-
-    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="gfopt-compile")
-    try:
-        return Compiled(
-            pool.submit(prepare_solver, problem, EXPLORE, batch_size),
-            pool.submit(_compile_polish, problem),
-        )
-    finally:
-        pool.shutdown(wait=False)
-
-
 def _continuous_search(
     problem: SearchProblem,
     relaxed: Relaxed,
-    ready: Compiled,
     *,
     starts: int,
     seed: int,
@@ -789,7 +753,6 @@ def _continuous_search(
     """seed -> explore -> polish -> swap, for a design space with continuous parameters."""
     space = DesignSpace(problem)
     seeds = seed_stage(space, relaxed.seeding, starts, np.random.default_rng(seed))
-    ready.explore.result()
     exploration = explore_stage(
         problem,
         seeds,
@@ -801,7 +764,6 @@ def _continuous_search(
         time_limit=time_limit,
         report=report,
     )
-    ready.polish.result()
     best = polish_stage(problem, exploration.designs, weight).best()
     n, shown = len(exploration.designs), exploration.history[-1][2]
     swapped = swap_stage(
@@ -884,12 +846,10 @@ def search(
                 problem, relaxation=relaxation, certify=certify, t0=t0, report=report
             )
         else:
-            ready = _compile_ahead(problem, batch_size)
             relaxed = relax_stage(problem, relaxation=relaxation, certify=certify)
             found = _continuous_search(
                 problem,
                 relaxed,
-                ready,
                 starts=starts,
                 seed=seed,
                 batch_size=batch_size,
