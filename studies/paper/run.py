@@ -145,9 +145,8 @@ def exact_gdop_latex(layout) -> str:
 
     from gfopt import symbolic
 
-    J = symbolic.analyse(layout).J
-    gdop = sp.sqrt(sp.nsimplify((J.T * J).inv().trace())).subs(symbolic.L, 2)
-    return sp.latex(sp.radsimp(sp.simplify(gdop)), fold_short_frac=True)
+    J = symbolic.analyse(layout).J.subs(symbolic.L, 2)
+    return sp.latex(sp.simplify(sp.sqrt((J.T * J).inv().trace())), fold_short_frac=True)
 
 
 def catalogue_part(num: Numbers, out: Path) -> None:
