@@ -151,11 +151,6 @@ def _source_digest() -> str:
     return h.hexdigest()
 
 
-def _signature(args) -> tuple:
-    """Shapes, dtypes and weak types of arrays (or ``jax.ShapeDtypeStruct``): what a compiled call is for."""
-    return tuple((tuple(a.shape), str(a.dtype), bool(getattr(a, "weak_type", False))) for a in args)
-
-
 class PersistentJit:
     """A jitted function whose traced and lowered form is kept on disk, next to the compilation cache.
 
@@ -201,13 +196,13 @@ class PersistentJit:
     def _call(self, *args):
         import jax
 
+        folder = exported_dir()
+        if folder is None:
+            return self.jitted(*args)
         args = tuple(jax.numpy.asarray(a) for a in args)
-        signature = _signature(args)
+        signature = tuple((a.shape, str(a.dtype)) for a in args)
         call = self._calls.get(signature)
         if call is None:
-            folder = exported_dir()
-            if folder is None:
-                return self.jitted(*args)
             call = self._calls[signature] = self._load(folder, args, signature)
         return call(*args)
 
