@@ -24,6 +24,18 @@ def run_cli(*args: str, cwd: str | os.PathLike[str] | None = None, timeout: floa
     )
 
 
+def start_sweep(spec, out, env) -> subprocess.Popen:
+    """``gfopt sweep SPEC --workers 1 -o OUT`` started in its own session (to be signalled)."""
+    return subprocess.Popen(
+        [*GFOPT, "sweep", str(spec), "--workers", "1", "-o", str(out)],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+
+
 def in_ci() -> bool:
     """True where the CI sets ``CI=true`` (as .ci/run's caller does)."""
     return os.environ.get("CI", "").strip().lower() in ("true", "1", "yes")

@@ -23,6 +23,7 @@ import pytest
 from gfopt.errors import GfoptError
 from gfopt.sweep import KINDS, load_spec, parse_spec, read_results, run_sweep
 from gfopt.sweep._store import RUN_COLUMNS
+from helpers import start_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN_DEPENDENT = [name for name, _ in RUN_COLUMNS]
@@ -480,14 +481,7 @@ def test_ctrl_c_leaves_a_consistent_table(tmp_path, env):
     # the first rows are on disk.
     spec = write(tmp_path / "slow.toml", SIMULATE_SPEC.replace("[1.0]", "[1500.0]"))
     out = tmp_path / "out"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "gfopt", "sweep", str(spec), "--workers", "1", "-o", str(out)],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
+    proc = start_sweep(spec, out, env)
     children = []
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and proc.poll() is None:

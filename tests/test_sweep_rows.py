@@ -18,6 +18,7 @@ import pytest
 
 from gfopt.sweep import parse_spec, plan_sweep, read_results, run_status, run_sweep
 from gfopt.sweep._store import ResultTable
+from helpers import start_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -243,14 +244,7 @@ def test_a_killed_sweep_is_marked_interrupted(tmp_path, env):
         'scenario = ["tumble"]\nduration = [0.5, 100000.0]\n'
     )
     out = tmp_path / "out"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "gfopt", "sweep", str(spec), "--workers", "1", "-o", str(out)],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
+    proc = start_sweep(spec, out, env)
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and proc.poll() is None:
         if (out / "results.parquet").exists() and len(read_results(out)) >= 1:
@@ -262,14 +256,7 @@ def test_a_killed_sweep_is_marked_interrupted(tmp_path, env):
     assert json.loads((out / "provenance.json").read_text())["runs"][-1]["status"] == "running"
     assert run_status(out) == ["interrupted"]
     # SIGTERM: written on the way out, as after Ctrl-C
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "gfopt", "sweep", str(spec), "--workers", "1", "-o", str(out)],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
+    proc = start_sweep(spec, out, env)
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and proc.poll() is None:
         if len(run_status(out)) == 2:
