@@ -7,6 +7,7 @@ expensive runs are module fixtures that several tests read.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -423,6 +424,91 @@ def test_search_and_table_rows_on_two_workers_equal_the_serial_commands(
     ):
         assert t_row[key] == shown[key], key
     assert t_row.decoupled_angular == shown["decoupled"]["angular"]
+
+
+def _cores_and_xla_threads() -> tuple[list[int], int]:
+    import jax
+
+    jax.numpy.ones(64).sum().block_until_ready()  # XLA's CPU client and its thread pools
+    names = []
+    for tid in os.listdir("/proc/self/task"):
+        with contextlib.suppress(OSError):
+            names.append(Path(f"/proc/self/task/{tid}/comm").read_text().strip())
+    return sorted(os.sched_getaffinity(0)), names.count("tf_XLAEigen")
+
+
+def test_embedded_workers_run_on_a_core_each():
+    """XLA sizes its CPU pools by the cores a process may use: pinned, a worker runs one
+    XLA thread (XLA_FLAGS alone left two beside the task thread)."""
+    from gfopt.sweep._cluster import available_cores, connect
+
+    n = min(2, available_cores())
+    with connect(workers=n) as client:
+        seen = client.run(_cores_and_xla_threads)
+    cores = [c for c, _ in seen.values()]
+    assert all(len(c) == 1 for c in cores) and len({c[0] for c in cores}) == n
+    assert [threads for _, threads in seen.values()] == [1] * n
+
+
+def _sleep_then_say_where(seconds: float) -> str:
+    import time
+
+    from gfopt.sweep._worker import worker_name
+
+    time.sleep(seconds)
+    return worker_name()
+
+
+def test_embedded_workers_do_not_steal_tasks_placed_on_another():
+    """A task placed on its shape's worker stays there while that worker lives: moved, it
+    would first load its shape's kernels (Dask's work stealing does not know that)."""
+    from gfopt.sweep._cluster import connect
+
+    with connect(workers=2) as client:
+        busy = sorted(client.scheduler_info()["workers"])[1]
+        futures = [
+            client.submit(
+                _sleep_then_say_where, 0.4, workers=[busy], allow_other_workers=True, pure=False
+            )
+            for _ in range(10)
+        ]
+        where = client.gather(futures)
+    assert where == [busy] * 10
+
+
+_WRITER_LOADED_BEFORE_THE_CLUSTER = """
+import sys
+import gfopt.sweep._engine as engine
+from gfopt.sweep import parse_spec
+
+class Stop(Exception):
+    pass
+
+def connect(**_kw):
+    print("pandas" in sys.modules, "pyarrow.parquet" in sys.modules)
+    raise Stop
+
+engine.connect = connect
+spec = 'name = "w"\\ntask = "search"\\n[grid]\\nsensors = [9]\\nstarts = [8]\\nseed = [1]\\n'
+try:
+    engine.run_sweep(parse_spec(spec), sys.argv[1])
+except Stop:
+    pass
+"""
+
+
+def test_the_table_writer_is_loaded_before_the_workers_start(tmp_path, env):
+    """Its first use imports pyarrow and pandas (over a second of one core); mid-sweep that
+    would be taken from a worker."""
+    done = subprocess.run(
+        [sys.executable, "-c", _WRITER_LOADED_BEFORE_THE_CLUSTER, str(tmp_path / "out")],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["True", "True"]
 
 
 # -- worker death and Ctrl-C --------------------------------------------------------------

@@ -15,6 +15,7 @@ from gfopt.errors import GfoptError
 
 __all__ = [
     "DEFAULT_MEMORY_LIMIT",
+    "EMBEDDED_CONFIG",
     "WORKER_ENV",
     "available_cores",
     "connect",
@@ -29,11 +30,24 @@ DEFAULT_MEMORY_LIMIT = 4 * 2**30
 #: (``threads_per_worker=1``), so XLA's CPU kernels and OpenBLAS get one thread each too;
 #: otherwise every worker starts a thread pool per core and two workers on two cores slow
 #: each other down (``benchmarks/bench_sweep_cold.py``: 1.44x with them, 1.7x without).
-#: A variable the user set is kept.
+#: A variable the user set is kept.  These flags do not size XLA's CPU thread pools (a
+#: worker still ran two ``tf_XLAEigen`` threads); pinning each worker to a core does
+#: (:class:`gfopt.sweep._pinning.OneCorePerWorker`, when there are no more workers than cores).
 WORKER_ENV = {
     "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
     "OPENBLAS_NUM_THREADS": "1",
     "OMP_NUM_THREADS": "1",
+}
+#: Dask settings of an embedded cluster (its scheduler, and the workers its nannies start).
+#: Saturation 1.0: a worker holds only the task it runs, so when a task takes its worker
+#: down no queued neighbour is counted as a suspect with it.  No work stealing: the engine
+#: places each task on the worker that runs its shape (``_engine._placement``), and Dask's
+#: stealing, which does not know that a task moved to a worker without its shape's
+#: compiled kernels first loads them (3-4 s for a search), moved a search on 2 of 8 runs
+#: of ``benchmarks/bench_sweep_cold.py`` and made the sweep about 40 % slower.
+EMBEDDED_CONFIG = {
+    "distributed.scheduler.worker-saturation": 1.0,
+    "distributed.scheduler.work-stealing": False,
 }
 _ADDRESS = re.compile(r"^(tcp|tls)://(\[[0-9a-fA-F:]+\]|[^:/\s]+):(\d{1,5})$")
 
@@ -159,13 +173,8 @@ def _embedded_cluster(
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise GfoptError(f"must be at least 1, got {n}", where="workers")
     limit = default_memory_limit(n) if memory_limit is None else memory_limit
-    # Saturation 1.0: a worker holds only the task it runs, so when a task takes
-    # its worker down no queued neighbour is counted as a suspect with it.
     with dask.config.set(
-        {
-            "distributed.scheduler.allowed-failures": allowed_failures,
-            "distributed.scheduler.worker-saturation": 1.0,
-        }
+        {**EMBEDDED_CONFIG, "distributed.scheduler.allowed-failures": allowed_failures}
     ):
         with _workers_ignore_ctrl_c():
             cluster = distributed.LocalCluster(
@@ -182,6 +191,10 @@ def _embedded_cluster(
             )
         try:
             client = distributed.Client(cluster)
+            if n <= available_cores():
+                from gfopt.sweep._pinning import OneCorePerWorker
+
+                client.register_plugin(OneCorePerWorker())
         except BaseException:
             cluster.close()
             raise

@@ -242,6 +242,7 @@ def run_sweep(
         with _sigterm_interrupts():
             report(0, len(todo))
             if todo:
+                table.prepare()
                 with connect(
                     scheduler=scheduler,
                     workers=workers,

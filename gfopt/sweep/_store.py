@@ -189,6 +189,11 @@ class ResultTable:
         self.rows[row["key"]] = row
         self.dirty = True
 
+    def prepare(self) -> None:
+        """Load the writer now (pyarrow and the pandas it imports on first use: over a second
+        of one core), so that the first flush does not take that from a busy worker."""
+        _encode(self.fmt, self.kind, [])
+
     def flush(self) -> None:
         """Write every row, in task order, atomically (nothing when nothing changed)."""
         if not self.dirty:
@@ -198,8 +203,8 @@ class ResultTable:
         self.dirty = False
 
 
-def _write(path: Path, fmt: str, kind: TaskKind, rows: list[dict[str, Any]]) -> None:
-    """`rows` sorted by index (then key), as one table written atomically."""
+def _encode(fmt: str, kind: TaskKind, rows: list[dict[str, Any]]) -> bytes:
+    """`rows` sorted by index (then key), as the bytes of one table."""
     import pyarrow as pa
     import pyarrow.csv as pcsv
     import pyarrow.parquet as pq
@@ -211,7 +216,12 @@ def _write(path: Path, fmt: str, kind: TaskKind, rows: list[dict[str, Any]]) -> 
         pq.write_table(table, buf)
     else:
         pcsv.write_csv(table, buf)
-    write_bytes_atomic(path, buf.getvalue())
+    return buf.getvalue()
+
+
+def _write(path: Path, fmt: str, kind: TaskKind, rows: list[dict[str, Any]]) -> None:
+    """`rows` sorted by index (then key), as one table written atomically."""
+    write_bytes_atomic(path, _encode(fmt, kind, rows))
 
 
 def write_provenance(directory: Path, record: dict[str, Any]) -> None:
