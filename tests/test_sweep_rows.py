@@ -146,8 +146,8 @@ def test_the_table_is_written_in_grid_order(tmp_path, fmt):
     spec = table_spec(LAYOUTS)
     tasks = spec.tasks("v")
     table = ResultTable(tmp_path, spec.task_kind, fmt)
-    for task in reversed(tasks):
-        table.add(fake_row(task))
+    for i in (1, 2, 0):  # neither the grid's order nor its reverse
+        table.add(fake_row(tasks[i]))
     table.flush()
     if fmt == "parquet":
         import pyarrow.parquet as pq
