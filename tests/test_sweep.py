@@ -451,8 +451,6 @@ def test_embedded_workers_run_on_a_core_each():
 
 
 def _sleep_then_say_where(seconds: float) -> str:
-    import time
-
     from gfopt.sweep._worker import worker_name
 
     time.sleep(seconds)

@@ -27,12 +27,12 @@ __all__ = [
 #: memory shared out between the workers).  docs/sweep.md gives the measured need.
 DEFAULT_MEMORY_LIMIT = 4 * 2**30
 #: The environment of an embedded cluster's worker processes: each worker has one thread
-#: (``threads_per_worker=1``), so XLA's CPU kernels and OpenBLAS get one thread each too;
-#: otherwise every worker starts a thread pool per core and two workers on two cores slow
-#: each other down (``benchmarks/bench_sweep_cold.py``: 1.44x with them, 1.7x without).
-#: A variable the user set is kept.  These flags do not size XLA's CPU thread pools (a
-#: worker still ran two ``tf_XLAEigen`` threads); pinning each worker to a core does
-#: (:class:`gfopt.sweep._pinning.OneCorePerWorker`, when there are no more workers than cores).
+#: (``threads_per_worker=1``), so OpenBLAS and OpenMP get one thread each too; otherwise
+#: every worker starts a thread pool per core and two workers on two cores slow each other
+#: down.  A variable the user set is kept.  ``XLA_FLAGS`` does not size XLA's CPU thread
+#: pools (a worker still ran two ``tf_XLAEigen`` threads); pinning each worker to a core
+#: does (:class:`gfopt.sweep._pinning.OneCorePerWorker`, when there are no more workers
+#: than cores).
 WORKER_ENV = {
     "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
     "OPENBLAS_NUM_THREADS": "1",

@@ -37,6 +37,5 @@ class OneCorePerWorker(WorkerPlugin):
     name = "gfopt-one-core-per-worker"
 
     def setup(self, worker) -> None:
-        name = worker.name
-        if isinstance(name, int) and not isinstance(name, bool):
-            worker.gfopt_core = pin_to_one_core(name)
+        if isinstance(worker.name, int) and not isinstance(worker.name, bool):
+            pin_to_one_core(worker.name)
